@@ -1,0 +1,1 @@
+"""OLSF application layer: the command line and the benchmark harness."""

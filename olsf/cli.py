@@ -1,0 +1,137 @@
+"""``olsf``: the one command-line entry point for every job.
+
+Exit codes: 0 done, 2 bad input (a message naming the field or rule), 1 a run that could
+not finish (for example a policy that stalls the warehouse). Never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+from pathlib import Path
+
+from simulator import instance_io, instances
+from simulator.feasibility import InfeasibleDecision
+from simulator.model import SYSTEMS
+from simulator.policies import REGISTRY, UnknownPolicy
+from simulator.warehouse import Stall
+
+BAD_INPUT = 2
+RUN_FAILED = 1
+
+
+class UsageError(ValueError):
+    pass
+
+
+def _csv(text: str, known, what: str) -> list[str]:
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    for item in items:
+        if item not in known:
+            raise UsageError(f"unknown {what} {item!r}; known: {', '.join(known)}")
+    if not items:
+        raise UsageError(f"no {what} given")
+    return items
+
+
+def cmd_instance(args) -> int:
+    inst = instances.generate(args.name, args.system, args.seed)
+    instance_io.write(inst, args.out)
+    print(f"wrote {args.out}: {inst.name} {inst.system} seed {inst.seed}: {len(inst.skus)} SKUs, {len(inst.orders)} orders, "
+          f"{len(inst.robots)} robots, {len(inst.layout.stations)} stations, {len(inst.totes)} totes")  # fmt: skip
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    from simulator.run import load_instance, simulate
+
+    if args.policy not in REGISTRY:
+        raise UnknownPolicy(f"unknown policy {args.policy!r}; known: {', '.join(REGISTRY)}")
+    inst = load_instance(args.instance, system=args.system, seed=args.seed)
+    summary = simulate(inst, args.policy, seed=args.seed, trace_path=args.trace)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        width = max(map(len, summary))
+        for key, value in summary.items():
+            print(f"{key:<{width}}  {value}")
+        if args.trace:
+            print(f"trace written to {args.trace}")
+    return 0
+
+
+def cmd_bench(args) -> int:
+    from olsf.bench import Job, run_bench, write_outputs
+
+    names = instances.expand_names(args.instances)
+    systems = _csv(args.systems, SYSTEMS, "system")
+    policies = _csv(args.policies, REGISTRY, "policy")
+    if args.seeds < 1:
+        raise UsageError("--seeds must be >= 1")
+    seeds = range(args.seed_base, args.seed_base + args.seeds)
+    jobs = [Job(n, s, p, seed) for s in systems for n in names for seed in seeds for p in policies]
+    workers = args.workers or os.cpu_count() or 1
+    rows = run_bench(jobs, workers=workers, progress=not args.quiet)
+    command = "olsf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    table = write_outputs(rows, Path(args.out), names, systems, policies, command)
+    print(table.read_text())
+    print(f"results in {args.out}/ (results.csv, table.md)")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="olsf", description="Order-fulfillment decisions for tote-handling robot warehouses.")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("instance", help="generate an instance of the paper's sets and write it as JSON")
+    p.add_argument("name", help="instance set: S-1..S-9 or L-1..L-15")
+    p.add_argument("--system", choices=SYSTEMS, default="hai", help="robot system (default hai)")
+    p.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
+    p.add_argument("--out", required=True, help="output JSON file")
+    p.set_defaults(func=cmd_instance)
+
+    p = sub.add_parser("simulate", help="run one episode and print its summary")
+    p.add_argument("instance", metavar="INSTANCE", help="instance set name (L-3) or instance JSON file")
+    p.add_argument("--policy", default="csgh", help=f"policy: {', '.join(REGISTRY)} (default csgh)")
+    p.add_argument("--system", choices=SYSTEMS, default=None, help="robot system for a set name (default hai)")
+    p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name, and the policy's seed")
+    p.add_argument("--trace", metavar="FILE.jsonl", help="write the event trace (olsf-trace/1)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("bench", help="run policies over instance sets, systems and seeds; write a CSV and a table")
+    p.add_argument("--instances", default="L-1..L-15", help="sets, e.g. L-1..L-15 or S-1,S-3 (default L-1..L-15)")
+    p.add_argument("--systems", default="hai,exotec", help="comma list (default hai,exotec)")
+    p.add_argument("--policies", default="r3,g3,csgh", help="comma list (default r3,g3,csgh)")
+    p.add_argument("--seeds", type=int, default=5, help="seeds per instance (default 5)")
+    p.add_argument("--seed-base", type=int, default=0, help="first seed (default 0; C-SGH was tuned on seeds >= 1000)")
+    p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
+    p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (instance_io.InstanceError, instances.UnknownInstanceSet, UnknownPolicy, UsageError) as exc:
+        print(f"olsf: error: {exc}", file=sys.stderr)
+        return BAD_INPUT
+    except (InfeasibleDecision, Stall) as exc:
+        print(f"olsf: run failed: {exc}", file=sys.stderr)
+        return RUN_FAILED
+    except OSError as exc:
+        print(f"olsf: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
+        return BAD_INPUT
+    except KeyboardInterrupt:
+        print("olsf: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The online decision service (later issue)."""

@@ -1,0 +1,1 @@
+"""OLSF simulator: domain model, instance sets, event engine, warehouse dynamics, baselines."""

@@ -1,0 +1,106 @@
+"""A decision under construction: the order, tote and robot stages build it in sequence.
+
+Each stage sees the state as the earlier stages left it (an order opened this epoch
+already needs totes; a tote sent this epoch already covers demand and fills buffer room),
+without touching the live state. Every policy builds its decision through this one
+overlay, so "uncovered demand" and "free slot" mean the same thing in all of them.
+"""
+
+from __future__ import annotations
+
+from collections import Counter, defaultdict
+
+from .model import STORAGE, Decision, Loc, OrderOpen, RobotPlan, Stop, ToteMove
+from .state import StationState, ToteState, WarehouseState
+
+
+class DecisionDraft:
+    def __init__(self, state: WarehouseState):
+        self.state = state
+        self.open_orders: list[OrderOpen] = []
+        self.tote_moves: list[ToteMove] = []
+        self.robot_plans: list[RobotPlan] = []
+        self.opened: set[str] = set()
+        self.reserved: set[str] = set()  # totes moved in this draft
+        self.busy: set[str] = set()  # robots planned in this draft
+        self._slots_used: Counter[str] = Counter()
+        self._inbound: Counter[str] = Counter()
+        self._need: dict[str, Counter[str]] = defaultdict(Counter)
+        self._supply: dict[str, Counter[str]] = defaultdict(Counter)
+        self.waiting_moves: dict[str, ToteMove] = dict(state.unassigned)  # moves without a robot
+
+    # ------------------------------------------------------------ building
+
+    def open(self, order_id: str, station_id: str) -> None:
+        self.open_orders.append(OrderOpen(order_id, station_id))
+        self.opened.add(order_id)
+        self._slots_used[station_id] += 1
+        for sku, qty in self.state.orders[order_id].remaining.items():
+            self._need[station_id][sku] += qty
+
+    def move(self, tote_id: str, dest: str) -> ToteMove:
+        move = ToteMove(tote_id, dest)
+        tote = self.state.totes[tote_id]
+        self.tote_moves.append(move)
+        self.reserved.add(tote_id)
+        self.waiting_moves[tote_id] = move
+        if tote.where == "station":
+            self._supply[tote.station][tote.sku] -= tote.qty
+        if dest != STORAGE:
+            self._inbound[dest] += 1
+            self._supply[dest][tote.sku] += tote.qty
+        return move
+
+    def plan(self, robot_id: str, stops: list[Stop]) -> None:
+        self.robot_plans.append(RobotPlan(robot_id, tuple(stops)))
+        self.busy.add(robot_id)
+        for stop in stops:
+            self.waiting_moves.pop(stop.tote, None)
+
+    def decision(self) -> Decision:
+        return Decision(tuple(self.open_orders), tuple(self.tote_moves), tuple(self.robot_plans))
+
+    # ------------------------------------------------------------ queries
+
+    def pending_orders(self):
+        return [o for oid, o in self.state.pending.items() if oid not in self.opened]
+
+    def free_slots(self, station: StationState) -> int:
+        return station.free_slots - self._slots_used[station.id]
+
+    def buffer_room(self, station: StationState) -> int:
+        return station.buffer_room - self._inbound[station.id]
+
+    def need(self, station: StationState, sku: str) -> int:
+        return station.need.get(sku, 0) + self._need[station.id][sku]
+
+    def uncovered(self, station: StationState) -> dict[str, int]:
+        """SKU -> units that open orders (this draft's too) need and no tote covers."""
+        extra_need = self._need[station.id]
+        extra_supply = self._supply[station.id]
+        short = {}
+        for sku in set(station.need) | set(extra_need):
+            units = station.need.get(sku, 0) + extra_need[sku]
+            if units > 0:
+                gap = units - self.state.supply(station, sku) - extra_supply[sku]
+                if gap > 0:
+                    short[sku] = gap
+        return short
+
+    def leaving_candidates(self, station: StationState) -> list[ToteState]:
+        """Idle, unreserved totes at the station that no open order (this draft's too) needs."""
+        return [
+            t
+            for t in self.state.leaving_candidates(station)
+            if t.id not in self.reserved and (t.qty == 0 or self._need[station.id][t.sku] == 0)
+        ]
+
+    def available(self, sku: str):
+        """Stored totes of ``sku`` that no move holds yet."""
+        return [tid for tid in self.state.available[sku] if tid not in self.reserved]
+
+    def idle_robots(self) -> list[str]:
+        return [rid for rid in self.state.idle_robots if rid not in self.busy]
+
+    def endpoints(self, move: ToteMove) -> tuple[str | Loc, str | Loc]:
+        return self.state.move_endpoints(move)

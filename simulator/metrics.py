@@ -1,0 +1,68 @@
+"""The figures of PROBLEM.md section 4, and the lower bound ``lb_z``."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+
+from .model import Instance
+from .recorder import Recorder
+from .state import WarehouseState
+
+
+def lb_z(instance: Instance) -> int:
+    """2 x, summed over SKUs, the fewest totes whose qty covers the SKU's total demand."""
+    demand: dict[str, int] = defaultdict(int)
+    for order in instance.orders:
+        for line in order.lines:
+            demand[line.sku] += line.qty
+    stock: dict[str, list[int]] = defaultdict(list)
+    for tote in instance.totes:
+        stock[tote.sku].append(tote.qty)
+    total = 0
+    for sku, units in demand.items():
+        covered = 0
+        for qty in sorted(stock[sku], reverse=True):
+            if covered >= units:
+                break
+            covered += qty
+            total += 1
+    return 2 * total
+
+
+def summarize(state: WarehouseState, recorder: Recorder) -> dict:
+    inst = state.instance
+    j = recorder.journeys
+    z = j["retrieval"] + j["return"] + j["transfer"]
+    lb = lb_z(inst)
+    done = [o for o in state.orders.values() if o.done_s is not None]
+    makespan = max((o.done_s for o in done), default=0.0)
+    end = state.now
+    cycle = np.array([o.done_s - o.order.arrival_s for o in done]) if done else np.zeros(1)
+    decision_ms = np.array(recorder.decision_s) * 1e3 if recorder.decision_s else np.zeros(1)
+    span = max(end, 1e-9)
+    return {
+        "instance": inst.name,
+        "system": inst.system,
+        "z_final": z,
+        "retrievals": j["retrieval"],
+        "returns": j["return"],
+        "transfers": j["transfer"],
+        "lb_z": lb,
+        "z_over_lb": round(z / lb, 4) if lb else None,
+        "orders": len(inst.orders),
+        "orders_done": len(done),
+        "makespan_s": round(makespan, 3),
+        "end_s": round(end, 3),
+        "throughput_oph": round(len(done) / makespan * 3600, 2) if makespan > 0 else 0.0,
+        "cycle_p50_s": round(float(np.percentile(cycle, 50)), 3),
+        "cycle_p95_s": round(float(np.percentile(cycle, 95)), 3),
+        "robot_travel_m": round(sum(r.travel_m for r in state.robots.values()), 3),
+        "robot_utilisation": round(sum(r.busy_s for r in state.robots.values()) / (span * len(state.robots)), 4),
+        "station_utilisation": round(sum(s.busy_s for s in state.stations.values()) / (span * len(state.stations)), 4),
+        "epochs": recorder.epochs,
+        "decision_ms_p50": round(float(np.percentile(decision_ms, 50)), 4),
+        "decision_ms_p99": round(float(np.percentile(decision_ms, 99)), 4),
+        "decision_ms_mean": round(float(decision_ms.mean()), 4),
+    }

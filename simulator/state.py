@@ -1,0 +1,167 @@
+"""The live warehouse state: what a policy sees at a decision epoch.
+
+The simulator mutates it (see :mod:`simulator.warehouse`); policies, the feasibility check
+and the feature module only read it. The queries here (free slots, buffer room, uncovered
+demand, totes ready to leave) are the shared vocabulary of every policy, so that all of
+them mean the same thing by "an order's demand is covered".
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Literal
+
+from .model import STORAGE, Instance, Loc, Order, Point, Stop, ToteMove
+
+ToteWhere = Literal["storage", "station", "robot"]
+ToteStatus = Literal["stored", "queued", "picking", "idle", "loading", "carried"]
+OrderStatus = Literal["future", "pending", "open", "done"]
+
+
+class ToteState:
+    __slots__ = ("id", "sku", "qty", "home", "where", "station", "status", "move", "robot", "loaded_from")
+
+    def __init__(self, id: str, sku: str, qty: int, home: Loc):
+        self.id = id
+        self.sku = sku
+        self.qty = qty  # units left
+        self.home = home
+        self.where: ToteWhere = "storage"
+        self.station: str | None = None  # where == "station"
+        self.status: ToteStatus = "stored"
+        self.move: ToteMove | None = None  # reserved by a decided, unfinished move
+        self.robot: str | None = None  # robot that carries out ``move``
+        self.loaded_from: str | None = None  # STORAGE or a station id, while on a robot
+
+    @property
+    def reserved(self) -> bool:
+        return self.move is not None
+
+
+class OrderState:
+    __slots__ = ("id", "order", "status", "station", "remaining", "opened_s", "done_s")
+
+    def __init__(self, order: Order):
+        self.id = order.id
+        self.order = order
+        self.status: OrderStatus = "future"
+        self.station: str | None = None
+        self.remaining: dict[str, int] = {line.sku: line.qty for line in order.lines}
+        self.opened_s: float | None = None
+        self.done_s: float | None = None
+
+
+class StationState:
+    __slots__ = ("id", "spec", "open_orders", "need", "present", "queue", "picking", "inbound", "waiting", "busy_s")
+
+    def __init__(self, spec):
+        self.id: str = spec.id
+        self.spec = spec
+        self.open_orders: list[str] = []  # in the order they were opened
+        self.need: dict[str, int] = {}  # SKU -> units still to pick for open orders
+        self.present: list[str] = []  # totes here: queued, being picked, idle or loading
+        self.queue: deque[str] = deque()  # FIFO for the picker
+        self.picking: str | None = None
+        self.inbound: set[str] = set()  # totes on their way here (reserved buffer room)
+        self.waiting: dict[str, str] = {}  # tote -> robot waiting to load it
+        self.busy_s = 0.0
+
+    @property
+    def free_slots(self) -> int:
+        return self.spec.slots - len(self.open_orders)
+
+    @property
+    def buffer_room(self) -> int:
+        return self.spec.buffer - len(self.present) - len(self.inbound)
+
+
+class RobotState:
+    __slots__ = ("id", "pos", "plan", "onboard", "busy_s", "travel_m")
+
+    def __init__(self, id: str, pos: Point):
+        self.id = id
+        self.pos = pos
+        self.plan: deque[Stop] = deque()
+        self.onboard: list[str] = []
+        self.busy_s = 0.0
+        self.travel_m = 0.0
+
+    @property
+    def idle(self) -> bool:
+        return not self.plan
+
+
+class WarehouseState:
+    def __init__(self, instance: Instance):
+        self.instance = instance
+        self.now = 0.0
+        self.totes: dict[str, ToteState] = {t.id: ToteState(t.id, t.sku, t.qty, t.loc) for t in instance.totes}
+        self.orders: dict[str, OrderState] = {o.id: OrderState(o) for o in instance.orders}
+        self.stations: dict[str, StationState] = {s.id: StationState(s) for s in instance.layout.stations}
+        self.robots: dict[str, RobotState] = {r.id: RobotState(r.id, r.point) for r in instance.robots}
+        self.pending: dict[str, OrderState] = {}  # arrived, not opened; in arrival order
+        self.available: dict[str, dict[str, None]] = {sku: {} for sku in instance.skus}  # stored, unreserved
+        for tote in instance.totes:
+            self.available[tote.sku][tote.id] = None
+        self.unassigned: dict[str, ToteMove] = {}  # decided moves no robot carries out yet
+        self.idle_robots: dict[str, None] = dict.fromkeys(self.robots)
+        self.orders_done = 0
+        self.orders_arrived = 0
+        self.totes_away = 0  # totes not stored (reserved-in-storage counts as stored)
+
+    # ------------------------------------------------------------ queries
+
+    @property
+    def all_arrived(self) -> bool:
+        """No more orders will come (the shift's order book is complete)."""
+        return self.orders_arrived == len(self.orders)
+
+    @property
+    def finished(self) -> bool:
+        return self.orders_done == len(self.orders) and self.totes_away == 0 and not self.unassigned
+
+    def place_of(self, tote: ToteState) -> str | Loc:
+        """Where a robot loads this tote: its station, or its storage location."""
+        return tote.station if tote.where == "station" else tote.home
+
+    def point_of(self, place: str | Loc) -> Point:
+        if isinstance(place, str):
+            return self.stations[place].spec.point
+        return self.instance.layout.floor_point(place)
+
+    def supply(self, station: StationState, sku: str) -> int:
+        """Units of ``sku`` at or on their way to ``station`` that will stay there."""
+        units = 0
+        for tid in station.present:
+            tote = self.totes[tid]
+            if tote.sku == sku and tote.move is None:
+                units += tote.qty
+        for tid in station.inbound:
+            tote = self.totes[tid]
+            if tote.sku == sku:
+                units += tote.qty
+        return units
+
+    def uncovered(self, station: StationState) -> dict[str, int]:
+        """SKU -> units that open orders at ``station`` still need and no tote covers yet."""
+        short = {}
+        for sku, units in station.need.items():
+            if units > 0:
+                gap = units - self.supply(station, sku)
+                if gap > 0:
+                    short[sku] = gap
+        return short
+
+    def leaving_candidates(self, station: StationState) -> list[ToteState]:
+        """Idle, unreserved totes at ``station`` that no open order there needs."""
+        out = []
+        for tid in station.present:
+            tote = self.totes[tid]
+            if tote.move is None and tote.status == "idle" and (tote.qty == 0 or station.need.get(tote.sku, 0) == 0):
+                out.append(tote)
+        return out
+
+    def move_endpoints(self, move: ToteMove) -> tuple[str | Loc, str | Loc]:
+        tote = self.totes[move.tote]
+        dest = tote.home if move.dest == STORAGE else move.dest
+        return self.place_of(tote), dest

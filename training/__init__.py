@@ -1,0 +1,1 @@
+"""Training: exact solvers, imitation learning and MAPPO (later issues)."""
