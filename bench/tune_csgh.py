@@ -23,8 +23,8 @@ from simulator.policies.csgh import CSGHParams, CSGHPolicy
 from simulator.warehouse import Simulation
 
 GRID = {
-    "alpha": [0.5, 1.0, 2.0],
-    "beta": [0.25, 0.5, 1.0, 2.0],
+    "alpha": [0.25, 0.5, 1.0],
+    "beta": [0.5, 1.0, 2.0, 4.0, 8.0],
     "window": [24, 1000],
     "prefer_large": [0.0, 1.0],
 }

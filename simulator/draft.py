@@ -87,6 +87,14 @@ class DecisionDraft:
                     short[sku] = gap
         return short
 
+    def supplied_skus(self, station: StationState) -> set[str]:
+        """SKUs on totes that stay at, or are on their way to, the station (this draft's too)."""
+        totes = self.state.totes
+        skus = {totes[t].sku for t in station.inbound}
+        skus.update(totes[t].sku for t in station.present if totes[t].qty > 0 and totes[t].move is None and t not in self.reserved)
+        skus.update(totes[m.tote].sku for m in self.tote_moves if m.dest == station.id)
+        return skus
+
     def leaving_candidates(self, station: StationState) -> list[ToteState]:
         """Idle, unreserved totes at the station that no open order (this draft's too) needs."""
         return [
@@ -96,8 +104,9 @@ class DecisionDraft:
         ]
 
     def available(self, sku: str):
-        """Stored totes of ``sku`` that no move holds yet."""
-        return [tid for tid in self.state.available[sku] if tid not in self.reserved]
+        """Stored totes of ``sku`` with units left that no move holds yet."""
+        totes = self.state.totes
+        return [tid for tid in self.state.available[sku] if tid not in self.reserved and totes[tid].qty > 0]
 
     def idle_robots(self) -> list[str]:
         return [rid for rid in self.state.idle_robots if rid not in self.busy]

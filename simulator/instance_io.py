@@ -39,6 +39,7 @@ class InstanceError(ValueError):
 
 def to_json(instance: Instance) -> dict[str, Any]:
     layout = asdict(instance.layout)
+    layout["stations"] = [asdict(s) for s in instance.layout.stations]
     return {
         "format": FORMAT,
         "name": instance.name,

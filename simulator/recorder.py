@@ -28,6 +28,11 @@ class Recorder:
         self.decision_s: list[float] = []
         self.epochs = 0
 
+    @property
+    def z(self) -> int:
+        """Tote journeys completed so far."""
+        return sum(self.journeys.values())
+
     def emit(self, t: float, event: dict[str, Any]) -> None:
         if self.tracing:
             self._events.append((t, len(self._events), event))
@@ -35,8 +40,10 @@ class Recorder:
     def journey(self, kind: str) -> None:
         self.journeys[kind] += 1
 
-    def decided(self, seconds: float) -> None:
+    def epoch(self) -> None:
         self.epochs += 1
+
+    def decided(self, seconds: float) -> None:
         self.decision_s.append(seconds)
 
     def trace_lines(self, instance: Instance, policy: str, seed: int, summary: dict[str, Any], *, wall_clock: bool = False):

@@ -70,9 +70,10 @@ class Simulation:
                 return True
         return False
 
-    def submit(self, decision: Decision, decision_s: float = 0.0) -> None:
-        """External mode: check and apply a decision at the current epoch."""
-        self.recorder.decided(decision_s)
+    def submit(self, decision: Decision, decision_s: float | None = None) -> None:
+        """External mode: check and apply a decision at the current epoch (several may come)."""
+        if decision_s is not None:
+            self.recorder.decided(decision_s)
         if not decision.empty:
             check(self.state, decision)
             self.apply(decision)
@@ -111,6 +112,7 @@ class Simulation:
         state.now = self.engine.now
         if state.finished:
             return
+        self.recorder.epoch()
         if self.policy is None:
             self._at_epoch = True
             return

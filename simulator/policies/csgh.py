@@ -109,7 +109,7 @@ class CSGHPolicy:
         free = [s for s in state.stations.values() if draft.free_slots(s) > 0]
         if not free or not pool:
             return pool
-        supplied = {s.id: self._supplied_skus(draft, s) for s in free}
+        supplied = {s.id: draft.supplied_skus(s) for s in free}
         needed = {s.id: {k for k, v in s.need.items() if v > 0} for s in free}
         while free and pool:
             best = None
@@ -131,12 +131,6 @@ class CSGHPolicy:
             if draft.free_slots(station) == 0:
                 free.remove(station)
         return pool
-
-    def _supplied_skus(self, draft: DecisionDraft, station: StationState) -> set[str]:
-        totes = draft.state.totes
-        skus = {totes[t].sku for t in station.inbound}
-        skus.update(totes[t].sku for t in station.present if totes[t].qty > 0 and totes[t].move is None)
-        return skus
 
     # ----------------------------------------------------------- tote stage
 

@@ -1,0 +1,33 @@
+# Two commands a new user needs: `make run` and `make test`. Each builds the venv it needs.
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+# The stamp names the pyproject's hash, so a changed dependency list reinstalls.
+STAMP  := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha1(open('pyproject.toml','rb').read()).hexdigest()[:10])")
+EXTRAS ?= env,test,plot
+
+.PHONY: run test bench venv clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[$(EXTRAS)]'
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+venv: $(STAMP)
+
+## The main job on embedded defaults: generate L-5, run every baseline on both systems, print the table.
+run: $(STAMP)
+	$(BIN)/olsf bench --instances L-5 --systems hai,exotec --policies r3,g3,csgh --seeds 1 --out runs/quickstart
+
+## The whole test suite.
+test: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -q
+
+## The full baseline benchmark recorded in BENCHMARKS.md.
+bench: $(STAMP)
+	$(BIN)/olsf bench --instances L-1..L-15 --systems hai,exotec --policies r3,g3,csgh --seeds 5 --out runs/bench
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache .hypothesis
