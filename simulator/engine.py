@@ -22,6 +22,7 @@ class Engine:
         self.now = 0.0
         self._heap: list[tuple[float, int, int, Callable[..., Any], tuple]] = []
         self._seq = itertools.count()
+        self.steps = 0  # events run so far
 
     def schedule(self, t: float, callback: Callable[..., Any], *args: Any, priority: int = EVENT) -> None:
         if t < self.now:
@@ -34,6 +35,7 @@ class Engine:
     def step(self) -> None:
         t, _, _, callback, args = heapq.heappop(self._heap)
         self.now = t
+        self.steps += 1
         callback(*args)
 
     def run(self, until: float | None = None) -> None:

@@ -9,20 +9,22 @@ At every epoch, in a rolling horizon:
    that no order starves.
 2. **SKU-overlap batching utility.** Each uncovered SKU demand at a station is a candidate
    task with ``f_batch`` = open orders there needing the SKU + ``pool_weight`` x pool
-   orders needing it; a spare tote at another station is preferred (a transfer saves a
-   return and a retrieval) and earns ``transfer_bonus``. Totes no open order needs go home
-   as return tasks, unless a pool order needs the SKU and the station has room to hold
-   them (they then stay to batch with that order).
+   orders needing it. A spare tote at another station that covers the demand is taken
+   first (a transfer saves a return and a retrieval; it earns ``transfer_bonus``), else a
+   stored tote: the fullest (``prefer_large``) or the nearest that covers the demand.
+   Totes no open order needs become return tasks, unless the station has room and a pool
+   order, or the SKU's popularity so far (``hold_share`` of the orders seen needed it),
+   makes it likely to be needed there again soon: then the tote stays to batch.
 3. **Robot-tote assignment** as maximum-weight bipartite matching, solved by the
    Hungarian method (``scipy.optimize.linear_sum_assignment``), with
    ``w[r, t] = alpha * f_batch(t) - beta * f_travel(r, t)``, ``f_travel`` the robot's
-   minutes to the tote, handling included, and on to its destination.
+   minutes to the tote and on to its destination, handling included.
 4. A multi-tote robot then fills its remaining capacity with the unmatched tasks whose
    value exceeds the detour they cost (same weights), e.g. returns at the station where
    it delivers.
 
-``alpha``, ``beta`` and ``window`` were tuned by grid search on training seeds
-(``bench/tune_csgh.py``, docs/baselines.md); benchmarks report other seeds.
+The defaults were chosen by grid search on training seeds 1000-1001 (``bench/tune_csgh.py``;
+docs/baselines.md has the grid); benchmarks report seeds below 1000.
 """
 
 from __future__ import annotations
@@ -43,14 +45,14 @@ from .routing import place_time_s
 @dataclass(frozen=True, slots=True)
 class CSGHParams:
     alpha: float = 1.0  # weight of the batching utility
-    beta: float = 0.5  # weight of robot minutes
-    window: float = 24  # pending orders in the active pool
+    beta: float = 8.0  # weight of robot minutes (only beta / alpha matters to the matching)
+    window: float = 1000  # pending orders in the active pool
     pool_weight: float = 0.5  # a pool order's share in f_batch next to an open order's
     transfer_bonus: float = 1.0  # utility of saving a return and a retrieval
     return_utility: float = 0.5  # base utility of taking an unneeded tote home
     age_scale_s: float = 600.0  # waiting this long is worth one SKU of affinity
     priority_weight: float = 0.5  # affinity of one priority level
-    prefer_large: float = 0.0  # 1: fetch the fullest stored tote, 0: the nearest that covers the gap
+    prefer_large: float = 1.0  # 1: fetch the fullest stored tote, 0: the nearest that covers the gap
     hold_reserve: float = 2  # buffer room a station keeps free while it holds totes
     hold_share: float = 0.05  # hold an unneeded tote if this share of orders seen so far needs its SKU
 

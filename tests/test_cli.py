@@ -1,0 +1,66 @@
+"""Smoke runs of every CLI command, as a user would type them."""
+
+import csv
+import json
+import subprocess
+import sys
+
+from trace_checker import check_trace
+
+
+def olsf(*args, ok=True):
+    proc = subprocess.run([sys.executable, "-m", "olsf.cli", *map(str, args)], capture_output=True, text=True, timeout=300)
+    if ok:
+        assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    return proc
+
+
+def test_instance_then_simulate_a_file_with_trace(tmp_path):
+    inst, trace = tmp_path / "s2.json", tmp_path / "t.jsonl"
+    out = olsf("instance", "S-2", "--system", "exotec", "--seed", 3, "--out", inst)
+    assert "12 orders" in out.stdout and json.loads(inst.read_text())["system"] == "exotec"
+    out = olsf("simulate", inst, "--policy", "g3", "--json", "--trace", trace)
+    summary = json.loads(out.stdout)
+    for key in ("z_final", "retrievals", "returns", "transfers", "lb_z", "makespan_s", "throughput_oph",
+                "cycle_p50_s", "cycle_p95_s", "robot_travel_m", "robot_utilisation", "station_utilisation",
+                "epochs", "decision_ms_p50", "decision_ms_p99"):  # fmt: skip
+        assert key in summary
+    assert check_trace(trace)["z_final"] == summary["z_final"]
+
+
+def test_simulate_a_set_name_prints_a_readable_summary():
+    out = olsf("simulate", "L-1", "--policy", "csgh", "--system", "hai", "--seed", 1)
+    assert "z_final" in out.stdout and "lb_z" in out.stdout
+
+
+def test_bench_writes_csv_and_table(tmp_path):
+    out = olsf("bench", "--instances", "S-1..S-2", "--systems", "hai,exotec", "--policies", "r3,csgh",
+               "--seeds", 2, "--workers", 2, "--out", tmp_path, "--quiet")  # fmt: skip
+    rows = list(csv.DictReader(open(tmp_path / "results.csv")))
+    assert len(rows) == 2 * 2 * 2 * 2
+    table = (tmp_path / "table.md").read_text()
+    assert "| S-1 |" in table and "### exotec" in table and "z csgh" in table
+    assert "results in" in out.stdout
+
+
+def test_bad_arguments_exit_2_with_a_message(tmp_path):
+    cases = [
+        (("simulate", "L-1", "--policy", "nope"), "unknown policy 'nope'"),
+        (("simulate", "L-99"), "neither an instance set"),
+        (("bench", "--instances", "L-1..L-20", "--quiet"), "unknown instance set 'L-16'"),
+        (("bench", "--instances", "S-1", "--systems", "kiva", "--quiet"), "unknown system 'kiva'"),
+        (("instance", "S-10", "--out", tmp_path / "x.json"), "unknown instance set 'S-10'"),
+        (("simulate", "S-1", "--seed", "abc"), "invalid int value"),
+    ]
+    for args, words in cases:
+        proc = olsf(*args, ok=False)
+        assert proc.returncode == 2, args
+        assert words in proc.stderr, (args, proc.stderr)
+
+
+def test_system_mismatch_with_a_file_is_bad_input(tmp_path):
+    inst = tmp_path / "s1.json"
+    olsf("instance", "S-1", "--system", "hai", "--out", inst)
+    proc = olsf("simulate", inst, "--system", "exotec", ok=False)
+    assert proc.returncode == 2 and "system" in proc.stderr
