@@ -33,11 +33,12 @@ class Job:
     system: str
     policy: str
     seed: int
+    time_limit_s: float | None = None
 
 
 def run_job(job: Job) -> dict:
     instance = generate(job.instance, job.system, job.seed)
-    policy = make_policy(job.policy)
+    policy = make_policy(job.policy, time_limit_s=job.time_limit_s)
     t0 = time.perf_counter()
     summary = Simulation(instance, policy, seed=job.seed).run()
     summary["runtime_s"] = round(time.perf_counter() - t0, 4)
@@ -82,7 +83,7 @@ def markdown_table(rows: list[dict], instances: list[str], systems: list[str], p
     seeds = sorted({r["seed"] for r in rows})
     out = []
     for system in systems:
-        out.append(f"### {system}: tote moves (z_final) and runtime (s), mean over {len(seeds)} seeds\n")
+        out.append(f"### {system}: tote moves (z_final) and runtime (s), mean over {len(seeds)} seed{'s' if len(seeds) > 1 else ''}\n")
         head = ["Instance", "lb_z"] + [f"z {p}" for p in policies] + [f"s {p}" for p in policies]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))

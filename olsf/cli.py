@@ -51,7 +51,9 @@ def cmd_simulate(args) -> int:
     if args.policy not in REGISTRY:
         raise UnknownPolicy(f"unknown policy {args.policy!r}; known: {', '.join(REGISTRY)}")
     inst = load_instance(args.instance, system=args.system, seed=args.seed)
-    summary = simulate(inst, args.policy, seed=args.seed, trace_path=args.trace)
+    if args.time_limit is not None and args.time_limit <= 0:
+        raise UsageError("--time-limit must be > 0 seconds")
+    summary = simulate(inst, args.policy, seed=args.seed, trace_path=args.trace, time_limit_s=args.time_limit)
     if args.json:
         print(json.dumps(summary))
     else:
@@ -72,13 +74,52 @@ def cmd_bench(args) -> int:
     if args.seeds < 1:
         raise UsageError("--seeds must be >= 1")
     seeds = range(args.seed_base, args.seed_base + args.seeds)
-    jobs = [Job(n, s, p, seed) for s in systems for n in names for seed in seeds for p in policies]
+    if args.time_limit is not None and args.time_limit <= 0:
+        raise UsageError("--time-limit must be > 0 seconds")
+    jobs = [Job(n, s, p, seed, args.time_limit) for s in systems for n in names for seed in seeds for p in policies]
     workers = args.workers or os.cpu_count() or 1
     rows = run_bench(jobs, workers=workers, progress=not args.quiet)
     command = "olsf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     table = write_outputs(rows, Path(args.out), names, systems, policies, command)
     print(table.read_text())
     print(f"results in {args.out}/ (results.csv, table.md)")
+    return 0
+
+
+def cmd_solve(args) -> int:
+    from simulator.run import load_instance
+    from training.stages.solve import solve
+
+    if args.time_limit <= 0:
+        raise UsageError("--time-limit must be > 0 seconds")
+    inst = load_instance(args.instance, system=args.system, seed=args.seed)
+    result = solve(inst, args.stage, args.method, args.time_limit)
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        gap = f"{100 * result.gap:.2f}%" if result.gap is not None else "-"
+        print(f"{args.stage} stage, {args.method}: {result.status}  objective {result.objective}  bound {result.bound}  gap {gap}  {result.solve_s:.3f} s")
+        if result.reason:
+            print(f"  {result.reason}")
+    return 0 if result.status != "INFEASIBLE" else RUN_FAILED
+
+
+def cmd_expert(args) -> int:
+    from training.expert import generate_experts
+
+    names = instances.expand_names(args.instances)
+    bad = [n for n in names if not n.startswith("S-")]
+    if bad:
+        raise UsageError(f"expert trajectories come from the small sets S-1..S-9, not {', '.join(bad)}")
+    if args.per_instance < 1 or args.time_limit <= 0:
+        raise UsageError("--per-instance must be >= 1 and --time-limit > 0")
+    val = args.per_instance // 3 if args.val_per_instance is None else args.val_per_instance
+    manifest = generate_experts(names, args.system, args.per_instance, val, Path(args.out),
+                                workers=args.workers or os.cpu_count() or 1, time_limit_s=args.time_limit)  # fmt: skip
+    for stage, splits in manifest["counts"].items():
+        for split, c in splits.items():
+            print(f"{args.system} {stage:5s} {split:5s}: {c['instances']} instances, {c['steps']} steps, status {c['status']}")
+    print(f"written to {args.out}/{args.system}/ (manifest.json)")
     return 0
 
 
@@ -100,7 +141,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name, and the policy's seed")
     p.add_argument("--trace", metavar="FILE.jsonl", help="write the event trace (olsf-trace/1)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument("--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("solve", help="solve one decision stage of an instance, exactly or with a stage heuristic")
+    p.add_argument("instance", metavar="INSTANCE", help="instance set name (S-3) or instance JSON file")
+    p.add_argument("--stage", choices=("order", "tote", "robot"), required=True, help="decision stage (docs/stages.md)")
+    p.add_argument("--method", choices=("exact", "r3", "g3", "csgh"), default="exact", help="method (default exact: CP-SAT)")
+    p.add_argument("--time-limit", type=float, default=10.0, help="seconds for the exact solver (default 10)")
+    p.add_argument("--system", choices=SYSTEMS, default=None, help="robot system for a set name (default hai)")
+    p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("expert", help="expert construction sequences from exact stage solutions (for imitation learning)")
+    p.add_argument("--instances", default="S-1..S-9", help="small sets (default S-1..S-9)")
+    p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
+    p.add_argument("--per-instance", type=int, default=111, help="training instances per set (default 111: ~1,000 in all)")
+    p.add_argument("--val-per-instance", type=int, default=None, help="validation instances per set (default a third)")
+    p.add_argument("--time-limit", type=float, default=2.0, help="CP-SAT seconds per stage solve (default 2)")
+    p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
+    p.add_argument("--out", default="runs/expert", help="output folder (default runs/expert)")
+    p.set_defaults(func=cmd_expert)
 
     p = sub.add_parser("bench", help="run policies over instance sets, systems and seeds; write a CSV and a table")
     p.add_argument("--instances", default="L-1..L-15", help="sets, e.g. L-1..L-15 or S-1,S-3 (default L-1..L-15)")
@@ -110,6 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed-base", type=int, default=0, help="first seed (default 0; C-SGH was tuned on seeds >= 1000)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")
+    p.add_argument("--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench)
     return parser
@@ -125,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
     except (InfeasibleDecision, Stall) as exc:
         print(f"olsf: run failed: {exc}", file=sys.stderr)
         return RUN_FAILED
+    except BrokenPipeError:  # the reader went away (| head): nothing left to say
+        return 0
     except OSError as exc:
         print(f"olsf: error: {exc.filename or ''}: {exc.strerror}", file=sys.stderr)
         return BAD_INPUT

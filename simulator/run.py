@@ -23,8 +23,10 @@ def load_instance(spec: str, *, system: System | None = None, seed: int = 0) -> 
     return instance
 
 
-def simulate(instance: Instance, policy_name: str, *, seed: int = 0, trace_path: str | Path | None = None) -> dict:
-    sim = Simulation(instance, make_policy(policy_name), seed=seed, trace=trace_path is not None)
+def simulate(
+    instance: Instance, policy_name: str, *, seed: int = 0, trace_path: str | Path | None = None, time_limit_s: float | None = None
+) -> dict:
+    sim = Simulation(instance, make_policy(policy_name, time_limit_s=time_limit_s), seed=seed, trace=trace_path is not None)
     summary = sim.run()
     if trace_path is not None:
         sim.write_trace(trace_path)

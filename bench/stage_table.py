@@ -1,0 +1,116 @@
+"""The small-scale table (the paper's Table 2 shape): every stage method against CP-SAT.
+
+    python bench/stage_table.py [--instances S-1..S-9] [--per-instance 100] [--workers 2]
+        [--order-limit 3] [--tote-limit 3] [--robot-limit 1] [--out runs/stage_table]
+
+For each S set, system and seed, every stage input is solved by CP-SAT (one worker,
+the time limit of its stage) and by the stage heuristics. Gaps are against the exact
+solver's result: its optimum where it proved one, else its best solution, and separately
+against its proven bound (an upper bound on the true gap). Writes ``rows.csv`` and
+``table.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from tqdm import tqdm
+
+from simulator.instances import expand_names, generate
+from training.stages.solve import STAGES, run_method, stage_input
+
+HEURISTICS = ("r3", "g3", "csgh")
+
+
+def job(args: tuple[str, str, int, dict[str, float]]) -> list[dict]:
+    name, system, seed, limits = args
+    instance = generate(name, system, seed)
+    rows = []
+    for stage in STAGES:
+        inp = stage_input(instance, stage)
+        exact = run_method(stage, "exact", inp, limits[stage])
+        for method in ("exact",) + HEURISTICS:
+            r = exact if method == "exact" else run_method(stage, method, inp)
+            rows.append({
+                "instance": name, "system": system, "seed": seed, "stage": stage, "method": method,
+                "status": r.status, "objective": r.objective, "exact_objective": exact.objective,
+                "exact_bound": exact.bound, "exact_status": exact.status, "solve_ms": round(1000 * r.solve_s, 3),
+            })  # fmt: skip
+    return rows
+
+
+def gap(value: float, ref: float) -> float:
+    return 0.0 if ref == 0 else 100.0 * (value - ref) / ref
+
+
+def table(rows: list[dict], names: list[str], systems: list[str]) -> str:
+    out = []
+    for stage in STAGES:
+        out.append(f"### {stage} stage\n")
+        head = ["Instance", "system", "n", "proven", "exact gap to bound %", "exact ms"]
+        for m in HEURISTICS:
+            head += [f"{m} gap %", f"{m} gap to bound %", f"{m} ms"]
+        out.append("| " + " | ".join(head) + " |")
+        out.append("|" + "---|" * len(head))
+        for name in names:
+            for system in systems:
+                sel = [r for r in rows if r["instance"] == name and r["system"] == system and r["stage"] == stage]
+                ex = [r for r in sel if r["method"] == "exact"]
+                if not ex:
+                    continue
+                proven = sum(r["exact_status"] == "OPTIMAL" for r in ex) / len(ex)
+                cells = [name, system, str(len(ex)), f"{100 * proven:.0f}%",
+                         f"{_mean(gap(r['objective'], r['exact_bound']) for r in ex):.2f}",
+                         f"{_mean(r['solve_ms'] for r in ex):.1f}"]  # fmt: skip
+                for m in HEURISTICS:
+                    hs = [r for r in sel if r["method"] == m]
+                    cells += [
+                        f"{_mean(gap(r['objective'], r['exact_objective']) for r in hs):.2f}",
+                        f"{_mean(gap(r['objective'], r['exact_bound']) for r in hs):.2f}",
+                        f"{_mean(r['solve_ms'] for r in hs):.2f}",
+                    ]
+                out.append("| " + " | ".join(cells) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def _mean(values) -> float:
+    values = list(values)
+    return sum(values) / len(values) if values else float("nan")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--instances", default="S-1..S-9")
+    ap.add_argument("--systems", default="hai,exotec")
+    ap.add_argument("--per-instance", type=int, default=100, help="seeds per S set and system")
+    ap.add_argument("--seed-base", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--order-limit", type=float, default=3.0, help="CP-SAT seconds for the order stage")
+    ap.add_argument("--tote-limit", type=float, default=3.0, help="CP-SAT seconds for the tote stage")
+    ap.add_argument("--robot-limit", type=float, default=1.0, help="CP-SAT seconds for the robot stage")
+    ap.add_argument("--out", default="runs/stage_table")
+    args = ap.parse_args()
+    names, systems = expand_names(args.instances), args.systems.split(",")
+    limits = {"order": args.order_limit, "tote": args.tote_limit, "robot": args.robot_limit}
+    jobs = [(n, s, seed, limits) for n in names for s in systems for seed in range(args.seed_base, args.seed_base + args.per_instance)]
+    rows: list[dict] = []
+    with ProcessPoolExecutor(args.workers) as pool:
+        for part in tqdm(pool.map(job, jobs, chunksize=2), total=len(jobs), desc="instances"):
+            rows += part
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "rows.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    md = table(rows, names, systems)
+    (out / "table.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()

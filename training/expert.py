@@ -1,0 +1,149 @@
+"""Expert trajectories: exact stage solutions turned into construction sequences.
+
+BQ-NCO learns a policy that builds a solution one action at a time on the *remaining*
+subproblem (tail recursion). Each record stores the stage input and the expert's action
+sequence; the state before step ``i`` is the input with actions ``0..i-1`` applied, so a
+trainer replays it and needs no stored states. Where several actions are equally optimal
+at a step (any order still missing from the bin being filled, any tote the solution still
+uses for the demand at hand), the step keeps them all as a set.
+
+* order: bins are filled one at a time in canonical order; an action is an order id for
+  the current bin or ``"CLOSE"`` (move to the next bin).
+* tote: demands ``(bin, SKU)`` in wave, station, SKU order; an action is ``[tote, units]``;
+  the next demand starts when the current one is met.
+* robot: robots in id order, each route stop by stop; an action is ``["P"|"D", task]`` or
+  ``"END"`` (the next robot starts).
+
+Layout: ``DIR/<system>/<stage>/{train,val}.jsonl.gz`` and ``DIR/<system>/manifest.json``
+(seeds, statuses and counts). Training and validation seeds are disjoint ranges.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+
+from tqdm import tqdm
+
+from simulator.instances import generate
+from training.stages.problems import OrderStageInput, RobotStageInput, ToteStageInput
+from training.stages.solve import STAGES, run_method, stage_input
+
+TRAIN_SEED_BASE = 10_000
+VAL_SEED_BASE = 20_000
+CLOSE, END = "CLOSE", "END"
+
+
+def input_json(inp) -> dict:
+    if isinstance(inp, OrderStageInput):
+        return {"orders": [[o, sorted(k)] for o, k in inp.orders], "stations": [list(s) for s in inp.stations], "waves": inp.waves}
+    if isinstance(inp, ToteStageInput):
+        return {"bins": [[list(b), [list(line) for line in lines]] for b, lines in inp.bins], "totes": [asdict(t) for t in inp.totes]}
+    if isinstance(inp, RobotStageInput):
+        return {"tasks": [asdict(t) for t in inp.tasks], "robots": [[r, list(p)] for r, p in inp.robots],
+                "capacity": inp.capacity, "v_floor_mps": inp.v_floor_mps}  # fmt: skip
+    raise TypeError(type(inp))
+
+
+def order_steps(inp: OrderStageInput, assignment: dict) -> list:
+    members: dict = {}
+    for oid, _ in inp.orders:  # in line order, so bins come out in canonical order
+        members.setdefault(tuple(assignment[oid]), []).append(oid)
+    steps = []
+    for orders in members.values():
+        left = list(orders)
+        while left:
+            steps.append([left[0], list(left)])  # any order still missing from this bin is optimal
+            left.pop(0)
+        steps.append([CLOSE, [CLOSE]])
+    return steps[:-1]  # the last bin closes itself
+
+
+def tote_steps(inp: ToteStageInput, uses: list) -> list:
+    sku_of = {t.id: t.sku for t in inp.totes}
+    per_demand: dict = {}
+    for b, tid, units in uses:
+        per_demand.setdefault((tuple(b), sku_of[tid]), []).append([tid, units])
+    steps = []
+    for b, lines in inp.bins:
+        for sku, _ in lines:
+            left = sorted(per_demand[(tuple(b), sku)])
+            while left:
+                steps.append([left[0], [list(x) for x in left]])
+                left.pop(0)
+    return steps
+
+
+def robot_steps(inp: RobotStageInput, routes: dict) -> list:
+    steps = []
+    for rid, _ in inp.robots:
+        for action, k in routes.get(rid, []):
+            steps.append([[action, k], [[action, k]]])
+        steps.append([END, [END]])
+    return steps
+
+
+STEPS = {"order": lambda inp, r: order_steps(inp, r.solution), "tote": lambda inp, r: tote_steps(inp, r.solution["uses"]),
+         "robot": lambda inp, r: robot_steps(inp, r.solution)}  # fmt: skip
+
+
+def expert_job(job: tuple[str, str, int, str, float]) -> list[dict]:
+    name, system, seed, split, time_limit_s = job
+    instance = generate(name, system, seed)
+    records = []
+    for stage in STAGES:
+        inp = stage_input(instance, stage)
+        result = run_method(stage, "exact", inp, time_limit_s)
+        if result.objective is None:
+            continue
+        records.append({
+            "instance": name, "system": system, "seed": seed, "split": split, "stage": stage,
+            "status": result.status, "objective": result.objective, "bound": result.bound,
+            "solve_s": round(result.solve_s, 4), "input": input_json(inp), "steps": STEPS[stage](inp, result),
+        })  # fmt: skip
+    return records
+
+
+def generate_experts(names: list[str], system: str, per_instance: int, val_per_instance: int, out: Path,
+                     *, workers: int = 1, time_limit_s: float = 2.0, progress: bool = True) -> dict:  # fmt: skip
+    jobs = [(n, system, TRAIN_SEED_BASE + i, "train", time_limit_s) for n in names for i in range(per_instance)]
+    jobs += [(n, system, VAL_SEED_BASE + i, "val", time_limit_s) for n in names for i in range(val_per_instance)]
+    root = out / system
+    files = {}
+    for stage in STAGES:
+        (root / stage).mkdir(parents=True, exist_ok=True)
+        for split in ("train", "val"):
+            files[stage, split] = gzip.open(root / stage / f"{split}.jsonl.gz", "wt")
+    counts: dict = {}
+    started = time.perf_counter()
+    try:
+        with ProcessPoolExecutor(workers) as pool:
+            for records in tqdm(pool.map(expert_job, jobs, chunksize=2), total=len(jobs), desc=f"experts {system}", disable=not progress):
+                for rec in records:
+                    files[rec["stage"], rec["split"]].write(json.dumps(rec, separators=(",", ":")) + "\n")
+                    c = counts.setdefault(rec["stage"], {}).setdefault(rec["split"], {"instances": 0, "steps": 0, "status": {}})
+                    c["instances"] += 1
+                    c["steps"] += len(rec["steps"])
+                    c["status"][rec["status"]] = c["status"].get(rec["status"], 0) + 1
+    finally:
+        for fh in files.values():
+            fh.close()
+    manifest = {
+        "format": "olsf-expert/1", "system": system, "instance_sets": names,
+        "train_seeds": [TRAIN_SEED_BASE, TRAIN_SEED_BASE + per_instance - 1] if per_instance else [],
+        "val_seeds": [VAL_SEED_BASE, VAL_SEED_BASE + val_per_instance - 1] if val_per_instance else [],
+        "time_limit_s": time_limit_s, "solver": "OR-Tools CP-SAT, 1 worker", "counts": counts,
+        "wall_s": round(time.perf_counter() - started, 1),
+    }  # fmt: skip
+    (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    return manifest
+
+
+def read_records(path: str | Path):
+    with gzip.open(path, "rt") as fh:
+        for line in fh:
+            yield json.loads(line)
