@@ -64,3 +64,15 @@ def test_system_mismatch_with_a_file_is_bad_input(tmp_path):
     olsf("instance", "S-1", "--system", "hai", "--out", inst)
     proc = olsf("simulate", inst, "--system", "exotec", ok=False)
     assert proc.returncode == 2 and "system" in proc.stderr
+
+
+def test_expert_command_writes_data_and_manifest(tmp_path):
+    out = olsf("expert", "--instances", "S-1", "--system", "exotec", "--per-instance", 1, "--val-per-instance", 1,
+               "--workers", 1, "--time-limit", 1, "--out", tmp_path)  # fmt: skip
+    manifest = json.loads((tmp_path / "exotec" / "manifest.json").read_text())
+    assert manifest["counts"]["robot"]["val"]["instances"] == 1
+    assert "exotec order train: 1 instances" in out.stdout
+    for stage in ("order", "tote", "robot"):
+        assert (tmp_path / "exotec" / stage / "train.jsonl.gz").stat().st_size > 0
+    proc = olsf("expert", "--instances", "L-1", "--system", "hai", "--out", tmp_path, ok=False)
+    assert proc.returncode == 2 and "small sets" in proc.stderr

@@ -20,11 +20,14 @@ def solve(model: cp_model.CpModel, time_limit_s: float, started: float, *, worke
 
     One search worker by default: the result is then deterministic for a seed, and tables
     measure single-core decision times. ``core`` turns on core-based search, which proves
-    the order stage's bounds far faster. Returns (solver, status name).
+    the order stage's bounds far faster. Returns (solver, status name); a solver that did
+    not search answers UNKNOWN and must not be asked for values or bounds.
     """
     solver = cp_model.CpSolver()
     left = time_limit_s - (time.perf_counter() - started)
-    solver.parameters.max_time_in_seconds = max(0.01, 0.95 * left)
+    if left < 0.02:  # building the model used the budget up: report no search rather than overrun
+        return solver, "UNKNOWN"
+    solver.parameters.max_time_in_seconds = 0.9 * left
     solver.parameters.num_search_workers = workers
     solver.parameters.random_seed = seed
     solver.parameters.optimize_with_core = core

@@ -66,8 +66,17 @@ def solve_exact(inp: OrderStageInput, time_limit_s: float = 10.0, *, workers: in
         assignment, status = canonical, "FEASIBLE"
         reason = f"CP-SAT found no assignment of its own in the time limit; {hint.method}'s stands"
     objective = evaluate_order(inp, assignment)
-    bound = objective if status == "OPTIMAL" else max(float(solver.BestObjectiveBound()), 0.0)
+    bound = objective if status == "OPTIMAL" else _bound(solver, inp)
     return SolveResult("order", "exact", status, objective, bound, elapsed, assignment, reason)
+
+
+def _bound(solver, inp: OrderStageInput) -> float:
+    """CP-SAT's proven bound, or, where it could not search, every SKU visited once."""
+    trivial = 2.0 * len(set().union(*(need for _, need in inp.orders)))
+    try:
+        return max(float(solver.BestObjectiveBound()), trivial)
+    except RuntimeError:  # the solver never ran (the model took the budget)
+        return trivial
 
 
 def _canonical(inp: OrderStageInput, assignment: dict[str, Bin]) -> dict[str, Bin]:

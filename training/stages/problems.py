@@ -156,9 +156,11 @@ def tote_stage_input(instance: Instance, assignment: dict[str, Bin]) -> ToteStag
             demand.setdefault(b, {}).setdefault(line.sku, 0)
             demand[b][line.sku] += line.qty
     points = {s.id: s.point for s in instance.layout.stations}
+    wanted = {sku for skus in demand.values() for sku in skus}
     totes = tuple(
         StageTote(t.id, t.sku, t.qty, {sid: round(round_trip_s(instance, t.loc, p), 3) for sid, p in points.items()})
         for t in instance.totes
+        if t.sku in wanted  # totes of SKUs no bin needs play no part
     )
     bins = tuple((b, tuple(sorted(skus.items()))) for b, skus in sorted(demand.items()))
     return ToteStageInput(bins, totes)

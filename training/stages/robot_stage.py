@@ -221,7 +221,10 @@ def solve_exact(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: in
     elapsed = time.perf_counter() - started
     if status == "INFEASIBLE":  # cannot happen with a valid hint; kept so a model bug shows
         return SolveResult("robot", "exact", status, None, None, elapsed, reason="the model has no schedule")
-    bound = max(solver.BestObjectiveBound() / MS, simple_bound)
+    try:
+        bound = max(solver.BestObjectiveBound() / MS, simple_bound)
+    except RuntimeError:  # the solver never ran (the model took the budget)
+        bound = simple_bound
     reason = ""
     if status in ("OPTIMAL", "FEASIBLE"):
         routes = {rid: _route_from(solver, arcs_of[rid], n) for rid, _ in inp.robots}
