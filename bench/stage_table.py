@@ -77,6 +77,27 @@ def table(rows: list[dict], names: list[str], systems: list[str]) -> str:
     return "\n".join(out)
 
 
+def plot(rows: list[dict], names: list[str], path: Path) -> None:
+    """Mean gap to the exact result per S set, one panel per stage, one line per heuristic and system."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(STAGES), figsize=(15, 4))
+    for ax, stage in zip(axes, STAGES):
+        for m in HEURISTICS:
+            for system, style in (("hai", "-"), ("exotec", "--")):
+                ys = [_mean(gap(float(r["objective"]), float(r["exact_objective"])) for r in rows
+                            if r["stage"] == stage and r["method"] == m and r["system"] == system and r["instance"] == n) for n in names]  # fmt: skip
+                ax.plot(names, ys, style, marker="o", label=f"{m} {system}")
+        ax.set_title(f"{stage} stage: gap to CP-SAT (%)")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def _mean(values) -> float:
     values = list(values)
     return sum(values) / len(values) if values else float("nan")
@@ -93,15 +114,20 @@ def main() -> None:
     ap.add_argument("--tote-limit", type=float, default=3.0, help="CP-SAT seconds for the tote stage")
     ap.add_argument("--robot-limit", type=float, default=1.0, help="CP-SAT seconds for the robot stage")
     ap.add_argument("--out", default="runs/stage_table")
+    ap.add_argument("--replot", action="store_true", help="only redraw table.md and gaps.png from OUT/rows.csv")
     args = ap.parse_args()
     names, systems = expand_names(args.instances), args.systems.split(",")
+    out = Path(args.out)
+    if args.replot:
+        rows = list(csv.DictReader(open(out / "rows.csv")))
+        plot(rows, names, out / "gaps.png")
+        return
     limits = {"order": args.order_limit, "tote": args.tote_limit, "robot": args.robot_limit}
     jobs = [(n, s, seed, limits) for n in names for s in systems for seed in range(args.seed_base, args.seed_base + args.per_instance)]
     rows: list[dict] = []
     with ProcessPoolExecutor(args.workers) as pool:
         for part in tqdm(pool.map(job, jobs, chunksize=2), total=len(jobs), desc="instances"):
             rows += part
-    out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "rows.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
@@ -109,6 +135,7 @@ def main() -> None:
         writer.writerows(rows)
     md = table(rows, names, systems)
     (out / "table.md").write_text(md)
+    plot(rows, names, out / "gaps.png")
     print(md)
 
 
