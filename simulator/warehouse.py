@@ -57,6 +57,7 @@ class Simulation:
             if not len(self.engine):
                 raise Stall(self._stall_reason())
             self.engine.step()
+        self.state.now = self.engine.now  # the last return ends the episode, after the last epoch
         return self.summary()
 
     def next_epoch(self) -> bool:
@@ -68,6 +69,7 @@ class Simulation:
             self.engine.step()
             if self._at_epoch:
                 return True
+        self.state.now = self.engine.now
         return False
 
     def submit(self, decision: Decision, decision_s: float | None = None) -> None:
