@@ -47,6 +47,9 @@ def gap(value: float, ref: float) -> float:
 
 
 def table(rows: list[dict], names: list[str], systems: list[str]) -> str:
+    """Means per set and system; an instance whose exact solve returned nothing is left out
+    of that stage's row (and counted in ``n`` only when it has a result)."""
+    rows = [r for r in rows if r["exact_objective"] not in (None, "")]
     out = []
     for stage in STAGES:
         out.append(f"### {stage} stage\n")
@@ -98,6 +101,12 @@ def plot(rows: list[dict], names: list[str], path: Path) -> None:
     plt.close(fig)
 
 
+def _typed(row: dict) -> dict:
+    for key in ("objective", "exact_objective", "exact_bound", "solve_ms"):
+        row[key] = float(row[key]) if row[key] not in ("", "None") else None
+    return row
+
+
 def _mean(values) -> float:
     values = list(values)
     return sum(values) / len(values) if values else float("nan")
@@ -114,13 +123,14 @@ def main() -> None:
     ap.add_argument("--tote-limit", type=float, default=3.0, help="CP-SAT seconds for the tote stage")
     ap.add_argument("--robot-limit", type=float, default=1.0, help="CP-SAT seconds for the robot stage")
     ap.add_argument("--out", default="runs/stage_table")
-    ap.add_argument("--replot", action="store_true", help="only redraw table.md and gaps.png from OUT/rows.csv")
+    ap.add_argument("--replot", action="store_true", help="only rewrite table.md and gaps.png from OUT/rows.csv")
     args = ap.parse_args()
     names, systems = expand_names(args.instances), args.systems.split(",")
     out = Path(args.out)
     if args.replot:
-        rows = list(csv.DictReader(open(out / "rows.csv")))
-        plot(rows, names, out / "gaps.png")
+        rows = [_typed(r) for r in csv.DictReader(open(out / "rows.csv"))]
+        (out / "table.md").write_text(table(rows, names, systems))
+        plot([r for r in rows if r["exact_objective"] is not None], names, out / "gaps.png")
         return
     limits = {"order": args.order_limit, "tote": args.tote_limit, "robot": args.robot_limit}
     jobs = [(n, s, seed, limits) for n in names for s in systems for seed in range(args.seed_base, args.seed_base + args.per_instance)]
@@ -135,7 +145,7 @@ def main() -> None:
         writer.writerows(rows)
     md = table(rows, names, systems)
     (out / "table.md").write_text(md)
-    plot(rows, names, out / "gaps.png")
+    plot([r for r in rows if r["exact_objective"] is not None], names, out / "gaps.png")
     print(md)
 
 

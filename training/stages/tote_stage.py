@@ -52,9 +52,14 @@ def solve_exact(inp: ToteStageInput, time_limit_s: float = 10.0, *, workers: int
         left = time_limit_s - (time.perf_counter() - started)
         share = left / (len(by_sku) - n)
         solver, status = cpsat.solve(m, share, time.perf_counter(), workers=workers)
-        statuses.add(status)
         if status not in ("OPTIMAL", "FEASIBLE"):
-            return SolveResult("tote", "exact", status, None, None, time.perf_counter() - started, reason=f"SKU {sku!r}: no solution in time")
+            # Nothing in this SKU's share of the budget: its fullest-first plan stands, and
+            # every bin needing the SKU needs at least one tote.
+            statuses.add("FEASIBLE")
+            bound_moves += 2 * len(needs)
+            uses += _fullest_first(totes, needs)
+            continue
+        statuses.add(status)
         bound_moves += 2 * int(solver.BestObjectiveBound() // big)
         for (ti, bi), var in a.items():
             if solver.Value(var) > 0:
@@ -64,6 +69,21 @@ def solve_exact(inp: ToteStageInput, time_limit_s: float = 10.0, *, workers: int
     status = "OPTIMAL" if statuses == {"OPTIMAL"} else "FEASIBLE"
     return SolveResult("tote", "exact", status, moves, moves if status == "OPTIMAL" else bound_moves,
                        time.perf_counter() - started, _solution(uses, travel))  # fmt: skip
+
+
+def _fullest_first(totes, needs) -> list:
+    left = {t.id: t.qty for t in totes}
+    uses = []
+    for b, units in needs:
+        for tote in sorted(totes, key=lambda t: (-left[t.id], t.id)):
+            if units == 0:
+                break
+            take = min(units, left[tote.id])
+            if take > 0:
+                uses.append((b, tote.id, take))
+                left[tote.id] -= take
+                units -= take
+    return uses
 
 
 def _solution(uses, travel: float) -> dict:
