@@ -39,7 +39,7 @@ from .draft import DecisionDraft
 from .model import STORAGE, Instance, System
 from .physics import manhattan_m
 from .policies.common import fcfs_key, nearest_tote, plan
-from .state import StationState, ToteState, WarehouseState
+from .state import ToteState, WarehouseState
 from .warehouse import Simulation, Stall
 
 AGENTS = ("order", "tote", "robot")

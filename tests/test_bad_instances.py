@@ -32,7 +32,6 @@ def two_totes_one_location(d):
 
 
 def demand_above_stock(d):
-    sku = d["orders"][0]["lines"][0]["sku"]
     d["orders"][0]["lines"][0]["qty"] = 10_000
 
 

@@ -8,6 +8,15 @@ from simulator.model import STORAGE, Decision, OrderOpen, RobotPlan, Stop, ToteM
 from simulator.warehouse import Simulation
 
 
+def open_o0_and_bring_t0() -> Decision:
+    """Open O0 at W0 and have R0 bring T0 (A, 5 units, level 0) there."""
+    return Decision(
+        open_orders=(OrderOpen("O0", "W0"),),
+        tote_moves=(ToteMove("T0", "W0"),),
+        robot_plans=(RobotPlan("R0", (Stop("load", "T0", (0, 0, 0)), Stop("unload", "T0", "W0"))),),
+    )
+
+
 def test_lb_z_by_hand():
     # A: 3 units, fullest tote 5 -> 1 tote; B: 3 units, a 4 -> 1; C: 3 units, a 6 -> 1.
     assert lb_z(tiny_instance()) == 2 * 3
@@ -16,11 +25,7 @@ def test_lb_z_by_hand():
 def test_one_retrieval_pick_and_return_are_timed_as_the_contract_says():
     sim = Simulation(tiny_instance(orders=[[("A", 2)]]), None, trace=True)
     assert sim.next_epoch()
-    sim.submit(Decision(
-        open_orders=(OrderOpen("O0", "W0"),),
-        tote_moves=(ToteMove("T0", "W0"),),
-        robot_plans=(RobotPlan("R0", (Stop("load", "T0", (0, 0, 0)), Stop("unload", "T0", "W0"))),),
-    ))  # fmt: skip
+    sim.submit(open_o0_and_bring_t0())
     while "T0" not in [t for t in sim.state.stations["W0"].present if sim.state.totes[t].status == "idle"]:
         assert sim.next_epoch()
     sim.submit(Decision(
@@ -53,11 +58,7 @@ def test_one_retrieval_pick_and_return_are_timed_as_the_contract_says():
 def test_a_tote_at_the_station_serves_an_order_opened_later():
     sim = Simulation(tiny_instance(orders=[[("A", 1)], [("A", 2)]], arrivals=[0.0, 100.0]), None)
     assert sim.next_epoch()
-    sim.submit(Decision(
-        open_orders=(OrderOpen("O0", "W0"),),
-        tote_moves=(ToteMove("T0", "W0"),),
-        robot_plans=(RobotPlan("R0", (Stop("load", "T0", (0, 0, 0)), Stop("unload", "T0", "W0"))),),
-    ))  # fmt: skip
+    sim.submit(open_o0_and_bring_t0())
     while sim.state.now < 100.0:
         assert sim.next_epoch()
     sim.submit(Decision(open_orders=(OrderOpen("O1", "W0"),)))  # no new tote: T0 is still there

@@ -23,7 +23,7 @@ from ortools.sat.python import cp_model
 from scipy.optimize import linear_sum_assignment
 
 from . import cpsat
-from .problems import RobotStageInput, SolveResult, StageInputError, evaluate_robot
+from .problems import RobotStageInput, SolveResult, evaluate_robot
 
 Route = list[tuple[str, int]]  # ("P" | "D", task index)
 MS = 1000  # CP-SAT works in integer milliseconds
@@ -277,5 +277,3 @@ def _add_hint(m: cp_model.CpModel, routes, arcs_of, visit, n: int) -> None:
         for i in range(1, n + 1):
             m.AddHint(visit[rid, i], i in nodes)
 
-
-__all__ = ["METHODS", "StageInputError", "solve_exact"]
