@@ -48,12 +48,44 @@ def cmd_instance(args) -> int:
 def cmd_simulate(args) -> int:
     from simulator.run import load_instance, simulate
 
+    if args.policy == "remote":
+        return _simulate_remote(args)
+    if args.url is not None:
+        raise UsageError("--url goes with --policy remote")
     if args.policy not in REGISTRY:
-        raise UnknownPolicy(f"unknown policy {args.policy!r}; known: {', '.join(REGISTRY)}")
+        raise UnknownPolicy(f"unknown policy {args.policy!r}; known: {', '.join(REGISTRY)}, remote")
     inst = load_instance(args.instance, system=args.system, seed=args.seed)
     if args.time_limit is not None and args.time_limit <= 0:
         raise UsageError("--time-limit must be > 0 seconds")
     summary = simulate(inst, args.policy, seed=args.seed, trace_path=args.trace, time_limit_s=args.time_limit)
+    return _print_summary(summary, args)
+
+
+def _simulate_remote(args) -> int:
+    """The simulator as the WMS of a running decision service (docs/service.md)."""
+    from simulator.run import load_instance
+
+    if not args.url:
+        raise UsageError("--policy remote needs --url http://HOST:PORT (REST) or grpc://HOST:PORT (gRPC)")
+    try:
+        from service.remote import RemoteError, connect, simulate_remote
+    except ImportError as exc:
+        raise UsageError(f"--policy remote needs the serve extra (pip install '.[serve]'): {exc}") from None
+    try:
+        connect(args.url).close()
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    inst = load_instance(args.instance, system=args.system, seed=args.seed)
+    api_key = os.environ.get("OLSF_API_KEY") or None
+    try:
+        summary = simulate_remote(inst, args.url, seed=args.seed, warehouse_id=args.warehouse, api_key=api_key, trace_path=args.trace)
+    except RemoteError as exc:
+        print(f"olsf: the service failed: {exc}", file=sys.stderr)
+        return RUN_FAILED
+    return _print_summary(summary, args)
+
+
+def _print_summary(summary: dict, args) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
@@ -104,6 +136,27 @@ def cmd_solve(args) -> int:
     return 0 if result.status != "INFEASIBLE" else RUN_FAILED
 
 
+def cmd_serve(args) -> int:
+    """The decision service: REST and gRPC from one process, settings from OLSF_* (docs/service.md)."""
+    try:
+        from pydantic import ValidationError
+
+        from service.server import serve
+        from service.settings import Settings
+    except ImportError as exc:
+        raise UsageError(f"olsf serve needs the serve extra (pip install '.[serve]'): {exc}") from None
+    overrides = {k: v for k, v in {"host": args.host, "port": args.port, "grpc_port": args.grpc_port, "policy": args.policy,
+                                   "redis_url": args.redis_url}.items() if v is not None}  # fmt: skip
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"]) or "settings"
+        raise UsageError(f"{where}: {first['msg']}") from None
+    serve(settings)
+    return 0
+
+
 def cmd_expert(args) -> int:
     from training.expert import generate_experts
 
@@ -136,13 +189,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="run one episode and print its summary")
     p.add_argument("instance", metavar="INSTANCE", help="instance set name (L-3) or instance JSON file")
-    p.add_argument("--policy", default="csgh", help=f"policy: {', '.join(REGISTRY)} (default csgh)")
+    p.add_argument("--policy", default="csgh", help=f"policy: {', '.join(REGISTRY)}, remote (default csgh)")
     p.add_argument("--system", choices=SYSTEMS, default=None, help="robot system for a set name (default hai)")
     p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name, and the policy's seed")
     p.add_argument("--trace", metavar="FILE.jsonl", help="write the event trace (olsf-trace/1)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument("--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)")
+    p.add_argument("--url", default=None, help="with --policy remote: the decision service, http://HOST:PORT or grpc://HOST:PORT")
+    p.add_argument("--warehouse", default=None, help="with --policy remote: the warehouse id to register (default sim-NAME-SYSTEM-SEED)")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("serve", help="run the decision service (REST and gRPC; settings from OLSF_* variables)")
+    p.add_argument("--host", default=None, help="address to listen on (default 127.0.0.1; OLSF_HOST)")
+    p.add_argument("--port", type=int, default=None, help="REST port (default 8080; OLSF_PORT)")
+    p.add_argument("--grpc-port", type=int, default=None, help="gRPC port (default 50051; OLSF_GRPC_PORT)")
+    p.add_argument("--policy", default=None, help="bq (default), or a simulator policy: csgh, g3, r3 (OLSF_POLICY)")
+    p.add_argument("--redis-url", default=None, help="keep warehouses in Redis (OLSF_REDIS_URL); default: in this process only")
+    p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("solve", help="solve one decision stage of an instance, exactly or with a stage heuristic")
     p.add_argument("instance", metavar="INSTANCE", help="instance set name (S-3) or instance JSON file")

@@ -10,13 +10,14 @@ one decision epoch is held: ``policy.decide(state)``, checked by
 from __future__ import annotations
 
 import time
-from collections import deque
 
-from . import physics
+from collections.abc import Callable
+
+from . import events, physics, transitions
 from .engine import EPOCH, Engine
 from .feasibility import check
 from .metrics import summarize
-from .model import STORAGE, Decision, Instance
+from .model import Decision, Instance
 from .policies.base import Policy
 from .recorder import Recorder
 from .state import RobotState, StationState, ToteState, WarehouseState
@@ -28,9 +29,20 @@ class Stall(RuntimeError):
 
 class Simulation:
     def __init__(
-        self, instance: Instance, policy: Policy | None, *, seed: int = 0, trace: bool = False, max_epochs: int | None = None
+        self,
+        instance: Instance,
+        policy: Policy | None,
+        *,
+        seed: int = 0,
+        trace: bool = False,
+        max_epochs: int | None = None,
+        observer: Callable[[events.WmsEvent], None] | None = None,
     ):
-        """With ``policy=None`` the caller decides: ``next_epoch()`` then ``submit(decision)``."""
+        """With ``policy=None`` the caller decides: ``next_epoch()`` then ``submit(decision)``.
+
+        ``observer`` receives every WMS event (:mod:`simulator.events`) as it happens, so that
+        the run can drive a remote decision service.
+        """
         self.instance = instance
         self.policy = policy
         self.seed = seed
@@ -38,6 +50,7 @@ class Simulation:
         self.state = WarehouseState(instance)
         self.recorder = Recorder(trace=trace)
         self.max_epochs = max_epochs
+        self._observer = observer
         self._epoch_due = False
         self._at_epoch = False
         self._model = instance.robot_model
@@ -133,55 +146,36 @@ class Simulation:
         state = self.state
         now = self.engine.now
         for op in decision.open_orders:
-            order = state.pending.pop(op.order)
-            station = state.stations[op.station]
-            order.status, order.station, order.opened_s = "open", op.station, now
-            station.open_orders.append(order.id)
-            for sku, qty in order.remaining.items():
-                station.need[sku] = station.need.get(sku, 0) + qty
-            self.recorder.emit(now, {"type": "order_open", "t": now, "order": order.id, "station": station.id})
-            for tid in station.present:  # a tote still here serves orders opened later
-                self._requeue_if_needed(station, state.totes[tid])
+            station = transitions.open_order(state, op, now)
+            self.recorder.emit(now, {"type": "order_open", "t": now, "order": op.order, "station": station.id})
             self._start_pick(station)
         for move in decision.tote_moves:
-            tote = state.totes[move.tote]
-            tote.move = move
-            if tote.where == "storage":
-                del state.available[tote.sku][tote.id]
-            if move.dest != STORAGE:
-                state.stations[move.dest].inbound.add(tote.id)
-            state.unassigned[tote.id] = move
+            transitions.reserve(state, move)
         for plan in decision.robot_plans:
-            robot = state.robots[plan.robot]
-            robot.plan = deque(plan.stops)
-            for stop in plan.stops:
-                if stop.action == "load":
-                    state.totes[stop.tote].robot = robot.id
-                    state.unassigned.pop(stop.tote)
-            del state.idle_robots[robot.id]
-            self._next_stop(robot)
+            self._next_stop(transitions.give_plan(state, plan))
 
     # ------------------------------------------------------------ orders
 
     def _arrive(self, order_id: str) -> None:
-        order = self.state.orders[order_id]
-        order.status = "pending"
-        self.state.orders_arrived += 1
-        self.state.pending[order_id] = order
+        transitions.arrive(self.state, order_id)
+        if self._observer is not None:
+            self._observer(events.OrderArrived(self.engine.now, self.state.orders[order_id].order))
         self._wake()
 
     # ------------------------------------------------------------ robots
 
     def _next_stop(self, robot: RobotState) -> None:
+        now = self.engine.now
         if not robot.plan:
-            self.state.idle_robots[robot.id] = None
+            transitions.become_idle(self.state, robot)
+            if self._observer is not None:
+                self._observer(events.RobotIdle(now, robot.id, robot.pos))
             self._wake()
             return
         target = self.state.point_of(robot.plan[0].place)
         if target == robot.pos:
             self._handle(robot)
             return
-        now = self.engine.now
         others = self._others_in_aisle(robot, target) if self._model.congestion_kappa else 0
         duration = physics.travel_s(self._model, robot.pos, target, others)
         self.recorder.emit(
@@ -189,7 +183,9 @@ class Simulation:
         )
         robot.busy_s += duration
         robot.travel_m += physics.manhattan_m(robot.pos, target)
-        robot.pos = target
+        transitions.depart(robot, target)
+        if self._observer is not None:
+            self._observer(events.RobotDeparted(now, robot.id, target))
         self.engine.schedule(now + duration, self._handle, robot)
 
     def _others_in_aisle(self, robot: RobotState, target) -> int:
@@ -204,7 +200,9 @@ class Simulation:
         now = self.engine.now
         at_station = isinstance(stop.place, str)
         if stop.action == "load" and at_station and tote.status != "idle":
-            self.state.stations[stop.place].waiting[tote.id] = robot.id  # resumes when picking ends
+            transitions.wait_for_picker(self.state, stop.place, tote.id, robot.id)
+            if self._observer is not None:
+                self._observer(events.RobotWaiting(now, robot.id, tote.id))
             return
         if at_station:
             duration = physics.handle_station_s(self._model)
@@ -213,7 +211,9 @@ class Simulation:
             duration = physics.handle_storage_s(self._model, self._layout, stop.place)
             where = {"loc": list(stop.place)}
         if stop.action == "load":
-            tote.status = "loading"
+            transitions.start_load(tote)
+            if self._observer is not None:
+                self._observer(events.LoadStarted(now, robot.id, tote.id))
         self.recorder.emit(
             now, {"type": stop.action, "robot": robot.id, "tote": tote.id, "t_start": now, "t_end": now + duration, **where}
         )
@@ -221,70 +221,42 @@ class Simulation:
         self.engine.schedule(now + duration, self._handled, robot)
 
     def _handled(self, robot: RobotState) -> None:
-        state = self.state
-        stop = robot.plan.popleft()
-        tote = state.totes[stop.tote]
-        if stop.action == "load":
-            if tote.where == "station":
-                state.stations[tote.station].present.remove(tote.id)
-                tote.loaded_from = tote.station
+        stop, tote, journey = transitions.finish_stop(self.state, robot)
+        if self._observer is not None:
+            now = self.engine.now
+            if stop.action == "load":
+                self._observer(events.ToteLoaded(now, robot.id, tote.id))
+            elif journey == "return":
+                self._observer(events.ToteStored(now, robot.id, tote.id))
             else:
-                tote.loaded_from = STORAGE
-                state.totes_away += 1
-            tote.where, tote.station, tote.status = "robot", None, "carried"
-            robot.onboard.append(tote.id)
-        else:
-            robot.onboard.remove(tote.id)
-            tote.move, tote.robot = None, None
-            if isinstance(stop.place, str):
-                station = state.stations[stop.place]
-                station.inbound.discard(tote.id)
-                station.present.append(tote.id)
-                tote.where, tote.station, tote.status = "station", station.id, "queued"
-                station.queue.append(tote.id)
-                self.recorder.journey("retrieval" if tote.loaded_from == STORAGE else "transfer")
-                self._start_pick(station)
-            else:
-                tote.where, tote.status = "storage", "stored"
-                state.available[tote.sku][tote.id] = None
-                state.totes_away -= 1
-                self.recorder.journey("return")
-            tote.loaded_from = None
+                self._observer(events.ToteArrived(now, robot.id, tote.id, stop.place))
+        if journey is not None:
+            self.recorder.journey(journey)
+            if journey != "return":
+                self._start_pick(self.state.stations[stop.place])
         self._next_stop(robot)
 
     # ------------------------------------------------------------ stations
-
-    def _requeue_if_needed(self, station: StationState, tote: ToteState) -> None:
-        if tote.status == "idle" and tote.qty > 0 and station.need.get(tote.sku, 0) > 0:
-            tote.status = "queued"
-            station.queue.append(tote.id)
 
     def _start_pick(self, station: StationState) -> None:
         if station.picking is not None or not station.queue:
             return
         state = self.state
-        tote = state.totes[station.queue.popleft()]
-        tote.status = "picking"
-        station.picking = tote.id
+        tote = transitions.present_head(state, station)
         now = self.engine.now
+        picks = transitions.due_picks(state, station, tote)
+        if self._observer is not None:
+            self._observer(events.PickStarted(now, station.id, tote.id, tuple(events.Pick(o.id, q) for o, q in picks)))
         t = now + self._stations_model.t_present_s
         tpu = self._stations_model.t_pick_unit_s
         start = now
         served = []
-        for oid in station.open_orders:
-            if tote.qty == 0:
-                break
-            order = state.orders[oid]
-            qty = min(tote.qty, order.remaining.get(tote.sku, 0))
-            if qty <= 0:
-                continue
-            tote.qty -= qty
-            order.remaining[tote.sku] -= qty
-            station.need[tote.sku] -= qty
+        for order, qty in picks:
+            transitions.pick(station, tote, order, qty)
             t += qty * tpu
             self.recorder.emit(
                 start,
-                {"type": "pick", "station": station.id, "tote": tote.id, "order": oid, "sku": tote.sku, "qty": qty, "t_start": start, "t_end": t},
+                {"type": "pick", "station": station.id, "tote": tote.id, "order": order.id, "sku": tote.sku, "qty": qty, "t_start": start, "t_end": t},
             )
             start = t
             served.append(order)
@@ -292,19 +264,13 @@ class Simulation:
         self.engine.schedule(t, self._pick_done, station, tote, served)
 
     def _pick_done(self, station: StationState, tote: ToteState, served: list) -> None:
-        state = self.state
         now = self.engine.now
-        station.picking = None
-        tote.status = "idle"
-        for order in served:
-            if order.status == "open" and not any(order.remaining.values()):
-                order.status, order.done_s = "done", now
-                station.open_orders.remove(order.id)
-                state.orders_done += 1
-                self.recorder.emit(now, {"type": "order_done", "t": now, "order": order.id, "station": station.id})
-        self._requeue_if_needed(station, tote)
-        robot_id = station.waiting.pop(tote.id, None) if tote.status == "idle" else None
+        done, robot_id = transitions.finish_picking(self.state, station, tote, served, now)
+        for order in done:
+            self.recorder.emit(now, {"type": "order_done", "t": now, "order": order.id, "station": station.id})
+        if self._observer is not None:
+            self._observer(events.PicksDone(now, station.id, tote.id))
         self._start_pick(station)
         if robot_id is not None:
-            self._handle(state.robots[robot_id])
+            self._handle(self.state.robots[robot_id])
         self._wake()

@@ -1,0 +1,140 @@
+"""gRPC transport: a servicer that translates and delegates to :class:`DecisionService`.
+
+Requests become the same dicts REST receives and are validated by the same pydantic
+models; errors map to canonical codes, with the field in the message and in the
+``olsf-field`` trailing metadata. Health (``grpc.health.v1``) and reflection are on.
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+import time
+from concurrent import futures
+
+import grpc
+from grpc_health.v1 import health, health_pb2, health_pb2_grpc
+from grpc_reflection.v1alpha import reflection
+from pydantic import TypeAdapter, ValidationError
+
+from olsf.v1 import decision_pb2 as pb
+from olsf.v1 import decision_pb2_grpc as pb_grpc
+
+from . import protos, schemas
+from .decide import DecisionService
+from .errors import ServiceError
+from .rest import field_path
+
+log = logging.getLogger("olsf.service")
+TRANSPORT = "grpc"
+SERVICE_NAME = pb.DESCRIPTOR.services_by_name["DecisionService"].full_name
+CODES = {
+    "validation_error": grpc.StatusCode.INVALID_ARGUMENT,
+    "not_found": grpc.StatusCode.NOT_FOUND,
+    "conflict": grpc.StatusCode.FAILED_PRECONDITION,
+    "unauthenticated": grpc.StatusCode.UNAUTHENTICATED,
+    "unavailable": grpc.StatusCode.UNAVAILABLE,
+    "internal": grpc.StatusCode.INTERNAL,
+}
+
+
+class DecisionServicer(pb_grpc.DecisionServiceServicer):
+    def __init__(self, service: DecisionService, api_key: str | None = None):
+        self.service = service
+        self.metrics = service.metrics
+        self.api_key = api_key
+
+    def _call(self, context, operation: str, fn, *, mutating: bool):
+        self.metrics.requests.labels(TRANSPORT, operation).inc()
+        try:
+            if mutating and self.api_key is not None:
+                given = dict(context.invocation_metadata()).get("x-api-key", "")
+                if not hmac.compare_digest(given.encode(), self.api_key.encode()):
+                    raise _Abort("unauthenticated", "this call needs a valid x-api-key metadata entry", None)
+            return fn()
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            field = field_path(first.get("loc", ())) or None
+            self._abort(context, "validation_error", f"{field}: {first.get('msg')}" if field else first.get("msg", "invalid"), field)
+        except ServiceError as exc:
+            self._abort(context, exc.code, exc.message, exc.field)
+        except _Abort as exc:
+            self._abort(context, exc.code, exc.message, exc.field)
+        except Exception:
+            log.exception("gRPC %s failed", operation)
+            self._abort(context, "internal", "internal error; the request may be retried with the same request_id", None)
+
+    def _abort(self, context, code: str, message: str, field: str | None):
+        self.metrics.errors.labels(TRANSPORT, code).inc()
+        if field:
+            context.set_trailing_metadata((("olsf-field", field), ("olsf-code", code)))
+        else:
+            context.set_trailing_metadata((("olsf-code", code),))
+        context.abort(CODES[code], message)
+
+    @staticmethod
+    def _warehouse_id(msg) -> str:
+        try:
+            return _WAREHOUSE_ID.validate_python(msg.warehouse_id)
+        except ValidationError as exc:
+            raise _Abort("validation_error", f"warehouse_id: {exc.errors()[0]['msg']}", "warehouse_id") from None
+
+    def RegisterWarehouse(self, request, context):
+        def run():
+            wid = self._warehouse_id(request)
+            body = schemas.RegisterRequest.model_validate(protos.register_request(request))
+            return protos.register_response(self.service.register(wid, body).model_dump(mode="json"))
+
+        return self._call(context, "register", run, mutating=True)
+
+    def ReportEvents(self, request, context):
+        def run():
+            wid = self._warehouse_id(request)
+            body = schemas.EventsRequest.model_validate(protos.events_request(request))
+            return protos.events_response(self.service.report(wid, body).model_dump(mode="json"))
+
+        return self._call(context, "events", run, mutating=True)
+
+    def Assign(self, request, context):
+        def run():
+            t0 = time.perf_counter()
+            wid = self._warehouse_id(request)
+            body = schemas.AssignRequest.model_validate(protos.events_request(request))
+            response = self.service.assign(wid, body)
+            out = protos.assign_response(response.model_dump(mode="json"))
+            self.metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
+            return out
+
+        return self._call(context, "assign", run, mutating=True)
+
+    def GetWarehouse(self, request, context):
+        def run():
+            wid = self._warehouse_id(request)
+            return protos.summary_response(self.service.summary(wid).model_dump(mode="json"))
+
+        return self._call(context, "summary", run, mutating=False)
+
+
+class _Abort(Exception):
+    def __init__(self, code: str, message: str, field: str | None):
+        super().__init__(message)
+        self.code, self.message, self.field = code, message, field
+
+
+_WAREHOUSE_ID = TypeAdapter(schemas.WarehouseId)
+
+
+def start_grpc(service: DecisionService, host: str, port: int, *, api_key: str | None = None, workers: int = 32):
+    """Start the gRPC server; returns it and the port it listens on (``port=0``: a free one)."""
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"))
+    pb_grpc.add_DecisionServiceServicer_to_server(DecisionServicer(service, api_key), server)
+    health_servicer = health.HealthServicer()
+    health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
+    health_servicer.set("", health_pb2.HealthCheckResponse.SERVING)
+    health_servicer.set(SERVICE_NAME, health_pb2.HealthCheckResponse.SERVING)
+    reflection.enable_server_reflection((SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
+    bound = server.add_insecure_port(f"{host}:{port}")
+    if bound == 0:
+        raise OSError(f"cannot listen for gRPC on {host}:{port}")
+    server.start()
+    return server, bound

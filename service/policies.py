@@ -1,0 +1,144 @@
+"""The policies a warehouse decides with: the configured one and C-SGH, its fallback.
+
+Built once per warehouse when it is registered. ``bq`` (the learned heads, ``heads/``) is
+built with the model store and thread settings; any other name comes from the simulator's
+registry. A ``bq`` whose code or models are missing is not an error: every decision is then
+C-SGH's, marked ``csgh-fallback`` with reason ``model-missing``.
+"""
+
+from __future__ import annotations
+
+import heapq
+import inspect
+import itertools
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from simulator.model import Decision, Instance
+from simulator.policies import make_policy
+from simulator.policies.base import Policy
+from simulator.policies.csgh import CSGHPolicy
+from simulator.state import WarehouseState
+
+from .settings import Settings
+
+log = logging.getLogger("olsf.service")
+
+FALLBACK = "csgh-fallback"
+
+#: builds the configured policy for an instance; raises to say it is missing.
+PolicyFactory = Callable[[Instance], Policy]
+
+
+class PolicyMissing(Exception):
+    pass
+
+
+def _deadline_errors() -> tuple[type[BaseException], ...]:
+    try:
+        from heads.runtime import DeadlineExceeded
+    except ImportError:
+        return (TimeoutError,)
+    return (TimeoutError, DeadlineExceeded)
+
+
+#: what a policy raises when its deadline passed (the learned heads raise ``DeadlineExceeded``).
+DEADLINE_ERRORS = _deadline_errors()
+
+
+@dataclass
+class Policies:
+    primary: Policy | None  # None: missing
+    fallback: CSGHPolicy
+    primary_name: str
+    missing: str | None = None  # why the primary is missing
+    takes_deadline: bool = False
+
+    def decide_primary(self, state: WarehouseState, deadline: float | None) -> Decision:
+        if self.takes_deadline:
+            return self.primary.decide(state, deadline=deadline)
+        return self.primary.decide(state)
+
+    def cancel(self) -> None:
+        cancel = getattr(self.primary, "cancel", None)
+        if cancel is not None:
+            cancel()
+
+
+def default_factory(settings: Settings) -> PolicyFactory:
+    name = settings.policy
+
+    def build(instance: Instance) -> Policy:
+        if name == "bq":
+            try:
+                from heads.policy import BQPolicy
+            except ImportError as exc:
+                raise PolicyMissing(f"the bq policy is not installed ({exc})") from None
+            try:
+                return BQPolicy(instance.system, store=settings.model_store, intra_op_threads=settings.intra_op_threads)
+            except ValueError as exc:  # heads.store.ModelStoreError: a model missing or of another schema
+                raise PolicyMissing(str(exc)) from None
+        return make_policy(name)
+
+    return build
+
+
+def build_policies(factory: PolicyFactory, name: str, instance: Instance) -> Policies:
+    fallback = CSGHPolicy()
+    fallback.reset(instance, instance.seed)
+    try:
+        primary = factory(instance)
+        primary.reset(instance, instance.seed)
+    except PolicyMissing as exc:
+        log.warning("policy %s is missing for warehouse %s: every decision will be C-SGH's (%s)", name, instance.name, exc)
+        return Policies(None, fallback, name, missing=str(exc))
+    takes_deadline = "deadline" in inspect.signature(primary.decide).parameters
+    return Policies(primary, fallback, getattr(primary, "name", name), takes_deadline=takes_deadline)
+
+
+class Watchdog:
+    """One thread that calls a callback when its deadline passes, unless disarmed before.
+
+    It stops a runaway model run (``BQPolicy.cancel`` sets onnxruntime's ``RunOptions.terminate``).
+    """
+
+    def __init__(self) -> None:
+        self._cv = threading.Condition()
+        self._heap: list[tuple[float, int]] = []
+        self._callbacks: dict[int, Callable[[], None]] = {}
+        self._seq = itertools.count()
+        self._thread = threading.Thread(target=self._run, name="olsf-watchdog", daemon=True)
+        self._thread.start()
+
+    def arm(self, deadline: float, callback: Callable[[], None]) -> int:
+        with self._cv:
+            token = next(self._seq)
+            self._callbacks[token] = callback
+            heapq.heappush(self._heap, (deadline, token))
+            self._cv.notify()
+            return token
+
+    def disarm(self, token: int) -> None:
+        with self._cv:
+            self._callbacks.pop(token, None)
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                while not self._heap:
+                    self._cv.wait()
+                deadline, token = self._heap[0]
+                wait = deadline - time.monotonic()
+                if wait > 0:
+                    self._cv.wait(wait)
+                    continue
+                heapq.heappop(self._heap)
+                callback = self._callbacks.pop(token, None)
+            if callback is not None:
+                try:
+                    callback()
+                except Exception:  # a failing cancel must not kill the watchdog
+                    log.exception("cancelling a policy run failed")

@@ -1,0 +1,196 @@
+"""The simulator as the WMS of a running decision service: ``olsf simulate --policy remote --url URL``.
+
+:class:`RemotePolicy` is one more implementation of the policy interface. The simulation
+hands it every WMS event as it happens (``Simulation(observer=...)``); at each decision
+epoch it sends the events since its last call with an assign request and returns the
+service's decision. It registers the instance without its orders (they arrive as events,
+as they would from a real WMS) and closes the order book after the last one.
+
+``http://host:port`` speaks REST, ``grpc://host:port`` gRPC. A failed call is retried with
+the same request_id, so a retry never applies anything twice.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+from urllib.parse import urlparse
+
+from simulator import events as ev
+from simulator import instance_io
+from simulator.model import Decision, Instance
+from simulator.state import WarehouseState
+from simulator.warehouse import Simulation
+
+from . import codec
+
+RETRIES = 3
+
+
+class RemoteError(RuntimeError):
+    """The service answered with an error, or could not be reached."""
+
+
+class _Rest:
+    def __init__(self, base: str, api_key: str | None, timeout_s: float):
+        import httpx
+
+        headers = {"x-api-key": api_key} if api_key else {}
+        self._client = httpx.Client(base_url=base, headers=headers, timeout=timeout_s)
+        self._transient = (httpx.TransportError,)
+
+    def _send(self, method: str, path: str, body: dict[str, Any]) -> dict[str, Any]:
+        for attempt in range(RETRIES):
+            try:
+                response = self._client.request(method, path, json=body)
+            except self._transient as exc:
+                if attempt == RETRIES - 1:
+                    raise RemoteError(f"{method} {path}: {exc}") from None
+                time.sleep(0.05 * 2**attempt)
+                continue
+            if response.status_code >= 400:
+                try:
+                    error = response.json()["error"]
+                    detail = f"{error['code']}: {error['message']}"
+                except (ValueError, KeyError, TypeError):
+                    detail = response.text[:500]
+                raise RemoteError(f"{method} {path}: HTTP {response.status_code} {detail}")
+            return response.json()
+
+    def register(self, wid: str, body: dict[str, Any]) -> None:
+        self._send("PUT", f"/v1/warehouses/{wid}", body)
+
+    def assign(self, wid: str, body: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        out = self._send("POST", f"/v1/warehouses/{wid}:assign", body)
+        return out["decision"], out
+
+    def close(self) -> None:
+        self._client.close()
+
+
+class _Grpc:
+    def __init__(self, target: str, api_key: str | None, timeout_s: float):
+        import grpc
+
+        from olsf.v1 import decision_pb2_grpc
+
+        self._grpc = grpc
+        self._channel = grpc.insecure_channel(target)
+        self._stub = decision_pb2_grpc.DecisionServiceStub(self._channel)
+        self._metadata = (("x-api-key", api_key),) if api_key else ()
+        self._timeout_s = timeout_s
+
+    def _send(self, rpc, message):
+        grpc = self._grpc
+        for attempt in range(RETRIES):
+            try:
+                return rpc(message, timeout=self._timeout_s, metadata=self._metadata)
+            except grpc.RpcError as exc:
+                if exc.code() != grpc.StatusCode.UNAVAILABLE or attempt == RETRIES - 1:
+                    raise RemoteError(f"{exc.code().name}: {exc.details()}") from None
+                time.sleep(0.05 * 2**attempt)
+
+    def register(self, wid: str, body: dict[str, Any]) -> None:
+        from olsf.v1 import decision_pb2 as pb
+
+        from .protos import instance_message
+
+        message = pb.RegisterWarehouseRequest(warehouse_id=wid, request_id=body["request_id"],
+                                              instance=instance_message(body["instance"]),
+                                              order_book_closed=body["order_book_closed"])  # fmt: skip
+        self._send(self._stub.RegisterWarehouse, message)
+
+    def assign(self, wid: str, body: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        from olsf.v1 import decision_pb2 as pb
+
+        from .protos import decision_json, event_message, to_dict
+
+        message = pb.AssignRequest(warehouse_id=wid, request_id=body["request_id"], events=[event_message(e) for e in body["events"]])
+        if body.get("now_s") is not None:
+            message.now_s = body["now_s"]
+        response = self._send(self._stub.Assign, message)
+        return decision_json(response), to_dict(response)
+
+    def close(self) -> None:
+        self._channel.close()
+
+
+def connect(url: str, api_key: str | None = None, timeout_s: float = 30.0):
+    parsed = urlparse(url)
+    if parsed.scheme in ("http", "https") and parsed.netloc:
+        return _Rest(url.rstrip("/"), api_key, timeout_s)
+    if parsed.scheme == "grpc" and parsed.netloc:
+        return _Grpc(parsed.netloc, api_key, timeout_s)
+    raise ValueError(f"--url {url!r}: give http://HOST:PORT (REST) or grpc://HOST:PORT (gRPC)")
+
+
+class RemotePolicy:
+    name = "remote"
+
+    def __init__(self, url: str, warehouse_id: str, *, api_key: str | None = None):
+        self._api_key = api_key
+        self._client = connect(url, api_key)
+        self.warehouse_id = warehouse_id
+        self._run = uuid.uuid4().hex[:12]
+        self._calls = 0
+        self._events: list[dict[str, Any]] = []
+        self.responses: list[dict[str, Any]] = []  # every assign response, for figures (fallbacks, timing)
+
+    def _request_id(self) -> str:
+        self._calls += 1
+        return f"{self._run}-{self._calls}"
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self._expected = len(instance.orders)
+        self._arrived = 0
+        self._events.clear()
+        bare = instance_io.to_json(dataclasses.replace(instance, orders=()))
+        self._client.register(self.warehouse_id, {"request_id": self._request_id(), "instance": bare,
+                                                   "order_book_closed": self._expected == 0})  # fmt: skip
+
+    def observe(self, event: ev.WmsEvent) -> None:
+        self._events.append(codec.event_to_json(event))
+        if isinstance(event, ev.OrderArrived):
+            self._arrived += 1
+            if self._arrived == self._expected:
+                self._events.append(codec.event_to_json(ev.OrderBookClosed(event.t)))
+
+    def decide(self, state: WarehouseState) -> Decision:
+        body = {"request_id": self._request_id(), "events": self._events, "now_s": state.now}
+        decision, response = self._client.assign(self.warehouse_id, body)
+        self._events = []
+        self.responses.append(response)
+        return codec.decision_from_json(decision)
+
+    def switch(self, url: str) -> None:
+        """Go on with another instance of the service (one restarted on the same store)."""
+        self._client.close()
+        self._client = connect(url, self._api_key)
+
+    def close(self) -> None:
+        self._client.close()
+
+
+def simulate_remote(
+    instance: Instance, url: str, *, seed: int = 0, warehouse_id: str | None = None, api_key: str | None = None,
+    trace_path: str | Path | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """One episode with the service at ``url`` deciding; returns the simulator's summary plus the fallback count."""
+    wid = warehouse_id or re.sub(r"[^A-Za-z0-9._-]", "_", f"sim-{instance.name}-{instance.system}-{seed}")
+    policy = RemotePolicy(url, wid, api_key=api_key)
+    try:
+        sim = Simulation(instance, policy, seed=seed, trace=trace_path is not None, observer=policy.observe)
+        summary = sim.run()
+        if trace_path is not None:
+            sim.write_trace(trace_path)
+    finally:
+        policy.close()
+    served_by = {r["policy"]["robot"] for r in policy.responses}
+    summary["policy"] = "remote:" + ",".join(sorted(served_by))
+    summary["fallbacks"] = sum(1 for r in policy.responses if r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED"))
+    summary["warehouse_id"] = wid
+    return summary

@@ -1,0 +1,130 @@
+"""REST transport: FastAPI routes that translate and delegate to :class:`DecisionService`.
+
+The decision function is synchronous (it holds a warehouse's lock and runs the model);
+each call runs in a worker thread, off the event loop.
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+import time
+from typing import Annotated
+
+from anyio import to_thread
+from fastapi import Depends, FastAPI, Header, Path, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, Response
+
+from . import schemas
+from .decide import DecisionService
+from .errors import ServiceError, Unauthenticated
+from .metrics import CONTENT_TYPE
+
+log = logging.getLogger("olsf.service")
+TRANSPORT = "rest"
+ERRORS = {422: {"model": schemas.ErrorBody}, 404: {"model": schemas.ErrorBody}, 409: {"model": schemas.ErrorBody},
+          401: {"model": schemas.ErrorBody}, 503: {"model": schemas.ErrorBody}}  # fmt: skip
+
+WarehouseIdParam = Annotated[schemas.WarehouseId, Path(description="the warehouse's id (letters, digits, . _ -)")]
+
+
+def _error(status: int, code: str, message: str, field: str | None) -> JSONResponse:
+    return JSONResponse({"error": {"code": code, "message": message, "field": field}}, status_code=status)
+
+
+def field_path(loc) -> str:
+    """A pydantic error location as a JSON path (``events[3].order.lines[0].qty``), body prefix and union tags dropped."""
+    parts = [p for p in loc if p not in ("body", "path", "query", "header")]
+    out = ""
+    for k, part in enumerate(parts):
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif k > 0 and isinstance(parts[k - 1], int) and part in schemas.EVENT_TYPES:
+            continue  # the discriminated union's tag
+        else:
+            out += f".{part}" if out else str(part)
+    return out
+
+
+def create_app(service: DecisionService, api_key: str | None = None) -> FastAPI:
+    app = FastAPI(
+        title="OLSF decision service",
+        version="1",
+        description="Order-fulfillment decisions for tote-handling robot warehouses (docs/service.md).",
+    )
+    metrics = service.metrics
+
+    def authorized(x_api_key: Annotated[str | None, Header(description="required when the service has an API key")] = None) -> None:
+        if api_key is not None and not (x_api_key and hmac.compare_digest(x_api_key.encode(), api_key.encode())):
+            raise Unauthenticated("this call needs a valid X-API-Key header")
+
+    auth = [Depends(authorized)]
+
+    @app.exception_handler(ServiceError)
+    async def _service_error(request: Request, exc: ServiceError):
+        metrics.errors.labels(TRANSPORT, exc.code).inc()
+        if exc.http_status >= 500:
+            log.error("%s %s: %s", request.method, request.url.path, exc.message)
+        return _error(exc.http_status, exc.code, exc.message, exc.field)
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError):
+        metrics.errors.labels(TRANSPORT, "validation_error").inc()
+        first = exc.errors()[0]
+        field = field_path(first.get("loc", ())) or None
+        message = first.get("msg", "invalid request")
+        if first.get("type") == "json_invalid":
+            message = "the body is not valid JSON"
+        return _error(422, "validation_error", f"{field}: {message}" if field else message, field)
+
+    @app.exception_handler(Exception)
+    async def _internal(request: Request, exc: Exception):
+        metrics.errors.labels(TRANSPORT, "internal").inc()
+        log.exception("%s %s failed", request.method, request.url.path)
+        return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
+
+    @app.put("/v1/warehouses/{warehouse_id}", response_model=schemas.RegisterResponse, responses=ERRORS, dependencies=auth)
+    async def register(warehouse_id: WarehouseIdParam, body: schemas.RegisterRequest):
+        """Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far."""
+        metrics.requests.labels(TRANSPORT, "register").inc()
+        return await to_thread.run_sync(service.register, warehouse_id, body)
+
+    @app.post("/v1/warehouses/{warehouse_id}/events", response_model=schemas.EventsResponse, responses=ERRORS, dependencies=auth)
+    async def report(warehouse_id: WarehouseIdParam, body: schemas.EventsRequest):
+        """Report what happened, in order; all or nothing."""
+        metrics.requests.labels(TRANSPORT, "events").inc()
+        return await to_thread.run_sync(service.report, warehouse_id, body)
+
+    @app.post("/v1/warehouses/{warehouse_id}:assign", response_model=schemas.AssignResponse, responses=ERRORS, dependencies=auth)
+    async def assign(warehouse_id: WarehouseIdParam, body: schemas.AssignRequest):
+        """Apply the events given, then decide: orders to open, tote moves, robot plans."""
+        metrics.requests.labels(TRANSPORT, "assign").inc()
+        t0 = time.perf_counter()
+        response = await to_thread.run_sync(service.assign, warehouse_id, body)
+        metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
+        return response
+
+    @app.get("/v1/warehouses/{warehouse_id}", response_model=schemas.WarehouseSummary, responses=ERRORS)
+    async def summary(warehouse_id: WarehouseIdParam):
+        metrics.requests.labels(TRANSPORT, "summary").inc()
+        return await to_thread.run_sync(service.summary, warehouse_id)
+
+    @app.get("/healthz")
+    async def healthz():
+        """The process is up."""
+        return {"status": "ok"}
+
+    @app.get("/readyz", responses={503: {"model": schemas.ErrorBody}})
+    async def readyz():
+        """Recovered and the store answers."""
+        if not service.ready:
+            return _error(503, "unavailable", "recovering warehouses from the store", None)
+        await to_thread.run_sync(service.store.ping)
+        return {"status": "ready", "warehouses": len(service.warehouses), "durable": service.store.durable}
+
+    @app.get("/metrics")
+    async def prometheus():
+        return Response(metrics.exposition(), media_type=CONTENT_TYPE)
+
+    return app

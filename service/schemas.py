@@ -1,0 +1,319 @@
+"""The wire models of the decision service: strict, bounded, shared by REST and gRPC.
+
+REST validates request bodies with them directly; the gRPC servicer turns each message
+into the same dict and validates it here, so both transports accept and reject exactly the
+same requests. Field names and units follow the instance format (PROBLEM.md section 7):
+seconds, metres, units. Bounds keep a single request from exhausting the service.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+MAX_ENTITIES = 200_000  # totes, orders, ... in one instance
+MAX_EVENTS = 20_000  # events in one request
+MAX_T_S = 1e9  # about 30 years of seconds
+MAX_M = 1e6
+
+Id = Annotated[str, Field(min_length=1, max_length=128)]
+WarehouseId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$")]
+RequestId = Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[\x21-\x7e]+$")]
+Seconds = Annotated[float, Field(ge=0, le=MAX_T_S, allow_inf_nan=False)]
+Metres = Annotated[float, Field(ge=-MAX_M, le=MAX_M, allow_inf_nan=False)]
+Point = Annotated[list[Metres], Field(min_length=2, max_length=2)]
+Loc = Annotated[list[Annotated[int, Field(ge=0, le=1_000_000)]], Field(min_length=3, max_length=3)]
+Qty = Annotated[int, Field(ge=0, le=10_000_000)]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(strict=True, extra="forbid")
+
+
+class Lenient(BaseModel):
+    """Instance parts: unknown extra fields are allowed and ignored (PROBLEM.md section 7)."""
+
+    model_config = ConfigDict(strict=True, extra="ignore")
+
+
+# ------------------------------------------------------------------ instance
+
+
+class StationBody(Lenient):
+    id: Id
+    x_m: Metres
+    y_m: Metres
+    slots: Annotated[int, Field(ge=1, le=1000)]
+    buffer: Annotated[int, Field(ge=1, le=1000)]
+
+
+class LayoutBody(Lenient):
+    bays: Annotated[int, Field(ge=1, le=100_000)]
+    aisles: Annotated[int, Field(ge=1, le=100_000)]
+    levels: Annotated[int, Field(ge=1, le=1000)]
+    pitch_m: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)]
+    level_height_m: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
+    stations: Annotated[list[StationBody], Field(min_length=1, max_length=10_000)]
+
+
+class RobotModelBody(Lenient):
+    capacity: Annotated[int, Field(ge=1, le=1000)]
+    v_floor_mps: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]
+    v_vertical_mps: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]
+    t_handle_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)]
+    congestion_kappa: Annotated[float, Field(ge=0, le=1000, allow_inf_nan=False)] = 0.0
+
+
+class StationModelBody(Lenient):
+    t_present_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)]
+    t_pick_unit_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)]
+
+
+class RobotBody(Lenient):
+    id: Id
+    x_m: Metres
+    y_m: Metres
+
+
+class SkuBody(Lenient):
+    id: Id
+
+
+class ToteBody(Lenient):
+    id: Id
+    sku: Id
+    qty: Qty
+    loc: Loc
+
+
+class LineBody(Strict):
+    sku: Id
+    qty: Annotated[int, Field(ge=1, le=1_000_000)]
+
+
+class OrderBody(Lenient):
+    id: Id
+    arrival_s: Seconds = 0.0
+    priority: Annotated[int, Field(ge=-1000, le=1000)] = 0
+    lines: Annotated[list[LineBody], Field(min_length=1, max_length=1000)]
+
+
+class InstanceBody(Lenient):
+    format: Literal["olsf-instance/1"] = "olsf-instance/1"
+    name: Annotated[str, Field(min_length=1, max_length=200)]
+    system: Literal["hai", "exotec"]
+    seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
+    layout: LayoutBody
+    robot_model: RobotModelBody
+    station_model: StationModelBody
+    robots: Annotated[list[RobotBody], Field(min_length=1, max_length=100_000)]
+    skus: Annotated[list[SkuBody], Field(min_length=1, max_length=MAX_ENTITIES)]
+    totes: Annotated[list[ToteBody], Field(min_length=1, max_length=MAX_ENTITIES)]
+    orders: Annotated[list[OrderBody], Field(max_length=MAX_ENTITIES)] = []
+
+
+class RegisterRequest(Strict):
+    request_id: RequestId
+    instance: InstanceBody
+    order_book_closed: bool = Field(False, description="no order will arrive after those in the instance")
+
+
+# ------------------------------------------------------------------ events
+
+
+class _Event(Strict):
+    t: Seconds
+
+
+class OrderArrivedBody(_Event):
+    type: Literal["order_arrived"]
+    order: OrderBody
+
+
+class OrderBookClosedBody(_Event):
+    type: Literal["order_book_closed"]
+
+
+class RobotDepartedBody(_Event):
+    type: Literal["robot_departed"]
+    robot: Id
+    to: Point
+
+
+class LoadStartedBody(_Event):
+    type: Literal["load_started"]
+    robot: Id
+    tote: Id
+
+
+class RobotWaitingBody(_Event):
+    type: Literal["robot_waiting"]
+    robot: Id
+    tote: Id
+
+
+class ToteLoadedBody(_Event):
+    type: Literal["tote_loaded"]
+    robot: Id
+    tote: Id
+
+
+class ToteArrivedBody(_Event):
+    type: Literal["tote_arrived"]
+    robot: Id
+    tote: Id
+    station: Id
+
+
+class ToteStoredBody(_Event):
+    type: Literal["tote_stored"]
+    robot: Id
+    tote: Id
+
+
+class PickBody(Strict):
+    order: Id
+    qty: Annotated[int, Field(ge=1, le=10_000_000)]
+
+
+class PickStartedBody(_Event):
+    type: Literal["pick_started"]
+    station: Id
+    tote: Id
+    picks: Annotated[list[PickBody], Field(max_length=1000)]
+
+
+class PicksDoneBody(_Event):
+    type: Literal["picks_done"]
+    station: Id
+    tote: Id
+
+
+class RobotIdleBody(_Event):
+    type: Literal["robot_idle"]
+    robot: Id
+    at: Point
+
+
+EventBody = Annotated[
+    OrderArrivedBody
+    | OrderBookClosedBody
+    | RobotDepartedBody
+    | LoadStartedBody
+    | RobotWaitingBody
+    | ToteLoadedBody
+    | ToteArrivedBody
+    | ToteStoredBody
+    | PickStartedBody
+    | PicksDoneBody
+    | RobotIdleBody,
+    Field(discriminator="type"),
+]
+EVENT_TYPES = frozenset(
+    m.model_fields["type"].annotation.__args__[0]
+    for m in (OrderArrivedBody, OrderBookClosedBody, RobotDepartedBody, LoadStartedBody, RobotWaitingBody, ToteLoadedBody,
+              ToteArrivedBody, ToteStoredBody, PickStartedBody, PicksDoneBody, RobotIdleBody)
+)  # fmt: skip
+
+
+class EventsRequest(Strict):
+    request_id: RequestId
+    events: Annotated[list[EventBody], Field(max_length=MAX_EVENTS)]
+
+
+class AssignRequest(Strict):
+    request_id: RequestId
+    events: Annotated[list[EventBody], Field(max_length=MAX_EVENTS)] = Field(
+        default=[], description="events to apply first, in order, as one request with the decision"
+    )
+    now_s: Seconds | None = Field(None, description="the decision's time; default: the latest event's")
+    deadline_ms: Annotated[float, Field(gt=0, le=60_000, allow_inf_nan=False)] | None = Field(
+        None, description="a shorter deadline than the service's for this decision"
+    )
+
+
+# ------------------------------------------------------------------ responses
+
+
+class OrderOpenBody(Strict):
+    order: str
+    station: str
+
+
+class ToteMoveBody(Strict):
+    tote: str
+    dest: str = Field(description="a station id, or 'storage' for a return")
+
+
+class StopBody(Strict):
+    action: Literal["load", "unload"]
+    tote: str
+    station: str | None = None
+    loc: list[int] | None = None
+
+
+class RobotPlanBody(Strict):
+    robot: str
+    stops: list[StopBody]
+
+
+class DecisionBody(Strict):
+    open_orders: list[OrderOpenBody] = []
+    tote_moves: list[ToteMoveBody] = []
+    robot_plans: list[RobotPlanBody] = []
+
+
+class PolicyParts(Strict):
+    order: str
+    tote: str
+    robot: str
+
+
+class AssignResponse(Strict):
+    warehouse_id: str
+    request_id: str
+    epoch: int = Field(description="decisions taken for this warehouse, this one included")
+    now_s: float
+    decision: DecisionBody
+    policy: PolicyParts = Field(description="which policy produced each part: a model name, or csgh-fallback")
+    fallback_reason: Literal["deadline", "model-missing", "model-error", "infeasible"] | None = None
+    timing_ms: dict[str, float] = Field(description="wall-clock milliseconds per step, and the total")
+
+
+class WarehouseSummary(Strict):
+    warehouse_id: str
+    name: str
+    system: str
+    now_s: float
+    order_book_closed: bool
+    orders: dict[str, int] = Field(description="orders by status: pending, open, done")
+    totes: dict[str, int] = Field(description="totes by place: storage, station, robot; and reserved")
+    robots: dict[str, int] = Field(description="idle and busy robots")
+    events_applied: int
+    decisions: int
+    policy: str
+
+
+class RegisterResponse(Strict):
+    warehouse_id: str
+    request_id: str
+    replaced: bool
+    summary: WarehouseSummary
+
+
+class EventsResponse(Strict):
+    warehouse_id: str
+    request_id: str
+    applied: int
+    summary: WarehouseSummary
+
+
+class ErrorDetail(Strict):
+    code: str = Field(description="validation_error, not_found, conflict, unauthenticated, unavailable or internal")
+    message: str
+    field: str | None = Field(None, description="the offending field, as a JSON path")
+
+
+class ErrorBody(Strict):
+    error: ErrorDetail

@@ -1,0 +1,57 @@
+"""Builds the service from its settings and serves REST and gRPC from one process."""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+
+from .decide import DecisionService
+from .metrics import Metrics
+from .policies import default_factory
+from .settings import Settings
+from .store import MemoryStore, RedisStore, Store
+
+log = logging.getLogger("olsf.service")
+
+
+def build_store(settings: Settings) -> Store:
+    if settings.redis_url:
+        return RedisStore(settings.redis_url, ttl_s=settings.idempotency_ttl_s)
+    log.warning("no OLSF_REDIS_URL: warehouses live in this process only and are lost when it stops (not durable)")
+    return MemoryStore(ttl_s=settings.idempotency_ttl_s)
+
+
+def build_service(settings: Settings, *, store: Store | None = None, policy_factory=None) -> DecisionService:
+    service = DecisionService(
+        store or build_store(settings),
+        policy_factory or default_factory(settings),
+        policy_name=settings.policy,
+        deadline_ms=settings.deadline_ms,
+        metrics=Metrics(),
+    )
+    service.recover()
+    return service
+
+
+def api_key(settings: Settings) -> str | None:
+    return settings.api_key.get_secret_value() if settings.api_key is not None and settings.api_key.get_secret_value() else None
+
+
+def serve(settings: Settings) -> None:
+    """Run until interrupted: REST on ``settings.port``, gRPC on ``settings.grpc_port``."""
+    import uvicorn
+
+    from .grpc_server import start_grpc
+    from .rest import create_app
+
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    service = build_service(settings)
+    grpc_server, grpc_port = start_grpc(service, settings.host, settings.grpc_port, api_key=api_key(settings),
+                                        workers=settings.grpc_workers)  # fmt: skip
+    log.info("gRPC on %s:%d, REST on %s:%d, policy %s", settings.host, grpc_port, settings.host, settings.port, settings.policy)
+    config = uvicorn.Config(create_app(service, api_key(settings)), host=settings.host, port=settings.port,
+                            log_level=settings.log_level, access_log=False)  # fmt: skip
+    try:
+        asyncio.run(uvicorn.Server(config).serve())
+    finally:
+        grpc_server.stop(grace=2).wait()

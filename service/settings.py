@@ -1,0 +1,40 @@
+"""The service's settings, one class, read from ``OLSF_*`` environment variables.
+
+Embedded defaults run a complete service on loopback with no other server; the class
+refuses settings that would be unsafe in production (``OLSF_ENV=production`` without an
+API key or without Redis).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field, SecretStr, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="OLSF_", extra="ignore")
+
+    env: Literal["dev", "production"] = "dev"
+    host: str = "127.0.0.1"
+    port: int = Field(8080, ge=0, le=65535, description="REST port (0: any free port)")
+    grpc_port: int = Field(50051, ge=0, le=65535, description="gRPC port (0: any free port)")
+    policy: str = Field("bq", min_length=1, description="bq, or a simulator policy by name (csgh, g3, r3)")
+    model_store: str = "model_store"
+    intra_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads per model run")
+    deadline_ms: float = Field(50.0, gt=0, le=60_000, description="default deadline of one decision, all stages")
+    redis_url: str | None = Field(None, description="redis://host:port/db; unset: in-process store, not durable")
+    api_key: SecretStr | None = Field(None, description="when set, every mutating call must carry it")
+    idempotency_ttl_s: int = Field(86_400, ge=60, description="how long a request_id is remembered")
+    grpc_workers: int = Field(32, ge=1, le=1024)
+    log_level: Literal["debug", "info", "warning", "error"] = "info"
+
+    @model_validator(mode="after")
+    def _safe_in_production(self) -> Settings:
+        if self.env == "production":
+            if self.api_key is None or not self.api_key.get_secret_value():
+                raise ValueError("OLSF_ENV=production needs OLSF_API_KEY: mutating calls must be authenticated")
+            if not self.redis_url:
+                raise ValueError("OLSF_ENV=production needs OLSF_REDIS_URL: the in-process store loses every warehouse on restart")
+        return self

@@ -1,0 +1,170 @@
+"""How each thing that happens changes the warehouse state, written once.
+
+The simulator calls these as its events fire (:mod:`simulator.warehouse`); the decision
+service calls them as a WMS reports the same events (:mod:`simulator.events`). They only
+mutate the state: timing, statistics and the trace stay with the simulator. Preconditions
+are the caller's: the simulator meets them by construction, the service checks them first.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+from .model import STORAGE, OrderOpen, Point, RobotPlan, Stop, ToteMove
+from .state import OrderState, RobotState, StationState, ToteState, WarehouseState
+
+# ------------------------------------------------------------------ orders
+
+
+def arrive(state: WarehouseState, order_id: str) -> None:
+    order = state.orders[order_id]
+    order.status = "pending"
+    state.orders_arrived += 1
+    state.pending[order_id] = order
+
+
+def open_order(state: WarehouseState, op: OrderOpen, now: float) -> StationState:
+    """Open a pending order; an idle tote still at the station rejoins the queue if it needs it."""
+    order = state.pending.pop(op.order)
+    station = state.stations[op.station]
+    order.status, order.station, order.opened_s = "open", op.station, now
+    station.open_orders.append(order.id)
+    for sku, qty in order.remaining.items():
+        station.need[sku] = station.need.get(sku, 0) + qty
+    for tid in station.present:  # a tote still here serves orders opened later
+        requeue_if_needed(station, state.totes[tid])
+    return station
+
+
+# ------------------------------------------------------------------ decisions
+
+
+def reserve(state: WarehouseState, move: ToteMove) -> None:
+    tote = state.totes[move.tote]
+    tote.move = move
+    if tote.where == "storage":
+        del state.available[tote.sku][tote.id]
+    if move.dest != STORAGE:
+        state.stations[move.dest].inbound.add(tote.id)
+    state.unassigned[tote.id] = move
+
+
+def give_plan(state: WarehouseState, plan: RobotPlan) -> RobotState:
+    robot = state.robots[plan.robot]
+    robot.plan = deque(plan.stops)
+    for stop in plan.stops:
+        if stop.action == "load":
+            state.totes[stop.tote].robot = robot.id
+            state.unassigned.pop(stop.tote)
+    del state.idle_robots[robot.id]
+    return robot
+
+
+# ------------------------------------------------------------------ robots
+
+
+def depart(robot: RobotState, target: Point) -> None:
+    robot.pos = target
+
+
+def start_load(tote: ToteState) -> None:
+    tote.status = "loading"
+
+
+def wait_for_picker(state: WarehouseState, station_id: str, tote_id: str, robot_id: str) -> None:
+    state.stations[station_id].waiting[tote_id] = robot_id  # resumes when picking ends
+
+
+def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteState, str | None]:
+    """The robot's head stop is done: returns it, its tote and the journey it completed, if any
+    (``retrieval``, ``transfer`` or ``return``)."""
+    stop = robot.plan.popleft()
+    tote = state.totes[stop.tote]
+    journey = None
+    if stop.action == "load":
+        if tote.where == "station":
+            state.stations[tote.station].present.remove(tote.id)
+            tote.loaded_from = tote.station
+        else:
+            tote.loaded_from = STORAGE
+            state.totes_away += 1
+        tote.where, tote.station, tote.status = "robot", None, "carried"
+        robot.onboard.append(tote.id)
+        return stop, tote, None
+    robot.onboard.remove(tote.id)
+    tote.move, tote.robot = None, None
+    if isinstance(stop.place, str):
+        station = state.stations[stop.place]
+        station.inbound.discard(tote.id)
+        station.present.append(tote.id)
+        tote.where, tote.station, tote.status = "station", station.id, "queued"
+        station.queue.append(tote.id)
+        journey = "retrieval" if tote.loaded_from == STORAGE else "transfer"
+    else:
+        tote.where, tote.status = "storage", "stored"
+        state.available[tote.sku][tote.id] = None
+        state.totes_away -= 1
+        journey = "return"
+    tote.loaded_from = None
+    return stop, tote, journey
+
+
+def become_idle(state: WarehouseState, robot: RobotState) -> None:
+    state.idle_robots[robot.id] = None
+
+
+# ------------------------------------------------------------------ stations
+
+
+def requeue_if_needed(station: StationState, tote: ToteState) -> None:
+    if tote.status == "idle" and tote.qty > 0 and station.need.get(tote.sku, 0) > 0:
+        tote.status = "queued"
+        station.queue.append(tote.id)
+
+
+def present_head(state: WarehouseState, station: StationState) -> ToteState:
+    """The picker takes the head tote of the queue (the caller knows it is free and the queue is not empty)."""
+    tote = state.totes[station.queue.popleft()]
+    tote.status = "picking"
+    station.picking = tote.id
+    return tote
+
+
+def due_picks(state: WarehouseState, station: StationState, tote: ToteState) -> list[tuple[OrderState, int]]:
+    """What the picker takes from the tote: every open order's unmet demand for its SKU, in opening order."""
+    picks = []
+    left = tote.qty
+    for oid in station.open_orders:
+        if left == 0:
+            break
+        order = state.orders[oid]
+        qty = min(left, order.remaining.get(tote.sku, 0))
+        if qty > 0:
+            picks.append((order, qty))
+            left -= qty
+    return picks
+
+
+def pick(station: StationState, tote: ToteState, order: OrderState, qty: int) -> None:
+    tote.qty -= qty
+    order.remaining[tote.sku] -= qty
+    station.need[tote.sku] -= qty
+
+
+def finish_picking(
+    state: WarehouseState, station: StationState, tote: ToteState, served: list[OrderState], now: float
+) -> tuple[list[OrderState], str | None]:
+    """The picker is done with the tote: returns the orders it completed and the robot that
+    waited to load the tote, if any (it may load now)."""
+    station.picking = None
+    tote.status = "idle"
+    done = []
+    for order in served:
+        if order.status == "open" and not any(order.remaining.values()):
+            order.status, order.done_s = "done", now
+            station.open_orders.remove(order.id)
+            state.orders_done += 1
+            done.append(order)
+    requeue_if_needed(station, tote)
+    robot_id = station.waiting.pop(tote.id, None) if tote.status == "idle" else None
+    return done, robot_id

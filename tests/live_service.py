@@ -1,0 +1,55 @@
+"""A decision service running in this process on loopback ports, for tests: REST and gRPC."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import socket
+import threading
+import time
+
+import uvicorn
+
+from service.grpc_server import start_grpc
+from service.rest import create_app
+from service.server import build_service
+from service.settings import Settings
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class LiveService:
+    def __init__(self, settings: Settings, *, policy_factory=None, store=None):
+        self.service = build_service(settings, store=store, policy_factory=policy_factory)
+        key = settings.api_key.get_secret_value() if settings.api_key else None
+        self.grpc_server, grpc_port = start_grpc(self.service, "127.0.0.1", 0, api_key=key)
+        port = free_port()
+        config = uvicorn.Config(create_app(self.service, key), host="127.0.0.1", port=port, log_level="warning", access_log=False)
+        self._server = uvicorn.Server(config)
+        self._thread = threading.Thread(target=lambda: asyncio.run(self._server.serve()), daemon=True)
+        self._thread.start()
+        deadline = time.monotonic() + 10
+        while not self._server.started:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the REST server did not start")
+            time.sleep(0.01)
+        self.rest_url = f"http://127.0.0.1:{port}"
+        self.grpc_url = f"grpc://127.0.0.1:{grpc_port}"
+
+    def stop(self) -> None:
+        self._server.should_exit = True
+        self._thread.join(timeout=10)
+        self.grpc_server.stop(grace=0).wait()
+
+
+@contextlib.contextmanager
+def live_service(settings: Settings | None = None, **kw):
+    service = LiveService(settings or Settings(policy="csgh"), **kw)
+    try:
+        yield service
+    finally:
+        service.stop()

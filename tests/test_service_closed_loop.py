@@ -1,0 +1,84 @@
+"""Closed loop: the simulator as the WMS of a running service reaches the same z_final as the
+same policy in-process with the same seed, over REST and over gRPC."""
+
+import json
+
+import pytest
+from live_service import live_service
+
+from olsf.cli import main
+from service.remote import RemotePolicy, simulate_remote
+from service.settings import Settings
+from simulator.instances import generate
+from simulator.policies import make_policy
+from simulator.warehouse import Simulation
+
+CASES = [("S-3", "hai", 0), ("L-1", "exotec", 3), ("L-2", "hai", 1)]
+
+
+@pytest.fixture(scope="module")
+def svc():
+    # csgh in the service as in-process; a deadline no loaded CI machine reaches, so no fallback blurs the comparison
+    with live_service(Settings(policy="csgh", deadline_ms=30_000)) as s:
+        yield s
+
+
+@pytest.mark.parametrize("name,system,seed", CASES, ids=lambda v: str(v))
+@pytest.mark.parametrize("transport", ["rest", "grpc"])
+def test_remote_matches_in_process(svc, name, system, seed, transport):
+    instance = generate(name, system, seed)
+    expected = Simulation(instance, make_policy("csgh"), seed=seed).run()
+    url = svc.rest_url if transport == "rest" else svc.grpc_url
+    got = simulate_remote(instance, url, seed=seed, warehouse_id=f"loop-{transport}-{name}-{system}")
+    assert got["z_final"] == expected["z_final"]
+    assert got["makespan_s"] == expected["makespan_s"]
+    assert got["fallbacks"] == 0 and got["policy"] == "remote:csgh"
+
+
+def test_every_decision_matches(svc):
+    """Stronger than z_final: the service's decision equals the in-process one at every epoch."""
+    instance = generate("L-1", "hai", 5)
+    local = make_policy("csgh")
+    decisions = []
+
+    class Recording:
+        name = "csgh"
+
+        def reset(self, inst, seed):
+            local.reset(inst, seed)
+
+        def decide(self, state):
+            decisions.append(local.decide(state))
+            return decisions[-1]
+
+    Simulation(instance, Recording()).run()
+    remote = RemotePolicy(svc.rest_url, "loop-every")
+    seen = []
+
+    class Checking:
+        name = "remote"
+
+        def reset(self, inst, seed):
+            remote.reset(inst, seed)
+
+        def decide(self, state):
+            seen.append(remote.decide(state))
+            return seen[-1]
+
+    Simulation(instance, Checking(), observer=remote.observe).run()
+    assert seen == decisions
+
+
+def test_cli_simulate_remote(svc, tmp_path, capsys):
+    assert main(["simulate", "S-2", "--policy", "remote", "--url", svc.rest_url, "--json"]) == 0
+    remote = json.loads(capsys.readouterr().out)
+    assert main(["simulate", "S-2", "--policy", "csgh", "--json"]) == 0
+    local = json.loads(capsys.readouterr().out)
+    assert remote["z_final"] == local["z_final"] and remote["policy"] == "remote:csgh"
+
+
+def test_cli_remote_bad_input(capsys):
+    assert main(["simulate", "S-2", "--policy", "remote"]) == 2
+    assert "--url" in capsys.readouterr().err
+    assert main(["simulate", "S-2", "--policy", "remote", "--url", "ftp://x"]) == 2
+    assert main(["simulate", "S-2", "--policy", "csgh", "--url", "http://x"]) == 2
