@@ -1,0 +1,261 @@
+"""The REST API in-process: registration, events, assign, bad input, idempotency, auth, metrics."""
+
+import threading
+import time
+
+import pytest
+from fastapi.testclient import TestClient
+
+from service.rest import create_app
+from service.server import build_service
+from service.settings import Settings
+from simulator import instance_io
+from simulator.instances import generate
+
+
+def client(settings=None, **kw) -> TestClient:
+    settings = settings or Settings(policy="csgh", deadline_ms=30_000)
+    key = settings.api_key.get_secret_value() if settings.api_key else None
+    return TestClient(create_app(build_service(settings, **kw), key))
+
+
+def instance_json(name="S-1", system="hai", seed=0, orders=True):
+    data = instance_io.to_json(generate(name, system, seed))
+    if not orders:
+        data["orders"] = []
+    return data
+
+
+def register(c, wid="w1", rid="r-reg", **kw):
+    return c.put(f"/v1/warehouses/{wid}", json={"request_id": rid, "instance": instance_json(**kw), "order_book_closed": True})
+
+
+@pytest.fixture
+def c():
+    return client()
+
+
+def test_register_assign_summary(c):
+    r = register(c)
+    assert r.status_code == 200, r.text
+    assert r.json()["summary"]["orders"]["pending"] == 10
+    r = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"})
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["policy"] == {"order": "csgh", "tote": "csgh", "robot": "csgh"} and body["fallback_reason"] is None
+    assert body["decision"]["open_orders"] and body["decision"]["robot_plans"]
+    assert {"total", "policy", "apply", "events"} <= set(body["timing_ms"])
+    stop = body["decision"]["robot_plans"][0]["stops"][0]
+    assert stop["action"] == "load" and len(stop["loc"]) == 3
+    s = c.get("/v1/warehouses/w1").json()
+    assert s["decisions"] == 1 and s["orders"]["open"] == len(body["decision"]["open_orders"])
+    assert s["robots"]["busy"] == len(body["decision"]["robot_plans"])
+    assert c.get("/healthz").json() == {"status": "ok"}
+    assert c.get("/readyz").json()["status"] == "ready"
+
+
+def test_replace(c):
+    register(c)
+    c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"})
+    r = register(c, rid="r-reg-2", name="S-2")
+    assert r.json()["replaced"] is True and r.json()["summary"]["decisions"] == 0
+
+
+def test_unknown_warehouse_404(c):
+    r = c.post("/v1/warehouses/nope:assign", json={"request_id": "a1"})
+    assert r.status_code == 404 and r.json()["error"]["field"] == "warehouse_id"
+    assert c.get("/v1/warehouses/nope").status_code == 404
+
+
+@pytest.mark.parametrize(
+    "mutate,field",
+    [
+        (lambda d: d["instance"]["totes"][0].update(qty=-1), "instance.totes[0].qty"),
+        (lambda d: d["instance"]["totes"][1].update(id=d["instance"]["totes"][0]["id"]), "instance.totes[1].id"),
+        (lambda d: d["instance"].update(system="kiva"), "instance.system"),
+        (lambda d: d["instance"]["layout"].pop("bays"), "instance.layout.bays"),
+        (lambda d: d["instance"]["totes"][0].update(loc=[0, 0]), "instance.totes[0].loc"),
+        (lambda d: d["instance"]["totes"][0].update(loc=[999, 0, 0]), "instance.totes[0].loc"),
+        (lambda d: d["instance"]["orders"][0]["lines"][0].update(qty="2"), "instance.orders[0].lines[0].qty"),
+        (lambda d: d.update(request_id=""), "request_id"),
+        (lambda d: d.update(extra=1), "extra"),
+    ],
+)
+def test_bad_register_422_names_field(c, mutate, field):
+    body = {"request_id": "r", "instance": instance_json()}
+    mutate(body)
+    r = c.put("/v1/warehouses/w1", json=body)
+    assert r.status_code == 422, r.text
+    assert r.json()["error"]["field"] == field
+    assert c.get("/v1/warehouses/w1").status_code == 404  # nothing registered
+
+
+def test_bad_path_and_json(c):
+    assert c.put("/v1/warehouses/bad id!", json={}).status_code == 422
+    r = c.post("/v1/warehouses/w1/events", content=b"{not json", headers={"content-type": "application/json"})
+    assert r.status_code == 422
+
+
+def _state(c):
+    s = c.get("/v1/warehouses/w1").json()
+    return s["orders"], s["totes"], s["robots"], s["events_applied"], s["now_s"]
+
+
+def test_contradicting_event_409_changes_nothing(c):
+    register(c)
+    decision = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()["decision"]
+    plan = decision["robot_plans"][0]
+    first = plan["stops"][0]
+    before = _state(c)
+    # the first stop loads a tote from storage; reporting it arrived at a station it was never carried to is a contradiction
+    events = [
+        {"type": "robot_departed", "t": 1.0, "robot": plan["robot"], "to": [0.0, 0.0]},
+        {"type": "tote_arrived", "t": 2.0, "robot": plan["robot"], "tote": first["tote"], "station": "W0"},
+    ]
+    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e1", "events": events})
+    assert r.status_code == 409, r.text
+    assert r.json()["error"]["field"] == "events[1].tote"
+    assert _state(c) == before  # the valid first event was not applied either
+    # a tote loaded by a robot whose plan does not carry it
+    other = next(p for p in decision["robot_plans"][1:] if p["stops"][0]["tote"] != first["tote"])
+    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e2", "events": [
+        {"type": "tote_loaded", "t": 1.0, "robot": other["robot"], "tote": first["tote"]}]})  # fmt: skip
+    assert r.status_code == 409 and r.json()["error"]["field"] == "events[0].tote"
+    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e3", "events": [
+        {"type": "order_arrived", "t": 1.0, "order": {"id": "X", "lines": [{"sku": "nope", "qty": 1}]}}]})  # fmt: skip
+    assert r.status_code == 409 and r.json()["error"]["field"] == "events[0].order.id"  # the order book is closed
+    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e4", "events": [{"type": "teleported", "t": 1.0}]})
+    assert r.status_code == 422 and r.json()["error"]["field"].startswith("events[0]")
+    assert _state(c) == before
+
+
+def test_events_apply(c):
+    register(c)
+    plan = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()["decision"]["robot_plans"][0]
+    load = plan["stops"][0]
+    events = [
+        {"type": "robot_departed", "t": 4.0, "robot": plan["robot"], "to": [1.2, 2.4]},
+        {"type": "load_started", "t": 9.0, "robot": plan["robot"], "tote": load["tote"]},
+        {"type": "tote_loaded", "t": 14.0, "robot": plan["robot"], "tote": load["tote"]},
+    ]
+    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e1", "events": events})
+    assert r.status_code == 200, r.text
+    s = r.json()["summary"]
+    assert s["totes"]["robot"] == 1 and s["now_s"] == 14.0 and s["events_applied"] == 3
+    # time order
+    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e2", "events": [{"type": "order_book_closed", "t": 1.0}]})
+    assert r.status_code == 409 and r.json()["error"]["field"] == "events[0].t"
+
+
+def test_retry_returns_first_response_and_changes_nothing(c):
+    register(c)
+    first = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    before = _state(c)
+    again = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    assert again == first
+    assert _state(c) == before and c.get("/v1/warehouses/w1").json()["decisions"] == 1
+    assert register(c).json()["replaced"] is False  # the registration's retry too: not replaced again
+    assert c.get("/v1/warehouses/w1").json()["decisions"] == 1
+    r = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1", "now_s": 5.0})
+    assert r.status_code == 409 and r.json()["error"]["field"] == "request_id"
+
+
+def test_api_key():
+    c = client(Settings(policy="csgh", api_key="s3cret"))
+    body = {"request_id": "r", "instance": instance_json()}
+    r = c.put("/v1/warehouses/w1", json=body)
+    assert r.status_code == 401 and r.json()["error"]["code"] == "unauthenticated"
+    assert c.put("/v1/warehouses/w1", json=body, headers={"x-api-key": "wrong"}).status_code == 401
+    assert c.put("/v1/warehouses/w1", json=body, headers={"x-api-key": "s3cret"}).status_code == 200
+    assert c.post("/v1/warehouses/w1:assign", json={"request_id": "a"}).status_code == 401
+    assert c.post("/v1/warehouses/w1/events", json={"request_id": "e", "events": []}).status_code == 401
+    assert c.get("/v1/warehouses/w1").status_code == 200  # reading needs no key
+    assert c.get("/metrics").status_code == 200
+
+
+def test_production_settings_refuse_unsafe():
+    with pytest.raises(ValueError, match="OLSF_API_KEY"):
+        Settings(env="production", redis_url="redis://127.0.0.1:1")
+    with pytest.raises(ValueError, match="OLSF_REDIS_URL"):
+        Settings(env="production", api_key="k")
+
+
+def test_model_missing_falls_back(tmp_path):
+    c = client(Settings(policy="bq", model_store=str(tmp_path / "empty")))
+    register(c)
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    assert body["fallback_reason"] == "model-missing"
+    assert body["policy"] == {"order": "csgh-fallback", "tote": "csgh-fallback", "robot": "csgh-fallback"}
+    assert body["decision"]["robot_plans"]
+    metrics = c.get("/metrics").text
+    assert 'olsf_fallbacks_total{reason="model-missing"} 1.0' in metrics
+
+
+def test_metrics_exported(c):
+    register(c)
+    c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"})
+    c.post("/v1/warehouses/nope:assign", json={"request_id": "a1"})
+    text = c.get("/metrics").text
+    assert 'olsf_assign_duration_seconds_bucket{le="0.05",policy="csgh",transport="rest"} 1.0' in text
+    assert 'le="0.0005"' in text and 'le="0.25"' in text
+    assert 'olsf_requests_total{operation="assign",transport="rest"} 2.0' in text
+    assert 'olsf_errors_total{code="not_found",transport="rest"} 1.0' in text
+    open_orders = float(next(line.split()[1] for line in text.splitlines() if line.startswith("olsf_open_orders ")))
+    busy = float(next(line.split()[1] for line in text.splitlines() if line.startswith("olsf_busy_robots ")))
+    assert open_orders > 0 and busy > 0
+
+
+class SlowPolicy:
+    """Takes 0.5 s unless its deadline passes or it is cancelled first; honours both, as BQPolicy does."""
+
+    name = "slow"
+
+    def __init__(self):
+        self.cancelled = threading.Event()
+
+    def reset(self, instance, seed):
+        pass
+
+    def decide(self, state, deadline=None):
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            if self.cancelled.is_set():
+                self.cancelled.clear()
+                raise TimeoutError("run terminated")
+            time.sleep(0.001)
+        raise AssertionError("the watchdog should have cancelled this run")
+
+    def cancel(self):
+        self.cancelled.set()
+
+
+def test_deadline_falls_back_and_cancels_the_run():
+    slow = SlowPolicy()
+    c = client(Settings(policy="slow", deadline_ms=50), policy_factory=lambda inst: slow)
+    register(c)
+    t0 = time.perf_counter()
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1", "deadline_ms": 20}).json()
+    elapsed = time.perf_counter() - t0
+    assert body["fallback_reason"] == "deadline" and body["policy"]["robot"] == "csgh-fallback"
+    assert body["decision"]["robot_plans"]
+    assert elapsed < 0.4  # the run was stopped, not waited for
+    assert body["timing_ms"]["policy"] < 200
+    text = c.get("/metrics").text
+    assert 'olsf_fallbacks_total{reason="deadline"} 1.0' in text
+    assert 'olsf_assign_duration_seconds_count{policy="csgh-fallback",transport="rest"} 1.0' in text
+
+
+def test_failing_policy_falls_back():
+    class Broken:
+        name = "broken"
+
+        def reset(self, instance, seed):
+            pass
+
+        def decide(self, state):
+            raise RuntimeError("boom")
+
+    c = client(Settings(policy="broken"), policy_factory=lambda inst: Broken())
+    register(c)
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    assert body["fallback_reason"] == "model-error" and body["decision"]["robot_plans"]

@@ -1,0 +1,74 @@
+"""With Redis, a restarted service recovers every warehouse and gives the same next decisions."""
+
+import redis
+from live_service import LiveService
+from redis_fixture import redis_url  # noqa: F401  (the fixture)
+
+from service.remote import RemotePolicy
+from service.settings import Settings
+from service.store import RedisStore
+from simulator.instances import generate
+from simulator.policies import make_policy
+from simulator.warehouse import Simulation
+
+
+def _settings(url):
+    return Settings(policy="csgh", redis_url=url, deadline_ms=30_000)
+
+
+def test_restart_recovers_and_decides_the_same(redis_url):  # noqa: F811
+    redis.Redis.from_url(redis_url).flushdb()
+    instance = generate("L-1", "hai", 2)
+    local = make_policy("csgh")
+    expected = []
+
+    class Recording:
+        name = "csgh"
+
+        def reset(self, inst, seed):
+            local.reset(inst, seed)
+
+        def decide(self, state):
+            expected.append(local.decide(state))
+            return expected[-1]
+
+    reference = Simulation(instance, Recording()).run()
+
+    first = LiveService(_settings(redis_url))
+    services = [first]
+    remote = RemotePolicy(first.rest_url, "restart")
+    got = []
+
+    class Restarting:
+        name = "remote"
+
+        def reset(self, inst, seed):
+            remote.reset(inst, seed)
+
+        def decide(self, state):
+            if len(got) in (25, 60):  # stop the service and go on with a new one on the same Redis
+                services[-1].stop()
+                services.append(LiveService(_settings(redis_url)))
+                assert "restart" in services[-1].service.warehouses
+                remote.switch(services[-1].grpc_url if len(got) == 60 else services[-1].rest_url)
+            got.append(remote.decide(state))
+            return got[-1]
+
+    try:
+        summary = Simulation(instance, Restarting(), observer=remote.observe).run()
+    finally:
+        services[-1].stop()
+    assert len(services) == 3
+    assert got == expected
+    assert summary["z_final"] == reference["z_final"]
+
+
+def test_redis_store_round_trip(redis_url):  # noqa: F811
+    store = RedisStore(redis_url, prefix="t-roundtrip:")
+    store.register("w", {"instance": {"x": 1}, "order_book_closed": False}, "r1", {"digest": "d", "response": {"a": 1}})
+    store.append("w", {"events": []}, "r2", {"digest": "e", "response": {"b": 2}})
+    [w] = store.load_all()
+    assert w.warehouse_id == "w" and w.log == [{"events": []}] and w.registration["order_book_closed"] is False
+    assert store.request("w", "r2") == {"digest": "e", "response": {"b": 2}} and store.request("w", "zz") is None
+    store.register("w", {"instance": {"x": 2}, "order_book_closed": True}, "r3", {"digest": "f", "response": {}})
+    assert store.load_all()[0].log == []  # a replaced warehouse starts a new log
