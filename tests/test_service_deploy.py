@@ -1,0 +1,68 @@
+"""The Docker image, compose file, Prometheus and Grafana configs are wired to what the service exports."""
+
+import json
+import re
+from pathlib import Path
+
+import yaml
+from fastapi.testclient import TestClient
+
+from service.rest import create_app
+from service.server import build_service
+from service.settings import Settings
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def exported_metrics() -> set[str]:
+    c = TestClient(create_app(build_service(Settings(policy="csgh"))))
+    names = set()
+    for line in c.get("/metrics").text.splitlines():
+        if line.startswith("# TYPE "):
+            _, _, name, kind = line.split()
+            names.add(name)
+            if kind == "histogram":
+                names |= {f"{name}_bucket", f"{name}_count", f"{name}_sum"}
+            if kind == "counter":
+                names.add(f"{name}_total")
+    return names
+
+
+def test_dockerfile():
+    text = (ROOT / "Dockerfile").read_text()
+    assert text.startswith("#") and "FROM python:3.11-slim" in text
+    assert re.search(r"^USER (?!root)\w+", text, re.M)
+    assert "HEALTHCHECK" in text and "/healthz" in text
+    assert "-c constraints.txt '.[serve]'" in text and "COPY --chown=olsf:olsf model_store/" in text
+    code = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
+    assert "torch" not in code.replace('! /opt/olsf/bin/python -c "import torch"', "")  # and the build proves it is absent
+    assert 'CMD ["olsf", "serve"]' in text
+
+
+def test_compose_wiring():
+    compose = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+    services = compose["services"]
+    assert {"olsf", "redis", "prometheus", "grafana"} <= set(services)
+    assert {"8080:8080", "50051:50051"} <= set(services["olsf"]["ports"])
+    assert services["olsf"]["environment"]["OLSF_REDIS_URL"] == "redis://redis:6379/0"
+    command = services["redis"]["command"]
+    assert command[command.index("--appendonly") + 1] == "yes"
+    prom_mount = next(v for v in services["prometheus"]["volumes"] if v.endswith("/etc/prometheus/prometheus.yml:ro"))
+    prom = yaml.safe_load((ROOT / prom_mount.split(":")[0]).read_text())
+    [job] = prom["scrape_configs"]
+    assert job["metrics_path"] == "/metrics" and job["static_configs"][0]["targets"] == ["olsf:8080"]
+    for volume in services["grafana"]["volumes"]:
+        assert (ROOT / volume.split(":")[0]).exists(), volume
+
+
+def test_dashboard_uses_exported_metrics():
+    dashboard = json.loads((ROOT / "deploy/grafana/dashboards/olsf-service.json").read_text())
+    datasource = yaml.safe_load((ROOT / "deploy/grafana/provisioning/datasources/prometheus.yml").read_text())["datasources"][0]
+    exported = exported_metrics()
+    used = set()
+    for panel in dashboard["panels"]:
+        assert panel["datasource"]["uid"] == datasource["uid"]
+        for target in panel["targets"]:
+            used |= set(re.findall(r"\bolsf_[a-z_]+", target["expr"]))
+    assert used and used <= exported, used - exported
+    assert {"olsf_assign_duration_seconds_bucket", "olsf_fallbacks_total"} <= used
