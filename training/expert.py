@@ -30,7 +30,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from simulator.instances import generate
-from training.stages.problems import OrderStageInput, RobotStageInput, ToteStageInput
+from training.stages.problems import OrderStageInput, RobotStageInput, StageTote, Task, ToteStageInput
 from training.stages.solve import STAGES, run_method, stage_input
 
 TRAIN_SEED_BASE = 10_000
@@ -47,6 +47,20 @@ def input_json(inp) -> dict:
         return {"tasks": [asdict(t) for t in inp.tasks], "robots": [[r, list(p)] for r, p in inp.robots],
                 "capacity": inp.capacity, "v_floor_mps": inp.v_floor_mps}  # fmt: skip
     raise TypeError(type(inp))
+
+
+def input_from_json(stage: str, data: dict):
+    """The inverse of :func:`input_json`: a record's stage input as the solvers take it."""
+    if stage == "order":
+        orders = tuple((o, frozenset(k)) for o, k in data["orders"])
+        return OrderStageInput(orders, tuple((s, n) for s, n in data["stations"]), data["waves"])
+    if stage == "tote":
+        bins = tuple(((b[0], b[1]), tuple((sku, units) for sku, units in lines)) for b, lines in data["bins"])
+        return ToteStageInput(bins, tuple(StageTote(t["id"], t["sku"], t["qty"], t["trip_s"]) for t in data["totes"]))
+    if stage == "robot":
+        tasks = tuple(Task(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"]) for t in data["tasks"])
+        return RobotStageInput(tasks, tuple((r, tuple(p)) for r, p in data["robots"]), data["capacity"], data["v_floor_mps"])
+    raise ValueError(f"unknown stage {stage!r}")
 
 
 def order_steps(inp: OrderStageInput, assignment: dict) -> list:

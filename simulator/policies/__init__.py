@@ -31,9 +31,14 @@ def _cpsat_rh(time_limit_s: float | None) -> Policy:
     return CpSatRollingPolicy() if time_limit_s is None else CpSatRollingPolicy(time_limit_s)
 
 
+def _bq(time_limit_s: float | None) -> Policy:
+    from heads.policy import BQPolicy  # needs onnxruntime and the models in model_store/
+
+    return BQPolicy()
+
+
 #: name -> factory(time_limit_s), the solve budget per stage for policies that solve (None: their default).
-#: Later parts (learned heads, remote service) add theirs.
-REGISTRY: dict[str, Callable[[float | None], Policy]] = {"r3": _r3, "g3": _g3, "csgh": _csgh, "cpsat-rh": _cpsat_rh}
+REGISTRY: dict[str, Callable[[float | None], Policy]] = {"r3": _r3, "g3": _g3, "csgh": _csgh, "cpsat-rh": _cpsat_rh, "bq": _bq}
 HEURISTICS = ("r3", "g3", "csgh")
 
 

@@ -14,7 +14,7 @@ from . import order_stage, robot_stage, tote_stage
 from .problems import SolveResult, order_stage_input, robot_stage_input, tote_stage_input
 
 STAGES = ("order", "tote", "robot")
-METHODS = ("exact", "r3", "g3", "csgh")
+METHODS = ("exact", "r3", "g3", "csgh", "bq")
 MODULES = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
 
 
@@ -28,16 +28,23 @@ def stage_input(instance: Instance, stage: str):
     return robot_stage_input(instance, tote_stage.solve_csgh(inp).solution["uses"])
 
 
-def run_method(stage: str, method: str, inp, time_limit_s: float = 10.0) -> SolveResult:
+def run_method(stage: str, method: str, inp, time_limit_s: float = 10.0, **bq) -> SolveResult:
+    """``bq`` takes ``system`` (which store folder), and optionally ``store``, ``beam``, ``model``."""
     module = MODULES[stage]
+    if method == "bq":
+        from heads.stage_solve import solve_bq  # needs onnxruntime and a trained head
+
+        return solve_bq(stage, inp, **bq)
     if method == "exact":
         return module.solve_exact(inp, time_limit_s)
     return module.METHODS[method](inp)
 
 
-def solve(instance: Instance, stage: str, method: str = "exact", time_limit_s: float = 10.0) -> SolveResult:
+def solve(instance: Instance, stage: str, method: str = "exact", time_limit_s: float = 10.0, **bq) -> SolveResult:
     if stage not in STAGES:
         raise ValueError(f"unknown stage {stage!r}; known: {', '.join(STAGES)}")
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
-    return run_method(stage, method, stage_input(instance, stage), time_limit_s)
+    if method == "bq":
+        bq.setdefault("system", instance.system)
+    return run_method(stage, method, stage_input(instance, stage), time_limit_s, **bq)

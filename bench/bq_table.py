@@ -1,0 +1,107 @@
+"""The small-scale table (the paper's Table 2 shape): policy heads against the expert.
+
+On the held-out validation records of ``data/expert`` (instances the heads never saw),
+per stage and system: the mean gap of each method's objective to the expert's (the CP-SAT
+optimum where proven; the manifest says how often), and the p50/p99 time per stage
+decision (one whole stage solution) of the ``bq`` head, greedy and with beam search.
+Gaps are on the stage's primary objective: tote moves (order and tote stages), makespan
+(robot stage).
+
+    python bench/bq_table.py [--store model_store] [--beam 4] [--limit N] [--out docs/results]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from heads.runtime import StageModel  # noqa: E402
+from heads.stage_solve import solve_bq  # noqa: E402
+from training.expert import input_from_json, read_records  # noqa: E402
+from training.stages.solve import STAGES, run_method  # noqa: E402
+
+HEURISTICS = ("r3", "g3", "csgh")
+
+
+def primary(stage: str, objective) -> float:
+    return float(objective[0] if isinstance(objective, (tuple, list)) else objective)
+
+
+def rows_for(system: str, stage: str, data: Path, store: str, beam: int, limit: int | None) -> list[dict]:
+    model = StageModel.load(store, system, stage)
+    rows = []
+    records = list(read_records(data / system / stage / "val.jsonl.gz"))[:limit]
+    for rec in tqdm(records, desc=f"{system}/{stage}", leave=False):
+        inp = input_from_json(stage, rec["input"])
+        expert = primary(stage, rec["objective"])
+        row = {"system": system, "stage": stage, "instance": rec["instance"], "seed": rec["seed"], "expert_status": rec["status"], "expert": expert}
+        for method in HEURISTICS:
+            row[method] = primary(stage, run_method(stage, method, inp).objective)
+        for name, width in (("bq", 1), (f"bq_beam{beam}", beam)):
+            started = time.perf_counter()
+            result = solve_bq(stage, inp, model, beam=width)
+            row[f"{name}_ms"] = 1000 * (time.perf_counter() - started)
+            row[name] = primary(stage, result.objective)
+        rows.append(row)
+    return rows
+
+
+def gap(rows: list[dict], method: str) -> float:
+    return 100 * float(np.mean([r[method] / r["expert"] - 1 if r["expert"] else 0.0 for r in rows]))
+
+
+def table(rows: list[dict], beam: int) -> str:
+    methods = [*HEURISTICS, "bq", f"bq_beam{beam}"]
+    lines = ["| system | stage | instances | expert proven | " + " | ".join(f"{m} gap %" for m in methods)
+             + " | bq p50 / p99 ms | beam p50 / p99 ms |",
+             "|---|---|---|---|" + "---|" * len(methods) + "---|---|"]  # fmt: skip
+    for system in sorted({r["system"] for r in rows}):
+        for stage in STAGES:
+            part = [r for r in rows if r["system"] == system and r["stage"] == stage]
+            if not part:
+                continue
+            proven = sum(r["expert_status"] == "OPTIMAL" for r in part) / len(part)
+            ms = np.array([r["bq_ms"] for r in part])
+            bms = np.array([r[f"bq_beam{beam}_ms"] for r in part])
+            lines.append(f"| {system} | {stage} | {len(part)} | {100 * proven:.0f}% | " + " | ".join(f"{gap(part, m):.2f}" for m in methods)
+                         + f" | {np.percentile(ms, 50):.1f} / {np.percentile(ms, 99):.1f} | {np.percentile(bms, 50):.1f} / {np.percentile(bms, 99):.1f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", default="data/expert")
+    parser.add_argument("--store", default="model_store")
+    parser.add_argument("--systems", default="hai,exotec")
+    parser.add_argument("--stages", default=",".join(STAGES))
+    parser.add_argument("--beam", type=int, default=4)
+    parser.add_argument("--limit", type=int, default=None, help="validation records per stage and system (default all)")
+    parser.add_argument("--out", default=None, help="write bq_table.md and bq_table_rows.csv here")
+    args = parser.parse_args()
+    rows = []
+    for system in args.systems.split(","):
+        for stage in args.stages.split(","):
+            rows += rows_for(system, stage, Path(args.data), args.store, args.beam, args.limit)
+    text = table(rows, args.beam)
+    print(text)
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "bq_table.md").write_text(text + "\n")
+        with open(out / "bq_table_rows.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,18 @@
+"""The one feature-and-mask module: remaining stage subproblems, their candidates and masks.
+
+Every caller (the simulator env, the imitation trainer, the ``bq`` policy behind the
+service) turns a stage state into an :class:`Observation` here and nowhere else:
+
+* :mod:`features.order`: fill the current bin (a station's free slots) with orders;
+* :mod:`features.tote`: choose the totes that cover the current (station, SKU) demand;
+* :mod:`features.robot`: build the current robot's route stop by stop.
+
+Each module holds a small mutable *subproblem* (the remaining problem after the actions
+so far: BQ-NCO's tail recursion), built either from a static stage input (training,
+``olsf solve --method bq``) or from a live :class:`~simulator.draft.DecisionDraft`
+(the online policy), an ``observe`` that lists candidates and features, and an ``apply``.
+"""
+
+from .observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
+
+__all__ = ["NO_ACTION", "SCHEMA_VERSION", "STAGES", "Observation"]

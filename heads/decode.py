@@ -1,0 +1,67 @@
+"""Decoding a stage subproblem with a policy head: greedy, or beam search.
+
+Steps with a single valid action are taken without asking the model. Beam search keeps
+the ``width`` partial solutions of highest summed log-probability, scores all of them in
+one batched model run per step (so a beam costs little more latency than greedy), and
+returns the finished solution that is best on the stage's own objective (``score``, lower
+is better), the greedy one included, so a wider beam is never worse than greedy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from .runtime import StageModel
+
+
+def greedy(sub, model: StageModel, deadline: float | None = None):
+    while not sub.done:
+        obs = sub.observe(model.k)
+        valid = np.flatnonzero(obs.mask)
+        choice = valid[0] if len(valid) == 1 else int(np.argmax(model.log_probs(obs, deadline)))
+        sub.apply(obs.keys[choice])
+    return sub
+
+
+def batch_feed(observations: list) -> dict[str, np.ndarray]:
+    n = max(len(o) for o in observations)
+    f = observations[0].cont.shape[1]
+    cont = np.zeros((len(observations), n, f), np.float32)
+    kind = np.zeros((len(observations), n), np.int64)
+    mask = np.zeros((len(observations), n), bool)
+    for r, o in enumerate(observations):
+        cont[r, : len(o)], kind[r, : len(o)], mask[r, : len(o)] = o.cont, o.kind, o.mask
+    return {"cont": cont, "kind": kind, "mask": mask}
+
+
+def beam(sub, model: StageModel, width: int, score: Callable, deadline: float | None = None):
+    if width <= 1:
+        return greedy(sub, model, deadline)
+    finished = [(score(s := greedy(sub.clone(), model, deadline)), 0.0, s)]
+    beams: list[tuple[float, object]] = [(0.0, sub)]
+    while beams:
+        expansions, asked = [], []
+        for logp, s in beams:
+            if s.done:
+                finished.append((score(s), -logp, s))
+                continue
+            obs = s.observe(model.k)
+            valid = np.flatnonzero(obs.mask)
+            if len(valid) == 1:
+                expansions.append((logp, s, obs.keys[valid[0]]))
+            else:
+                asked.append((logp, s, obs, valid))
+        if asked:
+            out = model.run(batch_feed([a[2] for a in asked]), deadline)
+            for (logp, s, obs, valid), lp in zip(asked, out):
+                for a in valid[np.argsort(-lp[valid], kind="stable")][:width]:
+                    expansions.append((logp + float(lp[a]), s, obs.keys[a]))
+        expansions.sort(key=lambda e: -e[0])
+        beams = []
+        for logp, s, key in expansions[:width]:
+            child = s.clone()
+            child.apply(key)
+            beams.append((logp, child))
+    return min(finished, key=lambda f: (f[0], f[1]))[2]

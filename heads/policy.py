@@ -1,0 +1,165 @@
+"""Policy ``bq``: the order, tote and robot heads in sequence, through onnxruntime.
+
+The epoch loop is C-SGH's (its active order pool, its transfer-first and return/hold
+rules, its task list); the three choices that C-SGH makes with hand-set scores are made by
+the learned heads instead, each on the remaining subproblem that the shared feature
+module builds from the decision draft:
+
+* order head: for each station with free slots (by id), which pool order fills the next
+  slot (a free slot is never left idle while orders wait);
+* tote head: for each uncovered SKU demand, which stored tote to fetch (a spare tote at
+  another station still goes first, as in C-SGH);
+* robot head: the idle robots' next trips over the task list, stop by stop, the robot with
+  the earliest clock first, up to ``capacity`` pickups each (one trip per epoch, so that
+  robots freed soon can take the rest).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from features import NO_ACTION
+from features.order import OrderSubproblem
+from features.robot import RobotSubproblem
+from features.tote import ToteSubproblem
+from simulator.draft import DecisionDraft
+from simulator.model import STORAGE, Decision, Instance, Stop
+from simulator.physics import handle_station_s, handle_storage_s, manhattan_m
+from simulator.policies.common import station_skus
+from simulator.policies.csgh import CSGHPolicy
+from simulator.state import StationState, WarehouseState
+
+from .runtime import StageModel
+from .store import DEFAULT_STORE
+
+STAGES = ("order", "tote", "robot")
+
+
+class _OnlineTask:
+    __slots__ = ("task", "pickup", "pickup_s", "dropoff", "dropoff_s", "origin_place", "dest_place")
+
+    def __init__(self, task, state: WarehouseState):
+        self.task = task
+        self.origin_place = state.place_of(task.tote)
+        self.dest_place = task.tote.home if task.dest == STORAGE else task.dest
+        model, layout = state.instance.robot_model, state.instance.layout
+        place_s = lambda p: handle_station_s(model) if isinstance(p, str) else handle_storage_s(model, layout, p)  # noqa: E731
+        self.pickup, self.pickup_s = task.origin, place_s(self.origin_place)
+        self.dropoff, self.dropoff_s = task.dest_point, place_s(self.dest_place)
+
+
+class BQPolicy(CSGHPolicy):
+    name = "bq"
+
+    def __init__(self, system: str | None = None, store: str | Path = DEFAULT_STORE, intra_op_threads: int = 1):
+        super().__init__()
+        self.store, self.threads = store, intra_op_threads
+        self.models: dict[str, StageModel] = {}
+        self.system = None
+        self.last_timing: dict[str, float] = {}
+        self._deadline: float | None = None
+        if system is not None:
+            self._load(system)
+
+    def _load(self, system: str) -> None:
+        if system != self.system:
+            self.models = {s: StageModel.load(self.store, system, s, intra_op_threads=self.threads) for s in STAGES}
+            self.system = system
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        self._load(instance.system)
+        self._instance = instance
+
+    def cancel(self) -> None:
+        for model in self.models.values():
+            model.cancel()
+
+    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+        self._deadline = deadline
+        self.last_timing = {s: 0.0 for s in STAGES}
+        return super().decide(state)
+
+    def _choose(self, stage: str, sub) -> object:
+        """One step of a head on ``sub``: the key of the chosen row."""
+        obs = sub.observe(self.models[stage].k)
+        valid = np.flatnonzero(obs.mask)
+        if len(valid) == 1:
+            return obs.keys[valid[0]]
+        started = time.perf_counter()
+        logp = self.models[stage].log_probs(obs, self._deadline)
+        self.last_timing[stage] += time.perf_counter() - started
+        return obs.keys[int(np.argmax(logp))]
+
+    # ---------------------------------------------------------- order head
+
+    def _open_orders(self, draft: DecisionDraft, pool: list) -> list:
+        state = draft.state
+        free = [s for s in sorted(state.stations.values(), key=lambda s: s.id) if draft.free_slots(s) > 0]
+        for k, station in enumerate(free):
+            if not pool:
+                break
+            by_id = {o.id: o for o in pool}
+            orders = [(o.id, frozenset(sku for sku, units in o.remaining.items() if units > 0)) for o in pool]
+            capacities = [station.spec.slots] + [draft.free_slots(s) for s in free[k + 1 :]]
+            sub = OrderSubproblem(orders, capacities, bin_skus=station_skus(draft, station),
+                                  filled=station.spec.slots - draft.free_slots(station), close_allowed=False)  # fmt: skip
+            while sub.slots_left > 0 and not sub.done:
+                key = self._choose("order", sub)
+                if key == NO_ACTION:
+                    break
+                sub.apply(key)
+                draft.open(key, station.id)
+                pool.remove(by_id[key])
+        return pool
+
+    # ----------------------------------------------------------- tote head
+
+    def _pick_tote(self, draft, station: StationState, sku: str, gap: int, spare, used):
+        state = draft.state
+        for tote in spare:  # C-SGH's rule: a spare tote elsewhere that covers the gap goes first
+            if tote.id not in used and tote.station != station.id and tote.qty >= gap:
+                return tote
+        candidates = [tid for tid in draft.available(sku) if tid not in used]
+        if not candidates:
+            return None
+        model, layout, point = state.instance.robot_model, state.instance.layout, station.spec.point
+        trip = {}
+        for tid in candidates:
+            home = state.totes[tid].home
+            travel = 2 * manhattan_m(layout.floor_point(home), point) / model.v_floor_mps
+            trip[tid] = {station.id: travel + 2 * handle_storage_s(model, layout, home) + 2 * handle_station_s(model)}
+        later = self._pool_units.get(sku, 0)
+        sub = ToteSubproblem([(station.id, station.id, sku, gap)], {t: (sku, state.totes[t].qty) for t in candidates}, trip, later={sku: later})
+        key = self._choose("tote", sub)
+        return None if key == NO_ACTION else state.totes[key]
+
+    def _tasks(self, draft: DecisionDraft, pool_demand: dict[str, int]):
+        units: dict[str, int] = {}
+        for order in draft.pending_orders():
+            for sku, qty in order.remaining.items():
+                units[sku] = units.get(sku, 0) + qty
+        self._pool_units = units
+        return super()._tasks(draft, pool_demand)
+
+    # ---------------------------------------------------------- robot head
+
+    def _assign(self, draft: DecisionDraft, robots: list[str], tasks: list) -> None:
+        state = draft.state
+        online = [_OnlineTask(t, state) for t in tasks]
+        sub = RobotSubproblem(online, [(r, state.robots[r].pos) for r in sorted(robots)], self._capacity, self._v,
+                              trip_limit=self._capacity)  # fmt: skip
+        while not sub.done:
+            sub.apply(self._choose("robot", sub))
+        for rid, route in sub.routes.items():
+            if not route:
+                continue
+            for action, i in route:
+                if action == "P" and not online[i].task.existing:
+                    draft.move(online[i].task.tote.id, online[i].task.dest)
+            stops = [Stop("load" if a == "P" else "unload", online[i].task.tote.id, online[i].origin_place if a == "P" else online[i].dest_place)
+                     for a, i in route]  # fmt: skip
+            draft.plan(rid, stops)

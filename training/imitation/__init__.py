@@ -1,0 +1,1 @@
+"""Imitation learning of the BQ-NCO policy heads from expert construction sequences."""

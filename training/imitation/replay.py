@@ -1,0 +1,82 @@
+"""Expert records replayed through the feature module into training samples.
+
+A record holds a stage input and the expert's action sequence; replaying it step by step
+gives the remaining subproblem before every action, which is exactly BQ-NCO's suffix
+augmentation: every suffix of every expert trajectory is a training instance of its own.
+Steps with a single valid action teach nothing and are applied without a sample; steps
+whose expert action was cut by the top-k bound are counted (the cost of the bound) and
+applied too.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from features import order, robot, tote
+from training.expert import input_from_json, read_records
+
+SUBPROBLEMS = {"order": order.OrderSubproblem, "tote": tote.ToteSubproblem, "robot": robot.RobotSubproblem}
+K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "robot": robot.K_DEFAULT}
+N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "robot": robot.N_FEATURES}
+COUPLING = {"order": order.COUPLING, "tote": tote.COUPLING, "robot": robot.COUPLING}
+
+
+@dataclass
+class Samples:
+    cont: list[np.ndarray] = field(default_factory=list)
+    kind: list[np.ndarray] = field(default_factory=list)
+    mask: list[np.ndarray] = field(default_factory=list)
+    target: list[np.ndarray] = field(default_factory=list)  # bool [n]: the equally good expert actions
+    steps: int = 0
+    forced: int = 0  # steps with one valid action
+    cut: int = 0  # steps whose expert action the top-k bound removed
+
+    def __len__(self) -> int:
+        return len(self.cont)
+
+
+def _expert_action(stage: str, step):
+    action, best = step
+    if stage == "tote":
+        return (action[0], action[1]), [t for t, _ in best]
+    if stage == "robot":
+        return (action if action == "END" else (action[0], action[1])), [a if a == "END" else tuple(a) for a in best]
+    return action, best
+
+
+def replay_record(stage: str, record: dict, k: int, out: Samples) -> None:
+    sub = SUBPROBLEMS[stage].from_input(input_from_json(stage, record["input"]))
+    steps = record["steps"]
+    if stage == "robot":  # per-robot routes, rebuilt in the construction's time order
+        steps = [[key, [key]] for key in robot.expert_in_time_order(sub, steps)]
+    for step in steps:
+        action, best = _expert_action(stage, step)
+        obs = sub.observe(k)
+        out.steps += 1
+        rows = sub.targets(obs, best)
+        if obs.mask.sum() <= 1:
+            out.forced += 1
+        elif not rows:
+            out.cut += 1
+        else:
+            target = np.zeros(len(obs), dtype=bool)
+            target[rows] = True
+            out.cont.append(obs.cont)
+            out.kind.append(obs.kind)
+            out.mask.append(obs.mask)
+            out.target.append(target)
+        if stage == "tote":
+            sub.apply(action[0], action[1])
+        else:
+            sub.apply(action)
+
+
+def load_samples(path, stage: str, k: int | None = None, limit: int | None = None) -> Samples:
+    out = Samples()
+    for i, record in enumerate(read_records(path)):
+        if limit is not None and i >= limit:
+            break
+        replay_record(stage, record, k or K_DEFAULTS[stage], out)
+    return out

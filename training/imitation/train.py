@@ -1,0 +1,169 @@
+"""``olsf train imitate``: one policy head learned from one stage's expert data.
+
+Reads top to bottom: replay the expert records into samples, fit the feature
+standardisation on the training samples, train with the multi-target cross-entropy plus
+the soft coupling term, keep the epoch with the best validation loss, export it to ONNX
+and write it to the model store with its manifest.
+
+Loss of a sample (paper, Methods: ``L_k = CE + lambda_k * ||I_pred - I_true||^2``):
+
+* ``CE = -log sum_{a in A*} p(a)``: the log-likelihood of the *set* ``A*`` of equally
+  optimal expert actions, so the head is not taught to prefer one arbitrary member;
+* ``I`` is the part of the action that the next stage receives as input (order stage: the
+  new SKUs a choice adds, which become tote demand; tote stage: whether the tote covers the
+  gap and its trip, which become robot work; see ``COUPLING`` in each feature module),
+  standardised; ``I_pred = sum_a p(a) I(a)``, ``I_true`` the mean over ``A*``. The robot
+  stage is last and has no coupling term.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from heads import store as model_store
+
+from .export import onnx_bytes
+from .model import PolicyHead
+from .replay import COUPLING, K_DEFAULTS, N_FEATURES, Samples, load_samples
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    stage: str
+    system: str
+    data: str = "data/expert"
+    epochs: int = 20
+    batch: int = 256
+    lr: float = 1e-3
+    coupling: float = 0.1  # lambda_k
+    k: int | None = None  # candidate bound (None: the feature module's default)
+    seed: int = 0
+    threads: int = 2
+    max_minutes: float = 30.0
+    limit: int | None = None  # records per split (tests, quick looks)
+
+
+def batches(samples: Samples, size: int, rng: np.random.Generator | None):
+    """Padded batches of similar length (shuffled when ``rng`` is given)."""
+    order = np.arange(len(samples)) if rng is None else rng.permutation(len(samples))
+    chunk = size * 32
+    for start in range(0, len(order), chunk):
+        part = sorted(order[start : start + chunk], key=lambda i: len(samples.cont[i]))
+        groups = [part[j : j + size] for j in range(0, len(part), size)]
+        if rng is not None:
+            rng.shuffle(groups)
+        for g in groups:
+            yield pad(samples, g)
+
+
+def pad(samples: Samples, idx) -> tuple[torch.Tensor, ...]:
+    n = max(len(samples.cont[i]) for i in idx)
+    f = samples.cont[idx[0]].shape[1]
+    cont = np.zeros((len(idx), n, f), np.float32)
+    kind = np.zeros((len(idx), n), np.int64)
+    mask = np.zeros((len(idx), n), bool)
+    target = np.zeros((len(idx), n), bool)
+    for r, i in enumerate(idx):
+        m = len(samples.cont[i])
+        cont[r, :m], kind[r, :m], mask[r, :m], target[r, :m] = samples.cont[i], samples.kind[i], samples.mask[i], samples.target[i]
+    return tuple(torch.from_numpy(a) for a in (cont, kind, mask, target))
+
+
+def standardisation(samples: Samples) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and deviation of every feature over the candidate rows (row 0 is all context)."""
+    rows = np.concatenate([c[1:] for c in samples.cont])
+    std = rows.std(axis=0)
+    return rows.mean(axis=0), np.where(std > 1e-6, std, 1.0)
+
+
+def loss_terms(model: PolicyHead, batch, coupling_cols: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    cont, kind, mask, target = batch
+    logp = model(cont, kind, mask)
+    ce = -torch.logsumexp(torch.where(target, logp, -1e9), dim=-1)
+    correct = target.gather(1, logp.argmax(dim=-1, keepdim=True)).squeeze(1).float()
+    if not coupling_cols:
+        return ce, torch.zeros_like(ce), correct
+    values = model.standardise(cont)[..., list(coupling_cols)]  # [b, n, c]
+    true_w = target.float() / target.float().sum(-1, keepdim=True)
+    gap = (logp.exp()[..., None] * values).sum(1) - (true_w[..., None] * values).sum(1)
+    return ce, (gap**2).sum(-1), correct
+
+
+def evaluate(model: PolicyHead, samples: Samples, cfg: TrainConfig) -> dict:
+    model.eval()
+    ce_sum = cp_sum = acc_sum = 0.0
+    with torch.no_grad():
+        for batch in batches(samples, 1024, None):
+            ce, cp, correct = loss_terms(model, batch, COUPLING[cfg.stage])
+            ce_sum, cp_sum, acc_sum = ce_sum + ce.sum().item(), cp_sum + cp.sum().item(), acc_sum + correct.sum().item()
+    n = max(len(samples), 1)
+    return {"ce": ce_sum / n, "coupling": cp_sum / n, "accuracy": acc_sum / n}
+
+
+def train(cfg: TrainConfig, *, store: str | Path = model_store.DEFAULT_STORE, checkpoints: str | Path = "runs/train",
+          version: str | None = None, progress: bool = True, command: str = "") -> dict:  # fmt: skip
+    started = time.perf_counter()
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.threads)
+    rng = np.random.default_rng(cfg.seed)
+    k = cfg.k or K_DEFAULTS[cfg.stage]
+    data = Path(cfg.data) / cfg.system
+    train_set = load_samples(data / cfg.stage / "train.jsonl.gz", cfg.stage, k, cfg.limit)
+    val_set = load_samples(data / cfg.stage / "val.jsonl.gz", cfg.stage, k, cfg.limit)
+    if not len(train_set) or not len(val_set):
+        raise ValueError(f"no training samples in {data / cfg.stage}: run `olsf expert` first")
+
+    model = PolicyHead(N_FEATURES[cfg.stage])
+    mean, std = standardisation(train_set)
+    model.mean.copy_(torch.from_numpy(mean))
+    model.std.copy_(torch.from_numpy(std))
+    optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    steps_per_epoch = -(-len(train_set) // cfg.batch)
+    schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
+
+    ckpt_dir = Path(checkpoints) / f"{cfg.system}-{cfg.stage}"
+    ckpt_dir.mkdir(parents=True, exist_ok=True)
+    best, history = None, []
+    bar = tqdm(range(cfg.epochs), desc=f"imitate {cfg.system}/{cfg.stage}", disable=not progress)
+    for epoch in bar:
+        model.train()
+        for batch in batches(train_set, cfg.batch, rng):
+            ce, cp, _ = loss_terms(model, batch, COUPLING[cfg.stage])
+            loss = (ce + cfg.coupling * cp).mean()
+            optimiser.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+            optimiser.step()
+            schedule.step()
+        val = evaluate(model, val_set, cfg)
+        history.append({"epoch": epoch, **{key: round(v, 5) for key, v in val.items()}})
+        bar.set_postfix(val_ce=f"{val['ce']:.3f}", val_acc=f"{val['accuracy']:.3f}")
+        if best is None or val["ce"] < best[0]:
+            best = (val["ce"], epoch, {key: v.clone() for key, v in model.state_dict().items()})
+            torch.save({"config": model.config, "state": best[2], "epoch": epoch, "train": asdict(cfg)}, ckpt_dir / "best.pt")
+        torch.save({"config": model.config, "state": model.state_dict(), "epoch": epoch, "train": asdict(cfg)}, ckpt_dir / "last.pt")
+        if (time.perf_counter() - started) / 60 > cfg.max_minutes:
+            break  # the time budget: keep the best epoch so far
+
+    model.load_state_dict(best[2])
+    final = {"train": evaluate(model, train_set, cfg), "val": evaluate(model, val_set, cfg)}
+    data_manifest_path = data / "manifest.json"
+    manifest = {
+        "command": command, "config": asdict(cfg), "k": k, "model": model.config, "best_epoch": best[1],
+        "epochs_run": len(history), "train_minutes": round((time.perf_counter() - started) / 60, 2),
+        "samples": {"train": len(train_set), "val": len(val_set)},
+        "replay": {"steps": train_set.steps, "forced": train_set.forced, "cut_by_k": train_set.cut,
+                   "val_cut_by_k": val_set.cut},
+        "metrics": {split: {key: round(v, 5) for key, v in m.items()} for split, m in final.items()},
+        "history": history,
+        "training_data": json.loads(data_manifest_path.read_text()) if data_manifest_path.exists() else None,
+    }  # fmt: skip
+    folder = model_store.save(store, cfg.system, cfg.stage, onnx_bytes(model), manifest, version)
+    return {"folder": str(folder), **{key: manifest[key] for key in ("best_epoch", "epochs_run", "train_minutes", "samples", "replay", "metrics")}}
