@@ -34,7 +34,7 @@ FAR = 10.0  # feature value for "no other robot"
 
 
 class _Robot:
-    __slots__ = ("id", "pos", "clock", "onboard", "picks", "working")
+    __slots__ = ("clock", "id", "onboard", "picks", "pos", "working")
 
     def __init__(self, rid: str, pos):
         self.id, self.pos, self.clock, self.onboard, self.picks, self.working = rid, tuple(pos), 0.0, [], 0, True

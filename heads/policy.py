@@ -22,13 +22,15 @@ from pathlib import Path
 import numpy as np
 
 from features import NO_ACTION
-from features.order import OrderSubproblem
-from features.robot import RobotSubproblem
-from features.tote import ToteSubproblem
+from features.online import (
+    OnlineTask,
+    order_subproblem,
+    robot_subproblem,
+    tote_subproblem,
+    waiting_demand,
+)
 from simulator.draft import DecisionDraft
-from simulator.model import STORAGE, Decision, Instance, Stop
-from simulator.physics import handle_station_s, handle_storage_s, manhattan_m
-from simulator.policies.common import station_skus
+from simulator.model import Decision, Instance, Stop
 from simulator.policies.csgh import CSGHPolicy
 from simulator.state import StationState, WarehouseState
 
@@ -36,19 +38,6 @@ from .runtime import StageModel
 from .store import DEFAULT_STORE
 
 STAGES = ("order", "tote", "robot")
-
-
-class _OnlineTask:
-    __slots__ = ("task", "pickup", "pickup_s", "dropoff", "dropoff_s", "origin_place", "dest_place")
-
-    def __init__(self, task, state: WarehouseState):
-        self.task = task
-        self.origin_place = state.place_of(task.tote)
-        self.dest_place = task.tote.home if task.dest == STORAGE else task.dest
-        model, layout = state.instance.robot_model, state.instance.layout
-        place_s = lambda p: handle_station_s(model) if isinstance(p, str) else handle_storage_s(model, layout, p)  # noqa: E731
-        self.pickup, self.pickup_s = task.origin, place_s(self.origin_place)
-        self.dropoff, self.dropoff_s = task.dest_point, place_s(self.dest_place)
 
 
 class BQPolicy(CSGHPolicy):
@@ -103,10 +92,7 @@ class BQPolicy(CSGHPolicy):
             if not pool:
                 break
             by_id = {o.id: o for o in pool}
-            orders = [(o.id, frozenset(sku for sku, units in o.remaining.items() if units > 0)) for o in pool]
-            capacities = [station.spec.slots] + [draft.free_slots(s) for s in free[k + 1 :]]
-            sub = OrderSubproblem(orders, capacities, bin_skus=station_skus(draft, station),
-                                  filled=station.spec.slots - draft.free_slots(station), close_allowed=False)  # fmt: skip
+            sub = order_subproblem(draft, station, pool, [draft.free_slots(s) for s in free[k + 1 :]])
             while sub.slots_left > 0 and not sub.done:
                 key = self._choose("order", sub)
                 if key == NO_ACTION:
@@ -126,40 +112,27 @@ class BQPolicy(CSGHPolicy):
         candidates = [tid for tid in draft.available(sku) if tid not in used]
         if not candidates:
             return None
-        model, layout, point = state.instance.robot_model, state.instance.layout, station.spec.point
-        trip = {}
-        for tid in candidates:
-            home = state.totes[tid].home
-            travel = 2 * manhattan_m(layout.floor_point(home), point) / model.v_floor_mps
-            trip[tid] = {station.id: travel + 2 * handle_storage_s(model, layout, home) + 2 * handle_station_s(model)}
-        later = self._pool_units.get(sku, 0)
-        sub = ToteSubproblem([(station.id, station.id, sku, gap)], {t: (sku, state.totes[t].qty) for t in candidates}, trip, later={sku: later})
+        sub = tote_subproblem(draft, station, sku, gap, candidates, self._waiting.get(sku, 0))
         key = self._choose("tote", sub)
         return None if key == NO_ACTION else state.totes[key]
 
     def _tasks(self, draft: DecisionDraft, pool_demand: dict[str, int]):
-        units: dict[str, int] = {}
-        for order in draft.pending_orders():
-            for sku, qty in order.remaining.items():
-                units[sku] = units.get(sku, 0) + qty
-        self._pool_units = units
+        self._waiting = waiting_demand(draft)
         return super()._tasks(draft, pool_demand)
 
     # ---------------------------------------------------------- robot head
 
     def _assign(self, draft: DecisionDraft, robots: list[str], tasks: list) -> None:
-        state = draft.state
-        online = [_OnlineTask(t, state) for t in tasks]
-        sub = RobotSubproblem(online, [(r, state.robots[r].pos) for r in sorted(robots)], self._capacity, self._v,
-                              trip_limit=self._capacity)  # fmt: skip
+        online = [OnlineTask(draft.state, t.tote, t.dest, existing=t.existing) for t in tasks]
+        sub = robot_subproblem(draft, robots, online)
         while not sub.done:
             sub.apply(self._choose("robot", sub))
         for rid, route in sub.routes.items():
             if not route:
                 continue
             for action, i in route:
-                if action == "P" and not online[i].task.existing:
-                    draft.move(online[i].task.tote.id, online[i].task.dest)
-            stops = [Stop("load" if a == "P" else "unload", online[i].task.tote.id, online[i].origin_place if a == "P" else online[i].dest_place)
+                if action == "P" and not online[i].existing:
+                    draft.move(online[i].tote.id, online[i].dest)
+            stops = [Stop("load", online[i].tote.id, online[i].origin_place) if a == "P" else Stop("unload", online[i].tote.id, online[i].dest_place)
                      for a, i in route]  # fmt: skip
             draft.plan(rid, stops)

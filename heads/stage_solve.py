@@ -8,7 +8,14 @@ from pathlib import Path
 from features.order import OrderSubproblem
 from features.robot import RobotSubproblem
 from features.tote import ToteSubproblem
-from training.stages.problems import SolveResult, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
+from training.stages.problems import (
+    SolveResult,
+    check_order,
+    check_tote,
+    evaluate_order,
+    evaluate_robot,
+    evaluate_tote,
+)
 
 from . import decode
 from .runtime import StageModel
