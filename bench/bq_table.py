@@ -7,7 +7,7 @@ decision (one whole stage solution) of the ``bq`` head, greedy and with beam sea
 Gaps are on the stage's primary objective: tote moves (order and tote stages), makespan
 (robot stage).
 
-    python bench/bq_table.py [--store model_store] [--beam 4] [--limit N] [--out docs/results]
+    python bench/bq_table.py [--store model_store] [--beam 4] [--limit N] [--k K] [--out docs/results]
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from heads.runtime import StageModel  # noqa: E402
-from heads.stage_solve import solve_bq  # noqa: E402
-from training.expert import input_from_json, read_records  # noqa: E402
-from training.stages.solve import STAGES, run_method  # noqa: E402
+from heads.runtime import StageModel
+from heads.stage_solve import solve_bq
+from training.expert import input_from_json, read_records
+from training.stages.solve import STAGES, run_method
 
 HEURISTICS = ("r3", "g3", "csgh")
 
@@ -35,8 +35,10 @@ def primary(stage: str, objective) -> float:
     return float(objective[0] if isinstance(objective, (tuple, list)) else objective)
 
 
-def rows_for(system: str, stage: str, data: Path, store: str, beam: int, limit: int | None) -> list[dict]:
+def rows_for(system: str, stage: str, data: Path, store: str, beam: int, limit: int | None, k: int | None = None) -> list[dict]:
     model = StageModel.load(store, system, stage)
+    if k is not None:  # decode with another candidate bound than the model was trained with
+        model.k = k
     rows = []
     records = list(read_records(data / system / stage / "val.jsonl.gz"))[:limit]
     for rec in tqdm(records, desc=f"{system}/{stage}", leave=False):
@@ -84,12 +86,13 @@ def main() -> int:
     parser.add_argument("--stages", default=",".join(STAGES))
     parser.add_argument("--beam", type=int, default=4)
     parser.add_argument("--limit", type=int, default=None, help="validation records per stage and system (default all)")
+    parser.add_argument("--k", type=int, default=None, help="candidate bound at decoding (default: the model's)")
     parser.add_argument("--out", default=None, help="write bq_table.md and bq_table_rows.csv here")
     args = parser.parse_args()
     rows = []
     for system in args.systems.split(","):
         for stage in args.stages.split(","):
-            rows += rows_for(system, stage, Path(args.data), args.store, args.beam, args.limit)
+            rows += rows_for(system, stage, Path(args.data), args.store, args.beam, args.limit, args.k)
     text = table(rows, args.beam)
     print(text)
     if args.out:

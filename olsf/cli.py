@@ -13,6 +13,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from heads.store import DEFAULT_STORE, ModelStoreError
 from simulator import instance_io, instances
 from simulator.feasibility import InfeasibleDecision
 from simulator.model import SYSTEMS
@@ -111,7 +112,7 @@ def cmd_bench(args) -> int:
     jobs = [Job(n, s, p, seed, args.time_limit) for s in systems for n in names for seed in seeds for p in policies]
     workers = args.workers or os.cpu_count() or 1
     rows = run_bench(jobs, workers=workers, progress=not args.quiet)
-    command = "olsf " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
     table = write_outputs(rows, Path(args.out), names, systems, policies, command)
     print(table.read_text())
     print(f"results in {args.out}/ (results.csv, table.md)")
@@ -124,8 +125,11 @@ def cmd_solve(args) -> int:
 
     if args.time_limit <= 0:
         raise UsageError("--time-limit must be > 0 seconds")
+    if args.beam < 1:
+        raise UsageError("--beam must be >= 1")
     inst = load_instance(args.instance, system=args.system, seed=args.seed)
-    result = solve(inst, args.stage, args.method, args.time_limit)
+    bq = {"beam": args.beam, "store": args.store} if args.method == "bq" else {}
+    result = solve(inst, args.stage, args.method, args.time_limit, **bq)
     if args.json:
         print(json.dumps(result.to_json()))
     else:
@@ -154,6 +158,31 @@ def cmd_serve(args) -> int:
         where = ".".join(str(p) for p in first["loc"]) or "settings"
         raise UsageError(f"{where}: {first['msg']}") from None
     serve(settings)
+    return 0
+
+
+def cmd_train_imitate(args) -> int:
+    try:
+        from training.imitation.train import TrainConfig, train
+    except ImportError as exc:
+        raise UsageError(f"olsf train needs the train extra (pip install '.[train]'): {exc}") from None
+    for name in ("epochs", "batch", "threads"):
+        if getattr(args, name) < 1:
+            raise UsageError(f"--{name} must be >= 1")
+    if args.lr <= 0 or args.coupling < 0 or args.max_minutes <= 0 or (args.k is not None and args.k < 1):
+        raise UsageError("--lr and --max-minutes must be > 0, --coupling >= 0, --k >= 1")
+    if not (Path(args.data) / args.system / args.stage / "train.jsonl.gz").is_file():
+        raise UsageError(f"--data: no {args.system}/{args.stage}/train.jsonl.gz under {args.data} (make it with `olsf expert`)")
+    cfg = TrainConfig(args.stage, args.system, data=args.data, epochs=args.epochs, batch=args.batch, lr=args.lr,
+                      coupling=args.coupling, k=args.k, seed=args.seed, threads=args.threads,
+                      max_minutes=args.max_minutes, limit=args.limit)  # fmt: skip
+    command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
+    out = train(cfg, store=args.store, checkpoints=args.checkpoints, version=args.version, progress=not args.quiet, command=command)
+    val, replay = out["metrics"]["val"], out["replay"]
+    print(f"{args.system}/{args.stage}: {out['samples']['train']} training samples ({replay['forced']} forced steps skipped, "
+          f"{replay['cut_by_k']} cut by k), {out['epochs_run']} epochs in {out['train_minutes']} min, best epoch {out['best_epoch']}")
+    print(f"validation: accuracy {val['accuracy']:.4f}, cross-entropy {val['ce']:.4f}, coupling {val['coupling']:.4f}")
+    print(f"model written to {out['folder']} (now current)")
     return 0
 
 
@@ -210,8 +239,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("solve", help="solve one decision stage of an instance, exactly or with a stage heuristic")
     p.add_argument("instance", metavar="INSTANCE", help="instance set name (S-3) or instance JSON file")
     p.add_argument("--stage", choices=("order", "tote", "robot"), required=True, help="decision stage (docs/stages.md)")
-    p.add_argument("--method", choices=("exact", "r3", "g3", "csgh"), default="exact", help="method (default exact: CP-SAT)")
+    p.add_argument("--method", choices=("exact", "r3", "g3", "csgh", "bq"), default="exact",
+                   help="method (default exact: CP-SAT; bq: the learned head of the stage)")
     p.add_argument("--time-limit", type=float, default=10.0, help="seconds for the exact solver (default 10)")
+    p.add_argument("--beam", type=int, default=1, help="with --method bq: beam width (default 1: greedy)")
+    p.add_argument("--store", default=str(DEFAULT_STORE), help="with --method bq: the model store (default model_store/)")
     p.add_argument("--system", choices=SYSTEMS, default=None, help="robot system for a set name (default hai)")
     p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
@@ -226,6 +258,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     p.add_argument("--out", default="runs/expert", help="output folder (default runs/expert)")
     p.set_defaults(func=cmd_expert)
+
+    p = sub.add_parser("train", help="train policies (imitate: a BQ-NCO head from expert data)")
+    train_sub = p.add_subparsers(dest="train_command", required=True, metavar="KIND")
+    p = train_sub.add_parser("imitate", help="imitation-learn one stage's policy head and export it to the model store")
+    p.add_argument("--stage", choices=("order", "tote", "robot"), required=True, help="decision stage")
+    p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
+    p.add_argument("--data", default="data/expert", help="expert data folder (default data/expert)")
+    p.add_argument("--epochs", type=int, default=20, help="epochs (default 20)")
+    p.add_argument("--batch", type=int, default=256, help="batch size (default 256)")
+    p.add_argument("--lr", type=float, default=1e-3, help="peak learning rate, one-cycle schedule (default 1e-3)")
+    p.add_argument("--coupling", type=float, default=0.1, help="lambda of the soft coupling term (default 0.1)")
+    p.add_argument("--k", type=int, default=None, help="candidate bound (default: the stage's, order 32, tote 16, robot 24)")
+    p.add_argument("--seed", type=int, default=0, help="seed of initialisation and shuffling (default 0)")
+    p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
+    p.add_argument("--max-minutes", type=float, default=30.0, help="stop after the epoch that passes this (default 30)")
+    p.add_argument("--limit", type=int, default=None, help="use only the first N records of each split (quick runs)")
+    p.add_argument("--store", default=str(DEFAULT_STORE), help="model store (default model_store/)")
+    p.add_argument("--version", default=None, help="version name (default: the next integer)")
+    p.add_argument("--checkpoints", default="runs/train", help="checkpoint folder (default runs/train)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_train_imitate)
 
     p = sub.add_parser("bench", help="run policies over instance sets, systems and seeds; write a CSV and a table")
     p.add_argument("--instances", default="L-1..L-15", help="sets, e.g. L-1..L-15 or S-1,S-3 (default L-1..L-15)")
@@ -243,9 +296,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.argv = sys.argv[1:] if argv is None else list(argv)  # recorded with results, as typed
     try:
         return args.func(args)
-    except (instance_io.InstanceError, instances.UnknownInstanceSet, UnknownPolicy, UsageError) as exc:
+    except (instance_io.InstanceError, instances.UnknownInstanceSet, UnknownPolicy, UsageError, ModelStoreError) as exc:
         print(f"olsf: error: {exc}", file=sys.stderr)
         return BAD_INPUT
     except (InfeasibleDecision, Stall) as exc:

@@ -5,9 +5,10 @@ kind) to 128 and ReLU, three Transformer encoder layers with ReZero residuals
 (``x + a * f(x)``, ``a`` starting at 0, so training starts from the identity and needs no
 warm-up or layer norm), a linear score per candidate and a masked log-softmax.
 
-Heads: 8 of width 16. 128 does not divide into the paper's 12; 8 x 16 keeps the usual
-head width of 16 with no projection back, and on our candidate sets (at most ~33 rows)
-more heads bought nothing in a quick trial while costing latency.
+Heads: 8 of width 16. 128 does not divide into the paper's 12 heads; 12 heads would need
+widths of 10.67, or 12 x 16 = 192 projected back to 128, which adds a third more attention
+work per layer for no reason we could name on candidate sets of a few dozen rows. 8 x 16
+splits 128 exactly, with the common head width of 16 and no extra projection.
 
 Attention is written out (no ``nn.MultiheadAttention``) so that the ONNX graph is plain
 MatMul/Softmax with a dynamic candidate axis. Invalid rows neither attend nor are

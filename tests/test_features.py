@@ -1,0 +1,142 @@
+"""The feature-and-mask module: masks, merging, the top-k bound, and replay of the experts.
+
+Replaying an expert's actions through a stage subproblem must rebuild the expert's own
+solution (same objective): that is what makes the subproblem a faithful remaining
+problem for the heads to learn on.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from features import NO_ACTION
+from features.order import OrderSubproblem
+from features.robot import RobotSubproblem, expert_in_time_order
+from features.tote import ToteSubproblem
+from training.expert import input_from_json, read_records
+from training.imitation.replay import N_FEATURES, SUBPROBLEMS, Samples, replay_record
+from training.stages.problems import Task, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
+
+SYSTEMS = ("hai", "exotec")
+STAGES = ("order", "tote", "robot")
+
+
+def records(system: str, stage: str, n: int = 12) -> list[dict]:
+    return list(itertools.islice(read_records(f"data/expert/{system}/{stage}/val.jsonl.gz"), n))
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+@pytest.mark.parametrize("stage", STAGES)
+def test_expert_replay_rebuilds_the_expert_solution(system, stage):
+    for rec in records(system, stage):
+        inp = input_from_json(stage, rec["input"])
+        sub = SUBPROBLEMS[stage].from_input(inp)
+        steps = rec["steps"]
+        if stage == "robot":
+            steps = [[k, [k]] for k in expert_in_time_order(sub, steps)]
+        for action, _ in steps:
+            obs = sub.observe()
+            assert obs.keys[0] == NO_ACTION and obs.mask.any()
+            if stage == "tote":
+                sub.apply(action[0], action[1])
+            else:
+                sub.apply(action if action in ("CLOSE", "END") else tuple(action) if stage == "robot" else action)
+        assert sub.done
+        if stage == "order":
+            assignment = sub.assignment(inp.bins)
+            check_order(inp, assignment)
+            assert evaluate_order(inp, assignment) == rec["objective"]
+        elif stage == "tote":
+            check_tote(inp, sub.uses)
+            assert evaluate_tote(inp, sub.uses)[0] == rec["objective"]
+        else:
+            assert evaluate_robot(inp, sub.routes) == pytest.approx(rec["objective"], abs=1e-3)
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+@pytest.mark.parametrize("stage", STAGES)
+def test_observations_are_well_formed(system, stage):
+    out = Samples()
+    for rec in records(system, stage, 6):
+        replay_record(stage, rec, 8, out)
+    assert len(out) > 0
+    for cont, kind, mask, target in zip(out.cont, out.kind, out.mask, out.target):
+        assert cont.shape == (len(kind), N_FEATURES[stage]) and cont.dtype == np.float32
+        assert np.isfinite(cont).all()
+        assert kind[0] == 0 and (kind[1:] > 0).all()
+        assert mask.any() and mask.sum() >= 2  # samples are the steps with a real choice
+        assert target.any() and not (target & ~mask).any()  # expert actions are always valid
+        if stage != "robot":
+            assert len(kind) <= 8 + 1  # the top-k bound (robot drops come on top of k pickups)
+
+
+def test_identical_orders_merge_into_one_candidate_with_a_count():
+    orders = [("O1", frozenset("AB")), ("O2", frozenset("AB")), ("O3", frozenset("C")), ("O4", frozenset("AB"))]
+    obs = OrderSubproblem(orders, [2, 2]).observe()
+    assert obs.keys == (NO_ACTION, "O3", "O1") or obs.keys == (NO_ACTION, "O1", "O3")
+    row = obs.index("O1")
+    assert obs.cont[row, 4] == pytest.approx(math.log1p(3))
+
+
+def test_top_k_keeps_the_fewest_new_skus_and_reports_the_cut():
+    orders = [(f"O{i}", frozenset(f"S{j}" for j in range(i + 1))) for i in range(6)]
+    sub = OrderSubproblem(orders, [3, 3, 3], bin_skus={"S0", "S1"})
+    obs = sub.observe(k=2)
+    assert obs.keys == (NO_ACTION, "O1", "O0") and obs.cut == 4  # O1 adds nothing and shares more
+
+
+def test_close_is_masked_when_the_rest_would_not_fit():
+    orders = [(f"O{i}", frozenset({f"S{i}"})) for i in range(4)]
+    sub = OrderSubproblem(orders, [2, 2])
+    assert not sub.observe().mask[0]  # 4 orders, 2 slots after this bin
+    sub.apply("O0")
+    sub.apply("O1")
+    obs = sub.observe()
+    assert obs.mask.tolist() == [True] + [False] * (len(obs) - 1)  # the bin is full: only close
+
+
+def test_online_order_stage_never_closes_a_free_slot():
+    sub = OrderSubproblem([("O1", frozenset("A"))], [2, 2], close_allowed=False)
+    assert sub.observe().mask.tolist() == [False, True]
+
+
+def test_tote_candidates_merge_equal_totes_and_skip_is_valid_only_without_stock():
+    totes = {"T1": ("A", 5), "T2": ("A", 5), "T3": ("A", 2), "T4": ("B", 9)}
+    trip = {t: {"W0": 30.0} for t in totes}
+    sub = ToteSubproblem([(("W0", 0), "W0", "A", 4)], totes, trip)
+    obs = sub.observe()
+    assert set(obs.keys) == {NO_ACTION, "T1", "T3"} and not obs.mask[0]
+    sub.apply("T1")
+    assert sub.done and sub.uses == [(("W0", 0), "T1", 4)]
+    empty = ToteSubproblem([(("W0", 0), "W0", "C", 1)], totes, trip)
+    assert empty.observe().mask.tolist() == [True]
+
+
+def test_robot_stage_moves_the_earliest_robot_and_the_last_one_cannot_quit():
+    tasks = [Task("T1", (0.0, 0.0), 5.0, (10.0, 0.0), 5.0), Task("T2", (20.0, 0.0), 5.0, (10.0, 0.0), 5.0)]
+    sub = RobotSubproblem(tasks, [("R0", (0.0, 0.0)), ("R1", (20.0, 0.0))], capacity=1, v_floor_mps=1.0)
+    assert sub.current.id == "R0"
+    sub.apply(("P", 0))
+    assert sub.current.id == "R1"  # R0's clock moved on
+    sub.apply("END")
+    obs = sub.observe()
+    assert not obs.mask[0]  # R0 is the last working robot and still holds a tote
+    sub.apply(("D", 0))
+    assert not sub.observe().mask[0]  # T2 is left: the last robot must take it
+    for key in (("P", 1), ("D", 1)):
+        sub.apply(key)
+    assert sub.done and sub.routes == {"R0": [("P", 0), ("D", 0), ("P", 1), ("D", 1)], "R1": []}
+
+
+def test_clones_do_not_share_state():
+    for stage in STAGES:
+        rec = records("hai", stage, 1)[0]
+        sub = SUBPROBLEMS[stage].from_input(input_from_json(stage, rec["input"]))
+        twin = sub.clone()
+        obs = twin.observe()
+        twin.apply(obs.keys[int(np.flatnonzero(obs.mask)[-1])])
+        assert sub.observe().keys == obs.keys

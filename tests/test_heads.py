@@ -1,0 +1,166 @@
+"""Policy heads: ONNX parity with PyTorch, the model store, decoding, the bq policy and method.
+
+Models here are tiny ones trained by the real training code on a few expert records, so
+the tests check the machinery, not the shipped models' quality (BENCHMARKS.md does that).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import time
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+ort = pytest.importorskip("onnxruntime")
+
+from features import SCHEMA_VERSION  # noqa: E402
+from heads import decode  # noqa: E402
+from heads import store as model_store  # noqa: E402
+from heads.policy import BQPolicy  # noqa: E402
+from heads.runtime import DeadlineExceeded, StageModel  # noqa: E402
+from heads.stage_solve import BUILD, solve_bq  # noqa: E402
+from olsf.cli import main  # noqa: E402
+from simulator.instances import generate  # noqa: E402
+from simulator.warehouse import Simulation  # noqa: E402
+from trace_checker import check_trace  # noqa: E402
+from training.expert import input_from_json, read_records  # noqa: E402
+from training.imitation.export import onnx_bytes  # noqa: E402
+from training.imitation.model import PolicyHead  # noqa: E402
+from training.imitation.replay import N_FEATURES, Samples, replay_record  # noqa: E402
+from training.imitation.train import TrainConfig, train  # noqa: E402
+
+SYSTEMS = ("hai", "exotec")
+STAGES = ("order", "tote", "robot")
+
+
+@pytest.fixture(scope="session")
+def tiny_store(tmp_path_factory):
+    store = tmp_path_factory.mktemp("store")
+    for system in SYSTEMS:
+        for stage in STAGES:
+            train(TrainConfig(stage, system, epochs=1, limit=15, threads=1), store=store,
+                  checkpoints=tmp_path_factory.mktemp("ckpt"), progress=False)  # fmt: skip
+    return store
+
+
+def val_inputs(system: str, stage: str, n: int):
+    for rec in itertools.islice(read_records(f"data/expert/{system}/{stage}/val.jsonl.gz"), n):
+        yield rec, input_from_json(stage, rec["input"])
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_onnx_matches_pytorch_on_200_states(stage):
+    torch.manual_seed(3)
+    model = PolicyHead(N_FEATURES[stage]).eval()
+    for layer in model.layers:  # trained models have non-zero residual gates; make the layers count
+        layer.alpha.data.uniform_(0.3, 1.0)
+    model.mean.uniform_(-1, 1)
+    model.std.uniform_(0.5, 2)
+    session = ort.InferenceSession(onnx_bytes(model), providers=["CPUExecutionProvider"])
+    samples = Samples()
+    for rec, _ in val_inputs("hai", stage, 40):
+        replay_record(stage, rec, 24, samples)
+        if len(samples) >= 200:
+            break
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for i in range(200):  # real states, features jittered so that no two look alike
+        cont = samples.cont[i % len(samples)] * rng.uniform(0.5, 1.5, size=samples.cont[i % len(samples)].shape).astype(np.float32)
+        kind, mask = samples.kind[i % len(samples)], samples.mask[i % len(samples)]
+        got = session.run(None, {"cont": cont[None], "kind": kind[None], "mask": mask[None]})[0][0]
+        with torch.no_grad():
+            want = model(torch.from_numpy(cont[None]), torch.from_numpy(kind[None]), torch.from_numpy(mask[None]))[0].numpy()
+        worst = max(worst, float(np.abs(got - want)[mask].max()))
+        assert np.all(got[~mask] < -1e8)
+    assert worst <= 1e-4
+
+
+def test_store_round_trip_and_refusals(tmp_path):
+    data, manifest = b"not really onnx", {"k": 4}
+    folder = model_store.save(tmp_path, "hai", "order", data, manifest)
+    assert folder.name == "1" and (folder.parent / "current").read_text().strip() == "1"
+    got, meta = model_store.load(tmp_path, "hai", "order")
+    assert got == data and meta["feature_schema"] == SCHEMA_VERSION and meta["sha256"] == model_store.sha256(data)
+    assert model_store.save(tmp_path, "hai", "order", data, manifest).name == "2"
+
+    meta_path = folder / "manifest.json"
+    meta["feature_schema"] = "olsf-features/0"
+    meta_path.write_text(json.dumps(meta))
+    with pytest.raises(model_store.ModelStoreError, match="feature schema 'olsf-features/0'.*retrain"):
+        model_store.load(tmp_path, "hai", "order", "1")
+    meta["feature_schema"] = SCHEMA_VERSION
+    meta_path.write_text(json.dumps(meta))
+    (folder / "model.onnx").write_bytes(b"tampered")
+    with pytest.raises(model_store.ModelStoreError, match="sha256"):
+        model_store.load(tmp_path, "hai", "order", "1")
+    with pytest.raises(model_store.ModelStoreError, match="olsf train imitate --stage robot --system exotec"):
+        model_store.load(tmp_path, "exotec", "robot")
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+@pytest.mark.parametrize("stage", STAGES)
+def test_bq_method_gives_feasible_solutions_and_beam_is_never_worse(tiny_store, system, stage):
+    model = StageModel.load(tiny_store, system, stage)
+    for rec, inp in val_inputs(system, stage, 4):
+        greedy = solve_bq(stage, inp, model)  # solve_bq checks feasibility with the stage's own checker
+        wide = solve_bq(stage, inp, model, beam=3)
+        assert wide.objective <= greedy.objective + 1e-9
+        assert greedy.objective >= rec["objective"] - 1e-6 or rec["status"] != "OPTIMAL"  # nothing beats a proven optimum
+
+
+def test_decoding_is_deterministic(tiny_store):
+    model = StageModel.load(tiny_store, "hai", "order")
+    rec, inp = next(val_inputs("hai", "order", 1))
+    runs = [solve_bq("order", inp, model, beam=b).solution for b in (1, 1, 3, 3)]
+    assert runs[0] == runs[1] and runs[2] == runs[3]
+
+
+def test_a_passed_deadline_stops_decoding(tiny_store):
+    model = StageModel.load(tiny_store, "hai", "robot")
+    _, inp = next(val_inputs("hai", "robot", 1))
+    sub, _ = BUILD["robot"](inp)
+    with pytest.raises(DeadlineExceeded):
+        decode.greedy(sub, model, deadline=time.monotonic() - 1.0)
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_bq_policy_runs_episodes_that_pass_the_trace_checker(tiny_store, tmp_path, system):
+    for name in ("S-2", "L-1"):
+        sim = Simulation(generate(name, system, 5), BQPolicy(store=tiny_store), seed=5, trace=True)
+        summary = sim.run()
+        path = tmp_path / f"{name}-{system}.jsonl"
+        sim.write_trace(path)
+        assert check_trace(path)["z_final"] == summary["z_final"]
+        again = Simulation(generate(name, system, 5), BQPolicy(store=tiny_store), seed=5).run()
+        assert again["z_final"] == summary["z_final"] and again["makespan_s"] == summary["makespan_s"]
+
+
+def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):
+    store = tmp_path / "store"
+    argv = ["train", "imitate", "--stage", "tote", "--system", "exotec", "--epochs", "1", "--limit", "10",
+            "--store", str(store), "--checkpoints", str(tmp_path / "ckpt"), "--quiet", "--threads", "1"]  # fmt: skip
+    assert main(argv) == 0
+    assert "model written to" in capsys.readouterr().out
+    data, manifest = model_store.load(store, "exotec", "tote")
+    assert manifest["command"].startswith("olsf train imitate") and manifest["samples"]["train"] > 0
+    assert manifest["training_data"]["format"] == "olsf-expert/1"
+    StageModel(data, manifest)  # onnxruntime accepts it
+
+
+def test_train_imitate_bad_input_names_the_option(tmp_path, capsys):
+    assert main(["train", "imitate", "--stage", "tote", "--system", "hai", "--epochs", "0"]) == 2
+    assert "--epochs" in capsys.readouterr().err
+    assert main(["train", "imitate", "--stage", "tote", "--system", "hai", "--data", str(tmp_path)]) == 2
+    assert "--data" in capsys.readouterr().err
+
+
+def test_solve_method_bq_from_the_command_line(tiny_store, capsys):
+    assert main(["solve", "S-3", "--stage", "order", "--method", "bq", "--store", str(tiny_store), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["method"] == "bq" and out["objective"] > 0
+    assert main(["solve", "S-3", "--stage", "order", "--method", "bq", "--beam", "0"]) == 2
+    assert main(["solve", "S-3", "--stage", "robot", "--method", "bq", "--store", "/nonexistent"]) == 2
+    assert "olsf train imitate" in capsys.readouterr().err
