@@ -1,29 +1,59 @@
 """The multi-agent RL view of the simulator: a PettingZoo ``ParallelEnv``.
 
-Agents, one per decision stage of PROBLEM.md section 3:
+Candidates, features and masks come from the one feature-and-mask module
+(:mod:`features`, through the live-draft builders of :mod:`features.online`); this module
+only chooses which stage subproblem each agent faces, pads its observation to a fixed
+size and applies the chosen row. Agents, one per decision stage of PROBLEM.md section 3:
 
-* ``order``: opens one pending order at a station with a free slot;
-* ``tote``: sends one tote to a station (retrieval or transfer) or back to storage;
-* ``robot``: gives one idle robot one tote move that waits for a robot.
+* ``order``: the first station (by id) with a free slot; the order subproblem over the
+  pending orders, first come first served, the later stations' free slots as the later
+  bins (``close_allowed=True``). Row ``i > 0`` opens that order there.
+* ``tote``: the first uncovered (station, SKU) demand (stations by id, with buffer room;
+  SKUs sorted) that a stored tote can serve; the tote subproblem over the stored totes of
+  the SKU, the waiting orders' units as later demand. Row ``i > 0`` sends that tote there.
+  A demand no stored tote serves is skipped: it waits for a return rather than block the
+  demands after it.
+* ``robot``: the moves waiting for a robot as tasks, the idle robots; the robot
+  subproblem with one pickup per route (``trip_limit=1``), whose current robot is the
+  first idle one by id. Row ``i > 0`` gives that robot that tote move.
 
-Each agent sees up to ``k_candidates`` candidate actions built from the state with a
-:class:`~simulator.draft.DecisionDraft`, ranked by a cheap score; action ``0`` is "no
-action" (always valid), action ``i`` is candidate ``i - 1``. The mask marks the valid ones.
+Returns: after the agents' actions, every step sends home each tote that
+``DecisionDraft.leaving_candidates`` lists (no open order, this step's too, needs it),
+unless it has units of a SKU that orders waiting for a slot need and its station still has
+buffer room (R3's return rule with C-SGH's hold). So tote decisions are deliveries only,
+and every episode can finish.
 
-Step semantics: one env step is one sub-decision at the current decision epoch. The three
-actions are applied in the order order -> tote -> robot into one draft; each choice is
-first checked against its agent's candidates recomputed on the draft as the earlier agents
-left it, and a choice no longer among them (say, a return of a tote that the order just
-opened needs) counts as no action. A masked action is an error (``ValueError``). The draft's decision is then submitted
-and the next step stays at the same epoch. When no agent acted, the simulation runs to
-the next epoch. The episode terminates when the warehouse is finished; it is truncated
-at ``max_steps``, or when no agent acted while nothing is scheduled (a stall).
+Row 0 is the stage's "no action", valid where the features module's mask says (the env
+adds no mask rule of its own, so a head trained here learns the module's masks): the order
+agent may pass only where the waiting orders fit the later stations' free slots
+(``close_allowed``), the tote agent never while it has a demand, the robot agent never
+while a move waits for an idle robot (``trip_limit``). An agent with nothing to
+decide sees row 0 alone, valid, with zero features, so no row set is ever fully masked;
+the simulation advances when a step decides nothing.
+
+Observation of an agent whose stage has ``F`` continuous features per row (the stage
+module's ``N_FEATURES``), with ``k = k_candidates``: ``"observation"``, float32 of shape
+``((k + 1) * (F + 1),)``, row ``r`` at ``[r * (F + 1), (r + 1) * (F + 1))`` holding ``kind``
+(0 no action, then the stage's candidate kinds) and the ``F`` raw features (unbounded: the
+model standardises them); ``"action_mask"``, int8 of ``k + 1``. Rows past the subproblem's
+are zero and masked. ``candidate_keys(agent)`` says what rows 1.. mean; ``view(agent).obs``
+is the module's unpadded :class:`~features.Observation`.
+
+``state()``: :data:`GLOBAL` (raw counts and the time in seconds), then the three padded
+observations in agent order.
+
+Step semantics: one env step is one sub-decision per agent at the current decision epoch.
+The three actions are applied in the order order -> tote -> robot into one draft; each
+choice is first checked against its agent's view recomputed on the draft as the earlier
+agents left it, and a choice no longer among its valid rows (say, the order just opened
+put a new demand first) counts as no action. A masked action is an error
+(``ValueError``). The draft's decision, returns included, is then submitted and the next
+step stays at the same epoch. When the decision is empty, the simulation runs to the next
+epoch. The episode terminates when the warehouse is finished; it is truncated at
+``max_steps``, or when nothing was decided while nothing is scheduled (a stall).
 
 Reward: one shared team reward, minus the tote journeys completed during the step, so the
 undiscounted return of an episode is ``-z_final``.
-
-Features are normalised to [0, 1]. They live in the small pure functions below, each
-taking a draft and returning ranked :class:`Candidate` rows.
 """
 
 from __future__ import annotations
@@ -34,139 +64,82 @@ import gymnasium
 import numpy as np
 from pettingzoo.utils.env import ParallelEnv
 
+from features import STAGES, Observation
+from features import order as order_stage
+from features import robot as robot_stage
+from features import tote as tote_stage
+from features.online import (
+    OnlineTask,
+    order_subproblem,
+    robot_subproblem,
+    tote_subproblem,
+    waiting_demand,
+)
+
 from . import instances
 from .draft import DecisionDraft
 from .model import STORAGE, Instance, System
-from .physics import manhattan_m
-from .policies.common import fcfs_key, nearest_tote, plan
-from .state import ToteState, WarehouseState
+from .policies.common import fcfs_key, plan
+from .state import WarehouseState
 from .warehouse import Simulation, Stall
 
-AGENTS = ("order", "tote", "robot")
-N_FEATURES = 6  # per candidate
-N_GLOBAL = 9  # global features at the head of state()
-QTY_SCALE = 30.0  # units: the largest tote of the generator
-TIME_SCALE_S = 3600.0  # sim time t is encoded as t / (t + scale)
-WAIT_SCALE_S = 600.0
+AGENTS = STAGES
+N_FEATURES = {"order": order_stage.N_FEATURES, "tote": tote_stage.N_FEATURES, "robot": robot_stage.N_FEATURES}
+GLOBAL = ("now_s", "pending", "open", "done", "idle_robots", "totes_away", "moves_waiting", "free_slots", "buffer_room")
 
 
 @dataclass(frozen=True, slots=True)
-class Candidate:
-    key: tuple[str, str]  # (order, station), (tote, dest) or (robot, tote)
-    rank: tuple  # lower first
-    features: tuple[float, ...]
+class View:
+    """One agent's sub-decision on a draft: the features module's observation, if any, and
+    the env's key of each row after row 0: (order, station), (tote, station) or (robot, tote)."""
+
+    obs: Observation | None  # None: nothing to decide
+    keys: tuple = ()
+
+    def valid(self) -> set:
+        return set() if self.obs is None else {key for key, ok in zip(self.keys, self.obs.mask[1:]) if ok}
 
 
-@dataclass(frozen=True, slots=True)
-class Scales:
-    """Instance-wide normalisers."""
-
-    dist_m: float  # Manhattan span of the floor
-    levels: int
-    robots: int
-    totes: int
-    orders: int
-
-    @classmethod
-    def of(cls, instance: Instance) -> Scales:
-        lay = instance.layout
-        xs = [0.0, (lay.bays - 1) * lay.pitch_m] + [s.x_m for s in lay.stations] + [r.x_m for r in instance.robots]
-        ys = [0.0, (lay.aisles - 1) * lay.pitch_m] + [s.y_m for s in lay.stations] + [r.y_m for r in instance.robots]
-        span = (max(xs) - min(xs)) + (max(ys) - min(ys))
-        return cls(max(span, 1.0), max(lay.levels - 1, 1), len(instance.robots), len(instance.totes), max(len(instance.orders), 1))
+def _stations(draft: DecisionDraft):
+    return sorted(draft.state.stations.values(), key=lambda s: s.id)
 
 
-def _squash(x: float, scale: float) -> float:
-    return x / (x + scale)
+def order_view(draft: DecisionDraft, k: int) -> View:
+    free = [s for s in _stations(draft) if draft.free_slots(s) > 0]
+    if not free:
+        return View(None)
+    station, pool = free[0], sorted(draft.pending_orders(), key=fcfs_key)
+    obs = order_subproblem(draft, station, pool, [draft.free_slots(s) for s in free[1:]], close_allowed=True).observe(k)
+    return View(obs, tuple((oid, station.id) for oid in obs.keys[1:]))
 
 
-# ------------------------------------------------------------------ candidates
-
-
-def order_candidates(draft: DecisionDraft, sc: Scales) -> list[Candidate]:
-    """(pending order, station with a free slot); affinity 2 per SKU supplied there, 1 per SKU needed."""
-    state = draft.state
-    out = []
-    for station in state.stations.values():
-        free = draft.free_slots(station)
-        if free <= 0:
-            continue
-        supplied = draft.supplied_skus(station)
-        for order in draft.pending_orders():
-            skus = [sku for sku, units in order.remaining.items() if units > 0]
-            affinity = sum(2 if sku in supplied else 1 if draft.need(station, sku) > 0 else 0 for sku in skus)
-            features = (
-                affinity / (2.0 * max(len(skus), 1)),
-                len(skus) / 10.0,
-                sum(order.remaining.values()) / QTY_SCALE,
-                order.order.priority / 2.0,
-                _squash(max(state.now - order.order.arrival_s, 0.0), WAIT_SCALE_S),
-                free / station.spec.slots,
-            )
-            out.append(Candidate((order.id, station.id), (-affinity, fcfs_key(order), station.id), features))
-    return sorted(out, key=lambda c: c.rank)
-
-
-def _tote_candidate(state: WarehouseState, sc: Scales, tote: ToteState, dest: str, gap: int) -> Candidate:
-    origin = state.place_of(tote)
-    dest_place = tote.home if dest == STORAGE else dest
-    dist = manhattan_m(state.point_of(origin), state.point_of(dest_place))
-    kind = 2 if dest == STORAGE else 0 if tote.where == "station" else 1  # transfer, retrieval, return
-    level = 0 if isinstance(origin, str) else origin[2]
-    features = (dist / sc.dist_m, level / sc.levels, tote.qty / QTY_SCALE, float(kind == 0), float(kind == 2), gap / QTY_SCALE)
-    return Candidate((tote.id, dest), (kind, dist, tote.id, dest), features)
-
-
-def tote_candidates(draft: DecisionDraft, sc: Scales) -> list[Candidate]:
-    """Deliveries for uncovered demand (nearest stored tote, or a spare tote elsewhere) and returns.
-
-    Ranked transfers first (a transfer saves a return and a retrieval), then retrievals,
-    then returns; nearer first within each kind.
-    """
-    state = draft.state
-    spare = {sid: draft.leaving_candidates(s) for sid, s in state.stations.items()}
-    out = []
-    for station in state.stations.values():
+def tote_view(draft: DecisionDraft, k: int) -> View:
+    later = waiting_demand(draft)
+    for station in _stations(draft):
         if draft.buffer_room(station) <= 0:
             continue
         for sku, gap in sorted(draft.uncovered(station).items()):
-            tote = nearest_tote(draft, sku, station.spec.point)
-            if tote is not None:
-                out.append(_tote_candidate(state, sc, tote, station.id, gap))
-            for sid, totes in spare.items():
-                if sid != station.id:
-                    out.extend(_tote_candidate(state, sc, t, station.id, gap) for t in totes if t.sku == sku and t.qty > 0)
-    for totes in spare.values():
-        out.extend(_tote_candidate(state, sc, t, STORAGE, 0) for t in totes)
-    return sorted(out, key=lambda c: c.rank)
+            stored = draft.available(sku)
+            if stored:
+                obs = tote_subproblem(draft, station, sku, gap, stored, later.get(sku, 0)).observe(k)
+                return View(obs, tuple((tid, station.id) for tid in obs.keys[1:]))
+    return View(None)
 
 
-def robot_candidates(draft: DecisionDraft, sc: Scales) -> list[Candidate]:
-    """(idle robot, tote move waiting for a robot), nearest load point first."""
+def robot_view(draft: DecisionDraft, k: int) -> View:
     state = draft.state
-    out = []
-    for rid in draft.idle_robots():
-        pos = state.robots[rid].pos
-        for tid, move in draft.waiting_moves.items():
-            origin, dest = draft.endpoints(move)
-            to_origin = manhattan_m(pos, state.point_of(origin))
-            tote = state.totes[tid]
-            features = (
-                to_origin / sc.dist_m,
-                manhattan_m(state.point_of(origin), state.point_of(dest)) / sc.dist_m,
-                (0 if isinstance(origin, str) else origin[2]) / sc.levels,
-                float(move.dest == STORAGE),
-                float(tote.where == "station" and move.dest != STORAGE),
-                tote.qty / QTY_SCALE,
-            )
-            out.append(Candidate((rid, tid), (to_origin, rid, tid), features))
-    return sorted(out, key=lambda c: c.rank)
+    tasks = [OnlineTask(state, state.totes[tid], move.dest, existing=True) for tid, move in draft.waiting_moves.items()]
+    sub = robot_subproblem(draft, draft.idle_robots(), tasks, trip_limit=1)
+    if sub.done:  # no idle robot or no waiting move
+        return View(None)
+    obs = sub.observe(k)
+    return View(obs, tuple((sub.current.id, tasks[i].tote.id) for _, i in obs.keys[1:]))  # pickups only: nothing on board
 
 
-CANDIDATES = {"order": order_candidates, "tote": tote_candidates, "robot": robot_candidates}
+VIEWS = {"order": order_view, "tote": tote_view, "robot": robot_view}
 
 
-def apply_candidate(agent: str, draft: DecisionDraft, key: tuple[str, str]) -> None:
+def apply_key(agent: str, draft: DecisionDraft, key: tuple[str, str]) -> None:
     if agent == "order":
         draft.open(*key)
     elif agent == "tote":
@@ -175,38 +148,55 @@ def apply_candidate(agent: str, draft: DecisionDraft, key: tuple[str, str]) -> N
         plan(draft, key[0], [key[1]])
 
 
-def encode(cands: list[Candidate], k: int) -> dict[str, np.ndarray]:
-    """The top ``k`` candidates as one flat feature vector, zero-padded, and the action mask."""
-    obs = np.zeros((k, N_FEATURES), dtype=np.float32)
-    for i, c in enumerate(cands[:k]):
-        obs[i] = c.features
+def send_home(draft: DecisionDraft) -> None:
+    """The env's return rule (module docstring)."""
+    wanted = waiting_demand(draft)
+    for station in _stations(draft):
+        hold = draft.buffer_room(station) > 0
+        for tote in draft.leaving_candidates(station):
+            if not (hold and tote.qty > 0 and wanted.get(tote.sku, 0) > 0):
+                draft.move(tote.id, STORAGE)
+
+
+def pad(view: View, n_features: int, k: int) -> dict[str, np.ndarray]:
+    """A view as the fixed-size PettingZoo observation of the module docstring."""
+    rows = np.zeros((k + 1, n_features + 1), dtype=np.float32)
     mask = np.zeros(k + 1, dtype=np.int8)
-    mask[: 1 + min(len(cands), k)] = 1
-    return {"observation": np.clip(obs, 0.0, 1.0).reshape(-1), "action_mask": mask}
+    if view.obs is None:
+        mask[0] = 1
+    else:
+        n = len(view.obs)
+        rows[:n, 0] = view.obs.kind
+        rows[:n, 1:] = view.obs.cont
+        mask[:n] = view.obs.mask
+    return {"observation": rows.reshape(-1), "action_mask": mask}
 
 
-def global_features(state: WarehouseState, sc: Scales) -> np.ndarray:
+def global_counts(state: WarehouseState) -> np.ndarray:
+    """The figures named by :data:`GLOBAL`, raw."""
     stations = list(state.stations.values())
-    open_orders = sum(len(s.open_orders) for s in stations)
-    values = [
-        _squash(state.now, TIME_SCALE_S),
-        len(state.pending) / sc.orders,
-        open_orders / sc.orders,
-        state.orders_done / sc.orders,
-        len(state.idle_robots) / max(sc.robots, 1),
-        state.totes_away / max(sc.totes, 1),
-        _squash(len(state.unassigned), max(sc.robots, 1)),
-        float(np.mean([s.free_slots / s.spec.slots for s in stations])),
-        float(np.mean([max(s.buffer_room, 0) / s.spec.buffer for s in stations])),
-    ]
-    return np.clip(np.asarray(values, dtype=np.float32), 0.0, 1.0)
+    return np.array([
+        state.now,
+        len(state.pending),
+        sum(len(s.open_orders) for s in stations),
+        state.orders_done,
+        len(state.idle_robots),
+        state.totes_away,
+        len(state.unassigned),
+        sum(s.free_slots for s in stations),
+        sum(max(s.buffer_room, 0) for s in stations),
+    ], dtype=np.float32)  # fmt: skip
+
+
+def _unbounded(size: int) -> gymnasium.spaces.Box:
+    return gymnasium.spaces.Box(-np.inf, np.inf, (size,), np.float32)  # raw features: the model standardises
 
 
 # ------------------------------------------------------------------ the env
 
 
 class WarehouseParallelEnv(ParallelEnv):
-    metadata = {"name": "olsf_warehouse_v0", "render_modes": []}
+    metadata = {"name": "olsf_warehouse_v1", "render_modes": []}
 
     def __init__(
         self,
@@ -230,11 +220,14 @@ class WarehouseParallelEnv(ParallelEnv):
         self.render_mode = render_mode
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
-        obs_box = gymnasium.spaces.Box(0.0, 1.0, (k_candidates * N_FEATURES,), np.float32)
-        mask_box = gymnasium.spaces.Box(0, 1, (k_candidates + 1,), np.int8)
-        self.observation_spaces = {a: gymnasium.spaces.Dict({"observation": obs_box, "action_mask": mask_box}) for a in AGENTS}
-        self.action_spaces = {a: gymnasium.spaces.Discrete(k_candidates + 1) for a in AGENTS}
-        self.state_space = gymnasium.spaces.Box(0.0, 1.0, (N_GLOBAL + len(AGENTS) * k_candidates * N_FEATURES,), np.float32)
+        rows = k_candidates + 1
+        width = {a: rows * (N_FEATURES[a] + 1) for a in AGENTS}
+        mask_box = gymnasium.spaces.Box(0, 1, (rows,), np.int8)
+        self.observation_spaces = {
+            a: gymnasium.spaces.Dict({"observation": _unbounded(width[a]), "action_mask": mask_box}) for a in AGENTS
+        }
+        self.action_spaces = {a: gymnasium.spaces.Discrete(rows) for a in AGENTS}
+        self.state_space = _unbounded(len(GLOBAL) + sum(width.values()))
         self.sim: Simulation | None = None
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Dict:
@@ -249,7 +242,6 @@ class WarehouseParallelEnv(ParallelEnv):
         seed = 0 if seed is None else seed
         inst = self.fixed_instance if self.fixed_instance is not None else instances.generate(self.instance_name, self.system, seed)
         self.sim = Simulation(inst, None, seed=seed)
-        self._scales = Scales.of(inst)
         self._steps = 0
         self._stalled = False
         self.agents = list(self.possible_agents)
@@ -265,9 +257,10 @@ class WarehouseParallelEnv(ParallelEnv):
         z_before = self.z
         draft = DecisionDraft(self.sim.state)
         for agent in AGENTS:
-            cand = chosen[agent]
-            if cand is not None and any(c.key == cand.key for c in CANDIDATES[agent](draft, self._scales)):
-                apply_candidate(agent, draft, cand.key)
+            key = chosen[agent]
+            if key is not None and key in VIEWS[agent](draft, self.k).valid():
+                apply_key(agent, draft, key)
+        send_home(draft)
         decision = draft.decision()
         terminated = truncated = False
         if not decision.empty:
@@ -295,17 +288,22 @@ class WarehouseParallelEnv(ParallelEnv):
             infos,
         )
 
-    def _chosen(self, agent: str, action) -> Candidate | None:
+    def _chosen(self, agent: str, action) -> tuple[str, str] | None:
         a = int(action)
-        if not self.action_spaces[agent].contains(a) or self._masks[agent][a] == 0:
-            raise ValueError(f"agent {agent!r}: action {a} is not valid (mask {self._masks[agent].tolist()})")
-        return None if a == 0 else self._cands[agent][a - 1]
+        mask = self._padded[agent]["action_mask"]
+        if not self.action_spaces[agent].contains(a) or mask[a] == 0:
+            raise ValueError(f"agent {agent!r}: action {a} is not valid (mask {mask.tolist()})")
+        return None if a == 0 else self._views[agent].keys[a - 1]
 
     # ------------------------------------------------------------ views
 
     def candidate_keys(self, agent: str) -> list[tuple[str, str]]:
-        """What actions 1.. mean now: (order, station), (tote, dest) or (robot, tote)."""
-        return [c.key for c in self._cands[agent]]
+        """What actions 1.. mean now: (order, station), (tote, station) or (robot, tote)."""
+        return list(self._views[agent].keys)
+
+    def view(self, agent: str) -> View:
+        """The agent's current view, with the features module's unpadded observation."""
+        return self._views[agent]
 
     @property
     def z(self) -> int:
@@ -314,20 +312,19 @@ class WarehouseParallelEnv(ParallelEnv):
 
     def _observe(self) -> None:
         draft = DecisionDraft(self.sim.state)
-        self._cands = {agent: CANDIDATES[agent](draft, self._scales)[: self.k] for agent in AGENTS}
-        self._encoded = {agent: encode(self._cands[agent], self.k) for agent in AGENTS}
-        self._masks = {agent: self._encoded[agent]["action_mask"] for agent in AGENTS}
+        self._views = {agent: VIEWS[agent](draft, self.k) for agent in AGENTS}
+        self._padded = {agent: pad(self._views[agent], N_FEATURES[agent], self.k) for agent in AGENTS}
+        self._global = global_counts(self.sim.state)
 
     def _observations(self) -> dict[str, dict[str, np.ndarray]]:
-        return {agent: {k: v.copy() for k, v in self._encoded[agent].items()} for agent in self.agents}
+        return {agent: {k: v.copy() for k, v in self._padded[agent].items()} for agent in self.agents}
 
     def _infos(self) -> dict[str, dict]:
         info = {"sim_time": self.sim.state.now, "z": self.z, "steps": self._steps, "stalled": self._stalled}
         return {agent: dict(info) for agent in self.agents}
 
     def state(self) -> np.ndarray:
-        parts = [global_features(self.sim.state, self._scales)] + [self._encoded[a]["observation"] for a in AGENTS]
-        return np.concatenate(parts).astype(np.float32)
+        return np.concatenate([self._global] + [self._padded[a]["observation"] for a in AGENTS])
 
     def render(self) -> None:
         return None
