@@ -9,7 +9,15 @@ from __future__ import annotations
 from typing import Any
 
 from simulator import events as ev
-from simulator.model import Decision, Order, OrderLine, OrderOpen, RobotPlan, Stop, ToteMove
+from simulator.model import (
+    Decision,
+    Order,
+    OrderLine,
+    OrderOpen,
+    RobotPlan,
+    Stop,
+    ToteMove,
+)
 
 from . import schemas
 
@@ -91,9 +99,10 @@ def decision_from_json(data: dict[str, Any]) -> Decision:
     return Decision(
         tuple(OrderOpen(o["order"], o["station"]) for o in data.get("open_orders", ())),
         tuple(ToteMove(m["tote"], m["dest"]) for m in data.get("tote_moves", ())),
-        tuple(
-            RobotPlan(p["robot"], tuple(Stop(s["action"], s["tote"], s["station"] if s.get("station") is not None else tuple(s["loc"]))
-                                        for s in p["stops"]))  # fmt: skip
-            for p in data.get("robot_plans", ())
-        ),
+        tuple(RobotPlan(p["robot"], tuple(_stop_from_json(s) for s in p["stops"])) for p in data.get("robot_plans", ())),
     )
+
+
+def _stop_from_json(stop: dict[str, Any]) -> Stop:
+    place = stop["station"] if stop.get("station") is not None else tuple(stop["loc"])
+    return Stop(stop["action"], stop["tote"], place)

@@ -10,6 +10,7 @@ a conflict. A rejected request changes nothing: the state is rebuilt from the lo
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import logging
@@ -27,7 +28,14 @@ from . import codec, schemas
 from .errors import Conflict, Invalid, NotFound, ServiceError
 from .events import LiveState, apply_decision, apply_event
 from .metrics import Metrics
-from .policies import DEADLINE_ERRORS, FALLBACK, Policies, PolicyFactory, Watchdog, build_policies
+from .policies import (
+    DEADLINE_ERRORS,
+    FALLBACK,
+    Policies,
+    PolicyFactory,
+    Watchdog,
+    build_policies,
+)
 from .store import Store, StoredWarehouse
 
 log = logging.getLogger("olsf.service")
@@ -95,6 +103,16 @@ def _replay(state: LiveState, entry: Entry, policies: Policies | None = None) ->
         apply_decision(state, entry.decision)
 
 
+def _keep_out_of_gc() -> None:
+    """The live state is long-lived: move it out of the cyclic collector's generations.
+
+    A full collection scans every tracked object; with a few L-15 warehouses in memory that
+    stalls every request in flight for tens of milliseconds. Frozen objects are still freed
+    by reference counting.
+    """
+    gc.freeze()
+
+
 def _digest(request) -> str:
     body = request.model_dump(mode="json", exclude={"request_id"})
     return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
@@ -121,6 +139,7 @@ class DecisionService:
         t0 = time.perf_counter()
         for stored in self.store.load_all():
             self.warehouses[stored.warehouse_id] = self._restore(stored)
+        _keep_out_of_gc()
         self.ready = True
         if self.warehouses:
             log.info("recovered %d warehouses in %.2f s", len(self.warehouses), time.perf_counter() - t0)
@@ -166,6 +185,7 @@ class DecisionService:
             else:
                 self.store.register(warehouse_id, registration, request.request_id, record)
                 self.warehouses[warehouse_id] = warehouse
+            _keep_out_of_gc()
             return response
 
     def report(self, warehouse_id: str, request: schemas.EventsRequest) -> schemas.EventsResponse:

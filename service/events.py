@@ -15,7 +15,13 @@ from simulator import events as ev
 from simulator import transitions
 from simulator.feasibility import InfeasibleDecision, check
 from simulator.model import Decision, Instance, Order
-from simulator.state import OrderState, RobotState, StationState, ToteState, WarehouseState
+from simulator.state import (
+    OrderState,
+    RobotState,
+    StationState,
+    ToteState,
+    WarehouseState,
+)
 
 from .errors import Conflict, Invalid
 
@@ -221,4 +227,4 @@ def apply_decision(state: LiveState, decision: Decision) -> None:
         transitions.give_plan(state, plan)
 
 
-__all__ = ["LiveState", "apply_event", "apply_decision", "InfeasibleDecision"]
+__all__ = ["InfeasibleDecision", "LiveState", "apply_decision", "apply_event"]

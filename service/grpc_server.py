@@ -126,7 +126,9 @@ _WAREHOUSE_ID = TypeAdapter(schemas.WarehouseId)
 
 def start_grpc(service: DecisionService, host: str, port: int, *, api_key: str | None = None, workers: int = 32):
     """Start the gRPC server; returns it and the port it listens on (``port=0``: a free one)."""
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"))
+    limit = 64 * 2**20  # as REST: an L-15 instance is about 0.6 MB
+    server = grpc.server(futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"),
+                         options=[("grpc.max_receive_message_length", limit), ("grpc.max_send_message_length", limit)])  # fmt: skip
     pb_grpc.add_DecisionServiceServicer_to_server(DecisionServicer(service, api_key), server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)

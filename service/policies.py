@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from simulator.model import Decision, Instance
-from simulator.policies import make_policy
+from simulator.policies import REGISTRY, UnknownPolicy, make_policy
 from simulator.policies.base import Policy
 from simulator.policies.csgh import CSGHPolicy
 from simulator.state import WarehouseState
@@ -69,19 +69,22 @@ class Policies:
 
 
 def default_factory(settings: Settings) -> PolicyFactory:
+    """Builds ``settings.policy``; an unknown name fails here, when the service starts."""
     name = settings.policy
+    if name != "bq" and name not in REGISTRY:
+        raise UnknownPolicy(f"unknown policy {name!r} (OLSF_POLICY); known: bq, {', '.join(REGISTRY)}")
 
     def build(instance: Instance) -> Policy:
-        if name == "bq":
-            try:
-                from heads.policy import BQPolicy
-            except ImportError as exc:
-                raise PolicyMissing(f"the bq policy is not installed ({exc})") from None
-            try:
-                return BQPolicy(instance.system, store=settings.model_store, intra_op_threads=settings.intra_op_threads)
-            except ValueError as exc:  # heads.store.ModelStoreError: a model missing or of another schema
-                raise PolicyMissing(str(exc)) from None
-        return make_policy(name)
+        if name != "bq":
+            return make_policy(name)
+        try:
+            from heads.policy import BQPolicy
+        except ImportError as exc:
+            raise PolicyMissing(f"the bq policy is not installed ({exc})") from None
+        try:
+            return BQPolicy(instance.system, store=settings.model_store, intra_op_threads=settings.intra_op_threads)
+        except Exception as exc:  # heads.store.ModelStoreError (a model missing, another schema), or a model onnxruntime refuses
+            raise PolicyMissing(f"the bq models cannot be loaded: {exc}") from None
 
     return build
 
@@ -110,6 +113,7 @@ class Watchdog:
         self._heap: list[tuple[float, int]] = []
         self._callbacks: dict[int, Callable[[], None]] = {}
         self._seq = itertools.count()
+        self._running: int | None = None
         self._thread = threading.Thread(target=self._run, name="olsf-watchdog", daemon=True)
         self._thread.start()
 
@@ -122,8 +126,12 @@ class Watchdog:
             return token
 
     def disarm(self, token: int) -> None:
+        """After this returns the callback will not run (and is not running): a late cancel
+        can never hit the next request's run."""
         with self._cv:
             self._callbacks.pop(token, None)
+            while self._running == token:
+                self._cv.wait()
 
     def _run(self) -> None:
         while True:
@@ -137,8 +145,14 @@ class Watchdog:
                     continue
                 heapq.heappop(self._heap)
                 callback = self._callbacks.pop(token, None)
-            if callback is not None:
-                try:
-                    callback()
-                except Exception:  # a failing cancel must not kill the watchdog
-                    log.exception("cancelling a policy run failed")
+                self._running = token if callback is not None else None
+            if callback is None:
+                continue
+            try:
+                callback()
+            except Exception:  # a failing cancel must not kill the watchdog
+                log.exception("cancelling a policy run failed")
+            finally:
+                with self._cv:
+                    self._running = None
+                    self._cv.notify_all()

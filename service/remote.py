@@ -13,6 +13,8 @@ the same request_id, so a retry never applies anything twice.
 from __future__ import annotations
 
 import dataclasses
+import http.client
+import json
 import re
 import time
 import uuid
@@ -36,30 +38,44 @@ class RemoteError(RuntimeError):
 
 
 class _Rest:
-    def __init__(self, base: str, api_key: str | None, timeout_s: float):
-        import httpx
+    """REST over the standard library's HTTP/1.1 client: one kept-alive connection, no extra dependency."""
 
-        headers = {"x-api-key": api_key} if api_key else {}
-        self._client = httpx.Client(base_url=base, headers=headers, timeout=timeout_s)
-        self._transient = (httpx.TransportError,)
+    def __init__(self, base: str, api_key: str | None, timeout_s: float):
+        parsed = urlparse(base)
+        self._https = parsed.scheme == "https"
+        self._netloc = parsed.netloc
+        self._timeout_s = timeout_s
+        self._headers = {"content-type": "application/json", **({"x-api-key": api_key} if api_key else {})}
+        self._conn = None
+
+    def _connection(self):
+        if self._conn is None:
+            cls = http.client.HTTPSConnection if self._https else http.client.HTTPConnection
+            self._conn = cls(self._netloc, timeout=self._timeout_s)
+        return self._conn
 
     def _send(self, method: str, path: str, body: dict[str, Any]) -> dict[str, Any]:
+        payload = json.dumps(body, separators=(",", ":")).encode()
         for attempt in range(RETRIES):
             try:
-                response = self._client.request(method, path, json=body)
-            except self._transient as exc:
+                conn = self._connection()
+                conn.request(method, path, body=payload, headers=self._headers)
+                response = conn.getresponse()
+                status, raw = response.status, response.read()
+            except (OSError, http.client.HTTPException) as exc:
+                self.close()
                 if attempt == RETRIES - 1:
                     raise RemoteError(f"{method} {path}: {exc}") from None
                 time.sleep(0.05 * 2**attempt)
                 continue
-            if response.status_code >= 400:
+            if status >= 400:
                 try:
-                    error = response.json()["error"]
+                    error = json.loads(raw)["error"]
                     detail = f"{error['code']}: {error['message']}"
                 except (ValueError, KeyError, TypeError):
-                    detail = response.text[:500]
-                raise RemoteError(f"{method} {path}: HTTP {response.status_code} {detail}")
-            return response.json()
+                    detail = raw[:500].decode(errors="replace")
+                raise RemoteError(f"{method} {path}: HTTP {status} {detail}")
+            return json.loads(raw)
 
     def register(self, wid: str, body: dict[str, Any]) -> None:
         self._send("PUT", f"/v1/warehouses/{wid}", body)
@@ -69,7 +85,9 @@ class _Rest:
         return out["decision"], out
 
     def close(self) -> None:
-        self._client.close()
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
 
 
 class _Grpc:

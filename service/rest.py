@@ -23,6 +23,7 @@ from .metrics import CONTENT_TYPE
 
 log = logging.getLogger("olsf.service")
 TRANSPORT = "rest"
+MAX_BODY_BYTES = 64 * 2**20  # an L-15 instance is about 0.6 MB
 ERRORS = {422: {"model": schemas.ErrorBody}, 404: {"model": schemas.ErrorBody}, 409: {"model": schemas.ErrorBody},
           401: {"model": schemas.ErrorBody}, 503: {"model": schemas.ErrorBody}}  # fmt: skip
 
@@ -47,6 +48,11 @@ def field_path(loc) -> str:
     return out
 
 
+def _json(model) -> Response:
+    """The model as JSON, serialised once (FastAPI would validate it against response_model again)."""
+    return Response(model.model_dump_json(), media_type="application/json")
+
+
 def create_app(service: DecisionService, api_key: str | None = None) -> FastAPI:
     app = FastAPI(
         title="OLSF decision service",
@@ -54,6 +60,14 @@ def create_app(service: DecisionService, api_key: str | None = None) -> FastAPI:
         description="Order-fulfillment decisions for tote-handling robot warehouses (docs/service.md).",
     )
     metrics = service.metrics
+
+    @app.middleware("http")
+    async def _bounded_body(request: Request, call_next):
+        length = request.headers.get("content-length")
+        if length is not None and (not length.isdigit() or int(length) > MAX_BODY_BYTES):
+            metrics.errors.labels(TRANSPORT, "validation_error").inc()
+            return _error(413, "validation_error", f"the body is larger than {MAX_BODY_BYTES} bytes", None)
+        return await call_next(request)
 
     def authorized(x_api_key: Annotated[str | None, Header(description="required when the service has an API key")] = None) -> None:
         if api_key is not None and not (x_api_key and hmac.compare_digest(x_api_key.encode(), api_key.encode())):
@@ -94,7 +108,7 @@ def create_app(service: DecisionService, api_key: str | None = None) -> FastAPI:
     async def report(warehouse_id: WarehouseIdParam, body: schemas.EventsRequest):
         """Report what happened, in order; all or nothing."""
         metrics.requests.labels(TRANSPORT, "events").inc()
-        return await to_thread.run_sync(service.report, warehouse_id, body)
+        return _json(await to_thread.run_sync(service.report, warehouse_id, body))
 
     @app.post("/v1/warehouses/{warehouse_id}:assign", response_model=schemas.AssignResponse, responses=ERRORS, dependencies=auth)
     async def assign(warehouse_id: WarehouseIdParam, body: schemas.AssignRequest):
@@ -102,8 +116,9 @@ def create_app(service: DecisionService, api_key: str | None = None) -> FastAPI:
         metrics.requests.labels(TRANSPORT, "assign").inc()
         t0 = time.perf_counter()
         response = await to_thread.run_sync(service.assign, warehouse_id, body)
+        out = _json(response)
         metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
-        return response
+        return out
 
     @app.get("/v1/warehouses/{warehouse_id}", response_model=schemas.WarehouseSummary, responses=ERRORS)
     async def summary(warehouse_id: WarehouseIdParam):

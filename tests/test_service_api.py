@@ -1,33 +1,9 @@
 """The REST API in-process: registration, events, assign, bad input, idempotency, auth, metrics."""
 
-import threading
-import time
-
 import pytest
-from fastapi.testclient import TestClient
+from service_helpers import client, instance_json, register
 
-from service.rest import create_app
-from service.server import build_service
 from service.settings import Settings
-from simulator import instance_io
-from simulator.instances import generate
-
-
-def client(settings=None, **kw) -> TestClient:
-    settings = settings or Settings(policy="csgh", deadline_ms=30_000)
-    key = settings.api_key.get_secret_value() if settings.api_key else None
-    return TestClient(create_app(build_service(settings, **kw), key))
-
-
-def instance_json(name="S-1", system="hai", seed=0, orders=True):
-    data = instance_io.to_json(generate(name, system, seed))
-    if not orders:
-        data["orders"] = []
-    return data
-
-
-def register(c, wid="w1", rid="r-reg", **kw):
-    return c.put(f"/v1/warehouses/{wid}", json={"request_id": rid, "instance": instance_json(**kw), "order_book_closed": True})
 
 
 @pytest.fixture
@@ -180,17 +156,6 @@ def test_production_settings_refuse_unsafe():
         Settings(env="production", api_key="k")
 
 
-def test_model_missing_falls_back(tmp_path):
-    c = client(Settings(policy="bq", model_store=str(tmp_path / "empty")))
-    register(c)
-    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
-    assert body["fallback_reason"] == "model-missing"
-    assert body["policy"] == {"order": "csgh-fallback", "tote": "csgh-fallback", "robot": "csgh-fallback"}
-    assert body["decision"]["robot_plans"]
-    metrics = c.get("/metrics").text
-    assert 'olsf_fallbacks_total{reason="model-missing"} 1.0' in metrics
-
-
 def test_metrics_exported(c):
     register(c)
     c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"})
@@ -203,59 +168,3 @@ def test_metrics_exported(c):
     open_orders = float(next(line.split()[1] for line in text.splitlines() if line.startswith("olsf_open_orders ")))
     busy = float(next(line.split()[1] for line in text.splitlines() if line.startswith("olsf_busy_robots ")))
     assert open_orders > 0 and busy > 0
-
-
-class SlowPolicy:
-    """Takes 0.5 s unless its deadline passes or it is cancelled first; honours both, as BQPolicy does."""
-
-    name = "slow"
-
-    def __init__(self):
-        self.cancelled = threading.Event()
-
-    def reset(self, instance, seed):
-        pass
-
-    def decide(self, state, deadline=None):
-        end = time.monotonic() + 0.5
-        while time.monotonic() < end:
-            if self.cancelled.is_set():
-                self.cancelled.clear()
-                raise TimeoutError("run terminated")
-            time.sleep(0.001)
-        raise AssertionError("the watchdog should have cancelled this run")
-
-    def cancel(self):
-        self.cancelled.set()
-
-
-def test_deadline_falls_back_and_cancels_the_run():
-    slow = SlowPolicy()
-    c = client(Settings(policy="slow", deadline_ms=50), policy_factory=lambda inst: slow)
-    register(c)
-    t0 = time.perf_counter()
-    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1", "deadline_ms": 20}).json()
-    elapsed = time.perf_counter() - t0
-    assert body["fallback_reason"] == "deadline" and body["policy"]["robot"] == "csgh-fallback"
-    assert body["decision"]["robot_plans"]
-    assert elapsed < 0.4  # the run was stopped, not waited for
-    assert body["timing_ms"]["policy"] < 200
-    text = c.get("/metrics").text
-    assert 'olsf_fallbacks_total{reason="deadline"} 1.0' in text
-    assert 'olsf_assign_duration_seconds_count{policy="csgh-fallback",transport="rest"} 1.0' in text
-
-
-def test_failing_policy_falls_back():
-    class Broken:
-        name = "broken"
-
-        def reset(self, instance, seed):
-            pass
-
-        def decide(self, state):
-            raise RuntimeError("boom")
-
-    c = client(Settings(policy="broken"), policy_factory=lambda inst: Broken())
-    register(c)
-    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
-    assert body["fallback_reason"] == "model-error" and body["decision"]["robot_plans"]

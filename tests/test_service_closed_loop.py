@@ -4,7 +4,7 @@ same policy in-process with the same seed, over REST and over gRPC."""
 import json
 
 import pytest
-from live_service import live_service
+from service_helpers import live_service
 
 from olsf.cli import main
 from service.remote import RemotePolicy, simulate_remote

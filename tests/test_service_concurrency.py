@@ -5,8 +5,8 @@ from concurrent.futures import ThreadPoolExecutor
 import httpx
 import pytest
 import redis
-from live_service import live_service
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
+from service_helpers import live_service
 
 from service.settings import Settings
 from simulator import instance_io

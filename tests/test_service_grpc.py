@@ -10,7 +10,7 @@ import grpc
 import pytest
 from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
-from live_service import live_service
+from service_helpers import live_service
 
 from olsf.v1 import decision_pb2 as pb
 from olsf.v1 import decision_pb2_grpc as pb_grpc

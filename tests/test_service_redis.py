@@ -1,8 +1,8 @@
 """With Redis, a restarted service recovers every warehouse and gives the same next decisions."""
 
 import redis
-from live_service import LiveService
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
+from service_helpers import LiveService
 
 from service.remote import RemotePolicy
 from service.settings import Settings

@@ -1,4 +1,4 @@
-"""A decision service running in this process on loopback ports, for tests: REST and gRPC."""
+"""Test helpers for the decision service: an in-process REST client, and a live service on loopback ports (REST and gRPC)."""
 
 from __future__ import annotations
 
@@ -9,11 +9,14 @@ import threading
 import time
 
 import uvicorn
+from fastapi.testclient import TestClient
 
 from service.grpc_server import start_grpc
 from service.rest import create_app
 from service.server import build_service
 from service.settings import Settings
+from simulator import instance_io
+from simulator.instances import generate
 
 
 def free_port() -> int:
@@ -53,3 +56,21 @@ def live_service(settings: Settings | None = None, **kw):
         yield service
     finally:
         service.stop()
+
+
+def client(settings: Settings | None = None, **kw) -> TestClient:
+    """The REST app in-process (no socket), csgh deciding unless ``settings`` say otherwise."""
+    settings = settings or Settings(policy="csgh", deadline_ms=30_000)
+    key = settings.api_key.get_secret_value() if settings.api_key else None
+    return TestClient(create_app(build_service(settings, **kw), key))
+
+
+def instance_json(name="S-1", system="hai", seed=0, orders=True) -> dict:
+    data = instance_io.to_json(generate(name, system, seed))
+    if not orders:
+        data["orders"] = []
+    return data
+
+
+def register(c, wid="w1", rid="r-reg", **kw):
+    return c.put(f"/v1/warehouses/{wid}", json={"request_id": rid, "instance": instance_json(**kw), "order_book_closed": True})

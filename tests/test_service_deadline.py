@@ -1,0 +1,150 @@
+"""Deadline and fallbacks: a slow, failing or missing policy is answered by C-SGH, marked
+``csgh-fallback`` with the reason, in the response and in the metrics; a runaway
+onnxruntime run is stopped with ``RunOptions.terminate``."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+from service_helpers import client, register
+
+from service.settings import Settings
+
+
+def test_model_missing_falls_back(tmp_path):
+    c = client(Settings(policy="bq", model_store=str(tmp_path / "empty")))
+    register(c)
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    assert body["fallback_reason"] == "model-missing"
+    assert body["policy"] == {"order": "csgh-fallback", "tote": "csgh-fallback", "robot": "csgh-fallback"}
+    assert body["decision"]["robot_plans"]
+    metrics = c.get("/metrics").text
+    assert 'olsf_fallbacks_total{reason="model-missing"} 1.0' in metrics
+
+
+class SlowPolicy:
+    """Takes 0.5 s unless its deadline passes or it is cancelled first; honours both, as BQPolicy does."""
+
+    name = "slow"
+
+    def __init__(self):
+        self.cancelled = threading.Event()
+
+    def reset(self, instance, seed):
+        pass
+
+    def decide(self, state, deadline=None):
+        end = time.monotonic() + 0.5
+        while time.monotonic() < end:
+            if self.cancelled.is_set():
+                self.cancelled.clear()
+                raise TimeoutError("run terminated")
+            time.sleep(0.001)
+        raise AssertionError("the watchdog should have cancelled this run")
+
+    def cancel(self):
+        self.cancelled.set()
+
+
+def test_deadline_falls_back_and_cancels_the_run():
+    slow = SlowPolicy()
+    c = client(Settings(policy="slow", deadline_ms=50), policy_factory=lambda inst: slow)
+    register(c)
+    t0 = time.perf_counter()
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1", "deadline_ms": 20}).json()
+    elapsed = time.perf_counter() - t0
+    assert body["fallback_reason"] == "deadline" and body["policy"]["robot"] == "csgh-fallback"
+    assert body["decision"]["robot_plans"]
+    assert elapsed < 0.4  # the run was stopped, not waited for
+    assert body["timing_ms"]["policy"] < 200
+    text = c.get("/metrics").text
+    assert 'olsf_fallbacks_total{reason="deadline"} 1.0' in text
+    assert 'olsf_assign_duration_seconds_count{policy="csgh-fallback",transport="rest"} 1.0' in text
+
+
+def test_failing_policy_falls_back():
+    class Broken:
+        name = "broken"
+
+        def reset(self, instance, seed):
+            pass
+
+        def decide(self, state):
+            raise RuntimeError("boom")
+
+    c = client(Settings(policy="broken"), policy_factory=lambda inst: Broken())
+    register(c)
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    assert body["fallback_reason"] == "model-error" and body["decision"]["robot_plans"]
+
+
+def _endless_model() -> bytes:
+    """A tiny ONNX graph whose Loop runs 10^10 times: a model that never finishes on its own."""
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper
+
+    body = helper.make_graph(
+        [helper.make_node("Identity", ["cond_in"], ["cond_out"]), helper.make_node("Add", ["x_in", "one"], ["x_out"])],
+        "body",
+        [helper.make_tensor_value_info("i", TensorProto.INT64, []), helper.make_tensor_value_info("cond_in", TensorProto.BOOL, []),
+         helper.make_tensor_value_info("x_in", TensorProto.FLOAT, [16])],
+        [helper.make_tensor_value_info("cond_out", TensorProto.BOOL, []), helper.make_tensor_value_info("x_out", TensorProto.FLOAT, [16])],
+        [helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0])],
+    )  # fmt: skip
+    graph = helper.make_graph(
+        [helper.make_node("Loop", ["trips", "cond", "x"], ["y"], body=body)], "endless",
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [16])], [helper.make_tensor_value_info("y", TensorProto.FLOAT, [16])],
+        [helper.make_tensor("trips", TensorProto.INT64, [], [10**10]), helper.make_tensor("cond", TensorProto.BOOL, [], [True])],
+    )  # fmt: skip
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 9
+    onnx.checker.check_model(model)
+    return model.SerializeToString()
+
+
+class EndlessOnnxPolicy:
+    """Runs the endless model like the learned heads run theirs: one session, cancel() sets RunOptions.terminate."""
+
+    name = "endless"
+
+    def __init__(self):
+        import onnxruntime as ort
+
+        self._ort = ort
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = options.inter_op_num_threads = 1
+        options.log_severity_level = 4  # the terminated run logs an error otherwise
+        self.session = ort.InferenceSession(_endless_model(), options, providers=["CPUExecutionProvider"])
+        self._run = None
+        self.terminated = 0
+
+    def reset(self, instance, seed):
+        pass
+
+    def decide(self, state, deadline=None):
+        self._run = self._ort.RunOptions()
+        try:
+            self.session.run(None, {"x": np.zeros(16, np.float32)}, self._run)
+        except Exception:
+            if self._run.terminate:
+                self.terminated += 1
+                raise TimeoutError("model run terminated") from None
+            raise
+        raise AssertionError("the endless model finished")
+
+    def cancel(self):
+        if self._run is not None:
+            self._run.terminate = True
+
+
+def test_runaway_onnx_run_is_terminated():
+    policy = EndlessOnnxPolicy()
+    c = client(Settings(policy="endless", deadline_ms=30), policy_factory=lambda inst: policy)
+    register(c)
+    t0 = time.perf_counter()
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    assert time.perf_counter() - t0 < 1.0
+    assert body["fallback_reason"] == "deadline" and body["policy"]["order"] == "csgh-fallback"
+    assert policy.terminated == 1 and body["decision"]["robot_plans"]
+    assert 'olsf_fallbacks_total{reason="deadline"} 1.0' in c.get("/metrics").text
