@@ -10,7 +10,6 @@ one decision epoch is held: ``policy.decide(state)``, checked by
 from __future__ import annotations
 
 import time
-
 from collections.abc import Callable
 
 from . import events, physics, transitions

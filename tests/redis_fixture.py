@@ -13,7 +13,7 @@ import time
 
 import pytest
 import redis
-from live_service import free_port
+from service_helpers import free_port
 
 
 @pytest.fixture(scope="session")

@@ -31,7 +31,7 @@ def exported_metrics() -> set[str]:
 def test_dockerfile():
     text = (ROOT / "Dockerfile").read_text()
     assert text.startswith("#") and "FROM python:3.11-slim" in text
-    assert re.search(r"^USER (?!root)\w+", text, re.M)
+    assert re.search(r"^USER (?!root)\w+", text, re.MULTILINE)
     assert "HEALTHCHECK" in text and "/healthz" in text
     assert "-c constraints.txt '.[serve]'" in text and "COPY --chown=olsf:olsf model_store/" in text
     code = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
