@@ -21,12 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from service.remote import RemotePolicy
+from simulator.instances import generate
+from simulator.warehouse import Simulation
 
-from service.remote import RemotePolicy  # noqa: E402
-from simulator.instances import generate  # noqa: E402
-from simulator.warehouse import Simulation  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 class _Enough(Exception):

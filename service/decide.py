@@ -218,35 +218,40 @@ class DecisionService:
             t = time.perf_counter()
             events = tuple(codec.event_from_body(b) for b in request.events)
             self._apply_events(warehouse, events)
-            state = warehouse.state
-            if request.now_s is not None:
-                if request.now_s < state.now:
-                    warehouse.rebuild()
-                    raise Conflict(f"now_s {request.now_s:g} is before the warehouse's time {state.now:g} s", "now_s")
-                state.now = request.now_s
-            timing["events"] = time.perf_counter() - t
-            budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
-            decision, source, reason = self._decide(warehouse, budget_ms / 1000.0, timing)
-            t = time.perf_counter()
             try:
-                apply_decision(state, decision)
-            except InfeasibleDecision as exc:  # C-SGH broke a rule: a bug, never the client's fault
+                response, entry = self._decide_and_apply(warehouse, request, events, timing, t, t0)
+            except Exception:  # nothing of a failed request stays applied
                 warehouse.rebuild()
-                raise ServiceError(f"the fallback policy's decision was rejected: {exc}") from None
-            timing["apply"] = time.perf_counter() - t
-            entry = Entry(events, state.now, decision, source)
-            label = warehouse.policies.primary_name if source == "primary" else FALLBACK
-            timing["total"] = time.perf_counter() - t0
-            response = schemas.AssignResponse(
-                warehouse_id=warehouse_id, request_id=request.request_id, epoch=warehouse.decisions + 1,
-                now_s=state.now, decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
-                policy=schemas.PolicyParts(order=label, tote=label, robot=label), fallback_reason=reason,
-                timing_ms={k: round(v * 1000.0, 3) for k, v in timing.items()},
-            )  # fmt: skip
+                raise
             self._commit(warehouse, entry, request.request_id, digest, response)
             return response
         finally:
             warehouse.lock.release()
+
+    def _decide_and_apply(self, warehouse: Warehouse, request, events, timing, t, t0) -> tuple[schemas.AssignResponse, Entry]:
+        state = warehouse.state
+        if request.now_s is not None:
+            if request.now_s < state.now:
+                raise Conflict(f"now_s {request.now_s:g} is before the warehouse's time {state.now:g} s", "now_s")
+            state.now = request.now_s
+        timing["events"] = time.perf_counter() - t
+        budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
+        decision, source, reason = self._decide(warehouse, budget_ms / 1000.0, timing)
+        t = time.perf_counter()
+        try:
+            apply_decision(state, decision)
+        except InfeasibleDecision as exc:  # C-SGH broke a rule: a bug, never the client's fault
+            raise ServiceError(f"the fallback policy's decision was rejected: {exc}") from None
+        timing["apply"] = time.perf_counter() - t
+        label = warehouse.policies.primary_name if source == "primary" else FALLBACK
+        timing["total"] = time.perf_counter() - t0
+        response = schemas.AssignResponse(
+            warehouse_id=warehouse.id, request_id=request.request_id, epoch=warehouse.decisions + 1,
+            now_s=state.now, decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
+            policy=schemas.PolicyParts(order=label, tote=label, robot=label), fallback_reason=reason,
+            timing_ms={k: round(v * 1000.0, 3) for k, v in timing.items()},
+        )  # fmt: skip
+        return response, Entry(events, state.now, decision, source)
 
     def summary(self, warehouse_id: str) -> schemas.WarehouseSummary:
         warehouse = self._locked(warehouse_id)

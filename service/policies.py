@@ -40,7 +40,7 @@ class PolicyMissing(Exception):
 def _deadline_errors() -> tuple[type[BaseException], ...]:
     try:
         from heads.runtime import DeadlineExceeded
-    except ImportError:
+    except Exception:  # noqa: BLE001  (not installed, or broken: the service still runs, on C-SGH)
         return (TimeoutError,)
     return (TimeoutError, DeadlineExceeded)
 
@@ -79,11 +79,11 @@ def default_factory(settings: Settings) -> PolicyFactory:
             return make_policy(name)
         try:
             from heads.policy import BQPolicy
-        except ImportError as exc:
-            raise PolicyMissing(f"the bq policy is not installed ({exc})") from None
+        except Exception as exc:  # noqa: BLE001  (not installed, or broken)
+            raise PolicyMissing(f"the bq policy cannot be imported ({type(exc).__name__}: {exc})") from None
         try:
             return BQPolicy(instance.system, store=settings.model_store, intra_op_threads=settings.intra_op_threads)
-        except Exception as exc:  # heads.store.ModelStoreError (a model missing, another schema), or a model onnxruntime refuses
+        except Exception as exc:  # noqa: BLE001  (ModelStoreError: a model missing or of another schema; or one onnxruntime refuses)
             raise PolicyMissing(f"the bq models cannot be loaded: {exc}") from None
 
     return build

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import signal
 
 from .decide import DecisionService
 from .metrics import Metrics
@@ -51,7 +52,13 @@ def serve(settings: Settings) -> None:
     log.info("gRPC on %s:%d, REST on %s:%d, policy %s", settings.host, grpc_port, settings.host, settings.port, settings.policy)
     config = uvicorn.Config(create_app(service, api_key(settings)), host=settings.host, port=settings.port,
                             log_level=settings.log_level, access_log=False)  # fmt: skip
+    # uvicorn shuts down gracefully on SIGINT/SIGTERM, then raises the signal again for the
+    # handler it found; make that one a no-op, so that gRPC is stopped too and the exit is clean.
+    previous = {sig: signal.signal(sig, lambda signum, frame: None) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         asyncio.run(uvicorn.Server(config).serve())
     finally:
         grpc_server.stop(grace=2).wait()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    log.info("stopped")

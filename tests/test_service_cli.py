@@ -1,0 +1,65 @@
+"""Smoke: what a new user does. Start ``olsf serve``, drive it with ``olsf simulate --policy
+remote`` over REST and gRPC, watch the metrics, stop it with Ctrl-C; bad flags exit 2."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+from service_helpers import free_port
+
+from olsf.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_LOG_LEVEL="warning")
+
+
+def olsf(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "olsf.cli", *args], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120, check=False, **kw)
+
+
+def _get(url: str) -> str:
+    with urllib.request.urlopen(url, timeout=2) as r:
+        return r.read().decode()
+
+
+def test_serve_simulate_metrics_stop(capsys):
+    port, grpc_port = free_port(), free_port()
+    server = subprocess.Popen([sys.executable, "-m", "olsf.cli", "serve", "--port", str(port), "--grpc-port", str(grpc_port),
+                               "--policy", "csgh"], cwd=ROOT, env=ENV, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                if json.loads(_get(f"http://127.0.0.1:{port}/readyz"))["status"] == "ready":
+                    break
+            except OSError:
+                assert time.monotonic() < deadline and server.poll() is None, "olsf serve did not become ready"
+                time.sleep(0.1)
+        remote = olsf("simulate", "S-1", "--policy", "remote", "--url", f"http://127.0.0.1:{port}", "--json")
+        assert remote.returncode == 0, remote.stderr
+        assert main(["simulate", "S-1", "--policy", "remote", "--url", f"grpc://127.0.0.1:{grpc_port}", "--json"]) == 0
+        over_grpc = json.loads(capsys.readouterr().out)
+        assert main(["simulate", "S-1", "--policy", "csgh", "--json"]) == 0
+        local = json.loads(capsys.readouterr().out)
+        assert json.loads(remote.stdout)["z_final"] == over_grpc["z_final"] == local["z_final"]
+        metrics = _get(f"http://127.0.0.1:{port}/metrics")
+        assert 'olsf_assign_duration_seconds_count{policy="csgh",transport="rest"}' in metrics
+        assert 'olsf_assign_duration_seconds_count{policy="csgh",transport="grpc"}' in metrics
+    finally:
+        server.send_signal(signal.SIGINT)
+        _, err = server.communicate(timeout=30)
+    assert server.returncode == 0, err
+    assert "Traceback" not in err
+    assert "not durable" in err  # the in-process store says so
+
+
+def test_serve_bad_flags_exit_2(capsys):
+    r = olsf("serve", "--port", "70000")
+    assert r.returncode == 2 and "port" in r.stderr and "Traceback" not in r.stderr
+    assert main(["serve", "--policy", "nope", "--port", str(free_port()), "--grpc-port", str(free_port())]) == 2
+    assert "unknown policy 'nope'" in capsys.readouterr().err
