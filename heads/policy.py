@@ -38,6 +38,7 @@ from .runtime import StageModel
 from .store import DEFAULT_STORE
 
 STAGES = ("order", "tote", "robot")
+TOTE_MEMO_SIZE = 65_536
 
 
 class BQPolicy(CSGHPolicy):
@@ -50,6 +51,7 @@ class BQPolicy(CSGHPolicy):
         self.system = None
         self.last_timing: dict[str, float] = {}
         self._deadline: float | None = None
+        self._tote_memo: dict[tuple, object] = {}
         if system is not None:
             self._load(system)
 
@@ -60,6 +62,7 @@ class BQPolicy(CSGHPolicy):
 
     def reset(self, instance: Instance, seed: int) -> None:
         super().reset(instance, seed)
+        self._tote_memo: dict[tuple, object] = {}
         self._load(instance.system)
         self._instance = instance
 
@@ -112,8 +115,16 @@ class BQPolicy(CSGHPolicy):
         candidates = [tid for tid in draft.available(sku) if tid not in used]
         if not candidates:
             return None
-        sub = tote_subproblem(draft, station, sku, gap, candidates, self._waiting.get(sku, 0))
-        key = self._choose("tote", sub)
+        # The head is a pure function of this subproblem, and an unserved demand asks the
+        # same question epoch after epoch until a robot is free: remember the answers.
+        later = self._waiting.get(sku, 0)
+        memo_key = (station.id, sku, gap, later, tuple((tid, state.totes[tid].qty) for tid in candidates))
+        key = self._tote_memo.get(memo_key)
+        if key is None:
+            key = self._choose("tote", tote_subproblem(draft, station, sku, gap, candidates, later))
+            if len(self._tote_memo) >= TOTE_MEMO_SIZE:
+                self._tote_memo.clear()
+            self._tote_memo[memo_key] = key
         return None if key == NO_ACTION else state.totes[key]
 
     def _tasks(self, draft: DecisionDraft, pool_demand: dict[str, int]):
