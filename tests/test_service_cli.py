@@ -63,3 +63,21 @@ def test_serve_bad_flags_exit_2(capsys):
     assert r.returncode == 2 and "port" in r.stderr and "Traceback" not in r.stderr
     assert main(["serve", "--policy", "nope", "--port", str(free_port()), "--grpc-port", str(free_port())]) == 2
     assert "unknown policy 'nope'" in capsys.readouterr().err
+
+
+def test_service_never_imports_torch():
+    """The service's image has no torch: serving, the bq policy included, must not import it."""
+    code = (
+        "import sys\n"
+        "from service.server import build_service\n"
+        "from service.settings import Settings\n"
+        "from service import rest, grpc_server, remote\n"
+        "from service.schemas import RegisterRequest\n"
+        "from simulator import instance_io\n"
+        "from simulator.instances import generate\n"
+        "svc = build_service(Settings(policy='bq'))\n"
+        "svc.register('w', RegisterRequest.model_validate({'request_id': 'r', 'instance': instance_io.to_json(generate('S-1', 'hai', 0))}))\n"
+        "assert 'torch' not in sys.modules, 'torch was imported'\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120, check=False)
+    assert r.returncode == 0, r.stderr
