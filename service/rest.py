@@ -53,7 +53,43 @@ def _json(model) -> Response:
     return Response(model.model_dump_json(), media_type="application/json")
 
 
-def create_app(service: DecisionService, api_key: str | None = None) -> FastAPI:
+class BodyLimit:
+    """Plain ASGI middleware: a body over ``limit`` bytes is a 413 before anything parses it
+    (declared by Content-Length, or counted as a chunked body arrives)."""
+
+    def __init__(self, app, limit: int, on_reject=lambda: None):
+        self.app, self.limit, self.on_reject = app, limit, on_reject
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http":
+            return await self.app(scope, receive, send)
+        length = dict(scope["headers"]).get(b"content-length")
+        if length is not None and (not length.isdigit() or int(length) > self.limit):
+            return await self._reject(scope, receive, send)
+        if length is not None:
+            return await self.app(scope, receive, send)
+        messages, size = [], 0  # chunked: read it all (FastAPI would too), then hand it on
+        while True:
+            message = await receive()
+            messages.append(message)
+            size += len(message.get("body", b""))
+            if size > self.limit:
+                return await self._reject(scope, receive, send)
+            if message["type"] != "http.request" or not message.get("more_body"):
+                break
+
+        async def replay():
+            return messages.pop(0) if messages else await receive()
+
+        return await self.app(scope, replay, send)
+
+    async def _reject(self, scope, receive, send):
+        self.on_reject()
+        response = _error(413, "validation_error", f"the body is larger than {self.limit} bytes", None)
+        await response(scope, receive, send)
+
+
+def create_app(service: DecisionService, api_key: str | None = None, *, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
     app = FastAPI(
         title="OLSF decision service",
         version="1",
@@ -61,13 +97,7 @@ def create_app(service: DecisionService, api_key: str | None = None) -> FastAPI:
     )
     metrics = service.metrics
 
-    @app.middleware("http")
-    async def _bounded_body(request: Request, call_next):
-        length = request.headers.get("content-length")
-        if length is not None and (not length.isdigit() or int(length) > MAX_BODY_BYTES):
-            metrics.errors.labels(TRANSPORT, "validation_error").inc()
-            return _error(413, "validation_error", f"the body is larger than {MAX_BODY_BYTES} bytes", None)
-        return await call_next(request)
+    app.add_middleware(BodyLimit, limit=max_body_bytes, on_reject=lambda: metrics.errors.labels(TRANSPORT, "validation_error").inc())
 
     def authorized(x_api_key: Annotated[str | None, Header(description="required when the service has an API key")] = None) -> None:
         if api_key is not None and not (x_api_key and hmac.compare_digest(x_api_key.encode(), api_key.encode())):

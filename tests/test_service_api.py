@@ -1,8 +1,11 @@
 """The REST API in-process: registration, events, assign, bad input, idempotency, auth, metrics."""
 
 import pytest
+from fastapi.testclient import TestClient
 from service_helpers import client, instance_json, register
 
+from service.rest import create_app
+from service.server import build_service
 from service.settings import Settings
 
 
@@ -168,3 +171,20 @@ def test_metrics_exported(c):
     open_orders = float(next(line.split()[1] for line in text.splitlines() if line.startswith("olsf_open_orders ")))
     busy = float(next(line.split()[1] for line in text.splitlines() if line.startswith("olsf_busy_robots ")))
     assert open_orders > 0 and busy > 0
+
+
+def test_body_limit():
+    c = TestClient(create_app(build_service(Settings(policy="csgh")), max_body_bytes=1000))
+    r = c.put("/v1/warehouses/w1", json={"request_id": "r", "instance": instance_json()})
+    assert r.status_code == 413 and r.json()["error"]["code"] == "validation_error"
+
+    def chunks():
+        yield b'{"request_id": "r", "events": ['
+        for _ in range(100):
+            yield b'{"type": "order_book_closed", "t": 1.0},'
+        yield b'{"type": "order_book_closed", "t": 1.0}]}'
+
+    r = c.post("/v1/warehouses/w1/events", content=chunks(), headers={"content-type": "application/json"})
+    assert r.status_code == 413
+    r = c.post("/v1/warehouses/w1/events", content=iter([b'{"request_id": "r", ', b'"events": []}']), headers={"content-type": "application/json"})
+    assert r.status_code == 404  # a small chunked body goes through
