@@ -1,14 +1,18 @@
 """Closed loop: the simulator as the WMS of a running service reaches the same z_final as the
 same policy in-process with the same seed, over REST and over gRPC."""
 
+import dataclasses
 import json
 
+import httpx
 import pytest
 from service_helpers import live_service
 
 from olsf.cli import main
+from service import codec
 from service.remote import RemotePolicy, simulate_remote
 from service.settings import Settings
+from simulator import instance_io
 from simulator.instances import generate
 from simulator.policies import make_policy
 from simulator.warehouse import Simulation
@@ -82,3 +86,42 @@ def test_cli_remote_bad_input(capsys):
     assert "--url" in capsys.readouterr().err
     assert main(["simulate", "S-2", "--policy", "remote", "--url", "ftp://x"]) == 2
     assert main(["simulate", "S-2", "--policy", "csgh", "--url", "http://x"]) == 2
+
+
+def test_events_reported_apart_from_the_assign(svc):
+    """A WMS may report events as they happen (POST .../events) and ask for decisions apart."""
+    instance = generate("S-4", "exotec", 2)
+    expected = Simulation(instance, make_policy("csgh")).run()
+    pending = []
+    with httpx.Client(base_url=svc.rest_url, timeout=30) as c:
+        bare = instance_io.to_json(dataclasses.replace(instance, orders=()))
+        assert c.put("/v1/warehouses/apart", json={"request_id": "reg", "instance": bare}).status_code == 200
+
+        arrived = []
+
+        def observe(event):
+            pending.append(codec.event_to_json(event))
+            if event.type == "order_arrived":
+                arrived.append(event.order.id)
+                if len(arrived) == len(instance.orders):  # the WMS closes the order book after the last one
+                    pending.append({"type": "order_book_closed", "t": event.t})
+
+        class Apart:
+            name = "apart"
+            calls = 0
+
+            def reset(self, inst, seed):
+                pass
+
+            def decide(self, state):
+                Apart.calls += 1
+                if pending:
+                    r = c.post("/v1/warehouses/apart/events", json={"request_id": f"e{Apart.calls}", "events": pending})
+                    assert r.status_code == 200, r.text
+                    pending.clear()
+                r = c.post("/v1/warehouses/apart:assign", json={"request_id": f"a{Apart.calls}", "now_s": state.now})
+                assert r.status_code == 200, r.text
+                return codec.decision_from_json(r.json()["decision"])
+
+        got = Simulation(instance, Apart(), observer=observe).run()
+    assert got["z_final"] == expected["z_final"] and got["makespan_s"] == expected["makespan_s"]

@@ -148,3 +148,30 @@ def test_runaway_onnx_run_is_terminated():
     assert body["fallback_reason"] == "deadline" and body["policy"]["order"] == "csgh-fallback"
     assert policy.terminated == 1 and body["decision"]["robot_plans"]
     assert 'olsf_fallbacks_total{reason="deadline"} 1.0' in c.get("/metrics").text
+
+
+def test_runaway_run_of_a_stage_model_is_terminated():
+    """The same through the heads' own runtime (``heads.runtime.StageModel``): its ``cancel`` stops
+    the run and it raises ``DeadlineExceeded``, which the service maps to the deadline fallback."""
+    runtime = pytest.importorskip("heads.runtime")
+    model = runtime.StageModel(_endless_model(), {"k": 1})
+
+    class Heads:
+        name = "heads"
+
+        def reset(self, instance, seed):
+            pass
+
+        def decide(self, state, deadline=None):
+            model.run({"x": np.zeros(16, np.float32)}, deadline)
+            raise AssertionError("the endless model finished")
+
+        def cancel(self):
+            model.cancel()
+
+    c = client(Settings(policy="heads", deadline_ms=30), policy_factory=lambda inst: Heads())
+    register(c)
+    t0 = time.perf_counter()
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
+    assert time.perf_counter() - t0 < 1.0
+    assert body["fallback_reason"] == "deadline" and body["policy"]["tote"] == "csgh-fallback"
