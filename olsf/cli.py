@@ -145,6 +145,7 @@ def cmd_serve(args) -> int:
     try:
         from pydantic import ValidationError
 
+        from service.errors import ServiceError
         from service.server import serve
         from service.settings import Settings
     except ImportError as exc:
@@ -157,7 +158,14 @@ def cmd_serve(args) -> int:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"]) or "settings"
         raise UsageError(f"{where}: {first['msg']}") from None
-    serve(settings)
+    try:
+        serve(settings)
+    except ServiceError as exc:  # the store cannot be reached, say
+        print(f"olsf: the service cannot start: {exc.message}", file=sys.stderr)
+        return RUN_FAILED
+    except OSError as exc:  # a port taken
+        print(f"olsf: the service cannot start: {exc}", file=sys.stderr)
+        return RUN_FAILED
     return 0
 
 

@@ -24,7 +24,7 @@ class Settings(BaseSettings):
     model_store: str = "model_store"
     intra_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads per model run")
     deadline_ms: float = Field(50.0, gt=0, le=60_000, description="default deadline of one decision, all stages")
-    redis_url: str | None = Field(None, description="redis://host:port/db; unset: in-process store, not durable")
+    redis_url: str | None = Field(None, pattern=r"^(redis|rediss|unix)://", description="redis://host:port/db; unset: in-process store, not durable")
     api_key: SecretStr | None = Field(None, description="when set, every mutating call must carry it")
     idempotency_ttl_s: int = Field(86_400, ge=60, description="how long a request_id is remembered")
     grpc_workers: int = Field(32, ge=1, le=1024)

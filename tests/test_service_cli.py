@@ -81,3 +81,11 @@ def test_service_never_imports_torch():
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 0, r.stderr
+
+
+def test_serve_unreachable_store_or_bad_url(capsys):
+    ports = ["--port", str(free_port()), "--grpc-port", str(free_port())]
+    assert main(["serve", "--policy", "csgh", "--redis-url", f"redis://127.0.0.1:{free_port()}/0", *ports]) == 1
+    assert "Redis store cannot be reached" in capsys.readouterr().err
+    assert main(["serve", "--redis-url", "localhost:6379", *ports]) == 2
+    assert "redis_url" in capsys.readouterr().err
