@@ -2,7 +2,7 @@
 
 import redis
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
-from service_helpers import LiveService
+from service_helpers import LiveService, client, register
 
 from service.remote import RemotePolicy
 from service.settings import Settings
@@ -72,3 +72,18 @@ def test_redis_store_round_trip(redis_url):  # noqa: F811
     assert store.request("w", "r2") == {"digest": "e", "response": {"b": 2}} and store.request("w", "zz") is None
     store.register("w", {"instance": {"x": 2}, "order_book_closed": True}, "r3", {"digest": "f", "response": {}})
     assert store.load_all()[0].log == []  # a replaced warehouse starts a new log
+
+
+def test_retry_after_restart_returns_the_first_response(redis_url):  # noqa: F811
+    redis.Redis.from_url(redis_url).flushdb()
+    first = client(_settings(redis_url))
+    assert register(first, "idem").status_code == 200
+    answer = first.post("/v1/warehouses/idem:assign", json={"request_id": "a1"}).json()
+    restarted = client(_settings(redis_url))  # a new service on the same Redis
+    summary = restarted.get("/v1/warehouses/idem").json()
+    assert summary["decisions"] == 1 and summary["robots"]["busy"] == len(answer["decision"]["robot_plans"])
+    assert restarted.post("/v1/warehouses/idem:assign", json={"request_id": "a1"}).json() == answer
+    assert restarted.get("/v1/warehouses/idem").json() == summary  # the retry changed nothing
+    r = restarted.post("/v1/warehouses/idem:assign", json={"request_id": "a1", "deadline_ms": 10})
+    assert r.status_code == 409 and r.json()["error"]["field"] == "request_id"
+    assert register(restarted, "idem").json()["replaced"] is False  # the registration's retry too
