@@ -18,8 +18,13 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_LOG_LEVEL="warning")
 
 
+def _nice():
+    os.nice(10)  # the processes these tests start yield the cores to the suite's wall-clock tests (CP-SAT time limits)
+
+
 def olsf(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "olsf.cli", *args], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120, check=False, **kw)
+    return subprocess.run([sys.executable, "-m", "olsf.cli", *args], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120,
+                          check=False, preexec_fn=_nice, **kw)  # fmt: skip
 
 
 def _get(url: str) -> str:
@@ -30,7 +35,7 @@ def _get(url: str) -> str:
 def test_serve_simulate_metrics_stop(capsys):
     port, grpc_port = free_port(), free_port()
     server = subprocess.Popen([sys.executable, "-m", "olsf.cli", "serve", "--port", str(port), "--grpc-port", str(grpc_port),
-                               "--policy", "csgh"], cwd=ROOT, env=ENV, stderr=subprocess.PIPE, text=True)  # fmt: skip
+                               "--policy", "csgh"], cwd=ROOT, env=ENV, stderr=subprocess.PIPE, text=True, preexec_fn=_nice)  # fmt: skip
     try:
         deadline = time.monotonic() + 60
         while True:
@@ -79,7 +84,8 @@ def test_service_never_imports_torch():
         "svc.register('w', RegisterRequest.model_validate({'request_id': 'r', 'instance': instance_io.to_json(generate('S-1', 'hai', 0))}))\n"
         "assert 'torch' not in sys.modules, 'torch was imported'\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120, check=False)
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120, check=False,
+                       preexec_fn=_nice)  # fmt: skip
     assert r.returncode == 0, r.stderr
 
 
