@@ -120,7 +120,7 @@ def _digest(request) -> str:
 
 class DecisionService:
     def __init__(self, store: Store, policy_factory: PolicyFactory, *, policy_name: str, deadline_ms: float = 50.0,
-                 metrics: Metrics | None = None):  # fmt: skip
+                 metrics: Metrics | None = None, concurrent_decisions: int = 1):  # fmt: skip
         self.store = store
         self.policy_factory = policy_factory
         self.policy_name = policy_name
@@ -129,6 +129,11 @@ class DecisionService:
         self.warehouses: dict[str, Warehouse] = {}
         self._registry_lock = threading.Lock()
         self._watchdog = Watchdog()
+        # Policies run under the GIL: decisions side by side only slow each other down, and a
+        # policy that calls onnxruntime many times waits for the GIL after every call (a convoy
+        # that pushed the learned heads past their deadline). One at a time, each runs as fast as
+        # alone and its deadline measures its own work; requests queue for it instead.
+        self._deciding = threading.BoundedSemaphore(concurrent_decisions)
         self.ready = False
         self.metrics.watch(self._open_orders, self._busy_robots, lambda: len(self.warehouses))
 
@@ -236,7 +241,10 @@ class DecisionService:
             state.now = request.now_s
         timing["events"] = time.perf_counter() - t
         budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
-        decision, source, reason = self._decide(warehouse, budget_ms / 1000.0, timing)
+        t = time.perf_counter()
+        with self._deciding:
+            timing["queue"] = time.perf_counter() - t
+            decision, source, reason = self._decide(warehouse, budget_ms / 1000.0, timing)
         t = time.perf_counter()
         try:
             apply_decision(state, decision)

@@ -29,6 +29,7 @@ def build_service(settings: Settings, *, store: Store | None = None, policy_fact
         policy_name=settings.policy,
         deadline_ms=settings.deadline_ms,
         metrics=Metrics(),
+        concurrent_decisions=settings.concurrent_decisions,
     )
     service.recover()
     return service

@@ -27,6 +27,7 @@ class Settings(BaseSettings):
     redis_url: str | None = Field(None, pattern=r"^(redis|rediss|unix)://", description="redis://host:port/db; unset: in-process store, not durable")
     api_key: SecretStr | None = Field(None, description="when set, every mutating call must carry it")
     idempotency_ttl_s: int = Field(86_400, ge=60, description="how long a request_id is remembered")
+    concurrent_decisions: int = Field(1, ge=1, le=64, description="decisions run at once in the process (others queue)")
     grpc_workers: int = Field(32, ge=1, le=1024)
     log_level: Literal["debug", "info", "warning", "error"] = "info"
 

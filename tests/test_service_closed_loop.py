@@ -125,3 +125,18 @@ def test_events_reported_apart_from_the_assign(svc):
 
         got = Simulation(instance, Apart(), observer=observe).run()
     assert got["z_final"] == expected["z_final"] and got["makespan_s"] == expected["makespan_s"]
+
+
+def test_bq_remote_matches_in_process():
+    """The learned policy over the service, where its models are in model_store/ (deadline out of the way)."""
+    heads = pytest.importorskip("heads.policy")
+    try:
+        local = heads.BQPolicy("hai")
+    except ValueError as exc:  # heads.store.ModelStoreError: no trained heads for hai yet
+        pytest.skip(f"no bq models: {exc}")
+    instance = generate("S-3", "hai", 0)
+    expected = Simulation(instance, local).run()
+    with live_service(Settings(policy="bq", deadline_ms=30_000)) as bq:
+        for url in (bq.rest_url, bq.grpc_url):
+            got = simulate_remote(instance, url, warehouse_id="loop-bq")
+            assert got["z_final"] == expected["z_final"] and got["policy"] == "remote:bq" and got["fallbacks"] == 0
