@@ -5,6 +5,7 @@ COPY pyproject.toml constraints.txt README.md ./
 COPY simulator/ simulator/
 COPY olsf/ olsf/
 COPY service/ service/
+COPY training/ training/
 COPY heads/ heads/
 COPY features/ features/
 RUN python -m venv /opt/olsf \

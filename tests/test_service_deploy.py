@@ -2,6 +2,8 @@
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import yaml
@@ -37,6 +39,16 @@ def test_dockerfile():
     code = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
     assert "torch" not in code.replace('! /opt/olsf/bin/python -c "import torch"', "")  # and the build proves it is absent
     assert 'CMD ["olsf", "serve"]' in text
+
+
+def test_image_holds_every_package_the_service_imports():
+    code = ("import sys, service.server, service.rest, service.grpc_server, service.remote\n"
+            "try:\n    import heads.policy\nexcept ImportError:\n    pass\n"
+            "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))")  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120).stdout.split()
+    ours = {p for p in out if (ROOT / p / "__init__.py").exists()}
+    copied = set(re.findall(r"^COPY (\w+)/ \1/$", (ROOT / "Dockerfile").read_text(), re.MULTILINE))
+    assert {"service", "simulator", "olsf"} <= ours and ours <= copied, ours - copied
 
 
 def test_compose_wiring():
