@@ -48,7 +48,7 @@ def test_image_holds_every_package_the_service_imports():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120).stdout.split()
     ours = {p for p in out if (ROOT / p / "__init__.py").exists()}
     copied = set(re.findall(r"^COPY (\w+)/ \1/$", (ROOT / "Dockerfile").read_text(), re.MULTILINE))
-    assert {"service", "simulator", "olsf"} <= ours and ours <= copied, ours - copied
+    assert {"service", "simulator", "olsf"} <= ours <= copied, ours - copied
 
 
 def test_compose_wiring():
