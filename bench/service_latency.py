@@ -120,7 +120,8 @@ def main() -> None:
     try:
         rest_url, grpc_url = f"http://127.0.0.1:{port}", f"grpc://127.0.0.1:{grpc_port}"
         _wait_ready(rest_url, server)
-        print(f"policy {args.policy}, {args.instance} {args.system}, {os.cpu_count()} cores\n")
+        load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+        print(f"policy {args.policy}, {args.instance} {args.system}, {os.cpu_count()} cores, load average before the run {load}\n")
         print("| transport | clients | assigns | round trip p50 ms | p99 ms | in server p50 ms | p99 ms | server CPU ms / request | fallbacks | first assign ms (max) |")
         print("|---|---|---|---|---|---|---|---|---|---|")
         ctx = mp.get_context("spawn")
