@@ -17,9 +17,9 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
-## The main job on embedded defaults: generate L-5, run every baseline on both systems, print the table.
+## The main job on embedded defaults: generate L-5, run the baselines and the learned policy on both systems, print the table.
 run: $(STAMP)
-	$(BIN)/olsf bench --instances L-5 --systems hai,exotec --policies r3,g3,csgh --seeds 1 --out runs/quickstart
+	$(BIN)/olsf bench --instances L-5 --systems hai,exotec --policies r3,g3,csgh,bq --seeds 1 --out runs/quickstart
 
 ## The whole test suite.
 test: $(STAMP)

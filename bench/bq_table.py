@@ -78,6 +78,19 @@ def table(rows: list[dict], beam: int) -> str:
     return "\n".join(lines)
 
 
+def training_table(store: str, systems: list[str]) -> str:
+    """What trained each shipped head: from the manifests in the store."""
+    lines = ["| system | stage | version | samples train / val | forced steps | expert cut by k (train / val) | epochs | minutes | best epoch | val accuracy | val CE |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for system in systems:
+        for stage in STAGES:
+            m = StageModel.load(store, system, stage).manifest
+            r, s, v = m["replay"], m["samples"], m["metrics"]["val"]
+            lines.append(f"| {system} | {stage} | {m['version']} | {s['train']} / {s['val']} | {r['forced']} | {r['cut_by_k']} / {r['val_cut_by_k']} | "
+                         f"{m['epochs_run']} | {m['train_minutes']} | {m['best_epoch']} | {v['accuracy']:.4f} | {v['ce']:.4f} |")  # fmt: skip
+    return "\n".join(lines)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default="data/expert")
@@ -88,7 +101,11 @@ def main() -> int:
     parser.add_argument("--limit", type=int, default=None, help="validation records per stage and system (default all)")
     parser.add_argument("--k", type=int, default=None, help="candidate bound at decoding (default: the model's)")
     parser.add_argument("--out", default=None, help="write bq_table.md and bq_table_rows.csv here")
+    parser.add_argument("--training", action="store_true", help="only print what trained the shipped heads")
     args = parser.parse_args()
+    if args.training:
+        print(training_table(args.store, args.systems.split(",")))
+        return 0
     rows = []
     for system in args.systems.split(","):
         for stage in args.stages.split(","):

@@ -48,7 +48,7 @@ class BQPolicy(CSGHPolicy):
         super().__init__()
         self.store, self.threads = store, intra_op_threads
         self.models: dict[str, StageModel] = {}
-        self.system = None
+        self.system: str | None = None
         self.last_timing: dict[str, float] = {}
         self._deadline: float | None = None
         self._tote_memo: dict[tuple, object] = {}
@@ -62,9 +62,8 @@ class BQPolicy(CSGHPolicy):
 
     def reset(self, instance: Instance, seed: int) -> None:
         super().reset(instance, seed)
-        self._tote_memo: dict[tuple, object] = {}
+        self._tote_memo = {}
         self._load(instance.system)
-        self._instance = instance
 
     def cancel(self) -> None:
         for model in self.models.values():

@@ -164,3 +164,12 @@ def test_solve_method_bq_from_the_command_line(tiny_store, capsys):
     assert main(["solve", "S-3", "--stage", "order", "--method", "bq", "--beam", "0"]) == 2
     assert main(["solve", "S-3", "--stage", "robot", "--method", "bq", "--store", "/nonexistent"]) == 2
     assert "olsf train imitate" in capsys.readouterr().err
+
+
+def test_training_is_reproducible_byte_for_byte(tmp_path):
+    shas = []
+    for run in ("a", "b"):
+        train(TrainConfig("order", "exotec", epochs=2, limit=12, threads=1, seed=7), store=tmp_path / run,
+              checkpoints=tmp_path / f"ckpt-{run}", progress=False)  # fmt: skip
+        shas.append(model_store.load(tmp_path / run, "exotec", "order")[1]["sha256"])
+    assert shas[0] == shas[1]
