@@ -35,8 +35,21 @@ def primary(stage: str, objective) -> float:
     return float(objective[0] if isinstance(objective, (tuple, list)) else objective)
 
 
+class TimedModel(StageModel):
+    """A head that keeps the wall time of every model run (one decision step)."""
+
+    run_ms: list[float]
+
+    def run(self, feed, deadline=None):
+        started = time.perf_counter()
+        try:
+            return super().run(feed, deadline)
+        finally:
+            self.run_ms.append(1000 * (time.perf_counter() - started))
+
+
 def rows_for(system: str, stage: str, data: Path, store: str, beam: int, limit: int | None, k: int | None = None) -> list[dict]:
-    model = StageModel.load(store, system, stage)
+    model = TimedModel.load(store, system, stage)
     if k is not None:  # decode with another candidate bound than the model was trained with
         model.k = k
     rows = []
@@ -48,10 +61,14 @@ def rows_for(system: str, stage: str, data: Path, store: str, beam: int, limit: 
         for method in HEURISTICS:
             row[method] = primary(stage, run_method(stage, method, inp).objective)
         for name, width in (("bq", 1), (f"bq_beam{beam}", beam)):
+            model.run_ms = []
             started = time.perf_counter()
             result = solve_bq(stage, inp, model, beam=width)
             row[f"{name}_ms"] = 1000 * (time.perf_counter() - started)
             row[name] = primary(stage, result.objective)
+            if width == 1:
+                row["bq_model_runs"] = len(model.run_ms)
+                row["bq_run_ms"] = ";".join(f"{t:.3f}" for t in model.run_ms)
         rows.append(row)
     return rows
 
@@ -63,8 +80,8 @@ def gap(rows: list[dict], method: str) -> float:
 def table(rows: list[dict], beam: int) -> str:
     methods = [*HEURISTICS, "bq", f"bq_beam{beam}"]
     lines = ["| system | stage | instances | expert proven | " + " | ".join(f"{m} gap %" for m in methods)
-             + " | bq p50 / p99 ms | beam p50 / p99 ms |",
-             "|---|---|---|---|" + "---|" * len(methods) + "---|---|"]  # fmt: skip
+             + " | bq p50 / p99 ms | beam p50 / p99 ms | head runs per solution | one run p50 / p99 ms |",
+             "|---|---|---|---|" + "---|" * len(methods) + "---|---|---|---|"]  # fmt: skip
     for system in sorted({r["system"] for r in rows}):
         for stage in STAGES:
             part = [r for r in rows if r["system"] == system and r["stage"] == stage]
@@ -73,8 +90,10 @@ def table(rows: list[dict], beam: int) -> str:
             proven = sum(r["expert_status"] == "OPTIMAL" for r in part) / len(part)
             ms = np.array([r["bq_ms"] for r in part])
             bms = np.array([r[f"bq_beam{beam}_ms"] for r in part])
+            runs = np.array([float(t) for r in part for t in r["bq_run_ms"].split(";") if t])
             lines.append(f"| {system} | {stage} | {len(part)} | {100 * proven:.0f}% | " + " | ".join(f"{gap(part, m):.2f}" for m in methods)
-                         + f" | {np.percentile(ms, 50):.1f} / {np.percentile(ms, 99):.1f} | {np.percentile(bms, 50):.1f} / {np.percentile(bms, 99):.1f} |")  # fmt: skip
+                         + f" | {np.percentile(ms, 50):.1f} / {np.percentile(ms, 99):.1f} | {np.percentile(bms, 50):.1f} / {np.percentile(bms, 99):.1f}"
+                         + f" | {np.mean([r['bq_model_runs'] for r in part]):.0f} | {np.percentile(runs, 50):.2f} / {np.percentile(runs, 99):.2f} |")  # fmt: skip
     return "\n".join(lines)
 
 
@@ -116,8 +135,9 @@ def main() -> int:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "bq_table.md").write_text(text + "\n")
-        with open(out / "bq_table_rows.csv", "w", newline="") as fh:
-            writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        with open(out / "bq_table_rows.csv", "w", newline="") as fh:  # per instance; the per-run times stay out
+            fields = [f for f in rows[0] if f != "bq_run_ms"]
+            writer = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
             writer.writeheader()
             writer.writerows(rows)
     return 0
