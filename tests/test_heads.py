@@ -173,3 +173,12 @@ def test_training_is_reproducible_byte_for_byte(tmp_path):
               checkpoints=tmp_path / f"ckpt-{run}", progress=False)  # fmt: skip
         shas.append(model_store.load(tmp_path / run, "exotec", "order")[1]["sha256"])
     assert shas[0] == shas[1]
+
+
+@pytest.mark.parametrize("system", SYSTEMS)
+def test_shipped_heads_load_and_drive_l5(system, capsys):
+    for stage in STAGES:  # the committed models speak this code's feature schema, checksums intact
+        assert model_store.load(model_store.DEFAULT_STORE, system, stage)[1]["command"].startswith("olsf train imitate")
+    assert main(["simulate", "L-5", "--system", system, "--policy", "bq", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["policy"] == "bq" and summary["orders_done"] == len(generate("L-5", system, 0).orders)
