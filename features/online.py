@@ -14,10 +14,9 @@ from __future__ import annotations
 
 from simulator.draft import DecisionDraft
 from simulator.model import STORAGE
-from simulator.physics import handle_station_s, handle_storage_s
+from simulator.physics import handle_station_s, handle_storage_s, round_trip_s
 from simulator.policies.common import station_skus
 from simulator.state import OrderState, StationState, ToteState, WarehouseState
-from training.stages.problems import round_trip_s
 
 from .order import OrderSubproblem
 from .robot import RobotSubproblem
@@ -45,7 +44,9 @@ def waiting_demand(draft: DecisionDraft) -> dict[str, int]:
 def tote_subproblem(draft: DecisionDraft, station: StationState, sku: str, gap: int, candidates: list[str],
                     later_units: int) -> ToteSubproblem:  # fmt: skip
     state = draft.state
-    trip = {tid: {station.id: round_trip_s(state.instance, state.totes[tid].home, station.spec.point)} for tid in candidates}
+    model, layout = state.instance.robot_model, state.instance.layout
+    # rounded as in the static tote stage the heads were trained on (training.stages.problems)
+    trip = {tid: {station.id: round(round_trip_s(model, layout, state.totes[tid].home, station.spec.point), 3)} for tid in candidates}
     totes = {tid: (sku, state.totes[tid].qty) for tid in candidates}
     return ToteSubproblem([(station.id, station.id, sku, gap)], totes, trip, later={sku: later_units})
 

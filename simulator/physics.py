@@ -21,3 +21,10 @@ def handle_storage_s(model: RobotModel, layout: Layout, loc: Loc) -> float:
 
 def handle_station_s(model: RobotModel) -> float:
     return model.t_handle_s
+
+
+def round_trip_s(model: RobotModel, layout: Layout, loc: Loc, station_point: Point) -> float:
+    """Robot seconds to bring a stored tote to a station and back, handling included
+    (the tote stage's travel cost, offline and online alike)."""
+    travel = 2 * manhattan_m(layout.floor_point(loc), station_point) / model.v_floor_mps
+    return travel + 2 * handle_storage_s(model, layout, loc) + 2 * handle_station_s(model)

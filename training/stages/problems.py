@@ -23,6 +23,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from simulator import physics
 from simulator.model import Instance, Loc, Point
 from simulator.physics import handle_station_s, handle_storage_s, manhattan_m
 
@@ -143,9 +144,7 @@ class ToteStageInput:
 
 def round_trip_s(instance: Instance, loc: Loc, station_point: Point) -> float:
     """Robot seconds to bring a tote from its location to a station and back, handling included."""
-    model, layout = instance.robot_model, instance.layout
-    travel = 2 * manhattan_m(layout.floor_point(loc), station_point) / model.v_floor_mps
-    return travel + 2 * handle_storage_s(model, layout, loc) + 2 * handle_station_s(model)
+    return physics.round_trip_s(instance.robot_model, instance.layout, loc, station_point)
 
 
 def tote_stage_input(instance: Instance, assignment: dict[str, Bin]) -> ToteStageInput:
