@@ -14,5 +14,11 @@ so far: BQ-NCO's tail recursion), built either from a static stage input (traini
 """
 
 from .observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
+from .order import OrderSubproblem
+from .robot import RobotSubproblem
+from .tote import ToteSubproblem
 
-__all__ = ["NO_ACTION", "SCHEMA_VERSION", "STAGES", "Observation"]
+#: stage -> its subproblem class (each has ``from_input(static stage input)``)
+SUBPROBLEMS = {"order": OrderSubproblem, "tote": ToteSubproblem, "robot": RobotSubproblem}
+
+__all__ = ["NO_ACTION", "SCHEMA_VERSION", "STAGES", "SUBPROBLEMS", "Observation"]

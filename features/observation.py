@@ -50,6 +50,20 @@ def build(rows: list[tuple[int, list[float]]], keys: list, valid: list[bool], no
     return Observation(cont, kind, mask, (NO_ACTION, *keys), cut)
 
 
+def pad_rows(conts: list[np.ndarray], kinds: list[np.ndarray], *flags: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """Row sets of different lengths as one batch: ``(cont, kind, *flags)`` arrays, padding
+    rows zero and their flags (the mask, a training target) False."""
+    n = max(len(k) for k in kinds)
+    cont = np.zeros((len(kinds), n, conts[0].shape[1]), np.float32)
+    kind = np.zeros((len(kinds), n), np.int64)
+    padded = [np.zeros((len(kinds), n), bool) for _ in flags]
+    for r, (c, k) in enumerate(zip(conts, kinds)):
+        cont[r, : len(k)], kind[r, : len(k)] = c, k
+        for out, rows in zip(padded, flags):
+            out[r, : len(k)] = rows[r]
+    return (cont, kind, *padded)
+
+
 def top_k(scored: list[tuple[tuple, object]], k: int) -> tuple[list, int]:
     """The ``k`` items of lowest score (ties by the rest of the score tuple), and how many were cut."""
     scored.sort(key=lambda s: s[0])

@@ -13,6 +13,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from features.observation import pad_rows
+
 from .runtime import StageModel
 
 
@@ -26,13 +28,7 @@ def greedy(sub, model: StageModel, deadline: float | None = None):
 
 
 def batch_feed(observations: list) -> dict[str, np.ndarray]:
-    n = max(len(o) for o in observations)
-    f = observations[0].cont.shape[1]
-    cont = np.zeros((len(observations), n, f), np.float32)
-    kind = np.zeros((len(observations), n), np.int64)
-    mask = np.zeros((len(observations), n), bool)
-    for r, o in enumerate(observations):
-        cont[r, : len(o)], kind[r, : len(o)], mask[r, : len(o)] = o.cont, o.kind, o.mask
+    cont, kind, mask = pad_rows([o.cont for o in observations], [o.kind for o in observations], [o.mask for o in observations])
     return {"cont": cont, "kind": kind, "mask": mask}
 
 

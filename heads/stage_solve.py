@@ -5,9 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from features.order import OrderSubproblem
-from features.robot import RobotSubproblem
-from features.tote import ToteSubproblem
+from features import SUBPROBLEMS
 from training.stages.problems import (
     SolveResult,
     check_order,
@@ -22,23 +20,18 @@ from .runtime import StageModel
 from .store import DEFAULT_STORE
 
 
-def _order(inp):
-    sub = OrderSubproblem.from_input(inp)
-    return sub, lambda s: evaluate_order(inp, s.assignment(inp.bins))
-
-
-def _tote(inp):
-    return ToteSubproblem.from_input(inp), lambda s: evaluate_tote(inp, s.uses)
-
-
-def _robot(inp):
-    return RobotSubproblem.from_input(inp), lambda s: evaluate_robot(inp, s.routes)
-
-
-BUILD = {"order": _order, "tote": _tote, "robot": _robot}
+def ranking(stage: str, inp, sub):
+    """What decoding ranks finished solutions by: tote moves (order stage); moves, then robot
+    seconds (tote stage); makespan (robot stage). Lower is better."""
+    if stage == "order":
+        return evaluate_order(inp, sub.assignment(inp.bins))
+    if stage == "tote":
+        return evaluate_tote(inp, sub.uses)
+    return evaluate_robot(inp, sub.routes)
 
 
 def solution_of(stage: str, inp, sub):
+    """(primary objective, solution in the stage solvers' format), checked by the stage's own rules."""
     if stage == "order":
         assignment = sub.assignment(inp.bins)
         check_order(inp, assignment)
@@ -55,7 +48,6 @@ def solve_bq(stage: str, inp, model: StageModel | None = None, *, system: str | 
     if model is None:
         model = StageModel.load(store, system, stage)
     started = time.perf_counter()
-    sub, score = BUILD[stage](inp)
-    sub = decode.beam(sub, model, beam, score)
+    sub = decode.beam(SUBPROBLEMS[stage].from_input(inp), model, beam, lambda s: ranking(stage, inp, s))
     objective, solution = solution_of(stage, inp, sub)
     return SolveResult(stage, "bq", "HEURISTIC", objective, None, time.perf_counter() - started, solution)

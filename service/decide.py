@@ -247,7 +247,7 @@ class DecisionService:
             decision, source, reason = self._decide(warehouse, budget_ms / 1000.0, timing)
         t = time.perf_counter()
         try:
-            apply_decision(state, decision)
+            apply_decision(state, decision, checked=source == "primary")  # _decide checked the primary's
         except InfeasibleDecision as exc:  # C-SGH broke a rule: a bug, never the client's fault
             raise ServiceError(f"the fallback policy's decision was rejected: {exc}") from None
         timing["apply"] = time.perf_counter() - t

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from simulator import events as ev
 from simulator import transitions
-from simulator.feasibility import InfeasibleDecision, check
+from simulator.feasibility import InfeasibleDecision, check, describe_place
 from simulator.model import Decision, Instance, Order
 from simulator.state import (
     OrderState,
@@ -140,7 +140,7 @@ def _unload(state: LiveState, event, field: str) -> None:
     if stop is None or stop.action != "unload" or stop.tote != tote.id or tote.id not in robot.onboard:
         raise Conflict(f"robot {robot.id!r}'s next stop is {_show_stop(stop)}, not an unload of {tote.id!r}", f"{field}.tote")
     if isinstance(event, ev.ToteArrived) and stop.place != event.station:
-        raise Conflict(f"tote {tote.id!r} goes to {_show_place(stop.place)}, not station {event.station!r}", f"{field}.station")
+        raise Conflict(f"tote {tote.id!r} goes to {describe_place(stop.place)}, not station {event.station!r}", f"{field}.station")
     if isinstance(event, ev.ToteStored) and isinstance(stop.place, str):
         raise Conflict(f"tote {tote.id!r} goes to station {stop.place!r}, not to storage", f"{field}.tote")
     transitions.finish_stop(state, robot)
@@ -202,23 +202,21 @@ def _show_tote(tote: ToteState) -> str:
     return "on a robot" if tote.where == "robot" else "in storage"
 
 
-def _show_place(place) -> str:
-    return f"station {place!r}" if isinstance(place, str) else f"storage {list(place)}"
-
-
 def _show_stop(stop) -> str:
-    return "nothing (it has no plan)" if stop is None else f"{stop.action} {stop.tote!r} at {_show_place(stop.place)}"
+    return "nothing (it has no plan)" if stop is None else f"{stop.action} {stop.tote!r} at {describe_place(stop.place)}"
 
 
 # ------------------------------------------------------------------ decisions
 
 
-def apply_decision(state: LiveState, decision: Decision) -> None:
-    """Check the decision whole, then apply its reservations as the simulator does.
+def apply_decision(state: LiveState, decision: Decision, *, checked: bool = False) -> None:
+    """Check the decision whole (unless the caller just did), then apply its reservations as
+    the simulator does.
 
     Raises :class:`~simulator.feasibility.InfeasibleDecision` and changes nothing if it breaks a rule.
     """
-    check(state, decision)
+    if not checked:
+        check(state, decision)
     for op in decision.open_orders:
         transitions.open_order(state, op, state.now)
     for move in decision.tote_moves:

@@ -119,7 +119,7 @@ def _check_plans(state: WarehouseState, decision: Decision, new_moves: dict) -> 
                 if stop.tote in claimed:
                     raise InfeasibleDecision("stop_task", f"{where}: another plan carries this tote")
                 if _place(stop.place) != _place(origin):
-                    raise InfeasibleDecision("stop_place", f"{where}: the tote is at {_show(origin)}, not {_show(stop.place)}")
+                    raise InfeasibleDecision("stop_place", f"{where}: the tote is at {describe_place(origin)}, not {describe_place(stop.place)}")
                 onboard.add(stop.tote)
                 if len(onboard) > capacity:
                     raise InfeasibleDecision("robot_capacity", f"{where}: {len(onboard)} totes on board > capacity {capacity}")
@@ -127,7 +127,7 @@ def _check_plans(state: WarehouseState, decision: Decision, new_moves: dict) -> 
                 if stop.tote not in onboard:
                     raise InfeasibleDecision("stop_sequence", f"{where}: the tote is not on board")
                 if _place(stop.place) != _place(dest):
-                    raise InfeasibleDecision("stop_place", f"{where}: the move goes to {_show(dest)}, not {_show(stop.place)}")
+                    raise InfeasibleDecision("stop_place", f"{where}: the move goes to {describe_place(dest)}, not {describe_place(stop.place)}")
                 onboard.discard(stop.tote)
                 done.add(stop.tote)
             else:
@@ -141,5 +141,6 @@ def _place(place) -> str | tuple:
     return place if isinstance(place, str) else tuple(place)
 
 
-def _show(place) -> str:
+def describe_place(place) -> str:
+    """A station id or storage location as messages name it."""
     return f"station {place!r}" if isinstance(place, str) else f"storage {list(place)}"

@@ -13,12 +13,12 @@ import math
 import numpy as np
 import pytest
 
-from features import NO_ACTION
+from features import NO_ACTION, SUBPROBLEMS
 from features.order import OrderSubproblem
 from features.robot import RobotSubproblem, expert_in_time_order
 from features.tote import ToteSubproblem
 from training.expert import input_from_json, read_records
-from training.imitation.replay import N_FEATURES, SUBPROBLEMS, Samples, replay_record
+from training.imitation.replay import N_FEATURES, Samples, replay_record
 from training.stages.problems import Task, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
 
 SYSTEMS = ("hai", "exotec")

@@ -16,12 +16,12 @@ import pytest
 torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
-from features import SCHEMA_VERSION  # noqa: E402
+from features import SCHEMA_VERSION, SUBPROBLEMS  # noqa: E402
 from heads import decode  # noqa: E402
 from heads import store as model_store  # noqa: E402
 from heads.policy import BQPolicy  # noqa: E402
 from heads.runtime import DeadlineExceeded, StageModel  # noqa: E402
-from heads.stage_solve import BUILD, solve_bq  # noqa: E402
+from heads.stage_solve import solve_bq  # noqa: E402
 from olsf.cli import main  # noqa: E402
 from simulator.instances import generate  # noqa: E402
 from simulator.warehouse import Simulation  # noqa: E402
@@ -121,7 +121,7 @@ def test_decoding_is_deterministic(tiny_store):
 def test_a_passed_deadline_stops_decoding(tiny_store):
     model = StageModel.load(tiny_store, "hai", "robot")
     _, inp = next(val_inputs("hai", "robot", 1))
-    sub, _ = BUILD["robot"](inp)
+    sub = SUBPROBLEMS["robot"].from_input(inp)
     with pytest.raises(DeadlineExceeded):
         decode.greedy(sub, model, deadline=time.monotonic() - 1.0)
 

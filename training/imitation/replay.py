@@ -14,10 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from features import order, robot, tote
+from features import SUBPROBLEMS, order, robot, tote
 from training.expert import input_from_json, read_records
 
-SUBPROBLEMS = {"order": order.OrderSubproblem, "tote": tote.ToteSubproblem, "robot": robot.RobotSubproblem}
 K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "robot": robot.K_DEFAULT}
 N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "robot": robot.N_FEATURES}
 COUPLING = {"order": order.COUPLING, "tote": tote.COUPLING, "robot": robot.COUPLING}

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from features.observation import pad_rows
 from heads import store as model_store
 
 from .export import onnx_bytes
@@ -64,16 +65,8 @@ def batches(samples: Samples, size: int, rng: np.random.Generator | None):
 
 
 def pad(samples: Samples, idx) -> tuple[torch.Tensor, ...]:
-    n = max(len(samples.cont[i]) for i in idx)
-    f = samples.cont[idx[0]].shape[1]
-    cont = np.zeros((len(idx), n, f), np.float32)
-    kind = np.zeros((len(idx), n), np.int64)
-    mask = np.zeros((len(idx), n), bool)
-    target = np.zeros((len(idx), n), bool)
-    for r, i in enumerate(idx):
-        m = len(samples.cont[i])
-        cont[r, :m], kind[r, :m], mask[r, :m], target[r, :m] = samples.cont[i], samples.kind[i], samples.mask[i], samples.target[i]
-    return tuple(torch.from_numpy(a) for a in (cont, kind, mask, target))
+    arrays = pad_rows(*([getattr(samples, name)[i] for i in idx] for name in ("cont", "kind", "mask", "target")))
+    return tuple(torch.from_numpy(a) for a in arrays)
 
 
 def standardisation(samples: Samples) -> tuple[np.ndarray, np.ndarray]:
