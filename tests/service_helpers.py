@@ -74,3 +74,17 @@ def instance_json(name="S-1", system="hai", seed=0, orders=True) -> dict:
 
 def register(c, wid="w1", rid="r-reg", **kw):
     return c.put(f"/v1/warehouses/{wid}", json={"request_id": rid, "instance": instance_json(**kw), "order_book_closed": True})
+
+
+class Recording:
+    """A policy that passes every call to ``inner`` and keeps the decisions it returned."""
+
+    def __init__(self, inner):
+        self.inner, self.name, self.decisions = inner, inner.name, []
+
+    def reset(self, instance, seed):
+        self.inner.reset(instance, seed)
+
+    def decide(self, state):
+        self.decisions.append(self.inner.decide(state))
+        return self.decisions[-1]

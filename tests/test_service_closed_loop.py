@@ -6,7 +6,7 @@ import json
 
 import httpx
 import pytest
-from service_helpers import live_service
+from service_helpers import Recording, live_service
 
 from olsf.cli import main
 from service import codec
@@ -42,35 +42,12 @@ def test_remote_matches_in_process(svc, name, system, seed, transport):
 def test_every_decision_matches(svc):
     """Stronger than z_final: the service's decision equals the in-process one at every epoch."""
     instance = generate("L-1", "hai", 5)
-    local = make_policy("csgh")
-    decisions = []
-
-    class Recording:
-        name = "csgh"
-
-        def reset(self, inst, seed):
-            local.reset(inst, seed)
-
-        def decide(self, state):
-            decisions.append(local.decide(state))
-            return decisions[-1]
-
-    Simulation(instance, Recording()).run()
+    local = Recording(make_policy("csgh"))
+    Simulation(instance, local).run()
     remote = RemotePolicy(svc.rest_url, "loop-every")
-    seen = []
-
-    class Checking:
-        name = "remote"
-
-        def reset(self, inst, seed):
-            remote.reset(inst, seed)
-
-        def decide(self, state):
-            seen.append(remote.decide(state))
-            return seen[-1]
-
-    Simulation(instance, Checking(), observer=remote.observe).run()
-    assert seen == decisions
+    seen = Recording(remote)
+    Simulation(instance, seen, observer=remote.observe).run()
+    assert seen.decisions == local.decisions
 
 
 def test_cli_simulate_remote(svc, tmp_path, capsys):

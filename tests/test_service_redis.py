@@ -2,7 +2,7 @@
 
 import redis
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
-from service_helpers import LiveService, client, register
+from service_helpers import LiveService, Recording, client, register
 
 from service.remote import RemotePolicy
 from service.settings import Settings
@@ -19,20 +19,8 @@ def _settings(url):
 def test_restart_recovers_and_decides_the_same(redis_url):  # noqa: F811
     redis.Redis.from_url(redis_url).flushdb()
     instance = generate("L-1", "hai", 2)
-    local = make_policy("csgh")
-    expected = []
-
-    class Recording:
-        name = "csgh"
-
-        def reset(self, inst, seed):
-            local.reset(inst, seed)
-
-        def decide(self, state):
-            expected.append(local.decide(state))
-            return expected[-1]
-
-    reference = Simulation(instance, Recording()).run()
+    local = Recording(make_policy("csgh"))
+    reference = Simulation(instance, local).run()
 
     first = LiveService(_settings(redis_url))
     services = [first]
@@ -59,7 +47,7 @@ def test_restart_recovers_and_decides_the_same(redis_url):  # noqa: F811
     finally:
         services[-1].stop()
     assert len(services) == 3
-    assert got == expected
+    assert got == local.decisions
     assert summary["z_final"] == reference["z_final"]
 
 
