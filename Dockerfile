@@ -2,12 +2,16 @@
 FROM python:3.11-slim AS build
 WORKDIR /src
 COPY pyproject.toml constraints.txt README.md ./
+# Every folder the olsf namespace maps (pyproject's package-dir); training/ installs but
+# cannot import here: torch is not in the image.
 COPY simulator/ simulator/
-COPY olsf/ olsf/
-COPY service/ service/
-COPY training/ training/
-COPY heads/ heads/
+COPY stages/ stages/
 COPY features/ features/
+COPY policies/ policies/
+COPY training/ training/
+COPY proto/ proto/
+COPY service/ service/
+COPY cli/ cli/
 RUN python -m venv /opt/olsf \
  && /opt/olsf/bin/pip install --no-cache-dir --upgrade pip \
  && /opt/olsf/bin/pip install --no-cache-dir -c constraints.txt '.[serve]' \

@@ -23,10 +23,10 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from heads.runtime import StageModel
-from heads.stage_solve import solve_bq
-from training.expert import input_from_json, read_records
-from training.stages.solve import STAGES, run_method
+from olsf.policies.learned.onnx_head import OnnxHead
+from olsf.policies.learned.stage_solve import solve_bq
+from olsf.training.expert import input_from_json, read_records
+from olsf.stages.solve import STAGES, run_method
 
 HEURISTICS = ("r3", "g3", "csgh")
 
@@ -35,7 +35,7 @@ def primary(stage: str, objective) -> float:
     return float(objective[0] if isinstance(objective, (tuple, list)) else objective)
 
 
-class TimedModel(StageModel):
+class TimedModel(OnnxHead):
     """A head that keeps the wall time of every model run (one decision step)."""
 
     run_ms: list[float]
@@ -103,7 +103,7 @@ def training_table(store: str, systems: list[str]) -> str:
              "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
     for system in systems:
         for stage in STAGES:
-            m = StageModel.load(store, system, stage).manifest
+            m = OnnxHead.load(store, system, stage).manifest
             r, s, v = m["replay"], m["samples"], m["metrics"]["val"]
             lines.append(f"| {system} | {stage} | {m['version']} | {s['train']} / {s['val']} | {r['forced']} | {r['cut_by_k']} / {r['val_cut_by_k']} | "
                          f"{m['epochs_run']} | {m['train_minutes']} | {m['best_epoch']} | {v['accuracy']:.4f} | {v['ce']:.4f} |")  # fmt: skip

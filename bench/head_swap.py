@@ -14,10 +14,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from heads.policy import BQPolicy  # noqa: E402
-from simulator.instances import generate  # noqa: E402
-from simulator.policies.csgh import CSGHPolicy  # noqa: E402
-from simulator.warehouse import Simulation  # noqa: E402
+from olsf.policies.learned.bq import BQPolicy  # noqa: E402
+from olsf.simulator.instances import generate  # noqa: E402
+from olsf.policies.csgh import CSGHPolicy  # noqa: E402
+from olsf.simulator.simulation import Simulation  # noqa: E402
 
 #: the BQPolicy methods that hold each head's choice (C-SGH's own are the fallback)
 HEAD_METHODS = {"order": ("_open_orders",), "tote": ("_pick_tote", "_tasks"), "robot": ("_assign",)}

@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from service.remote import RemotePolicy
-from simulator.instances import generate
-from simulator.warehouse import Simulation
+from olsf.service.remote import RemotePolicy
+from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -45,7 +45,7 @@ def _client(job) -> dict:
         def reset(self, inst, seed):
             remote.reset(inst, seed)
 
-        def decide(self, state):
+        def decide(self, state, deadline=None):
             if len(rtt) >= assigns or time.monotonic() > until:
                 raise _Enough
             t0 = time.perf_counter()

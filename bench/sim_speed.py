@@ -14,9 +14,9 @@ import platform
 import statistics
 import time
 
-from simulator.instances import generate
-from simulator.policies import make_policy
-from simulator.warehouse import Simulation
+from olsf.simulator.instances import generate
+from olsf.policies.registry import make_policy
+from olsf.simulator.simulation import Simulation
 
 
 def episode(name: str, system: str, policy: str, seed: int) -> dict:

@@ -19,8 +19,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from simulator.instances import expand_names, generate
-from training.stages.solve import STAGES, run_method, stage_input
+from olsf.simulator.instances import expand_names, generate
+from olsf.stages.solve import STAGES, run_method, stage_input
 
 HEURISTICS = ("r3", "g3", "csgh")
 

@@ -18,9 +18,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from simulator.instances import generate
-from simulator.policies.csgh import CSGHParams, CSGHPolicy
-from simulator.warehouse import Simulation
+from olsf.simulator.instances import generate
+from olsf.policies.csgh import CSGHParams, CSGHPolicy
+from olsf.simulator.simulation import Simulation
 
 GRID = {
     "alpha": [0.25, 0.5, 1.0],

@@ -13,10 +13,10 @@ so far: BQ-NCO's tail recursion), built either from a static stage input (traini
 (the online policy), an ``observe`` that lists candidates and features, and an ``apply``.
 """
 
-from .observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
-from .order import OrderSubproblem
-from .robot import RobotSubproblem
-from .tote import ToteSubproblem
+from olsf.features.observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
+from olsf.features.order import OrderSubproblem
+from olsf.features.robot import RobotSubproblem
+from olsf.features.tote import ToteSubproblem
 
 #: stage -> its subproblem class (each has ``from_input(static stage input)``)
 SUBPROBLEMS = {"order": OrderSubproblem, "tote": ToteSubproblem, "robot": RobotSubproblem}

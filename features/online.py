@@ -12,15 +12,14 @@ knows at a decision epoch, so a head trained offline sees the same features onli
 
 from __future__ import annotations
 
-from simulator.draft import DecisionDraft
-from simulator.model import STORAGE
-from simulator.physics import handle_station_s, handle_storage_s, round_trip_s
-from simulator.policies.common import station_skus
-from simulator.state import OrderState, StationState, ToteState, WarehouseState
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.domain import STORAGE
+from olsf.simulator.physics import handle_station_s, handle_storage_s, round_trip_s
+from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState
 
-from .order import OrderSubproblem
-from .robot import RobotSubproblem
-from .tote import ToteSubproblem
+from olsf.features.order import OrderSubproblem
+from olsf.features.robot import RobotSubproblem
+from olsf.features.tote import ToteSubproblem
 
 
 def order_subproblem(draft: DecisionDraft, station: StationState, pool: list[OrderState], later_free: list[int],
@@ -28,7 +27,7 @@ def order_subproblem(draft: DecisionDraft, station: StationState, pool: list[Ord
     """Fill ``station``'s free slots from ``pool`` (first in line first); ``later_free``: the
     free slots of the stations that come after it this epoch."""
     orders = [(o.id, frozenset(sku for sku, units in o.remaining.items() if units > 0)) for o in pool]
-    return OrderSubproblem(orders, [station.spec.slots, *later_free], bin_skus=station_skus(draft, station),
+    return OrderSubproblem(orders, [station.spec.slots, *later_free], bin_skus=draft.station_skus(station),
                            filled=station.spec.slots - draft.free_slots(station), close_allowed=close_allowed)  # fmt: skip
 
 
@@ -51,7 +50,7 @@ def tote_subproblem(draft: DecisionDraft, station: StationState, sku: str, gap: 
     return ToteSubproblem([(station.id, station.id, sku, gap)], totes, trip, later={sku: later_units})
 
 
-class OnlineTask:
+class LiveMove:
     """A tote move as a robot-stage task: where it is loaded and unloaded, and the handling."""
 
     __slots__ = ("dest", "dest_place", "dropoff", "dropoff_s", "existing", "origin_place", "pickup", "pickup_s", "tote")
@@ -69,7 +68,7 @@ class OnlineTask:
         self.dropoff, self.dropoff_s = state.point_of(self.dest_place), handling(self.dest_place)
 
 
-def robot_subproblem(draft: DecisionDraft, robots: list[str], tasks: list[OnlineTask], *, trip_limit: int | None = None) -> RobotSubproblem:
+def robot_subproblem(draft: DecisionDraft, robots: list[str], tasks: list[LiveMove], *, trip_limit: int | None = None) -> RobotSubproblem:
     """The idle ``robots`` (by id) over ``tasks``; one trip each by default."""
     state = draft.state
     model = state.instance.robot_model

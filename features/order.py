@@ -13,7 +13,7 @@ from __future__ import annotations
 import copy
 import math
 
-from .observation import NO_ACTION, Observation, build, top_k
+from olsf.features.observation import NO_ACTION, Observation, build, top_k
 
 K_DEFAULT = 32
 KINDS = {1: "order"}

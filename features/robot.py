@@ -19,7 +19,7 @@ from __future__ import annotations
 import copy
 import math
 
-from .observation import NO_ACTION, Observation, build, top_k
+from olsf.features.observation import NO_ACTION, Observation, build, top_k
 
 K_DEFAULT = 24
 KINDS = {1: "pickup", 2: "drop"}

@@ -1,1 +1,1 @@
-"""The online decision service (later issue)."""
+"""The online decision service: one decision function behind thin REST and gRPC transports."""

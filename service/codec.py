@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from simulator import events as ev
-from simulator.model import (
+from olsf.simulator import events as ev
+from olsf.simulator.domain import (
     Decision,
     Order,
     OrderLine,
@@ -19,7 +19,7 @@ from simulator.model import (
     ToteMove,
 )
 
-from . import schemas
+from olsf.service import schemas
 
 # ------------------------------------------------------------------ events
 

@@ -20,10 +20,10 @@ from pydantic import TypeAdapter, ValidationError
 from olsf.v1 import decision_pb2 as pb
 from olsf.v1 import decision_pb2_grpc as pb_grpc
 
-from . import protos, schemas
-from .decide import DecisionService
-from .errors import ServiceError
-from .rest import field_path
+from olsf.service import protos, schemas
+from olsf.service.decision_service import DecisionService
+from olsf.service.errors import ServiceError
+from olsf.service.rest import field_path
 
 log = logging.getLogger("olsf.service")
 TRANSPORT = "grpc"

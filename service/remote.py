@@ -22,13 +22,13 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
-from simulator import events as ev
-from simulator import instance_io
-from simulator.model import Decision, Instance
-from simulator.state import WarehouseState
-from simulator.warehouse import Simulation
+from olsf.simulator import events as ev
+from olsf.simulator import instance_io
+from olsf.simulator.domain import Decision, Instance
+from olsf.simulator.state import WarehouseState
+from olsf.simulator.simulation import Simulation
 
-from . import codec
+from olsf.service import codec
 
 RETRIES = 3
 
@@ -115,7 +115,7 @@ class _Grpc:
     def register(self, wid: str, body: dict[str, Any]) -> None:
         from olsf.v1 import decision_pb2 as pb
 
-        from .protos import instance_message
+        from olsf.service.protos import instance_message
 
         message = pb.RegisterWarehouseRequest(warehouse_id=wid, request_id=body["request_id"],
                                               instance=instance_message(body["instance"]),
@@ -125,7 +125,7 @@ class _Grpc:
     def assign(self, wid: str, body: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         from olsf.v1 import decision_pb2 as pb
 
-        from .protos import decision_json, event_message, to_dict
+        from olsf.service.protos import decision_json, event_message, to_dict
 
         message = pb.AssignRequest(warehouse_id=wid, request_id=body["request_id"], events=[event_message(e) for e in body["events"]])
         if body.get("now_s") is not None:
@@ -177,7 +177,7 @@ class RemotePolicy:
             if self._arrived == self._expected:
                 self._events.append(codec.event_to_json(ev.OrderBookClosed(event.t)))
 
-    def decide(self, state: WarehouseState) -> Decision:
+    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
         body = {"request_id": self._request_id(), "events": self._events, "now_s": state.now}
         decision, response = self._client.assign(self.warehouse_id, body)
         self._events = []

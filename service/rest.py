@@ -16,10 +16,10 @@ from fastapi import Depends, FastAPI, Header, Path, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
 
-from . import schemas
-from .decide import DecisionService
-from .errors import ServiceError, Unauthenticated
-from .metrics import CONTENT_TYPE
+from olsf.service import schemas
+from olsf.service.decision_service import DecisionService
+from olsf.service.errors import ServiceError, Unauthenticated
+from olsf.service.prometheus import CONTENT_TYPE
 
 log = logging.getLogger("olsf.service")
 TRANSPORT = "rest"

@@ -6,11 +6,11 @@ import asyncio
 import logging
 import signal
 
-from .decide import DecisionService
-from .metrics import Metrics
-from .policies import default_factory
-from .settings import Settings
-from .store import MemoryStore, RedisStore, Store
+from olsf.service.decision_service import DecisionService
+from olsf.service.prometheus import Metrics
+from olsf.service.fallback import default_factory
+from olsf.service.settings import Settings
+from olsf.service.state_store import MemoryStore, RedisStore, Store
 
 log = logging.getLogger("olsf.service")
 
@@ -43,8 +43,8 @@ def serve(settings: Settings) -> None:
     """Run until interrupted: REST on ``settings.port``, gRPC on ``settings.grpc_port``."""
     import uvicorn
 
-    from .grpc_server import start_grpc
-    from .rest import create_app
+    from olsf.service.grpc_server import start_grpc
+    from olsf.service.rest import create_app
 
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     service = build_service(settings)

@@ -1,1 +1,2 @@
-"""OLSF simulator: domain model, instance sets, event engine, warehouse dynamics, baselines."""
+"""The ground layer: the domain model, instance sets and files, the event engine, warehouse
+dynamics, the feasibility check, metrics and trace, and the policy protocol."""

@@ -8,18 +8,18 @@ floor, 4-8 totes on board, ~8 m racks) and rack-climbing robots (Exotec Skypod: 
 
 from __future__ import annotations
 
-from .model import RobotModel, StationModel, System
+from olsf.simulator.domain import RobotSpec, StationSpec, System
 
-ROBOT_MODELS: dict[System, RobotModel] = {
-    "hai": RobotModel(capacity=6, v_floor_mps=1.5, v_vertical_mps=0.6, t_handle_s=5.0),
-    "exotec": RobotModel(capacity=1, v_floor_mps=4.0, v_vertical_mps=1.0, t_handle_s=3.0),
+ROBOT_SPECS: dict[System, RobotSpec] = {
+    "hai": RobotSpec(capacity=6, v_floor_mps=1.5, v_vertical_mps=0.6, t_handle_s=5.0),
+    "exotec": RobotSpec(capacity=1, v_floor_mps=4.0, v_vertical_mps=1.0, t_handle_s=3.0),
 }
 
 RACK_LEVELS: dict[System, int] = {"hai": 8, "exotec": 20}
 LEVEL_HEIGHT_M = 0.45
 PITCH_M = 1.2  # rack module footprint 1.2 m x 1.2 m (paper, "Data for learning")
 
-STATION_MODEL = StationModel(t_present_s=3.0, t_pick_unit_s=2.0)
+STATION_SPEC = StationSpec(t_present_s=3.0, t_pick_unit_s=2.0)
 
 #: Fraction of storage locations that hold a tote.
 STORAGE_FILL = 0.7

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from collections import Counter, defaultdict
 
-from .model import STORAGE, Decision, Loc, OrderOpen, RobotPlan, Stop, ToteMove
-from .state import StationState, ToteState, WarehouseState
+from olsf.simulator.domain import STORAGE, Decision, Loc, OrderOpen, RobotPlan, Stop, ToteMove
+from olsf.simulator.state import StationState, ToteState, WarehouseState
 
 
 class DecisionDraft:
@@ -93,6 +93,17 @@ class DecisionDraft:
         skus = {totes[t].sku for t in station.inbound}
         skus.update(totes[t].sku for t in station.present if totes[t].qty > 0 and totes[t].move is None and t not in self.reserved)
         skus.update(totes[m.tote].sku for m in self.tote_moves if m.dest == station.id)
+        return skus
+
+    def station_skus(self, station: StationState) -> set[str]:
+        """SKUs a station works with now: needed by its open orders, or on totes there or inbound."""
+        state = self.state
+        skus = {sku for sku, units in station.need.items() if units > 0}
+        skus.update(state.totes[t].sku for t in station.present)
+        skus.update(state.totes[t].sku for t in station.inbound)
+        for op in self.open_orders:
+            if op.station == station.id:
+                skus.update(state.orders[op.order].remaining)
         return skus
 
     def leaving_candidates(self, station: StationState) -> list[ToteState]:

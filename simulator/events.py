@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .model import Order, Point
+from olsf.simulator.domain import Order, Point
 
 
 @dataclass(frozen=True, slots=True)

@@ -22,8 +22,8 @@ robot_capacity                                    never more than capacity on bo
 
 from __future__ import annotations
 
-from .model import STORAGE, Decision
-from .state import WarehouseState
+from olsf.simulator.domain import STORAGE, Decision
+from olsf.simulator.state import WarehouseState
 
 
 class InfeasibleDecision(ValueError):

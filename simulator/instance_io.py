@@ -13,16 +13,16 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from .model import (
+from olsf.simulator.domain import (
     SYSTEMS,
     Instance,
     Layout,
     Order,
     OrderLine,
     Robot,
-    RobotModel,
+    RobotSpec,
     Station,
-    StationModel,
+    StationSpec,
     Tote,
 )
 
@@ -171,7 +171,7 @@ def from_json(data: Any) -> Instance:
     )
 
     rm = _field(data, "robot_model", "", dict)
-    robot_model = RobotModel(
+    robot_model = RobotSpec(
         capacity=_int(rm, "capacity", "robot_model", minimum=1),
         v_floor_mps=_number(rm, "v_floor_mps", "robot_model", minimum=0, strict=True),
         v_vertical_mps=_number(rm, "v_vertical_mps", "robot_model", minimum=0, strict=True),
@@ -179,7 +179,7 @@ def from_json(data: Any) -> Instance:
         congestion_kappa=_number(rm, "congestion_kappa", "robot_model", minimum=0) if "congestion_kappa" in rm else 0.0,
     )
     sm = _field(data, "station_model", "", dict)
-    station_model = StationModel(
+    station_model = StationSpec(
         t_present_s=_number(sm, "t_present_s", "station_model", minimum=0),
         t_pick_unit_s=_number(sm, "t_pick_unit_s", "station_model", minimum=0),
     )

@@ -27,8 +27,8 @@ import re
 
 import numpy as np
 
-from . import defaults
-from .model import (
+from olsf.simulator import defaults
+from olsf.simulator.domain import (
     SYSTEMS,
     Instance,
     InstanceSize,
@@ -128,8 +128,8 @@ def generate(name: str, system: System, seed: int) -> Instance:
         system=system,
         seed=seed,
         layout=layout,
-        robot_model=defaults.ROBOT_MODELS[system],
-        station_model=defaults.STATION_MODEL,
+        robot_model=defaults.ROBOT_SPECS[system],
+        station_model=defaults.STATION_SPEC,
         robots=robots,
         skus=skus,
         totes=totes,
@@ -153,7 +153,7 @@ def _orders(size: InstanceSize, skus, weights: np.ndarray, rng: np.random.Genera
     arrivals = np.zeros(n)
     if not size.static:
         station_s_per_order = (1 + MEAN_EXTRA_LINES) * (
-            defaults.STATION_MODEL.t_present_s + np.mean(LINE_QTY) * defaults.STATION_MODEL.t_pick_unit_s
+            defaults.STATION_SPEC.t_present_s + np.mean(LINE_QTY) * defaults.STATION_SPEC.t_pick_unit_s
         )
         rate = ARRIVAL_UTILISATION * size.stations / station_s_per_order
         n0 = round(n * INITIAL_ORDER_SHARE)

@@ -6,9 +6,9 @@ from collections import defaultdict
 
 import numpy as np
 
-from .model import Instance
-from .recorder import Recorder
-from .state import WarehouseState
+from olsf.simulator.domain import Instance
+from olsf.simulator.recorder import Recorder
+from olsf.simulator.state import WarehouseState
 
 
 def lb_z(instance: Instance) -> int:

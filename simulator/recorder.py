@@ -13,8 +13,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from .instance_io import to_json
-from .model import Instance
+from olsf.simulator.instance_io import to_json
+from olsf.simulator.domain import Instance
 
 TRACE_FORMAT = "olsf-trace/1"
 WALL_CLOCK_KEYS = ("decision_ms_p50", "decision_ms_p99", "decision_ms_mean")

@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections import deque
 from typing import Literal
 
-from .model import STORAGE, Instance, Loc, Order, Point, Stop, ToteMove
+from olsf.simulator.domain import STORAGE, Instance, Loc, Order, Point, Stop, ToteMove
 
 ToteWhere = Literal["storage", "station", "robot"]
 ToteStatus = Literal["stored", "queued", "picking", "idle", "loading", "carried"]
@@ -165,3 +165,8 @@ class WarehouseState:
         tote = self.totes[move.tote]
         dest = tote.home if move.dest == STORAGE else move.dest
         return self.place_of(tote), dest
+
+
+def fcfs_key(order: OrderState) -> tuple:
+    """First come, first served: higher priority first, then earlier arrival, then id."""
+    return (-order.order.priority, order.order.arrival_s, order.id)

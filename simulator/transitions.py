@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from collections import deque
 
-from .model import STORAGE, OrderOpen, Point, RobotPlan, Stop, ToteMove
-from .state import OrderState, RobotState, StationState, ToteState, WarehouseState
+from olsf.simulator.domain import STORAGE, OrderOpen, Point, RobotPlan, Stop, ToteMove
+from olsf.simulator.state import OrderState, RobotState, StationState, ToteState, WarehouseState
 
 # ------------------------------------------------------------------ orders
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from simulator.defaults import ROBOT_MODELS, STATION_MODEL
-from simulator.model import Instance, Layout, Order, OrderLine, Robot, Station, Tote
+from olsf.simulator.defaults import ROBOT_SPECS, STATION_SPEC
+from olsf.simulator.domain import Instance, Layout, Order, OrderLine, Robot, Station, Tote
 
 sys.path.insert(0, str(Path(__file__).parent))  # trace_checker, written apart from the simulator
 
@@ -31,7 +31,7 @@ def tiny_instance(system: str = "hai", *, slots: int = 2, buffer: int = 4, order
     arrivals = arrivals or [0.0] * len(lines)
     return Instance(
         name="tiny", system=system, seed=0, layout=layout,
-        robot_model=ROBOT_MODELS[system], station_model=STATION_MODEL,
+        robot_model=ROBOT_SPECS[system], station_model=STATION_SPEC,
         robots=(Robot("R0", 0.0, 0.0), Robot("R1", 2.4, 1.2)),
         skus=("A", "B", "C"), totes=totes,
         orders=tuple(

@@ -11,12 +11,12 @@ import time
 import uvicorn
 from fastapi.testclient import TestClient
 
-from service.grpc_server import start_grpc
-from service.rest import create_app
-from service.server import build_service
-from service.settings import Settings
-from simulator import instance_io
-from simulator.instances import generate
+from olsf.service.grpc_server import start_grpc
+from olsf.service.rest import create_app
+from olsf.service.server import build_service
+from olsf.service.settings import Settings
+from olsf.simulator import instance_io
+from olsf.simulator.instances import generate
 
 
 def free_port() -> int:
@@ -85,6 +85,6 @@ class Recording:
     def reset(self, instance, seed):
         self.inner.reset(instance, seed)
 
-    def decide(self, state):
-        self.decisions.append(self.inner.decide(state))
+    def decide(self, state, deadline=None):
+        self.decisions.append(self.inner.decide(state, deadline))
         return self.decisions[-1]

@@ -6,8 +6,8 @@ import sys
 
 import pytest
 
-from simulator import instance_io
-from simulator.instances import generate
+from olsf.simulator import instance_io
+from olsf.simulator.instances import generate
 
 
 def good() -> dict:

@@ -3,9 +3,9 @@
 import pytest
 
 from conftest import tiny_instance
-from simulator.metrics import lb_z
-from simulator.model import STORAGE, Decision, OrderOpen, RobotPlan, Stop, ToteMove
-from simulator.warehouse import Simulation
+from olsf.simulator.metrics import lb_z
+from olsf.simulator.domain import STORAGE, Decision, OrderOpen, RobotPlan, Stop, ToteMove
+from olsf.simulator.simulation import Simulation
 
 
 def open_o0_and_bring_t0() -> Decision:

@@ -1,7 +1,7 @@
-from simulator.engine import EPOCH, EVENT, Engine
-from simulator.instances import generate
-from simulator.policies import HEURISTICS, make_policy
-from simulator.warehouse import Simulation
+from olsf.simulator.engine import EPOCH, EVENT, Engine
+from olsf.simulator.instances import generate
+from olsf.policies.registry import HEURISTICS, make_policy
+from olsf.simulator.simulation import Simulation
 
 import pytest
 

@@ -12,17 +12,17 @@ pytest.importorskip("pettingzoo")
 
 from pettingzoo.test import parallel_api_test  # noqa: E402
 
-from features.online import (  # noqa: E402
-    OnlineTask,
+from olsf.features.online import (  # noqa: E402
+    LiveMove,
     order_subproblem,
     robot_subproblem,
     tote_subproblem,
     waiting_demand,
 )
-from simulator.draft import DecisionDraft  # noqa: E402
-from simulator.env import AGENTS, N_FEATURES, WarehouseParallelEnv, tote_view  # noqa: E402
-from simulator.instances import generate  # noqa: E402
-from simulator.policies.common import fcfs_key  # noqa: E402
+from olsf.simulator.draft import DecisionDraft  # noqa: E402
+from olsf.training.env import AGENTS, N_FEATURES, WarehouseParallelEnv, tote_view  # noqa: E402
+from olsf.simulator.instances import generate  # noqa: E402
+from olsf.simulator.state import fcfs_key  # noqa: E402
 
 SYSTEMS = ("hai", "exotec")
 
@@ -82,7 +82,7 @@ def expected(draft: DecisionDraft, agent: str, k: int):
                 obs = tote_subproblem(draft, station, sku, gap, draft.available(sku), later).observe(k)
                 return obs, [(tid, station.id) for tid in obs.keys[1:]]
         return None
-    tasks = [OnlineTask(state, state.totes[t], m.dest, existing=True) for t, m in draft.waiting_moves.items()]
+    tasks = [LiveMove(state, state.totes[t], m.dest, existing=True) for t, m in draft.waiting_moves.items()]
     sub = robot_subproblem(draft, draft.idle_robots(), tasks, trip_limit=1)
     if sub.done:
         return None

@@ -4,9 +4,9 @@ import json
 
 import pytest
 
-from training.expert import CLOSE, END, generate_experts, read_records
-from training.stages.problems import (
-    OrderStageInput, RobotStageInput, StageTote, Task, ToteStageInput,
+from olsf.training.expert import CLOSE, END, generate_experts, read_records
+from olsf.stages.problems import (
+    OrderStageInput, RobotStageInput, StageTote, RobotTask, ToteStageInput,
     check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote,
 )  # fmt: skip
 
@@ -50,7 +50,7 @@ def replay_tote(rec):
 def replay_robot(rec):
     inp = rec["input"]
     robot_in = RobotStageInput(
-        tuple(Task(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"]) for t in inp["tasks"]),
+        tuple(RobotTask(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"]) for t in inp["tasks"]),
         tuple((r, tuple(p)) for r, p in inp["robots"]), inp["capacity"], inp["v_floor_mps"],
     )  # fmt: skip
     robots = iter(r for r, _ in robot_in.robots)

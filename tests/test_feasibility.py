@@ -3,9 +3,9 @@
 import pytest
 
 from conftest import tiny_instance
-from simulator.feasibility import InfeasibleDecision
-from simulator.model import STORAGE, Decision, OrderOpen, RobotPlan, Stop, ToteMove
-from simulator.warehouse import Simulation
+from olsf.simulator.feasibility import InfeasibleDecision
+from olsf.simulator.domain import STORAGE, Decision, OrderOpen, RobotPlan, Stop, ToteMove
+from olsf.simulator.simulation import Simulation
 
 HOME = {"T0": (0, 0, 0), "T1": (1, 0, 2), "T2": (2, 1, 1), "T4": (0, 1, 2)}
 

@@ -13,13 +13,13 @@ import math
 import numpy as np
 import pytest
 
-from features import NO_ACTION, SUBPROBLEMS
-from features.order import OrderSubproblem
-from features.robot import RobotSubproblem, expert_in_time_order
-from features.tote import ToteSubproblem
-from training.expert import input_from_json, read_records
-from training.imitation.replay import N_FEATURES, Samples, replay_record
-from training.stages.problems import Task, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
+from olsf.features import NO_ACTION, SUBPROBLEMS
+from olsf.features.order import OrderSubproblem
+from olsf.features.robot import RobotSubproblem, expert_in_time_order
+from olsf.features.tote import ToteSubproblem
+from olsf.training.expert import input_from_json, read_records
+from olsf.training.imitation.replay import N_FEATURES, Samples, replay_record
+from olsf.stages.problems import RobotTask, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
 
 SYSTEMS = ("hai", "exotec")
 STAGES = ("order", "tote", "robot")
@@ -117,7 +117,7 @@ def test_tote_candidates_merge_equal_totes_and_skip_is_valid_only_without_stock(
 
 
 def test_robot_stage_moves_the_earliest_robot_and_the_last_one_cannot_quit():
-    tasks = [Task("T1", (0.0, 0.0), 5.0, (10.0, 0.0), 5.0), Task("T2", (20.0, 0.0), 5.0, (10.0, 0.0), 5.0)]
+    tasks = [RobotTask("T1", (0.0, 0.0), 5.0, (10.0, 0.0), 5.0), RobotTask("T2", (20.0, 0.0), 5.0, (10.0, 0.0), 5.0)]
     sub = RobotSubproblem(tasks, [("R0", (0.0, 0.0)), ("R1", (20.0, 0.0))], capacity=1, v_floor_mps=1.0)
     assert sub.current.id == "R0"
     sub.apply(("P", 0))

@@ -6,9 +6,9 @@ purpose, and say why in its commit.
 
 import pytest
 
-from simulator.instances import generate
-from simulator.policies import make_policy
-from simulator.warehouse import Simulation
+from olsf.simulator.instances import generate
+from olsf.policies.registry import make_policy
+from olsf.simulator.simulation import Simulation
 
 GOLDEN = {  # (set, system, policy): (z_final, makespan_s), seed 0
     ("S-3", "hai", "r3"): (50, 253.6),

@@ -16,21 +16,22 @@ import pytest
 torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
-from features import SCHEMA_VERSION, SUBPROBLEMS  # noqa: E402
-from heads import decode  # noqa: E402
-from heads import store as model_store  # noqa: E402
-from heads.policy import BQPolicy  # noqa: E402
-from heads.runtime import DeadlineExceeded, StageModel  # noqa: E402
-from heads.stage_solve import solve_bq  # noqa: E402
-from olsf.cli import main  # noqa: E402
-from simulator.instances import generate  # noqa: E402
-from simulator.warehouse import Simulation  # noqa: E402
+from olsf.features import SCHEMA_VERSION, SUBPROBLEMS  # noqa: E402
+from olsf.policies.learned import decode  # noqa: E402
+from olsf.policies.learned import model_store  # noqa: E402
+from olsf.policies.learned.bq import BQPolicy  # noqa: E402
+from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
+from olsf.simulator.policy_protocol import DeadlineExceeded  # noqa: E402
+from olsf.policies.learned.stage_solve import solve_bq  # noqa: E402
+from olsf.cli.main import main  # noqa: E402
+from olsf.simulator.instances import generate  # noqa: E402
+from olsf.simulator.simulation import Simulation  # noqa: E402
 from trace_checker import check_trace  # noqa: E402
-from training.expert import input_from_json, read_records  # noqa: E402
-from training.imitation.export import onnx_bytes  # noqa: E402
-from training.imitation.model import PolicyHead  # noqa: E402
-from training.imitation.replay import N_FEATURES, Samples, replay_record  # noqa: E402
-from training.imitation.train import TrainConfig, train  # noqa: E402
+from olsf.training.expert import input_from_json, read_records  # noqa: E402
+from olsf.training.imitation.export import onnx_bytes  # noqa: E402
+from olsf.training.imitation.network import PolicyHead  # noqa: E402
+from olsf.training.imitation.replay import N_FEATURES, Samples, replay_record  # noqa: E402
+from olsf.training.imitation.train import TrainConfig, train  # noqa: E402
 
 SYSTEMS = ("hai", "exotec")
 STAGES = ("order", "tote", "robot")
@@ -103,7 +104,7 @@ def test_store_round_trip_and_refusals(tmp_path):
 @pytest.mark.parametrize("system", SYSTEMS)
 @pytest.mark.parametrize("stage", STAGES)
 def test_bq_method_gives_feasible_solutions_and_beam_is_never_worse(tiny_store, system, stage):
-    model = StageModel.load(tiny_store, system, stage)
+    model = OnnxHead.load(tiny_store, system, stage)
     for rec, inp in val_inputs(system, stage, 4):
         greedy = solve_bq(stage, inp, model)  # solve_bq checks feasibility with the stage's own checker
         wide = solve_bq(stage, inp, model, beam=3)
@@ -112,14 +113,14 @@ def test_bq_method_gives_feasible_solutions_and_beam_is_never_worse(tiny_store, 
 
 
 def test_decoding_is_deterministic(tiny_store):
-    model = StageModel.load(tiny_store, "hai", "order")
+    model = OnnxHead.load(tiny_store, "hai", "order")
     rec, inp = next(val_inputs("hai", "order", 1))
     runs = [solve_bq("order", inp, model, beam=b).solution for b in (1, 1, 3, 3)]
     assert runs[0] == runs[1] and runs[2] == runs[3]
 
 
 def test_a_passed_deadline_stops_decoding(tiny_store):
-    model = StageModel.load(tiny_store, "hai", "robot")
+    model = OnnxHead.load(tiny_store, "hai", "robot")
     _, inp = next(val_inputs("hai", "robot", 1))
     sub = SUBPROBLEMS["robot"].from_input(inp)
     with pytest.raises(DeadlineExceeded):
@@ -147,7 +148,7 @@ def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):
     data, manifest = model_store.load(store, "exotec", "tote")
     assert manifest["command"].startswith("olsf train imitate") and manifest["samples"]["train"] > 0
     assert manifest["training_data"]["format"] == "olsf-expert/1"
-    StageModel(data, manifest)  # onnxruntime accepts it
+    OnnxHead(data, manifest)  # onnxruntime accepts it
 
 
 def test_train_imitate_bad_input_names_the_option(tmp_path, capsys):

@@ -2,9 +2,9 @@ import json
 
 import pytest
 
-from simulator import instance_io
-from simulator.instance_io import InstanceError
-from simulator.instances import SIZES, TABLE_1, UnknownInstanceSet, expand_names, generate
+from olsf.simulator import instance_io
+from olsf.simulator.instance_io import InstanceError
+from olsf.simulator.instances import SIZES, TABLE_1, UnknownInstanceSet, expand_names, generate
 
 # Table 1 of the paper, typed in again here so the generator is checked against it.
 PAPER_TABLE_1 = """

@@ -6,18 +6,18 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from simulator.defaults import ROBOT_MODELS, STATION_MODEL
-from simulator.metrics import lb_z
-from simulator.model import Instance, Layout, Order, OrderLine, Robot, Station, Tote
-from simulator.policies import HEURISTICS, make_policy
-from simulator.warehouse import Simulation
+from olsf.simulator.defaults import ROBOT_SPECS, STATION_SPEC
+from olsf.simulator.metrics import lb_z
+from olsf.simulator.domain import Instance, Layout, Order, OrderLine, Robot, Station, Tote
+from olsf.policies.registry import HEURISTICS, make_policy
+from olsf.simulator.simulation import Simulation
 from trace_checker import check_trace
 
 
 @st.composite
 def small_instances(draw) -> Instance:
     system = draw(st.sampled_from(["hai", "exotec"]))
-    model = replace(ROBOT_MODELS[system], capacity=draw(st.integers(1, 4)) if system == "hai" else 1)
+    model = replace(ROBOT_SPECS[system], capacity=draw(st.integers(1, 4)) if system == "hai" else 1)
     bays, aisles, levels = draw(st.integers(2, 4)), draw(st.integers(1, 3)), draw(st.integers(1, 4))
     n_sta = draw(st.integers(1, 3))
     slots, buffer = draw(st.integers(1, 3)), draw(st.integers(1, 4))
@@ -46,7 +46,7 @@ def small_instances(draw) -> Instance:
             first = next(i for i, t in enumerate(totes) if t.sku == s)
             totes[first] = replace(totes[first], qty=totes[first].qty + short)
     robots = tuple(Robot(f"R{i}", 1.2 * draw(st.integers(0, bays - 1)), 1.2 * draw(st.integers(0, aisles - 1))) for i in range(draw(st.integers(1, 3))))
-    return Instance("random", system, 0, layout, model, STATION_MODEL, robots, tuple(skus), tuple(totes), tuple(orders))
+    return Instance("random", system, 0, layout, model, STATION_SPEC, robots, tuple(skus), tuple(totes), tuple(orders))
 
 
 @pytest.mark.parametrize("policy", HEURISTICS)

@@ -4,9 +4,9 @@ import pytest
 from fastapi.testclient import TestClient
 from service_helpers import client, instance_json, register
 
-from service.rest import create_app
-from service.server import build_service
-from service.settings import Settings
+from olsf.service.rest import create_app
+from olsf.service.server import build_service
+from olsf.service.settings import Settings
 
 
 @pytest.fixture

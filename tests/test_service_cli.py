@@ -12,7 +12,7 @@ from pathlib import Path
 
 from service_helpers import free_port
 
-from olsf.cli import main
+from olsf.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_LOG_LEVEL="warning")
@@ -67,7 +67,7 @@ def test_serve_bad_flags_exit_2(capsys):
     r = olsf("serve", "--port", "70000")
     assert r.returncode == 2 and "port" in r.stderr and "Traceback" not in r.stderr
     assert main(["serve", "--policy", "nope", "--port", str(free_port()), "--grpc-port", str(free_port())]) == 2
-    assert "unknown policy 'nope'" in capsys.readouterr().err
+    assert "unknown policy (OLSF_POLICY) 'nope'" in capsys.readouterr().err
 
 
 def test_service_never_imports_torch():

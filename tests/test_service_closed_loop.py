@@ -8,14 +8,14 @@ import httpx
 import pytest
 from service_helpers import Recording, live_service
 
-from olsf.cli import main
-from service import codec
-from service.remote import RemotePolicy, simulate_remote
-from service.settings import Settings
-from simulator import instance_io
-from simulator.instances import generate
-from simulator.policies import make_policy
-from simulator.warehouse import Simulation
+from olsf.cli.main import main
+from olsf.service import codec
+from olsf.service.remote import RemotePolicy, simulate_remote
+from olsf.service.settings import Settings
+from olsf.simulator import instance_io
+from olsf.simulator.instances import generate
+from olsf.policies.registry import make_policy
+from olsf.simulator.simulation import Simulation
 
 CASES = [("S-3", "hai", 0), ("L-1", "exotec", 3), ("L-2", "hai", 1)]
 
@@ -90,7 +90,7 @@ def test_events_reported_apart_from_the_assign(svc):
             def reset(self, inst, seed):
                 pass
 
-            def decide(self, state):
+            def decide(self, state, deadline=None):
                 Apart.calls += 1
                 if pending:
                     r = c.post("/v1/warehouses/apart/events", json={"request_id": f"e{Apart.calls}", "events": pending})
@@ -106,7 +106,7 @@ def test_events_reported_apart_from_the_assign(svc):
 
 def test_bq_remote_matches_in_process():
     """The learned policy over the service, where its models are in model_store/ (deadline out of the way)."""
-    heads = pytest.importorskip("heads.policy")
+    heads = pytest.importorskip("olsf.policies.learned.bq")
     try:
         local = heads.BQPolicy("hai")
     except ValueError as exc:  # heads.store.ModelStoreError: no trained heads for hai yet

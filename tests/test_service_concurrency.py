@@ -8,9 +8,9 @@ import redis
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import live_service
 
-from service.settings import Settings
-from simulator import instance_io
-from simulator.instances import generate
+from olsf.service.settings import Settings
+from olsf.simulator import instance_io
+from olsf.simulator.instances import generate
 
 
 @pytest.mark.parametrize("store", ["memory", "redis"])

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from service_helpers import client, register
 
-from service.settings import Settings
+from olsf.service.settings import Settings
 
 
 def test_model_missing_falls_back(tmp_path):
@@ -70,7 +70,7 @@ def test_failing_policy_falls_back():
         def reset(self, instance, seed):
             pass
 
-        def decide(self, state):
+        def decide(self, state, deadline=None):
             raise RuntimeError("boom")
 
     c = client(Settings(policy="broken"), policy_factory=lambda inst: Broken())
@@ -151,10 +151,10 @@ def test_runaway_onnx_run_is_terminated():
 
 
 def test_runaway_run_of_a_stage_model_is_terminated():
-    """The same through the heads' own runtime (``heads.runtime.StageModel``): its ``cancel`` stops
+    """The same through the heads' own runtime (``heads.runtime.OnnxHead``): its ``cancel`` stops
     the run and it raises ``DeadlineExceeded``, which the service maps to the deadline fallback."""
-    runtime = pytest.importorskip("heads.runtime")
-    model = runtime.StageModel(_endless_model(), {"k": 1})
+    runtime = pytest.importorskip("olsf.policies.learned.onnx_head")
+    model = runtime.OnnxHead(_endless_model(), {"k": 1})
 
     class Heads:
         name = "heads"

@@ -4,14 +4,15 @@ import json
 import re
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import yaml
 from fastapi.testclient import TestClient
 
-from service.rest import create_app
-from service.server import build_service
-from service.settings import Settings
+from olsf.service.rest import create_app
+from olsf.service.server import build_service
+from olsf.service.settings import Settings
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -41,14 +42,23 @@ def test_dockerfile():
     assert 'CMD ["olsf", "serve"]' in text
 
 
+def package_dirs() -> dict[str, str]:
+    """``olsf.<part>`` -> the folder it is installed from (pyproject's package-dir)."""
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+
+
 def test_image_holds_every_package_the_service_imports():
-    code = ("import sys, service.server, service.rest, service.grpc_server, service.remote\n"
-            "try:\n    import heads.policy\nexcept ImportError:\n    pass\n"
-            "print(' '.join(sorted({m.split('.')[0] for m in sys.modules})))")  # fmt: skip
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120).stdout.split()
-    ours = {p for p in out if (ROOT / p / "__init__.py").exists()}
+    code = ("import sys, olsf.service.server, olsf.service.rest, olsf.service.grpc_server, olsf.service.remote\n"
+            "import olsf.policies.learned.bq\n"
+            "print(' '.join(sorted(m for m in sys.modules if m.startswith('olsf.'))))")
+    imported = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120).stdout.split()
+    dirs = package_dirs()
+    used = {dirs[".".join(m.split(".")[:2])].split("/")[0] for m in imported}
     copied = set(re.findall(r"^COPY (\w+)/ \1/$", (ROOT / "Dockerfile").read_text(), re.MULTILINE))
-    assert {"service", "simulator", "olsf"} <= ours <= copied, ours - copied
+    assert {"service", "simulator", "policies", "features", "proto"} <= used, used
+    # every mapped folder, since the install needs them all, and so every one the service imports
+    assert {d.split("/")[0] for d in dirs.values()} <= copied, {d.split("/")[0] for d in dirs.values()} - copied
+    assert "torch" not in " ".join(imported)
 
 
 def test_compose_wiring():

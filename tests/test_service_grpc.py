@@ -14,10 +14,10 @@ from service_helpers import live_service
 
 from olsf.v1 import decision_pb2 as pb
 from olsf.v1 import decision_pb2_grpc as pb_grpc
-from service.protos import instance_message
-from service.settings import Settings
-from simulator import instance_io
-from simulator.instances import generate
+from olsf.service.protos import instance_message
+from olsf.service.settings import Settings
+from olsf.simulator import instance_io
+from olsf.simulator.instances import generate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,7 +26,7 @@ def test_stubs_regenerate_identically(tmp_path):
     subprocess.run([sys.executable, "-m", "grpc_tools.protoc", "-Iproto", f"--python_out={tmp_path}", f"--pyi_out={tmp_path}",
                     f"--grpc_python_out={tmp_path}", "proto/olsf/v1/decision.proto"], cwd=ROOT, check=True)  # fmt: skip
     for name in ("decision_pb2.py", "decision_pb2.pyi", "decision_pb2_grpc.py"):
-        assert filecmp.cmp(tmp_path / "olsf/v1" / name, ROOT / "olsf/v1" / name, shallow=False), f"olsf/v1/{name} is stale"
+        assert filecmp.cmp(tmp_path / "olsf/v1" / name, ROOT / "proto/olsf/v1" / name, shallow=False), f"proto/olsf/v1/{name} is stale"
 
 
 def test_proto_conventions():

@@ -4,12 +4,12 @@ import redis
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import LiveService, Recording, client, register
 
-from service.remote import RemotePolicy
-from service.settings import Settings
-from service.store import RedisStore
-from simulator.instances import generate
-from simulator.policies import make_policy
-from simulator.warehouse import Simulation
+from olsf.service.remote import RemotePolicy
+from olsf.service.settings import Settings
+from olsf.service.state_store import RedisStore
+from olsf.simulator.instances import generate
+from olsf.policies.registry import make_policy
+from olsf.simulator.simulation import Simulation
 
 
 def _settings(url):
@@ -33,7 +33,7 @@ def test_restart_recovers_and_decides_the_same(redis_url):  # noqa: F811
         def reset(self, inst, seed):
             remote.reset(inst, seed)
 
-        def decide(self, state):
+        def decide(self, state, deadline=None):
             if len(got) in (25, 60):  # stop the service and go on with a new one on the same Redis
                 services[-1].stop()
                 services.append(LiveService(_settings(redis_url)))

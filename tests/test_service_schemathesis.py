@@ -4,12 +4,12 @@ import schemathesis
 from hypothesis import HealthCheck, settings
 from schemathesis.checks import not_a_server_error
 
-from service.rest import create_app
-from service.schemas import RegisterRequest
-from service.server import build_service
-from service.settings import Settings
-from simulator import instance_io
-from simulator.instances import generate
+from olsf.service.rest import create_app
+from olsf.service.schemas import RegisterRequest
+from olsf.service.server import build_service
+from olsf.service.settings import Settings
+from olsf.simulator import instance_io
+from olsf.simulator.instances import generate
 
 service = build_service(Settings(policy="csgh", deadline_ms=30_000))
 app = create_app(service)

@@ -1,1 +1,1 @@
-"""Training: exact solvers, imitation learning and MAPPO (later issues)."""
+"""Training: the multi-agent RL env, expert trajectories and imitation learning of the heads (torch)."""

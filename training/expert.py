@@ -29,9 +29,9 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from simulator.instances import generate
-from training.stages.problems import OrderStageInput, RobotStageInput, StageTote, Task, ToteStageInput
-from training.stages.solve import STAGES, run_method, stage_input
+from olsf.simulator.instances import generate
+from olsf.stages.problems import OrderStageInput, RobotStageInput, StageTote, RobotTask, ToteStageInput
+from olsf.stages.solve import STAGES, run_method, stage_input
 
 TRAIN_SEED_BASE = 10_000
 VAL_SEED_BASE = 20_000
@@ -58,7 +58,7 @@ def input_from_json(stage: str, data: dict):
         bins = tuple(((b[0], b[1]), tuple((sku, units) for sku, units in lines)) for b, lines in data["bins"])
         return ToteStageInput(bins, tuple(StageTote(t["id"], t["sku"], t["qty"], t["trip_s"]) for t in data["totes"]))
     if stage == "robot":
-        tasks = tuple(Task(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"]) for t in data["tasks"])
+        tasks = tuple(RobotTask(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"]) for t in data["tasks"])
         return RobotStageInput(tasks, tuple((r, tuple(p)) for r, p in data["robots"]), data["capacity"], data["v_floor_mps"])
     raise ValueError(f"unknown stage {stage!r}")
 

@@ -7,7 +7,7 @@ import warnings
 
 import torch
 
-from .model import PolicyHead
+from olsf.training.imitation.network import PolicyHead
 
 INPUTS = ("cont", "kind", "mask")
 OUTPUT = "log_probs"

@@ -27,12 +27,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from features.observation import pad_rows
-from heads import store as model_store
+from olsf.features.observation import pad_rows
+from olsf.policies.learned import model_store
 
-from .export import onnx_bytes
-from .model import PolicyHead
-from .replay import COUPLING, K_DEFAULTS, N_FEATURES, Samples, load_samples
+from olsf.training.imitation.export import onnx_bytes
+from olsf.training.imitation.network import PolicyHead
+from olsf.training.imitation.replay import COUPLING, K_DEFAULTS, N_FEATURES, Samples, load_samples
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,7 @@
+"""``python -m olsf.cli``: the same as the ``olsf`` command."""
+
+import sys
+
+from olsf.cli.main import main
+
+sys.exit(main())

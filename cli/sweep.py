@@ -1,0 +1,137 @@
+"""The benchmark harness: every (instance set, system, policy, seed), in parallel processes.
+
+Writes ``results.csv`` (one row a run), ``table.md`` (means over seeds in the shape of the
+paper's Tables 3-6: z_final and runtime per policy and instance, one table per system) and,
+where matplotlib is installed, ``z_final.png``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+from tqdm import tqdm
+
+from olsf.simulator.instances import generate
+from olsf.policies.registry import PolicyOptions, make_policy
+from olsf.simulator.simulation import Simulation
+
+COLUMNS = (
+    "instance", "system", "policy", "seed", "z_final", "lb_z", "z_over_lb", "retrievals", "returns", "transfers",
+    "makespan_s", "throughput_oph", "robot_utilisation", "station_utilisation", "epochs",
+    "decision_ms_p50", "decision_ms_p99", "runtime_s",
+)  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True)
+class Job:
+    instance: str
+    system: str
+    policy: str
+    seed: int
+    time_limit_s: float | None = None
+
+
+def run_job(job: Job) -> dict:
+    instance = generate(job.instance, job.system, job.seed)
+    policy = make_policy(job.policy, PolicyOptions(time_limit_s=job.time_limit_s), system=job.system)
+    t0 = time.perf_counter()
+    summary = Simulation(instance, policy, seed=job.seed).run()
+    summary["runtime_s"] = round(time.perf_counter() - t0, 4)
+    summary.update(policy=job.policy, seed=job.seed)
+    return {k: summary[k] for k in COLUMNS}
+
+
+def run_bench(jobs: list[Job], *, workers: int = 1, progress: bool = True) -> list[dict]:
+    bar = tqdm(total=len(jobs), desc="episodes", unit="run", disable=not progress)
+    rows: list[dict] = []
+    if workers <= 1:
+        for job in jobs:
+            rows.append(run_job(job))
+            bar.update()
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for row in pool.map(run_job, jobs, chunksize=1):
+                rows.append(row)
+                bar.update()
+    bar.close()
+    return rows
+
+
+def means(rows: list[dict]) -> dict[tuple[str, str, str], dict[str, float]]:
+    groups: dict[tuple[str, str, str], list[dict]] = {}
+    for row in rows:
+        groups.setdefault((row["system"], row["instance"], row["policy"]), []).append(row)
+    return {
+        key: {
+            "z_final": sum(r["z_final"] for r in rs) / len(rs),
+            "lb_z": sum(r["lb_z"] for r in rs) / len(rs),
+            "runtime_s": sum(r["runtime_s"] for r in rs) / len(rs),
+            "makespan_s": sum(r["makespan_s"] for r in rs) / len(rs),
+            "runs": len(rs),
+        }
+        for key, rs in groups.items()
+    }
+
+
+def markdown_table(rows: list[dict], instances: list[str], systems: list[str], policies: list[str]) -> str:
+    m = means(rows)
+    seeds = sorted({r["seed"] for r in rows})
+    out = []
+    for system in systems:
+        out.append(f"### {system}: tote moves (z_final) and runtime (s), mean over {len(seeds)} seed{'s' if len(seeds) > 1 else ''}\n")
+        head = ["Instance", "lb_z"] + [f"z {p}" for p in policies] + [f"s {p}" for p in policies]
+        out.append("| " + " | ".join(head) + " |")
+        out.append("|" + "---|" * len(head))
+        for name in instances:
+            cells = [m.get((system, name, p)) for p in policies]
+            if not any(cells):
+                continue
+            lb = next(c["lb_z"] for c in cells if c)
+            z = [f"{c['z_final']:.1f}" if c else "" for c in cells]
+            best = min(c["z_final"] for c in cells if c)
+            z = [f"**{v}**" if c and c["z_final"] == best else v for v, c in zip(z, cells)]
+            rt = [f"{c['runtime_s']:.2f}" if c else "" for c in cells]
+            out.append("| " + " | ".join([name, f"{lb:.1f}"] + z + rt) + " |")
+        out.append("")
+    return "\n".join(out)
+
+
+def write_outputs(rows: list[dict], out: Path, instances, systems, policies, command: str) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "results.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(sorted(rows, key=lambda r: (r["system"], r["instance"], r["policy"], r["seed"])))
+    table = markdown_table(rows, instances, systems, policies)
+    (out / "table.md").write_text(f"Command: `{command}`\n\n{table}")
+    (out / "meta.json").write_text(json.dumps({"command": command, "runs": len(rows)}, indent=2) + "\n")
+    _plot(rows, out / "z_final.png", instances, systems, policies)
+    return out / "table.md"
+
+
+def _plot(rows, path: Path, instances, systems, policies) -> None:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return
+    m = means(rows)
+    fig, axes = plt.subplots(1, len(systems), figsize=(6 * len(systems), 4), squeeze=False)
+    for ax, system in zip(axes[0], systems):
+        names = [n for n in instances if any((system, n, p) in m for p in policies)]
+        for policy in policies:
+            ax.plot(names, [m[(system, n, policy)]["z_final"] if (system, n, policy) in m else float("nan") for n in names], marker="o", label=policy)
+        ax.plot(names, [m[(system, n, policies[0])]["lb_z"] for n in names], "k--", label="lb_z")
+        ax.set_title(f"{system}: tote moves (z_final)")
+        ax.tick_params(axis="x", rotation=60)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

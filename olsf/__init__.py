@@ -1,1 +1,0 @@
-"""OLSF application layer: the command line and the benchmark harness."""

@@ -1,0 +1,78 @@
+"""The model store: ``<store>/<system>/<stage>/<version>/{model.onnx,manifest.json}``.
+
+Each ``<system>/<stage>`` folder has a ``current`` file naming the version to serve. The
+manifest records the feature schema the model was trained on, the training data's
+manifest, the command, the metrics and the sha256 of ``model.onnx``; a model whose schema
+or checksum does not match refuses to load, with a message that says which.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+
+from olsf.features import SCHEMA_VERSION, STAGES
+
+MANIFEST_FORMAT = "olsf-model/1"
+#: ``OLSF_MODEL_STORE`` moves it (a deployment's own models); by default the repository's.
+DEFAULT_STORE = Path(os.environ.get("OLSF_MODEL_STORE") or Path(__file__).resolve().parents[2] / "model_store")
+
+
+class ModelStoreError(ValueError):
+    """A model that cannot be served: missing, from another feature schema, or corrupted."""
+
+
+def sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def stage_dir(store: str | Path, system: str, stage: str) -> Path:
+    if stage not in STAGES:
+        raise ModelStoreError(f"unknown stage {stage!r}; known: {', '.join(STAGES)}")
+    return Path(store) / system / stage
+
+
+def current_version(store: str | Path, system: str, stage: str) -> str:
+    pointer = stage_dir(store, system, stage) / "current"
+    if not pointer.is_file():
+        raise ModelStoreError(f"no {system}/{stage} model in {store} (missing {pointer}); train one with "
+                              f"`olsf train imitate --stage {stage} --system {system}`")  # fmt: skip
+    return pointer.read_text().strip()
+
+
+def load(store: str | Path, system: str, stage: str, version: str | None = None) -> tuple[bytes, dict]:
+    """(model bytes, manifest) of ``version`` (default: the current one), checked."""
+    version = version or current_version(store, system, stage)
+    folder = stage_dir(store, system, stage) / version
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+        data = (folder / "model.onnx").read_bytes()
+    except FileNotFoundError as exc:
+        raise ModelStoreError(f"{system}/{stage} version {version!r}: {exc.filename} is missing") from None
+    except json.JSONDecodeError as exc:
+        raise ModelStoreError(f"{folder / 'manifest.json'}: not valid JSON ({exc})") from None
+    if manifest.get("feature_schema") != SCHEMA_VERSION:
+        raise ModelStoreError(f"{system}/{stage} version {version!r} was trained on feature schema "
+                              f"{manifest.get('feature_schema')!r}, this code speaks {SCHEMA_VERSION!r}: retrain it")  # fmt: skip
+    if manifest.get("sha256") != sha256(data):
+        raise ModelStoreError(f"{folder / 'model.onnx'}: sha256 does not match its manifest (corrupted or replaced)")
+    return data, manifest
+
+
+def save(store: str | Path, system: str, stage: str, data: bytes, manifest: dict, version: str | None = None) -> Path:
+    """Write a new version and point ``current`` at it; the version defaults to the next integer."""
+    root = stage_dir(store, system, stage)
+    root.mkdir(parents=True, exist_ok=True)
+    if version is None:
+        taken = [int(p.name) for p in root.iterdir() if p.is_dir() and p.name.isdigit()]
+        version = str(max(taken, default=0) + 1)
+    folder = root / version
+    folder.mkdir(exist_ok=True)
+    (folder / "model.onnx").write_bytes(data)
+    full = {"format": MANIFEST_FORMAT, "system": system, "stage": stage, "version": version,
+            "feature_schema": SCHEMA_VERSION, "sha256": sha256(data), **manifest}  # fmt: skip
+    (folder / "manifest.json").write_text(json.dumps(full, indent=2) + "\n")
+    (root / "current").write_text(version + "\n")
+    return folder

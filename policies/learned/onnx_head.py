@@ -1,0 +1,68 @@
+"""One onnxruntime session per policy head, tuned for the tail latency of single requests.
+
+One intra-op thread and sequential execution: a head scores a few dozen candidates, where
+thread hand-offs cost more than they save, and the service runs requests side by side.
+``cancel`` (from another thread) stops an in-flight run through ``RunOptions.terminate``;
+a deadline is checked before every run.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+
+from olsf.features import Observation
+from olsf.policies.learned import model_store
+from olsf.simulator.policy_protocol import DeadlineExceeded
+
+
+class OnnxHead:
+    """A trained policy head (one stage, one system) in an onnxruntime session."""
+
+    def __init__(self, data: bytes, manifest: dict, *, intra_op_threads: int = 1):
+        options = ort.SessionOptions()
+        options.intra_op_num_threads = intra_op_threads
+        options.inter_op_num_threads = 1
+        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.log_severity_level = 3
+        self.session = ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
+        self.manifest = manifest
+        self.k: int = manifest["k"]
+        self._active: ort.RunOptions | None = None
+        self._lock = threading.Lock()
+
+    @classmethod
+    def load(cls, store: str | Path, system: str, stage: str, *, version: str | None = None, intra_op_threads: int = 1) -> OnnxHead:
+        data, manifest = model_store.load(store, system, stage, version)
+        return cls(data, manifest, intra_op_threads=intra_op_threads)
+
+    def log_probs(self, obs: Observation, deadline: float | None = None) -> np.ndarray:
+        """Log-probabilities over the observation's rows (invalid rows about -1e9)."""
+        feed = {"cont": obs.cont[None], "kind": obs.kind[None], "mask": obs.mask[None]}
+        return self.run(feed, deadline)[0]
+
+    def run(self, feed: dict[str, np.ndarray], deadline: float | None = None) -> np.ndarray:
+        if deadline is not None and time.monotonic() >= deadline:
+            raise DeadlineExceeded("deadline passed before a model run")
+        options = ort.RunOptions()
+        with self._lock:
+            self._active = options
+        try:
+            return self.session.run(None, feed, options)[0]
+        except Exception as exc:
+            if options.terminate:
+                raise DeadlineExceeded("model run terminated") from None
+            raise RuntimeError(f"model run failed: {exc}") from exc
+        finally:
+            with self._lock:
+                self._active = None
+
+    def cancel(self) -> None:
+        with self._lock:
+            if self._active is not None:
+                self._active.terminate = True

@@ -1,0 +1,314 @@
+"""The one decision function, and the warehouses it decides for.
+
+REST and gRPC both call :class:`DecisionService`: register a warehouse, report events,
+assign (events, then one decision under a deadline, applied as reservations), read a
+summary. Each warehouse has a lock held around read-decide-apply, so concurrent requests
+never hand out a tote, slot or robot twice. Every mutating request carries a request_id:
+a retry returns the first response and changes nothing; the same id with another body is
+a conflict. A rejected request changes nothing: the state is rebuilt from the log.
+"""
+
+from __future__ import annotations
+
+import gc
+import hashlib
+import json
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from olsf.simulator import instance_io
+from olsf.simulator.events import WmsEvent
+from olsf.simulator.feasibility import InfeasibleDecision, check
+from olsf.simulator.domain import Decision, Instance
+
+from olsf.service import codec, schemas
+from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError
+from olsf.service.live_state import LiveState, apply_decision, apply_event
+from olsf.service.prometheus import Metrics
+from olsf.service.fallback import (
+    DEADLINE_ERRORS,
+    FALLBACK,
+    Policies,
+    PolicyFactory,
+    build_policies,
+)
+from olsf.service.state_store import Store, StoredWarehouse
+from olsf.service.warehouse_log import Entry, Warehouse, replay
+from olsf.service.watchdog import Watchdog
+
+log = logging.getLogger("olsf.service")
+
+
+def _keep_out_of_gc() -> None:
+    """The live state is long-lived: move it out of the cyclic collector's generations.
+
+    A full collection scans every tracked object; with a few L-15 warehouses in memory that
+    stalls every request in flight for tens of milliseconds. Frozen objects are still freed
+    by reference counting.
+    """
+    gc.freeze()
+
+
+def _digest(request) -> str:
+    body = request.model_dump(mode="json", exclude={"request_id"})
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+class DecisionService:
+    def __init__(self, store: Store, policy_factory: PolicyFactory, *, policy_name: str, deadline_ms: float = 50.0,
+                 metrics: Metrics | None = None, concurrent_decisions: int = 1):  # fmt: skip
+        self.store = store
+        self.policy_factory = policy_factory
+        self.policy_name = policy_name
+        self.deadline_ms = deadline_ms
+        self.metrics = metrics or Metrics()
+        self.warehouses: dict[str, Warehouse] = {}
+        self._registry_lock = threading.Lock()
+        self._watchdog = Watchdog()
+        # Policies run under the GIL: decisions side by side only slow each other down, and a
+        # policy that calls onnxruntime many times waits for the GIL after every call (a convoy
+        # that pushed the learned heads past their deadline). One at a time, each runs as fast as
+        # alone and its deadline measures its own work; requests queue for it instead.
+        self._deciding = threading.BoundedSemaphore(concurrent_decisions)
+        self.ready = False
+        self.metrics.watch(self._open_orders, self._busy_robots, lambda: len(self.warehouses))
+
+    # ------------------------------------------------------------ recovery
+
+    def recover(self) -> int:
+        """Rebuild every stored warehouse; returns how many."""
+        t0 = time.perf_counter()
+        for stored in self.store.load_all():
+            self.warehouses[stored.warehouse_id] = self._restore(stored)
+        _keep_out_of_gc()
+        self.ready = True
+        if self.warehouses:
+            log.info("recovered %d warehouses in %.2f s", len(self.warehouses), time.perf_counter() - t0)
+        return len(self.warehouses)
+
+    def _restore(self, stored: StoredWarehouse) -> Warehouse:
+        instance = instance_io.from_json(stored.registration["instance"])
+        policies = build_policies(self.policy_factory, self.policy_name, instance)
+        state = LiveState(instance, order_book_closed=stored.registration["order_book_closed"])
+        warehouse = Warehouse(stored.warehouse_id, instance, stored.registration, policies, state)
+        for raw in stored.log:
+            entry = Entry.from_json(raw)
+            replay(state, entry, policies)
+            warehouse.logged(entry)
+        return warehouse
+
+    # ------------------------------------------------------------ operations
+
+    def register(self, warehouse_id: str, request: schemas.RegisterRequest) -> schemas.RegisterResponse:
+        digest = _digest(request)
+        with self._registry_lock:
+            prior = self._prior(warehouse_id, request.request_id, digest)
+            if prior is not None:
+                return schemas.RegisterResponse.model_validate(prior)
+            raw = request.instance.model_dump(mode="json")
+            try:
+                instance = instance_io.from_json(raw)
+            except instance_io.InstanceError as exc:
+                raise Invalid(str(exc).split(": ", 1)[-1], f"instance.{exc.field}") from None
+            registration = {"instance": instance_io.to_json(instance), "order_book_closed": request.order_book_closed}
+            policies = build_policies(self.policy_factory, self.policy_name, instance)
+            warehouse = Warehouse(warehouse_id, instance, registration, policies,
+                                  LiveState(instance, order_book_closed=request.order_book_closed))  # fmt: skip
+            old = self.warehouses.get(warehouse_id)
+            response = schemas.RegisterResponse(
+                warehouse_id=warehouse_id, request_id=request.request_id, replaced=old is not None, summary=self._summary(warehouse)
+            )
+            record = {"digest": digest, "response": response.model_dump(mode="json")}
+            if old is not None:
+                with old.lock:  # let a decision in flight on the old one finish first
+                    self.store.register(warehouse_id, registration, request.request_id, record)
+                    self.warehouses[warehouse_id] = warehouse
+            else:
+                self.store.register(warehouse_id, registration, request.request_id, record)
+                self.warehouses[warehouse_id] = warehouse
+            _keep_out_of_gc()
+            return response
+
+    def report(self, warehouse_id: str, request: schemas.EventsRequest) -> schemas.EventsResponse:
+        digest = _digest(request)
+        warehouse = self._locked(warehouse_id)
+        try:
+            prior = self._prior(warehouse_id, request.request_id, digest)
+            if prior is not None:
+                return schemas.EventsResponse.model_validate(prior)
+            events = tuple(codec.event_from_body(b) for b in request.events)
+            self._apply_events(warehouse, events)
+            entry = Entry(events)
+            response = schemas.EventsResponse(
+                warehouse_id=warehouse_id, request_id=request.request_id, applied=len(events), summary=self._summary(warehouse, len(events))
+            )
+            self._commit(warehouse, entry, request.request_id, digest, response)
+            return response
+        finally:
+            warehouse.lock.release()
+
+    def assign(self, warehouse_id: str, request: schemas.AssignRequest) -> schemas.AssignResponse:
+        t0 = time.perf_counter()
+        digest = _digest(request)
+        warehouse = self._locked(warehouse_id)
+        try:
+            timing = {"lock_wait": time.perf_counter() - t0}
+            prior = self._prior(warehouse_id, request.request_id, digest)
+            if prior is not None:
+                return schemas.AssignResponse.model_validate(prior)
+            t = time.perf_counter()
+            events = tuple(codec.event_from_body(b) for b in request.events)
+            self._apply_events(warehouse, events)
+            try:
+                response, entry = self._decide_and_apply(warehouse, request, events, timing, t, t0)
+            except Exception:  # nothing of a failed request stays applied
+                warehouse.rebuild()
+                raise
+            self._commit(warehouse, entry, request.request_id, digest, response)
+            return response
+        finally:
+            warehouse.lock.release()
+
+    def _decide_and_apply(self, warehouse: Warehouse, request, events, timing, t, t0) -> tuple[schemas.AssignResponse, Entry]:
+        state = warehouse.state
+        if request.now_s is not None:
+            if request.now_s < state.now:
+                raise Conflict(f"now_s {request.now_s:g} is before the warehouse's time {state.now:g} s", "now_s")
+            state.now = request.now_s
+        timing["events"] = time.perf_counter() - t
+        budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
+        t = time.perf_counter()
+        with self._deciding:
+            timing["queue"] = time.perf_counter() - t
+            decision, source, reason = self._decide(warehouse, budget_ms / 1000.0, timing)
+        t = time.perf_counter()
+        try:
+            apply_decision(state, decision, checked=source == "primary")  # _decide checked the primary's
+        except InfeasibleDecision as exc:  # C-SGH broke a rule: a bug, never the client's fault
+            raise ServiceError(f"the fallback policy's decision was rejected: {exc}") from None
+        timing["apply"] = time.perf_counter() - t
+        label = warehouse.policies.primary_name if source == "primary" else FALLBACK
+        timing["total"] = time.perf_counter() - t0
+        response = schemas.AssignResponse(
+            warehouse_id=warehouse.id, request_id=request.request_id, epoch=warehouse.decisions + 1,
+            now_s=state.now, decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
+            policy=schemas.PolicyParts(order=label, tote=label, robot=label), fallback_reason=reason,
+            timing_ms={k: round(v * 1000.0, 3) for k, v in timing.items()},
+        )  # fmt: skip
+        return response, Entry(events, state.now, decision, source)
+
+    def summary(self, warehouse_id: str) -> schemas.WarehouseSummary:
+        warehouse = self._locked(warehouse_id)
+        try:
+            return self._summary(warehouse)
+        finally:
+            warehouse.lock.release()
+
+    # ------------------------------------------------------------ deciding
+
+    def _decide(self, warehouse: Warehouse, budget_s: float, timing: dict[str, float]) -> tuple[Decision, str, str | None]:
+        policies = warehouse.policies
+        state = warehouse.state
+        reason = None
+        t = time.perf_counter()
+        if policies.primary is None:
+            reason = "model-missing"
+        else:
+            deadline = time.monotonic() + budget_s
+            token = self._watchdog.arm(deadline, policies.cancel)
+            try:
+                decision = policies.decide_primary(state, deadline)
+                if time.monotonic() > deadline:
+                    reason = "deadline"
+                else:
+                    check(state, decision)
+            except DEADLINE_ERRORS:
+                reason = "deadline"
+            except InfeasibleDecision as exc:
+                log.warning("policy %s gave an infeasible decision in warehouse %s: %s", policies.primary_name, warehouse.id, exc)
+                reason = "infeasible"
+            except Exception:
+                if time.monotonic() > deadline:  # a run stopped by the watchdog fails with the runtime's own error
+                    reason = "deadline"
+                else:
+                    log.exception("policy %s failed in warehouse %s", policies.primary_name, warehouse.id)
+                    reason = "model-error"
+            finally:
+                self._watchdog.disarm(token)
+            stages = policies.primary_timing()
+            for stage in ("order", "tote", "robot"):
+                if stage in stages:
+                    timing[stage] = stages[stage]
+        timing["policy"] = time.perf_counter() - t
+        if reason is None:
+            return decision, "primary", None
+        self.metrics.fallbacks.labels(reason).inc()
+        t = time.perf_counter()
+        decision = policies.fallback.decide(state)
+        timing["fallback"] = time.perf_counter() - t
+        return decision, "fallback", reason
+
+    # ------------------------------------------------------------ helpers
+
+    def _locked(self, warehouse_id: str) -> Warehouse:
+        """The warehouse, its lock held (the caller releases it)."""
+        while True:
+            warehouse = self.warehouses.get(warehouse_id)
+            if warehouse is None:
+                raise NotFound(f"no warehouse {warehouse_id!r}; register it with PUT /v1/warehouses/{warehouse_id}", "warehouse_id")
+            warehouse.lock.acquire()
+            if self.warehouses.get(warehouse_id) is warehouse:
+                return warehouse
+            warehouse.lock.release()  # replaced while we waited
+
+    def _prior(self, warehouse_id: str, request_id: str, digest: str) -> dict[str, Any] | None:
+        record = self.store.request(warehouse_id, request_id)
+        if record is None:
+            return None
+        if record["digest"] != digest:
+            raise Conflict(f"request_id {request_id!r} was used before with a different body", "request_id")
+        return record["response"]
+
+    def _apply_events(self, warehouse: Warehouse, events: tuple[WmsEvent, ...]) -> None:
+        try:
+            for i, event in enumerate(events):
+                apply_event(warehouse.state, event, f"events[{i}]")
+        except ServiceError:
+            warehouse.rebuild()
+            raise
+
+    def _commit(self, warehouse: Warehouse, entry: Entry, request_id: str, digest: str, response) -> None:
+        record = {"digest": digest, "response": response.model_dump(mode="json")}
+        try:
+            self.store.append(warehouse.id, entry.to_json(), request_id, record)
+        except ServiceError:
+            warehouse.rebuild()  # not stored: not applied
+            raise
+        warehouse.logged(entry)
+
+    def _summary(self, warehouse: Warehouse, new_events: int = 0) -> schemas.WarehouseSummary:
+        s = warehouse.state
+        orders = {"pending": 0, "open": 0, "done": 0}
+        for order in s.orders.values():
+            if order.status in orders:
+                orders[order.status] += 1
+        totes = {"storage": 0, "station": 0, "robot": 0, "reserved": 0}
+        for tote in s.totes.values():
+            totes[tote.where] += 1
+            totes["reserved"] += tote.move is not None
+        return schemas.WarehouseSummary(
+            warehouse_id=warehouse.id, name=warehouse.instance.name, system=warehouse.instance.system, now_s=s.now,
+            order_book_closed=s.order_book_closed, orders=orders, totes=totes,
+            robots={"idle": len(s.idle_robots), "busy": len(s.robots) - len(s.idle_robots)},
+            events_applied=warehouse.events_applied + new_events, decisions=warehouse.decisions,
+            policy=warehouse.policies.primary_name if warehouse.policies.primary is not None else FALLBACK,
+        )  # fmt: skip
+
+    def _open_orders(self) -> float:
+        return float(sum(len(st.open_orders) for w in list(self.warehouses.values()) for st in w.state.stations.values()))
+
+    def _busy_robots(self) -> float:
+        return float(sum(len(w.state.robots) - len(w.state.idle_robots) for w in list(self.warehouses.values())))

@@ -1,0 +1,81 @@
+"""The policies a warehouse decides with: the configured one and C-SGH, its fallback.
+
+Built once per warehouse when it is registered, by the policy registry with the service's
+model store and thread settings. A ``bq`` whose code or models are missing is not an error:
+every decision is then C-SGH's, marked ``csgh-fallback`` with reason ``model-missing``.
+What the service may ask of the primary beyond ``decide(state, deadline)`` (cancel a run,
+report its per-stage timing) it learns from the declared protocols, once, here.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+from olsf.policies.csgh import CSGHPolicy
+from olsf.policies.registry import PolicyOptions, check_name, make_policy
+from olsf.service.settings import Settings
+from olsf.simulator.domain import Decision, Instance
+from olsf.simulator.policy_protocol import Cancellable, DeadlineExceeded, Policy, StageTimed
+from olsf.simulator.state import WarehouseState
+
+log = logging.getLogger("olsf.service")
+
+FALLBACK = "csgh-fallback"
+
+#: builds the configured policy for an instance; raises to say it is missing.
+PolicyFactory = Callable[[Instance], Policy]
+
+#: what a policy raises when its deadline passed.
+DEADLINE_ERRORS: tuple[type[BaseException], ...] = (TimeoutError, DeadlineExceeded)
+
+
+class PolicyMissing(Exception):
+    pass
+
+
+@dataclass
+class Policies:
+    primary: Policy | None  # None: missing
+    fallback: CSGHPolicy
+    primary_name: str
+    missing: str | None = None  # why the primary is missing
+
+    def decide_primary(self, state: WarehouseState, deadline: float | None) -> Decision:
+        return self.primary.decide(state, deadline)
+
+    def cancel(self) -> None:
+        if isinstance(self.primary, Cancellable):
+            self.primary.cancel()
+
+    def primary_timing(self) -> Mapping[str, float]:
+        """Seconds per stage of the primary's last decision (empty for a policy that does not say)."""
+        return self.primary.last_timing if isinstance(self.primary, StageTimed) else {}
+
+
+def default_factory(settings: Settings) -> PolicyFactory:
+    """Builds ``settings.policy``; an unknown name fails here, when the service starts."""
+    name = settings.policy
+    check_name(name, where="policy (OLSF_POLICY)")
+    options = PolicyOptions(model_store=settings.model_store, intra_op_threads=settings.intra_op_threads)
+
+    def build(instance: Instance) -> Policy:
+        try:
+            return make_policy(name, options, system=instance.system)
+        except Exception as exc:  # noqa: BLE001  (not installed, a model missing or of another schema, or one onnxruntime refuses)
+            raise PolicyMissing(f"the {name} policy cannot be built ({type(exc).__name__}: {exc})") from None
+
+    return build
+
+
+def build_policies(factory: PolicyFactory, name: str, instance: Instance) -> Policies:
+    fallback = CSGHPolicy()
+    fallback.reset(instance, instance.seed)
+    try:
+        primary = factory(instance)
+        primary.reset(instance, instance.seed)
+    except PolicyMissing as exc:
+        log.warning("policy %s is missing for warehouse %s: every decision will be C-SGH's (%s)", name, instance.name, exc)
+        return Policies(None, fallback, name, missing=str(exc))
+    return Policies(primary, fallback, primary.name)

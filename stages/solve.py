@@ -1,0 +1,48 @@
+"""One entry point for every stage and its exact and heuristic methods: extract the stage input, run the method.
+
+Every method of a stage solves the same input: the tote stage takes its bins from the
+C-SGH order-stage solution, the robot stage its tasks from the C-SGH tote-stage solution
+(the retrievals of wave 0), so that a heuristic and the exact solver are compared on one
+problem. The learned heads' method (``bq``) runs on the same input, one layer up
+(:mod:`olsf.policies.learned.stage_solve`).
+"""
+
+from __future__ import annotations
+
+from olsf.simulator.domain import Instance
+
+from olsf.stages import order_stage, robot_stage, tote_stage
+from olsf.stages.problems import SolveResult, order_stage_input, robot_stage_input, tote_stage_input
+
+STAGES = ("order", "tote", "robot")
+METHODS = ("exact", "r3", "g3", "csgh")
+MODULES = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
+
+
+def stage_input(instance: Instance, stage: str):
+    inp = order_stage_input(instance)
+    if stage == "order":
+        return inp
+    inp = tote_stage_input(instance, order_stage.solve_csgh(inp).solution)
+    if stage == "tote":
+        return inp
+    return robot_stage_input(instance, tote_stage.solve_csgh(inp).solution["uses"])
+
+
+def run_method(stage: str, method: str, inp, time_limit_s: float = 10.0) -> SolveResult:
+    module = MODULES[stage]
+    if method == "exact":
+        return module.solve_exact(inp, time_limit_s)
+    return module.METHODS[method](inp)
+
+
+def check_stage(stage: str) -> None:
+    if stage not in STAGES:
+        raise ValueError(f"unknown stage {stage!r}; known: {', '.join(STAGES)}")
+
+
+def solve(instance: Instance, stage: str, method: str = "exact", time_limit_s: float = 10.0) -> SolveResult:
+    check_stage(stage)
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    return run_method(stage, method, stage_input(instance, stage), time_limit_s)
