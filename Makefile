@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha1(open('pyproject.toml','rb').read()).hexdigest()[:10])")
 EXTRAS ?= env,solve,test,plot,train,serve
 
-.PHONY: run test bench venv clean
+.PHONY: run test lint format bench venv clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,13 +21,23 @@ venv: $(STAMP)
 run: $(STAMP)
 	$(BIN)/olsf bench --instances L-5 --systems hai,exotec --policies r3,g3,csgh,bq --seeds 1 --out runs/quickstart
 
-## The whole test suite.
-test: $(STAMP)
+## Lint and format check (ruff, configured in pyproject.toml).
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+
+## The whole test suite, after the lint.
+test: lint
 	$(BIN)/python -m pytest -n 2 -q
 
 ## The full baseline benchmark recorded in BENCHMARKS.md.
 bench: $(STAMP)
 	$(BIN)/olsf bench --instances L-1..L-15 --systems hai,exotec --policies r3,g3,csgh --seeds 5 --out runs/bench
 
+## Reformat the code and apply ruff's safe fixes.
+format: $(STAMP)
+	$(BIN)/ruff format .
+	$(BIN)/ruff check --fix .
+
 clean:
-	rm -rf $(VENV) runs .pytest_cache .hypothesis
+	rm -rf $(VENV) runs .pytest_cache .hypothesis .ruff_cache

@@ -21,12 +21,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
 from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.policies.learned.stage_solve import solve_bq
-from olsf.training.expert import input_from_json, read_records
 from olsf.stages.solve import STAGES, run_method
+from olsf.training.expert import input_from_json, read_records
 
 HEURISTICS = ("r3", "g3", "csgh")
 
@@ -48,7 +46,9 @@ class TimedModel(OnnxHead):
             self.run_ms.append(1000 * (time.perf_counter() - started))
 
 
-def rows_for(system: str, stage: str, data: Path, store: str, beam: int, limit: int | None, k: int | None = None) -> list[dict]:
+def rows_for(
+    system: str, stage: str, data: Path, store: str, beam: int, limit: int | None, k: int | None = None
+) -> list[dict]:
     model = TimedModel.load(store, system, stage)
     if k is not None:  # decode with another candidate bound than the model was trained with
         model.k = k
@@ -57,7 +57,14 @@ def rows_for(system: str, stage: str, data: Path, store: str, beam: int, limit: 
     for rec in tqdm(records, desc=f"{system}/{stage}", leave=False):
         inp = input_from_json(stage, rec["input"])
         expert = primary(stage, rec["objective"])
-        row = {"system": system, "stage": stage, "instance": rec["instance"], "seed": rec["seed"], "expert_status": rec["status"], "expert": expert}
+        row = {
+            "system": system,
+            "stage": stage,
+            "instance": rec["instance"],
+            "seed": rec["seed"],
+            "expert_status": rec["status"],
+            "expert": expert,
+        }
         for method in HEURISTICS:
             row[method] = primary(stage, run_method(stage, method, inp).objective)
         for name, width in (("bq", 1), (f"bq_beam{beam}", beam)):
@@ -79,9 +86,12 @@ def gap(rows: list[dict], method: str) -> float:
 
 def table(rows: list[dict], beam: int) -> str:
     methods = [*HEURISTICS, "bq", f"bq_beam{beam}"]
-    lines = ["| system | stage | instances | expert proven | " + " | ".join(f"{m} gap %" for m in methods)
-             + " | bq p50 / p99 ms | beam p50 / p99 ms | head runs per solution | one run p50 / p99 ms |",
-             "|---|---|---|---|" + "---|" * len(methods) + "---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| system | stage | instances | expert proven | "
+        + " | ".join(f"{m} gap %" for m in methods)
+        + " | bq p50 / p99 ms | beam p50 / p99 ms | head runs per solution | one run p50 / p99 ms |",
+        "|---|---|---|---|" + "---|" * len(methods) + "---|---|---|---|",
+    ]
     for system in sorted({r["system"] for r in rows}):
         for stage in STAGES:
             part = [r for r in rows if r["system"] == system and r["stage"] == stage]
@@ -91,22 +101,33 @@ def table(rows: list[dict], beam: int) -> str:
             ms = np.array([r["bq_ms"] for r in part])
             bms = np.array([r[f"bq_beam{beam}_ms"] for r in part])
             runs = np.array([float(t) for r in part for t in r["bq_run_ms"].split(";") if t])
-            lines.append(f"| {system} | {stage} | {len(part)} | {100 * proven:.0f}% | " + " | ".join(f"{gap(part, m):.2f}" for m in methods)
-                         + f" | {np.percentile(ms, 50):.1f} / {np.percentile(ms, 99):.1f} | {np.percentile(bms, 50):.1f} / {np.percentile(bms, 99):.1f}"
-                         + f" | {np.mean([r['bq_model_runs'] for r in part]):.0f} | {np.percentile(runs, 50):.2f} / {np.percentile(runs, 99):.2f} |")  # fmt: skip
+            lines.append(
+                f"| {system} | {stage} | {len(part)} | {100 * proven:.0f}% | "
+                + " | ".join(f"{gap(part, m):.2f}" for m in methods)
+                + f" | {np.percentile(ms, 50):.1f} / {np.percentile(ms, 99):.1f}"
+                f" | {np.percentile(bms, 50):.1f} / {np.percentile(bms, 99):.1f}"
+                + f" | {np.mean([r['bq_model_runs'] for r in part]):.0f}"
+                f" | {np.percentile(runs, 50):.2f} / {np.percentile(runs, 99):.2f} |"
+            )
     return "\n".join(lines)
 
 
 def training_table(store: str, systems: list[str]) -> str:
     """What trained each shipped head: from the manifests in the store."""
-    lines = ["| system | stage | version | samples train / val | forced steps | expert cut by k (train / val) | epochs | minutes | best epoch | val accuracy | val CE |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    lines = [
+        "| system | stage | version | samples train / val | forced steps | expert cut by k (train / val)"
+        " | epochs | minutes | best epoch | val accuracy | val CE |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for system in systems:
         for stage in STAGES:
             m = OnnxHead.load(store, system, stage).manifest
             r, s, v = m["replay"], m["samples"], m["metrics"]["val"]
-            lines.append(f"| {system} | {stage} | {m['version']} | {s['train']} / {s['val']} | {r['forced']} | {r['cut_by_k']} / {r['val_cut_by_k']} | "
-                         f"{m['epochs_run']} | {m['train_minutes']} | {m['best_epoch']} | {v['accuracy']:.4f} | {v['ce']:.4f} |")  # fmt: skip
+            lines.append(
+                f"| {system} | {stage} | {m['version']} | {s['train']} / {s['val']} | {r['forced']}"
+                f" | {r['cut_by_k']} / {r['val_cut_by_k']} | "
+                f"{m['epochs_run']} | {m['train_minutes']} | {m['best_epoch']} | {v['accuracy']:.4f} | {v['ce']:.4f} |"
+            )
     return "\n".join(lines)
 
 

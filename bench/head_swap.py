@@ -10,14 +10,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-
-from olsf.policies.learned.bq import BQPolicy  # noqa: E402
-from olsf.simulator.instances import generate  # noqa: E402
-from olsf.policies.csgh import CSGHPolicy  # noqa: E402
-from olsf.simulator.simulation import Simulation  # noqa: E402
+from olsf.policies.csgh import CSGHPolicy
+from olsf.policies.learned.bq import BQPolicy
+from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
 
 #: the BQPolicy methods that hold each head's choice (C-SGH's own are the fallback)
 HEAD_METHODS = {"order": ("_open_orders",), "tote": ("_pick_tote", "_tasks"), "robot": ("_assign",)}
@@ -25,7 +22,9 @@ HEAD_METHODS = {"order": ("_open_orders",), "tote": ("_pick_tote", "_tasks"), "r
 
 def with_heads(heads: tuple[str, ...]) -> BQPolicy:
     """A BQPolicy that uses only ``heads``; the other stages decide as C-SGH does."""
-    overrides = {m: getattr(CSGHPolicy, m) for stage, methods in HEAD_METHODS.items() if stage not in heads for m in methods}
+    overrides = {
+        m: getattr(CSGHPolicy, m) for stage, methods in HEAD_METHODS.items() if stage not in heads for m in methods
+    }
     return type("Swap", (BQPolicy,), overrides)()
 
 
@@ -35,7 +34,13 @@ def main() -> int:
     parser.add_argument("--systems", default="hai,exotec")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    variants = {"csgh": (), "order head": ("order",), "tote head": ("tote",), "robot head": ("robot",), "bq": ("order", "tote", "robot")}
+    variants = {
+        "csgh": (),
+        "order head": ("order",),
+        "tote head": ("tote",),
+        "robot head": ("robot",),
+        "bq": ("order", "tote", "robot"),
+    }
     print("| instance | system | " + " | ".join(variants) + " |")
     print("|---|---|" + "---|" * len(variants))
     for name in args.instances.split(","):

@@ -4,7 +4,8 @@ Starts ``olsf serve`` on loopback in its own process, then runs closed loops: ea
 a process that simulates its own L-15 warehouse with the service deciding (the simulator as
 the WMS, ``service.remote.RemotePolicy``) and times every assign round trip, events included.
 Prints p50/p99 of the round trip and of the time inside the decision function
-(``timing_ms.total``), the service process's CPU time per request, and the fallback rate. Bounded by ``--assigns`` per client and ``--seconds`` per configuration.
+(``timing_ms.total``), the service process's CPU time per request, and the fallback rate.
+Bounded by ``--assigns`` per client and ``--seconds`` per configuration.
 
     python bench/service_latency.py --policy csgh --instance L-15 --clients 1,32 --transports rest,grpc
 """
@@ -105,24 +106,56 @@ def main() -> None:
     ap.add_argument("--system", default="hai", choices=("hai", "exotec"))
     ap.add_argument("--clients", default="1,32", help="comma list of concurrent client counts")
     ap.add_argument("--transports", default="rest,grpc")
-    ap.add_argument("--assigns", type=int, default=0, help="assigns per client (default: the whole episode for one client, 80 each for more)")
-    ap.add_argument("--nice", type=int, default=0, help="niceness of the client processes (19: the service gets the cores first)")
+    ap.add_argument(
+        "--assigns",
+        type=int,
+        default=0,
+        help="assigns per client (default: the whole episode for one client, 80 each for more)",
+    )
+    ap.add_argument(
+        "--nice", type=int, default=0, help="niceness of the client processes (19: the service gets the cores first)"
+    )
     ap.add_argument("--seconds", type=float, default=120.0, help="time cap per configuration")
-    ap.add_argument("--warmup", type=int, default=1, help="first assigns of each shift left out of the figures (the t=0 one opens every "
-                    "order present at the start; its round trip is shown as 'first')")  # fmt: skip
+    ap.add_argument(
+        "--warmup",
+        type=int,
+        default=1,
+        help="first assigns of each shift left out of the figures (the t=0 one opens every "
+        "order present at the start; its round trip is shown as 'first')",
+    )
     args = ap.parse_args()
 
     port, grpc_port = _free_port(), _free_port()
     env = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_POLICY=args.policy, OLSF_LOG_LEVEL="warning")
     env.pop("OLSF_REDIS_URL", None)
-    server = subprocess.Popen([sys.executable, "-m", "olsf.cli", "serve", "--host", "127.0.0.1", "--port", str(port),
-                               "--grpc-port", str(grpc_port)], cwd=ROOT, env=env)  # fmt: skip
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "olsf.cli",
+            "serve",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--grpc-port",
+            str(grpc_port),
+        ],
+        cwd=ROOT,
+        env=env,
+    )
     try:
         rest_url, grpc_url = f"http://127.0.0.1:{port}", f"grpc://127.0.0.1:{grpc_port}"
         _wait_ready(rest_url, server)
         load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
-        print(f"policy {args.policy}, {args.instance} {args.system}, {os.cpu_count()} cores, load average before the run {load}\n")
-        print("| transport | clients | assigns | round trip p50 ms | p99 ms | in server p50 ms | p99 ms | server CPU ms / request | fallbacks | first assign ms (max) |")
+        print(
+            f"policy {args.policy}, {args.instance} {args.system}, {os.cpu_count()} cores,"
+            f" load average before the run {load}\n"
+        )
+        print(
+            "| transport | clients | assigns | round trip p50 ms | p99 ms | in server p50 ms | p99 ms"
+            " | server CPU ms / request | fallbacks | first assign ms (max) |"
+        )
         print("|---|---|---|---|---|---|---|---|---|---|")
         ctx = mp.get_context("spawn")
         for transport in args.transports.split(","):
@@ -132,16 +165,34 @@ def main() -> None:
                 cpu0 = _cpu_s(server.pid)
                 with ctx.Manager() as manager, ctx.Pool(n) as pool:
                     barrier = manager.Barrier(n)
-                    jobs = [(url, args.instance, args.system, k, assigns + args.warmup, args.seconds, args.warmup, args.nice, barrier)
-                            for k in range(n)]  # fmt: skip
+                    jobs = [
+                        (
+                            url,
+                            args.instance,
+                            args.system,
+                            k,
+                            assigns + args.warmup,
+                            args.seconds,
+                            args.warmup,
+                            args.nice,
+                            barrier,
+                        )
+                        for k in range(n)
+                    ]
                     results = pool.map(_client, jobs)
                 rtt = np.array([x for r in results for x in r["rtt"]]) * 1000
                 srv = np.array([x for r in results for x in r["server"]]) * 1000
                 fallbacks = sum(r["fallbacks"] for r in results)
-                cpu_ms = 1000 * (_cpu_s(server.pid) - cpu0) / max(len(rtt) + n * (args.warmup + 1), 1)  # registrations included
-                print(f"| {transport} | {n} | {len(rtt)} | {np.percentile(rtt, 50):.2f} | {np.percentile(rtt, 99):.2f} | "
-                      f"{np.percentile(srv, 50):.2f} | {np.percentile(srv, 99):.2f} | {cpu_ms:.2f} | {fallbacks} ({100 * fallbacks / max(len(srv), 1):.2f}%) | {max(r['first_ms'] for r in results):.1f} |",
-                      flush=True)  # fmt: skip
+                cpu_ms = (
+                    1000 * (_cpu_s(server.pid) - cpu0) / max(len(rtt) + n * (args.warmup + 1), 1)
+                )  # registrations included
+                print(
+                    f"| {transport} | {n} | {len(rtt)} | {np.percentile(rtt, 50):.2f} | {np.percentile(rtt, 99):.2f} | "
+                    f"{np.percentile(srv, 50):.2f} | {np.percentile(srv, 99):.2f} | {cpu_ms:.2f} | "
+                    f"{fallbacks} ({100 * fallbacks / max(len(srv), 1):.2f}%) | "
+                    f"{max(r['first_ms'] for r in results):.1f} |",
+                    flush=True,
+                )
     finally:
         server.terminate()
         server.wait(timeout=10)

@@ -9,13 +9,13 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import pstats
 import platform
+import pstats
 import statistics
 import time
 
-from olsf.simulator.instances import generate
 from olsf.policies.registry import make_policy
+from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
 
@@ -25,8 +25,14 @@ def episode(name: str, system: str, policy: str, seed: int) -> dict:
     t0 = time.perf_counter()
     summary = sim.run()
     wall = time.perf_counter() - t0
-    return {"wall_s": wall, "events": sim.engine.steps, "epochs": summary["epochs"], "z_final": summary["z_final"],
-            "decision_ms_p99": summary["decision_ms_p99"], "sim": sim}  # fmt: skip
+    return {
+        "wall_s": wall,
+        "events": sim.engine.steps,
+        "epochs": summary["epochs"],
+        "z_final": summary["z_final"],
+        "decision_ms_p99": summary["decision_ms_p99"],
+        "sim": sim,
+    }
 
 
 def main() -> None:
@@ -37,14 +43,20 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="episodes per system; the median is reported")
     ap.add_argument("--profile", action="store_true", help="print the top functions by cumulative time")
     args = ap.parse_args()
-    print(f"# {args.instance} under {args.policy}, seed {args.seed}, median of {args.repeat}; python {platform.python_version()}")
+    print(
+        f"# {args.instance} under {args.policy}, seed {args.seed}, median of {args.repeat};"
+        f" python {platform.python_version()}"
+    )
     print("| system | wall s | events | events/s | epochs | decision ms p99 | z_final |")
     print("|---|---|---|---|---|---|---|")
     for system in ("hai", "exotec"):
         runs = [episode(args.instance, system, args.policy, args.seed) for _ in range(args.repeat)]
         wall = statistics.median(r["wall_s"] for r in runs)
         r = runs[0]
-        print(f"| {system} | {wall:.2f} | {r['events']} | {r['events'] / wall:,.0f} | {r['epochs']} | {r['decision_ms_p99']:.2f} | {r['z_final']} |")
+        print(
+            f"| {system} | {wall:.2f} | {r['events']} | {r['events'] / wall:,.0f} | {r['epochs']}"
+            f" | {r['decision_ms_p99']:.2f} | {r['z_final']} |"
+        )
     if args.profile:
         for system in ("hai", "exotec"):
             prof = cProfile.Profile()

@@ -34,11 +34,21 @@ def job(args: tuple[str, str, int, dict[str, float]]) -> list[dict]:
         exact = run_method(stage, "exact", inp, limits[stage])
         for method in ("exact",) + HEURISTICS:
             r = exact if method == "exact" else run_method(stage, method, inp)
-            rows.append({
-                "instance": name, "system": system, "seed": seed, "stage": stage, "method": method,
-                "status": r.status, "objective": r.objective, "exact_objective": exact.objective,
-                "exact_bound": exact.bound, "exact_status": exact.status, "solve_ms": round(1000 * r.solve_s, 3),
-            })  # fmt: skip
+            rows.append(
+                {
+                    "instance": name,
+                    "system": system,
+                    "seed": seed,
+                    "stage": stage,
+                    "method": method,
+                    "status": r.status,
+                    "objective": r.objective,
+                    "exact_objective": exact.objective,
+                    "exact_bound": exact.bound,
+                    "exact_status": exact.status,
+                    "solve_ms": round(1000 * r.solve_s, 3),
+                }
+            )
     return rows
 
 
@@ -65,9 +75,14 @@ def table(rows: list[dict], names: list[str], systems: list[str]) -> str:
                 if not ex:
                     continue
                 proven = sum(r["exact_status"] == "OPTIMAL" for r in ex) / len(ex)
-                cells = [name, system, str(len(ex)), f"{100 * proven:.0f}%",
-                         f"{_mean(gap(r['objective'], r['exact_bound']) for r in ex):.2f}",
-                         f"{_mean(r['solve_ms'] for r in ex):.1f}"]  # fmt: skip
+                cells = [
+                    name,
+                    system,
+                    str(len(ex)),
+                    f"{100 * proven:.0f}%",
+                    f"{_mean(gap(r['objective'], r['exact_bound']) for r in ex):.2f}",
+                    f"{_mean(r['solve_ms'] for r in ex):.1f}",
+                ]
                 for m in HEURISTICS:
                     hs = [r for r in sel if r["method"] == m]
                     cells += [
@@ -91,8 +106,14 @@ def plot(rows: list[dict], names: list[str], path: Path) -> None:
     for ax, stage in zip(axes, STAGES):
         for m in HEURISTICS:
             for system, style in (("hai", "-"), ("exotec", "--")):
-                ys = [_mean(gap(float(r["objective"]), float(r["exact_objective"])) for r in rows
-                            if r["stage"] == stage and r["method"] == m and r["system"] == system and r["instance"] == n) for n in names]  # fmt: skip
+                ys = [
+                    _mean(
+                        gap(float(r["objective"]), float(r["exact_objective"]))
+                        for r in rows
+                        if r["stage"] == stage and r["method"] == m and r["system"] == system and r["instance"] == n
+                    )
+                    for n in names
+                ]
                 ax.plot(names, ys, style, marker="o", label=f"{m} {system}")
         ax.set_title(f"{stage} stage: gap to CP-SAT (%)")
         ax.legend(fontsize=7)
@@ -128,12 +149,18 @@ def main() -> None:
     names, systems = expand_names(args.instances), args.systems.split(",")
     out = Path(args.out)
     if args.replot:
-        rows = [_typed(r) for r in csv.DictReader(open(out / "rows.csv"))]
+        with open(out / "rows.csv") as f:
+            rows = [_typed(r) for r in csv.DictReader(f)]
         (out / "table.md").write_text(table(rows, names, systems))
         plot([r for r in rows if r["exact_objective"] is not None], names, out / "gaps.png")
         return
     limits = {"order": args.order_limit, "tote": args.tote_limit, "robot": args.robot_limit}
-    jobs = [(n, s, seed, limits) for n in names for s in systems for seed in range(args.seed_base, args.seed_base + args.per_instance)]
+    jobs = [
+        (n, s, seed, limits)
+        for n in names
+        for s in systems
+        for seed in range(args.seed_base, args.seed_base + args.per_instance)
+    ]
     rows: list[dict] = []
     with ProcessPoolExecutor(args.workers) as pool:
         for part in tqdm(pool.map(job, jobs, chunksize=2), total=len(jobs), desc="instances"):

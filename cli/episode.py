@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator import instance_io, instances
 from olsf.simulator.domain import Instance, System
-from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.simulation import Simulation
 
 
@@ -16,17 +16,31 @@ def load_instance(spec: str, *, system: System | None = None, seed: int = 0) -> 
         return instances.generate(spec, system or "hai", seed)
     path = Path(spec)
     if not path.exists():
-        raise instance_io.InstanceError("INSTANCE", f"{spec!r} is neither an instance set (S-1..S-9, L-1..L-15) nor a file")
+        raise instance_io.InstanceError(
+            "INSTANCE", f"{spec!r} is neither an instance set (S-1..S-9, L-1..L-15) nor a file"
+        )
     instance = instance_io.read(path)
     if system is not None and system != instance.system:
-        raise instance_io.InstanceError("system", f"the file is a {instance.system!r} instance, --system asked for {system!r}")
+        raise instance_io.InstanceError(
+            "system", f"the file is a {instance.system!r} instance, --system asked for {system!r}"
+        )
     return instance
 
 
 def simulate(
-    instance: Instance, policy_name: str, *, seed: int = 0, trace_path: str | Path | None = None, time_limit_s: float | None = None
+    instance: Instance,
+    policy_name: str,
+    *,
+    seed: int = 0,
+    trace_path: str | Path | None = None,
+    time_limit_s: float | None = None,
 ) -> dict:
-    sim = Simulation(instance, make_policy(policy_name, PolicyOptions(time_limit_s=time_limit_s), system=instance.system), seed=seed, trace=trace_path is not None)
+    sim = Simulation(
+        instance,
+        make_policy(policy_name, PolicyOptions(time_limit_s=time_limit_s), system=instance.system),
+        seed=seed,
+        trace=trace_path is not None,
+    )
     summary = sim.run()
     if trace_path is not None:
         sim.write_trace(trace_path)

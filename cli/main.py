@@ -14,10 +14,10 @@ import sys
 from pathlib import Path
 
 from olsf.policies.learned.model_store import DEFAULT_STORE, ModelStoreError
-from olsf.simulator import instance_io, instances
-from olsf.simulator.feasibility import InfeasibleDecision
-from olsf.simulator.domain import SYSTEMS
 from olsf.policies.registry import REGISTRY, UnknownPolicy
+from olsf.simulator import instance_io, instances
+from olsf.simulator.domain import SYSTEMS
+from olsf.simulator.feasibility import InfeasibleDecision
 from olsf.simulator.simulation import Stall
 
 BAD_INPUT = 2
@@ -41,8 +41,11 @@ def _csv(text: str, known, what: str) -> list[str]:
 def cmd_instance(args) -> int:
     inst = instances.generate(args.name, args.system, args.seed)
     instance_io.write(inst, args.out)
-    print(f"wrote {args.out}: {inst.name} {inst.system} seed {inst.seed}: {len(inst.skus)} SKUs, {len(inst.orders)} orders, "
-          f"{len(inst.robots)} robots, {len(inst.layout.stations)} stations, {len(inst.totes)} totes")  # fmt: skip
+    print(
+        f"wrote {args.out}: {inst.name} {inst.system} seed {inst.seed}: "
+        f"{len(inst.skus)} SKUs, {len(inst.orders)} orders, "
+        f"{len(inst.robots)} robots, {len(inst.layout.stations)} stations, {len(inst.totes)} totes"
+    )
     return 0
 
 
@@ -79,7 +82,9 @@ def _simulate_remote(args) -> int:
     inst = load_instance(args.instance, system=args.system, seed=args.seed)
     api_key = os.environ.get("OLSF_API_KEY") or None
     try:
-        summary = simulate_remote(inst, args.url, seed=args.seed, warehouse_id=args.warehouse, api_key=api_key, trace_path=args.trace)
+        summary = simulate_remote(
+            inst, args.url, seed=args.seed, warehouse_id=args.warehouse, api_key=api_key, trace_path=args.trace
+        )
     except RemoteError as exc:
         print(f"olsf: the service failed: {exc}", file=sys.stderr)
         return RUN_FAILED
@@ -131,14 +136,19 @@ def cmd_solve(args) -> int:
     if args.method == "bq":
         from olsf.policies.learned.stage_solve import solve_bq  # needs onnxruntime and a trained head
 
-        result = solve_bq(args.stage, stage_input(inst, args.stage), system=inst.system, store=args.store, beam=args.beam)
+        result = solve_bq(
+            args.stage, stage_input(inst, args.stage), system=inst.system, store=args.store, beam=args.beam
+        )
     else:
         result = solve(inst, args.stage, args.method, args.time_limit)
     if args.json:
         print(json.dumps(result.to_json()))
     else:
         gap = f"{100 * result.gap:.2f}%" if result.gap is not None else "-"
-        print(f"{args.stage} stage, {args.method}: {result.status}  objective {result.objective}  bound {result.bound}  gap {gap}  {result.solve_s:.3f} s")
+        print(
+            f"{args.stage} stage, {args.method}: {result.status}  objective {result.objective}"
+            f"  bound {result.bound}  gap {gap}  {result.solve_s:.3f} s"
+        )
         if result.reason:
             print(f"  {result.reason}")
     return 0 if result.status != "INFEASIBLE" else RUN_FAILED
@@ -154,8 +164,17 @@ def cmd_serve(args) -> int:
         from olsf.service.settings import Settings
     except ImportError as exc:
         raise UsageError(f"olsf serve needs the serve extra (pip install '.[serve]'): {exc}") from None
-    overrides = {k: v for k, v in {"host": args.host, "port": args.port, "grpc_port": args.grpc_port, "policy": args.policy,
-                                   "redis_url": args.redis_url}.items() if v is not None}  # fmt: skip
+    overrides = {
+        k: v
+        for k, v in {
+            "host": args.host,
+            "port": args.port,
+            "grpc_port": args.grpc_port,
+            "policy": args.policy,
+            "redis_url": args.redis_url,
+        }.items()
+        if v is not None
+    }
     try:
         settings = Settings(**overrides)
     except ValidationError as exc:
@@ -184,15 +203,38 @@ def cmd_train_imitate(args) -> int:
     if args.lr <= 0 or args.coupling < 0 or args.max_minutes <= 0 or (args.k is not None and args.k < 1):
         raise UsageError("--lr and --max-minutes must be > 0, --coupling >= 0, --k >= 1")
     if not (Path(args.data) / args.system / args.stage / "train.jsonl.gz").is_file():
-        raise UsageError(f"--data: no {args.system}/{args.stage}/train.jsonl.gz under {args.data} (make it with `olsf expert`)")
-    cfg = TrainConfig(args.stage, args.system, data=args.data, epochs=args.epochs, batch=args.batch, lr=args.lr,
-                      coupling=args.coupling, k=args.k, seed=args.seed, threads=args.threads,
-                      max_minutes=args.max_minutes, limit=args.limit)  # fmt: skip
+        raise UsageError(
+            f"--data: no {args.system}/{args.stage}/train.jsonl.gz under {args.data} (make it with `olsf expert`)"
+        )
+    cfg = TrainConfig(
+        args.stage,
+        args.system,
+        data=args.data,
+        epochs=args.epochs,
+        batch=args.batch,
+        lr=args.lr,
+        coupling=args.coupling,
+        k=args.k,
+        seed=args.seed,
+        threads=args.threads,
+        max_minutes=args.max_minutes,
+        limit=args.limit,
+    )
     command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
-    out = train(cfg, store=args.store, checkpoints=args.checkpoints, version=args.version, progress=not args.quiet, command=command)
+    out = train(
+        cfg,
+        store=args.store,
+        checkpoints=args.checkpoints,
+        version=args.version,
+        progress=not args.quiet,
+        command=command,
+    )
     val, replay = out["metrics"]["val"], out["replay"]
-    print(f"{args.system}/{args.stage}: {out['samples']['train']} training samples ({replay['forced']} forced steps skipped, "
-          f"{replay['cut_by_k']} cut by k), {out['epochs_run']} epochs in {out['train_minutes']} min, best epoch {out['best_epoch']}")
+    print(
+        f"{args.system}/{args.stage}: {out['samples']['train']} training samples "
+        f"({replay['forced']} forced steps skipped, {replay['cut_by_k']} cut by k), "
+        f"{out['epochs_run']} epochs in {out['train_minutes']} min, best epoch {out['best_epoch']}"
+    )
     print(f"validation: accuracy {val['accuracy']:.4f}, cross-entropy {val['ce']:.4f}, coupling {val['coupling']:.4f}")
     print(f"model written to {out['folder']} (now current)")
     return 0
@@ -208,17 +250,29 @@ def cmd_expert(args) -> int:
     if args.per_instance < 1 or args.time_limit <= 0:
         raise UsageError("--per-instance must be >= 1 and --time-limit > 0")
     val = args.per_instance // 3 if args.val_per_instance is None else args.val_per_instance
-    manifest = generate_experts(names, args.system, args.per_instance, val, Path(args.out),
-                                workers=args.workers or os.cpu_count() or 1, time_limit_s=args.time_limit)  # fmt: skip
+    manifest = generate_experts(
+        names,
+        args.system,
+        args.per_instance,
+        val,
+        Path(args.out),
+        workers=args.workers or os.cpu_count() or 1,
+        time_limit_s=args.time_limit,
+    )
     for stage, splits in manifest["counts"].items():
         for split, c in splits.items():
-            print(f"{args.system} {stage:5s} {split:5s}: {c['instances']} instances, {c['steps']} steps, status {c['status']}")
+            print(
+                f"{args.system} {stage:5s} {split:5s}: {c['instances']} instances, {c['steps']} steps,"
+                f" status {c['status']}"
+            )
     print(f"written to {args.out}/{args.system}/ (manifest.json)")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="olsf", description="Order-fulfillment decisions for tote-handling robot warehouses.")
+    parser = argparse.ArgumentParser(
+        prog="olsf", description="Order-fulfillment decisions for tote-handling robot warehouses."
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("instance", help="generate an instance of the paper's sets and write it as JSON")
@@ -235,9 +289,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name, and the policy's seed")
     p.add_argument("--trace", metavar="FILE.jsonl", help="write the event trace (olsf-trace/1)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
-    p.add_argument("--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)")
-    p.add_argument("--url", default=None, help="with --policy remote: the decision service, http://HOST:PORT or grpc://HOST:PORT")
-    p.add_argument("--warehouse", default=None, help="with --policy remote: the warehouse id to register (default sim-NAME-SYSTEM-SEED)")
+    p.add_argument(
+        "--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)"
+    )
+    p.add_argument(
+        "--url", default=None, help="with --policy remote: the decision service, http://HOST:PORT or grpc://HOST:PORT"
+    )
+    p.add_argument(
+        "--warehouse",
+        default=None,
+        help="with --policy remote: the warehouse id to register (default sim-NAME-SYSTEM-SEED)",
+    )
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("serve", help="run the decision service (REST and gRPC; settings from OLSF_* variables)")
@@ -245,26 +307,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=None, help="REST port (default 8080; OLSF_PORT)")
     p.add_argument("--grpc-port", type=int, default=None, help="gRPC port (default 50051; OLSF_GRPC_PORT)")
     p.add_argument("--policy", default=None, help="bq (default), or a simulator policy: csgh, g3, r3 (OLSF_POLICY)")
-    p.add_argument("--redis-url", default=None, help="keep warehouses in Redis (OLSF_REDIS_URL); default: in this process only")
+    p.add_argument(
+        "--redis-url", default=None, help="keep warehouses in Redis (OLSF_REDIS_URL); default: in this process only"
+    )
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("solve", help="solve one decision stage of an instance, exactly or with a stage heuristic")
     p.add_argument("instance", metavar="INSTANCE", help="instance set name (S-3) or instance JSON file")
     p.add_argument("--stage", choices=("order", "tote", "robot"), required=True, help="decision stage (docs/stages.md)")
-    p.add_argument("--method", choices=("exact", "r3", "g3", "csgh", "bq"), default="exact",
-                   help="method (default exact: CP-SAT; bq: the learned head of the stage)")
+    p.add_argument(
+        "--method",
+        choices=("exact", "r3", "g3", "csgh", "bq"),
+        default="exact",
+        help="method (default exact: CP-SAT; bq: the learned head of the stage)",
+    )
     p.add_argument("--time-limit", type=float, default=10.0, help="seconds for the exact solver (default 10)")
     p.add_argument("--beam", type=int, default=1, help="with --method bq: beam width (default 1: greedy)")
-    p.add_argument("--store", default=str(DEFAULT_STORE), help="with --method bq: the model store (default model_store/)")
+    p.add_argument(
+        "--store", default=str(DEFAULT_STORE), help="with --method bq: the model store (default model_store/)"
+    )
     p.add_argument("--system", choices=SYSTEMS, default=None, help="robot system for a set name (default hai)")
     p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
     p.set_defaults(func=cmd_solve)
 
-    p = sub.add_parser("expert", help="expert construction sequences from exact stage solutions (for imitation learning)")
+    p = sub.add_parser(
+        "expert", help="expert construction sequences from exact stage solutions (for imitation learning)"
+    )
     p.add_argument("--instances", default="S-1..S-9", help="small sets (default S-1..S-9)")
     p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
-    p.add_argument("--per-instance", type=int, default=111, help="training instances per set (default 111: ~1,000 in all)")
+    p.add_argument(
+        "--per-instance", type=int, default=111, help="training instances per set (default 111: ~1,000 in all)"
+    )
     p.add_argument("--val-per-instance", type=int, default=None, help="validation instances per set (default a third)")
     p.add_argument("--time-limit", type=float, default=2.0, help="CP-SAT seconds per stage solve (default 2)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
@@ -281,7 +355,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, default=256, help="batch size (default 256)")
     p.add_argument("--lr", type=float, default=1e-3, help="peak learning rate, one-cycle schedule (default 1e-3)")
     p.add_argument("--coupling", type=float, default=0.1, help="lambda of the soft coupling term (default 0.1)")
-    p.add_argument("--k", type=int, default=None, help="candidate bound (default: the stage's, order 32, tote 16, robot 24)")
+    p.add_argument(
+        "--k", type=int, default=None, help="candidate bound (default: the stage's, order 32, tote 16, robot 24)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of initialisation and shuffling (default 0)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--max-minutes", type=float, default=30.0, help="stop after the epoch that passes this (default 30)")
@@ -300,7 +376,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed-base", type=int, default=0, help="first seed (default 0; C-SGH was tuned on seeds >= 1000)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")
-    p.add_argument("--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)")
+    p.add_argument(
+        "--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)"
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench)
     return parser

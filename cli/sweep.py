@@ -16,8 +16,8 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from olsf.simulator.instances import generate
 from olsf.policies.registry import PolicyOptions, make_policy
+from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
 COLUMNS = (
@@ -83,7 +83,10 @@ def markdown_table(rows: list[dict], instances: list[str], systems: list[str], p
     seeds = sorted({r["seed"] for r in rows})
     out = []
     for system in systems:
-        out.append(f"### {system}: tote moves (z_final) and runtime (s), mean over {len(seeds)} seed{'s' if len(seeds) > 1 else ''}\n")
+        out.append(
+            f"### {system}: tote moves (z_final) and runtime (s),"
+            f" mean over {len(seeds)} seed{'s' if len(seeds) > 1 else ''}\n"
+        )
         head = ["Instance", "lb_z"] + [f"z {p}" for p in policies] + [f"s {p}" for p in policies]
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))
@@ -127,7 +130,12 @@ def _plot(rows, path: Path, instances, systems, policies) -> None:
     for ax, system in zip(axes[0], systems):
         names = [n for n in instances if any((system, n, p) in m for p in policies)]
         for policy in policies:
-            ax.plot(names, [m[(system, n, policy)]["z_final"] if (system, n, policy) in m else float("nan") for n in names], marker="o", label=policy)
+            ax.plot(
+                names,
+                [m[(system, n, policy)]["z_final"] if (system, n, policy) in m else float("nan") for n in names],
+                marker="o",
+                label=policy,
+            )
         ax.plot(names, [m[(system, n, policies[0])]["lb_z"] for n in names], "k--", label="lb_z")
         ax.set_title(f"{system}: tote moves (z_final)")
         ax.tick_params(axis="x", rotation=60)

@@ -40,8 +40,14 @@ class Observation:
         return self.keys.index(key)
 
 
-def build(rows: list[tuple[int, list[float]]], keys: list, valid: list[bool], no_action_row: list[float],
-          no_action_valid: bool, cut: int = 0) -> Observation:  # fmt: skip
+def build(
+    rows: list[tuple[int, list[float]]],
+    keys: list,
+    valid: list[bool],
+    no_action_row: list[float],
+    no_action_valid: bool,
+    cut: int = 0,
+) -> Observation:
     """Row 0 = no action, then ``rows`` as (kind, features) with their keys and validity."""
     no_action_valid = no_action_valid or not any(valid)  # never a fully masked row set
     cont = np.array([no_action_row] + [f for _, f in rows], dtype=np.float32)

@@ -12,23 +12,33 @@ knows at a decision epoch, so a head trained offline sees the same features onli
 
 from __future__ import annotations
 
-from olsf.simulator.draft import DecisionDraft
-from olsf.simulator.domain import STORAGE
-from olsf.simulator.physics import handle_station_s, handle_storage_s, round_trip_s
-from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState
-
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem
 from olsf.features.tote import ToteSubproblem
+from olsf.simulator.domain import STORAGE
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.physics import handle_station_s, handle_storage_s, round_trip_s
+from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState
 
 
-def order_subproblem(draft: DecisionDraft, station: StationState, pool: list[OrderState], later_free: list[int],
-                     *, close_allowed: bool = False) -> OrderSubproblem:  # fmt: skip
+def order_subproblem(
+    draft: DecisionDraft,
+    station: StationState,
+    pool: list[OrderState],
+    later_free: list[int],
+    *,
+    close_allowed: bool = False,
+) -> OrderSubproblem:
     """Fill ``station``'s free slots from ``pool`` (first in line first); ``later_free``: the
     free slots of the stations that come after it this epoch."""
     orders = [(o.id, frozenset(sku for sku, units in o.remaining.items() if units > 0)) for o in pool]
-    return OrderSubproblem(orders, [station.spec.slots, *later_free], bin_skus=draft.station_skus(station),
-                           filled=station.spec.slots - draft.free_slots(station), close_allowed=close_allowed)  # fmt: skip
+    return OrderSubproblem(
+        orders,
+        [station.spec.slots, *later_free],
+        bin_skus=draft.station_skus(station),
+        filled=station.spec.slots - draft.free_slots(station),
+        close_allowed=close_allowed,
+    )
 
 
 def waiting_demand(draft: DecisionDraft) -> dict[str, int]:
@@ -40,12 +50,16 @@ def waiting_demand(draft: DecisionDraft) -> dict[str, int]:
     return units
 
 
-def tote_subproblem(draft: DecisionDraft, station: StationState, sku: str, gap: int, candidates: list[str],
-                    later_units: int) -> ToteSubproblem:  # fmt: skip
+def tote_subproblem(
+    draft: DecisionDraft, station: StationState, sku: str, gap: int, candidates: list[str], later_units: int
+) -> ToteSubproblem:
     state = draft.state
     model, layout = state.instance.robot_model, state.instance.layout
     # rounded as in the static tote stage the heads were trained on (training.stages.problems)
-    trip = {tid: {station.id: round(round_trip_s(model, layout, state.totes[tid].home, station.spec.point), 3)} for tid in candidates}
+    trip = {
+        tid: {station.id: round(round_trip_s(model, layout, state.totes[tid].home, station.spec.point), 3)}
+        for tid in candidates
+    }
     totes = {tid: (sku, state.totes[tid].qty) for tid in candidates}
     return ToteSubproblem([(station.id, station.id, sku, gap)], totes, trip, later={sku: later_units})
 
@@ -68,9 +82,16 @@ class LiveMove:
         self.dropoff, self.dropoff_s = state.point_of(self.dest_place), handling(self.dest_place)
 
 
-def robot_subproblem(draft: DecisionDraft, robots: list[str], tasks: list[LiveMove], *, trip_limit: int | None = None) -> RobotSubproblem:
+def robot_subproblem(
+    draft: DecisionDraft, robots: list[str], tasks: list[LiveMove], *, trip_limit: int | None = None
+) -> RobotSubproblem:
     """The idle ``robots`` (by id) over ``tasks``; one trip each by default."""
     state = draft.state
     model = state.instance.robot_model
-    return RobotSubproblem(tasks, [(r, state.robots[r].pos) for r in sorted(robots)], model.capacity, model.v_floor_mps,
-                           trip_limit=trip_limit or model.capacity)  # fmt: skip
+    return RobotSubproblem(
+        tasks,
+        [(r, state.robots[r].pos) for r in sorted(robots)],
+        model.capacity,
+        model.v_floor_mps,
+        trip_limit=trip_limit or model.capacity,
+    )

@@ -25,8 +25,15 @@ COUPLING = (1,)  # new SKUs: the tote demand this choice hands the next stage
 
 
 class OrderSubproblem:
-    def __init__(self, orders: list[tuple[str, frozenset[str]]], capacities: list[int], *,
-                 bin_skus: set[str] | None = None, filled: int = 0, close_allowed: bool = True):  # fmt: skip
+    def __init__(
+        self,
+        orders: list[tuple[str, frozenset[str]]],
+        capacities: list[int],
+        *,
+        bin_skus: set[str] | None = None,
+        filled: int = 0,
+        close_allowed: bool = True,
+    ):
         self.orders = list(orders)  # remaining, in line order
         self.skus = dict(orders)
         self.capacities = capacities  # of the current bin, then the bins after it
@@ -80,15 +87,36 @@ class OrderSubproblem:
         cap = self.capacities[min(self.bin, len(self.capacities) - 1)]
         left = self.slots_left
         capacity_left = left + self.later_capacity()
-        context = [left, cap, len(self.bin_skus), min(1.0, n / max(capacity_left, 1)), self.filled / max(cap, 1), math.log1p(n)]
+        context = [
+            left,
+            cap,
+            len(self.bin_skus),
+            min(1.0, n / max(capacity_left, 1)),
+            self.filled / max(cap, 1),
+            math.log1p(n),
+        ]
         fewest = min((len(skus - self.bin_skus) for skus, _ in kept), default=0)
         rows, keys = [], []
         for skus, members in kept:
             new = len(skus - self.bin_skus)
             overlap = len(skus) - new
             popularity = sum((sku_orders[s] - 1) for s in skus) / (len(skus) * max(n - 1, 1)) if skus else 0.0
-            rows.append((1, [len(skus), new, overlap, overlap / max(len(skus), 1), math.log1p(len(members)),
-                             popularity, position[members[0]] / max(n, 1), new - fewest, *context]))  # fmt: skip
+            rows.append(
+                (
+                    1,
+                    [
+                        len(skus),
+                        new,
+                        overlap,
+                        overlap / max(len(skus), 1),
+                        math.log1p(len(members)),
+                        popularity,
+                        position[members[0]] / max(n, 1),
+                        new - fewest,
+                        *context,
+                    ],
+                )
+            )
             keys.append(members[0])
         valid = [left > 0] * len(rows)
         close_ok = self.close_allowed and self.bin + 1 < len(self.capacities) and n <= self.later_capacity()

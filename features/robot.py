@@ -46,8 +46,15 @@ class _Robot:
 
 
 class RobotSubproblem:
-    def __init__(self, tasks: list, robots: list[tuple[str, tuple[float, float]]], capacity: int, v_floor_mps: float,
-                 *, trip_limit: int | None = None):  # fmt: skip
+    def __init__(
+        self,
+        tasks: list,
+        robots: list[tuple[str, tuple[float, float]]],
+        capacity: int,
+        v_floor_mps: float,
+        *,
+        trip_limit: int | None = None,
+    ):
         """``tasks``: objects with ``pickup``, ``pickup_s``, ``dropoff``, ``dropoff_s``."""
         self.tasks = tasks
         self.capacity = capacity
@@ -97,8 +104,17 @@ class RobotSubproblem:
         work_left = sum(self.work[i] for i in self.remaining) + sum(self.tasks[i].dropoff_s for i in me.onboard)
         share = work_left / (len(others) + 1)
         mean_other = sum(r.clock for r in others) / len(others) if others else me.clock
-        context = [me.clock / tau, share / tau, len(me.onboard) / self.capacity, self.capacity, math.log1p(len(self.remaining)),
-                   len(others) + 1, me.picks / self.capacity, self.makespan / tau, (mean_other - me.clock) / tau]  # fmt: skip
+        context = [
+            me.clock / tau,
+            share / tau,
+            len(me.onboard) / self.capacity,
+            self.capacity,
+            math.log1p(len(self.remaining)),
+            len(others) + 1,
+            me.picks / self.capacity,
+            self.makespan / tau,
+            (mean_other - me.clock) / tau,
+        ]
         bound_to: dict = {}
         for i in me.onboard:
             bound_to.setdefault(tuple(self.tasks[i].dropoff), []).append(i)
@@ -116,16 +132,41 @@ class RobotSubproblem:
             for members in kept:
                 t = self.tasks[members[0]]
                 there = self.travel(me.pos, t.pickup)
-                rows.append((1, [there / tau, t.pickup_s / tau, self.travel(t.pickup, t.dropoff) / tau,
-                                 self._lead(others, me, t.pickup, there), math.log1p(len(members)),
-                                 len(bound_to.get(tuple(t.dropoff), ())), (me.clock + there) / max(share, tau), *context]))  # fmt: skip
+                rows.append(
+                    (
+                        1,
+                        [
+                            there / tau,
+                            t.pickup_s / tau,
+                            self.travel(t.pickup, t.dropoff) / tau,
+                            self._lead(others, me, t.pickup, there),
+                            math.log1p(len(members)),
+                            len(bound_to.get(tuple(t.dropoff), ())),
+                            (me.clock + there) / max(share, tau),
+                            *context,
+                        ],
+                    )
+                )
                 keys.append(("P", members[0]))
                 self._class_of.update({("P", i): ("P", members[0]) for i in members})
         for dropoff, members in bound_to.items():
             t = self.tasks[members[0]]
             there = self.travel(me.pos, dropoff)
-            rows.append((2, [there / tau, t.dropoff_s / tau, 0.0, 0.0, math.log1p(len(members)), len(members),
-                             (me.clock + there) / max(share, tau), *context]))  # fmt: skip
+            rows.append(
+                (
+                    2,
+                    [
+                        there / tau,
+                        t.dropoff_s / tau,
+                        0.0,
+                        0.0,
+                        math.log1p(len(members)),
+                        len(members),
+                        (me.clock + there) / max(share, tau),
+                        *context,
+                    ],
+                )
+            )
             keys.append(("D", members[0]))
             self._class_of.update({("D", i): ("D", members[0]) for i in members})
         if self.trip_limit is None:

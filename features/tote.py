@@ -26,8 +26,14 @@ COUPLING = (1, 2)  # covering and trip: the robot work this choice hands the nex
 
 
 class ToteSubproblem:
-    def __init__(self, demands: list[tuple[object, str, str, int]], totes: dict[str, tuple[str, int]],
-                 trip_s: dict[str, dict[str, float]], *, later: dict[str, int] | None = None):  # fmt: skip
+    def __init__(
+        self,
+        demands: list[tuple[object, str, str, int]],
+        totes: dict[str, tuple[str, int]],
+        trip_s: dict[str, dict[str, float]],
+        *,
+        later: dict[str, int] | None = None,
+    ):
         """``demands``: (bin, station, sku, units) in order; ``totes``: id -> (sku, units);
         ``trip_s``: tote -> station -> round-trip seconds; ``later``: units needed after
         these demands (online: the waiting orders' demand)."""
@@ -54,7 +60,13 @@ class ToteSubproblem:
 
     def clone(self) -> ToteSubproblem:
         twin = copy.copy(self)
-        twin.qty, twin.later, twin.here, twin.used_any, twin.uses = dict(self.qty), dict(self.later), set(self.here), set(self.used_any), list(self.uses)
+        twin.qty, twin.later, twin.here, twin.used_any, twin.uses = (
+            dict(self.qty),
+            dict(self.later),
+            set(self.here),
+            set(self.used_any),
+            list(self.uses),
+        )
         return twin
 
     def _next_demand(self) -> None:
@@ -95,9 +107,23 @@ class ToteSubproblem:
         for members in kept:
             rep = members[0]
             q, trip = self.qty[rep], self.trip_s[rep][station]
-            rows.append((1, [min(10.0, q / gap), float(q >= gap), trip / max(nearest, 1e-6), trip - nearest,
-                             math.log1p(len(members)), min(10.0, later / q), float(q >= gap + later),
-                             float(rep in self.used_any), max(-50.0, min(50.0, q - gap)), *context]))  # fmt: skip
+            rows.append(
+                (
+                    1,
+                    [
+                        min(10.0, q / gap),
+                        float(q >= gap),
+                        trip / max(nearest, 1e-6),
+                        trip - nearest,
+                        math.log1p(len(members)),
+                        min(10.0, later / q),
+                        float(q >= gap + later),
+                        float(rep in self.used_any),
+                        max(-50.0, min(50.0, q - gap)),
+                        *context,
+                    ],
+                )
+            )
             keys.append(rep)
         return build(rows, keys, [True] * len(rows), [0.0] * 9 + context, False, cut)
 

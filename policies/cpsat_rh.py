@@ -22,14 +22,12 @@ import time
 
 from ortools.sat.python import cp_model
 
-from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.domain import STORAGE, Decision, Instance, Stop
-from olsf.simulator.state import fcfs_key
+from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.routing import place_time_s
-from olsf.simulator.state import WarehouseState
-
+from olsf.simulator.state import WarehouseState, fcfs_key
 from olsf.stages import cpsat, robot_stage, tote_stage
-from olsf.stages.problems import RobotStageInput, StageTote, RobotTask, ToteStageInput, round_trip_s
+from olsf.stages.problems import RobotStageInput, RobotTask, StageTote, ToteStageInput, round_trip_s
 
 
 class CpSatRollingPolicy:
@@ -58,12 +56,15 @@ class CpSatRollingPolicy:
         pool = sorted(draft.pending_orders(), key=fcfs_key)[: self.pool]
         if not free or not pool:
             return
-        if len(pool) <= 1 or len(free) == 1 and len(pool) <= sum(free.values()):
+        if len(pool) <= 1 or (len(free) == 1 and len(pool) <= sum(free.values())):
             station = next(iter(free))
             for order in pool[: free[station]]:
                 draft.open(order.id, station)
             return
-        known = {sid: draft.supplied_skus(state.stations[sid]) | {k for k, v in state.stations[sid].need.items() if v > 0} for sid in free}
+        known = {
+            sid: draft.supplied_skus(state.stations[sid]) | {k for k, v in state.stations[sid].need.items() if v > 0}
+            for sid in free
+        }
         started = time.perf_counter()
         m = cp_model.CpModel()
         x = {(o.id, s): m.NewBoolVar("") for o in pool for s in free}
@@ -111,11 +112,18 @@ class CpSatRollingPolicy:
             for sku in sorted(wanted):
                 for tid in draft.available(sku):
                     tote = state.totes[tid]
-                    totes.append(StageTote(tid, sku, tote.qty, {s: round_trip_s(self._instance, tote.home, p) for s, p in points.items()}))
+                    totes.append(
+                        StageTote(
+                            tid,
+                            sku,
+                            tote.qty,
+                            {s: round_trip_s(self._instance, tote.home, p) for s, p in points.items()},
+                        )
+                    )
             for tote in spare:  # a transfer: one journey instead of a return and a retrieval
                 if tote.sku in wanted:
                     here = state.totes[tote.id]
-                    totes.append(StageTote(tote.id, tote.sku, here.qty, {s: 0.0 for s in points}))
+                    totes.append(StageTote(tote.id, tote.sku, here.qty, dict.fromkeys(points, 0.0)))
             inp = ToteStageInput(tuple(bins), tuple(totes))
             result = tote_stage.solve_exact(inp, self.time_limit_s)
             if result.objective is None:  # stock short (other stations hold it): serve what we can
@@ -138,17 +146,32 @@ class CpSatRollingPolicy:
         tasks, places = [], []
         for move in moves:
             origin, dest = draft.endpoints(move)
-            tasks.append(RobotTask(move.tote, state.point_of(origin), place_time_s(state, origin), state.point_of(dest), place_time_s(state, dest)))
+            tasks.append(
+                RobotTask(
+                    move.tote,
+                    state.point_of(origin),
+                    place_time_s(state, origin),
+                    state.point_of(dest),
+                    place_time_s(state, dest),
+                )
+            )
             places.append((origin, dest))
-        inp = RobotStageInput(tuple(tasks), tuple((r, state.robots[r].pos) for r in robots), state.instance.robot_model.capacity,
-                              state.instance.robot_model.v_floor_mps)  # fmt: skip
+        inp = RobotStageInput(
+            tuple(tasks),
+            tuple((r, state.robots[r].pos) for r in robots),
+            state.instance.robot_model.capacity,
+            state.instance.robot_model.v_floor_mps,
+        )
         if len(tasks) == 1 and len(robots) == 1:
             result = robot_stage.solve_csgh(inp)
         else:
             result = robot_stage.solve_exact(inp, self.time_limit_s)
         for rid, route in result.solution.items():
             if route:
-                stops = [Stop("load" if a == "P" else "unload", tasks[k].tote, places[k][0 if a == "P" else 1]) for a, k in route]
+                stops = [
+                    Stop("load" if a == "P" else "unload", tasks[k].tote, places[k][0 if a == "P" else 1])
+                    for a, k in route
+                ]
                 draft.plan(rid, stops)
 
 

@@ -34,13 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.domain import STORAGE, Decision, Instance, Point
+from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
-from olsf.simulator.state import StationState, ToteState, WarehouseState
-from olsf.simulator.routing import plan_route
-from olsf.simulator.state import fcfs_key
-from olsf.simulator.routing import place_time_s
+from olsf.simulator.routing import place_time_s, plan_route
+from olsf.simulator.state import StationState, ToteState, WarehouseState, fcfs_key
 
 
 @dataclass(frozen=True, slots=True)
@@ -165,7 +163,11 @@ class CSGHPolicy:
             for tote in draft.leaving_candidates(station):
                 if tote.id in used:
                     continue
-                if hold and tote.qty > 0 and (pool_demand.get(tote.sku, 0) > 0 or (not state.all_arrived and self._popular(tote.sku))):
+                if (
+                    hold
+                    and tote.qty > 0
+                    and (pool_demand.get(tote.sku, 0) > 0 or (not state.all_arrived and self._popular(tote.sku)))
+                ):
                     continue
                 pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
                 tasks.append(self._task(state, tote, STORAGE, p.return_utility + pressure))
@@ -203,16 +205,26 @@ class CSGHPolicy:
             if self.params.prefer_large:
                 key = (-tote.qty, manhattan_m(station.spec.point, state.point_of(tote.home)), tid)
             else:
-                key = (not covers, manhattan_m(station.spec.point, state.point_of(tote.home)) if covers else -tote.qty, tid)
+                key = (
+                    not covers,
+                    manhattan_m(station.spec.point, state.point_of(tote.home)) if covers else -tote.qty,
+                    tid,
+                )
             if best_key is None or key < best_key:
                 best, best_key = tote, key
         return best
 
-    def _task(self, state: WarehouseState, tote: ToteState, dest: str, value: float, existing: bool = False) -> ScoredMove:
+    def _task(
+        self, state: WarehouseState, tote: ToteState, dest: str, value: float, existing: bool = False
+    ) -> ScoredMove:
         origin_place = state.place_of(tote)
         dest_place = tote.home if dest == STORAGE else dest
         origin, dest_point = state.point_of(origin_place), state.point_of(dest_place)
-        work = place_time_s(state, origin_place) + manhattan_m(origin, dest_point) / self._v + place_time_s(state, dest_place)
+        work = (
+            place_time_s(state, origin_place)
+            + manhattan_m(origin, dest_point) / self._v
+            + place_time_s(state, dest_place)
+        )
         return ScoredMove(tote, dest, value, origin, dest_point, work, existing)
 
     # ---------------------------------------------------------- robot stage
@@ -247,8 +259,15 @@ class CSGHPolicy:
             best = None
             for k in rest:
                 task = tasks[k]
-                detour_m = min(manhattan_m(task.origin, q) for q in points) + min(manhattan_m(task.dest_point, q) for q in points)
-                gain = p.alpha * task.value - p.beta * (detour_m / self._v + task.work_s - manhattan_m(task.origin, task.dest_point) / self._v) / 60.0
+                detour_m = min(manhattan_m(task.origin, q) for q in points) + min(
+                    manhattan_m(task.dest_point, q) for q in points
+                )
+                gain = (
+                    p.alpha * task.value
+                    - p.beta
+                    * (detour_m / self._v + task.work_s - manhattan_m(task.origin, task.dest_point) / self._v)
+                    / 60.0
+                )
                 if gain > 0 and (best is None or gain > best[0]):
                     best = (gain, k)
             if best is None:

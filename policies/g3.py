@@ -15,13 +15,12 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-from olsf.simulator.draft import DecisionDraft
-from olsf.simulator.domain import Decision, Instance
-from olsf.simulator.physics import manhattan_m
-from olsf.simulator.state import WarehouseState
 from olsf.policies.tote_rules import largest_totes, return_or_transfer
+from olsf.simulator.domain import Decision, Instance
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
-from olsf.simulator.state import fcfs_key
+from olsf.simulator.state import WarehouseState, fcfs_key
 
 
 class G3Policy:
@@ -81,7 +80,7 @@ class G3Policy:
                 return
             pos = state.robots[rid].pos
 
-            def first_distance(dest: str) -> tuple:
+            def first_distance(dest: str, pos=pos) -> tuple:
                 origin = state.move_endpoints(draft.waiting_moves[batches[dest][0]])[0]
                 return (manhattan_m(pos, state.point_of(origin)), dest)
 

@@ -11,13 +11,12 @@ Expected: short makespan, more tote moves.
 
 from __future__ import annotations
 
-from olsf.simulator.draft import DecisionDraft
-from olsf.simulator.domain import STORAGE, Decision, Instance
-from olsf.simulator.physics import manhattan_m
-from olsf.simulator.state import WarehouseState
 from olsf.policies.tote_rules import nearest_tote
+from olsf.simulator.domain import STORAGE, Decision, Instance
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
-from olsf.simulator.state import fcfs_key
+from olsf.simulator.state import WarehouseState, fcfs_key
 
 
 class R3Policy:

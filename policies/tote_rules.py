@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.domain import STORAGE, Point
+from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.state import ToteState
 
@@ -29,6 +29,10 @@ def return_or_transfer(draft: DecisionDraft, tote: ToteState) -> str:
     """A station whose open orders need this tote's SKU and that has room, else STORAGE."""
     if tote.qty > 0:
         for station in draft.state.stations.values():
-            if station.id != tote.station and draft.buffer_room(station) > 0 and draft.uncovered(station).get(tote.sku, 0) > 0:
+            if (
+                station.id != tote.station
+                and draft.buffer_room(station) > 0
+                and draft.uncovered(station).get(tote.sku, 0) > 0
+            ):
                 return station.id
     return STORAGE

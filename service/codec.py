@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from olsf.service import schemas
 from olsf.simulator import events as ev
 from olsf.simulator.domain import (
     Decision,
@@ -18,8 +19,6 @@ from olsf.simulator.domain import (
     Stop,
     ToteMove,
 )
-
-from olsf.service import schemas
 
 # ------------------------------------------------------------------ events
 
@@ -61,8 +60,12 @@ def event_to_json(event: ev.WmsEvent) -> dict[str, Any]:
     out: dict[str, Any] = {"type": event.type, "t": event.t}
     match event:
         case ev.OrderArrived(order=o):
-            out["order"] = {"id": o.id, "arrival_s": o.arrival_s, "priority": o.priority,
-                            "lines": [{"sku": line.sku, "qty": line.qty} for line in o.lines]}  # fmt: skip
+            out["order"] = {
+                "id": o.id,
+                "arrival_s": o.arrival_s,
+                "priority": o.priority,
+                "lines": [{"sku": line.sku, "qty": line.qty} for line in o.lines],
+            }
         case ev.RobotDeparted():
             out.update(robot=event.robot, to=list(event.to))
         case ev.RobotIdle():
@@ -72,7 +75,9 @@ def event_to_json(event: ev.WmsEvent) -> dict[str, Any]:
         case ev.LoadStarted() | ev.RobotWaiting() | ev.ToteLoaded() | ev.ToteStored():
             out.update(robot=event.robot, tote=event.tote)
         case ev.PickStarted():
-            out.update(station=event.station, tote=event.tote, picks=[{"order": p.order, "qty": p.qty} for p in event.picks])
+            out.update(
+                station=event.station, tote=event.tote, picks=[{"order": p.order, "qty": p.qty} for p in event.picks]
+            )
         case ev.PicksDone():
             out.update(station=event.station, tote=event.tote)
     return out
@@ -99,7 +104,9 @@ def decision_from_json(data: dict[str, Any]) -> Decision:
     return Decision(
         tuple(OrderOpen(o["order"], o["station"]) for o in data.get("open_orders", ())),
         tuple(ToteMove(m["tote"], m["dest"]) for m in data.get("tote_moves", ())),
-        tuple(RobotPlan(p["robot"], tuple(_stop_from_json(s) for s in p["stops"])) for p in data.get("robot_plans", ())),
+        tuple(
+            RobotPlan(p["robot"], tuple(_stop_from_json(s) for s in p["stops"])) for p in data.get("robot_plans", ())
+        ),
     )
 
 

@@ -16,28 +16,25 @@ import json
 import logging
 import threading
 import time
-from dataclasses import dataclass, field
 from typing import Any
-
-from olsf.simulator import instance_io
-from olsf.simulator.events import WmsEvent
-from olsf.simulator.feasibility import InfeasibleDecision, check
-from olsf.simulator.domain import Decision, Instance
 
 from olsf.service import codec, schemas
 from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError
-from olsf.service.live_state import LiveState, apply_decision, apply_event
-from olsf.service.prometheus import Metrics
 from olsf.service.fallback import (
     DEADLINE_ERRORS,
     FALLBACK,
-    Policies,
     PolicyFactory,
     build_policies,
 )
+from olsf.service.live_state import LiveState, apply_decision, apply_event
+from olsf.service.prometheus import Metrics
 from olsf.service.state_store import Store, StoredWarehouse
 from olsf.service.warehouse_log import Entry, Warehouse, replay
 from olsf.service.watchdog import Watchdog
+from olsf.simulator import instance_io
+from olsf.simulator.domain import Decision
+from olsf.simulator.events import WmsEvent
+from olsf.simulator.feasibility import InfeasibleDecision, check
 
 log = logging.getLogger("olsf.service")
 
@@ -58,8 +55,16 @@ def _digest(request) -> str:
 
 
 class DecisionService:
-    def __init__(self, store: Store, policy_factory: PolicyFactory, *, policy_name: str, deadline_ms: float = 50.0,
-                 metrics: Metrics | None = None, concurrent_decisions: int = 1):  # fmt: skip
+    def __init__(
+        self,
+        store: Store,
+        policy_factory: PolicyFactory,
+        *,
+        policy_name: str,
+        deadline_ms: float = 50.0,
+        metrics: Metrics | None = None,
+        concurrent_decisions: int = 1,
+    ):
         self.store = store
         self.policy_factory = policy_factory
         self.policy_name = policy_name
@@ -115,11 +120,19 @@ class DecisionService:
                 raise Invalid(str(exc).split(": ", 1)[-1], f"instance.{exc.field}") from None
             registration = {"instance": instance_io.to_json(instance), "order_book_closed": request.order_book_closed}
             policies = build_policies(self.policy_factory, self.policy_name, instance)
-            warehouse = Warehouse(warehouse_id, instance, registration, policies,
-                                  LiveState(instance, order_book_closed=request.order_book_closed))  # fmt: skip
+            warehouse = Warehouse(
+                warehouse_id,
+                instance,
+                registration,
+                policies,
+                LiveState(instance, order_book_closed=request.order_book_closed),
+            )
             old = self.warehouses.get(warehouse_id)
             response = schemas.RegisterResponse(
-                warehouse_id=warehouse_id, request_id=request.request_id, replaced=old is not None, summary=self._summary(warehouse)
+                warehouse_id=warehouse_id,
+                request_id=request.request_id,
+                replaced=old is not None,
+                summary=self._summary(warehouse),
             )
             record = {"digest": digest, "response": response.model_dump(mode="json")}
             if old is not None:
@@ -143,7 +156,10 @@ class DecisionService:
             self._apply_events(warehouse, events)
             entry = Entry(events)
             response = schemas.EventsResponse(
-                warehouse_id=warehouse_id, request_id=request.request_id, applied=len(events), summary=self._summary(warehouse, len(events))
+                warehouse_id=warehouse_id,
+                request_id=request.request_id,
+                applied=len(events),
+                summary=self._summary(warehouse, len(events)),
             )
             self._commit(warehouse, entry, request.request_id, digest, response)
             return response
@@ -172,7 +188,9 @@ class DecisionService:
         finally:
             warehouse.lock.release()
 
-    def _decide_and_apply(self, warehouse: Warehouse, request, events, timing, t, t0) -> tuple[schemas.AssignResponse, Entry]:
+    def _decide_and_apply(
+        self, warehouse: Warehouse, request, events, timing, t, t0
+    ) -> tuple[schemas.AssignResponse, Entry]:
         state = warehouse.state
         if request.now_s is not None:
             if request.now_s < state.now:
@@ -193,11 +211,15 @@ class DecisionService:
         label = warehouse.policies.primary_name if source == "primary" else FALLBACK
         timing["total"] = time.perf_counter() - t0
         response = schemas.AssignResponse(
-            warehouse_id=warehouse.id, request_id=request.request_id, epoch=warehouse.decisions + 1,
-            now_s=state.now, decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
-            policy=schemas.PolicyParts(order=label, tote=label, robot=label), fallback_reason=reason,
+            warehouse_id=warehouse.id,
+            request_id=request.request_id,
+            epoch=warehouse.decisions + 1,
+            now_s=state.now,
+            decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
+            policy=schemas.PolicyParts(order=label, tote=label, robot=label),
+            fallback_reason=reason,
             timing_ms={k: round(v * 1000.0, 3) for k, v in timing.items()},
-        )  # fmt: skip
+        )
         return response, Entry(events, state.now, decision, source)
 
     def summary(self, warehouse_id: str) -> schemas.WarehouseSummary:
@@ -209,7 +231,9 @@ class DecisionService:
 
     # ------------------------------------------------------------ deciding
 
-    def _decide(self, warehouse: Warehouse, budget_s: float, timing: dict[str, float]) -> tuple[Decision, str, str | None]:
+    def _decide(
+        self, warehouse: Warehouse, budget_s: float, timing: dict[str, float]
+    ) -> tuple[Decision, str, str | None]:
         policies = warehouse.policies
         state = warehouse.state
         reason = None
@@ -228,7 +252,12 @@ class DecisionService:
             except DEADLINE_ERRORS:
                 reason = "deadline"
             except InfeasibleDecision as exc:
-                log.warning("policy %s gave an infeasible decision in warehouse %s: %s", policies.primary_name, warehouse.id, exc)
+                log.warning(
+                    "policy %s gave an infeasible decision in warehouse %s: %s",
+                    policies.primary_name,
+                    warehouse.id,
+                    exc,
+                )
                 reason = "infeasible"
             except Exception:
                 if time.monotonic() > deadline:  # a run stopped by the watchdog fails with the runtime's own error
@@ -258,7 +287,9 @@ class DecisionService:
         while True:
             warehouse = self.warehouses.get(warehouse_id)
             if warehouse is None:
-                raise NotFound(f"no warehouse {warehouse_id!r}; register it with PUT /v1/warehouses/{warehouse_id}", "warehouse_id")
+                raise NotFound(
+                    f"no warehouse {warehouse_id!r}; register it with PUT /v1/warehouses/{warehouse_id}", "warehouse_id"
+                )
             warehouse.lock.acquire()
             if self.warehouses.get(warehouse_id) is warehouse:
                 return warehouse
@@ -300,15 +331,23 @@ class DecisionService:
             totes[tote.where] += 1
             totes["reserved"] += tote.move is not None
         return schemas.WarehouseSummary(
-            warehouse_id=warehouse.id, name=warehouse.instance.name, system=warehouse.instance.system, now_s=s.now,
-            order_book_closed=s.order_book_closed, orders=orders, totes=totes,
+            warehouse_id=warehouse.id,
+            name=warehouse.instance.name,
+            system=warehouse.instance.system,
+            now_s=s.now,
+            order_book_closed=s.order_book_closed,
+            orders=orders,
+            totes=totes,
             robots={"idle": len(s.idle_robots), "busy": len(s.robots) - len(s.idle_robots)},
-            events_applied=warehouse.events_applied + new_events, decisions=warehouse.decisions,
+            events_applied=warehouse.events_applied + new_events,
+            decisions=warehouse.decisions,
             policy=warehouse.policies.primary_name if warehouse.policies.primary is not None else FALLBACK,
-        )  # fmt: skip
+        )
 
     def _open_orders(self) -> float:
-        return float(sum(len(st.open_orders) for w in list(self.warehouses.values()) for st in w.state.stations.values()))
+        return float(
+            sum(len(st.open_orders) for w in list(self.warehouses.values()) for st in w.state.stations.values())
+        )
 
     def _busy_robots(self) -> float:
         return float(sum(len(w.state.robots) - len(w.state.idle_robots) for w in list(self.warehouses.values())))

@@ -63,7 +63,7 @@ def default_factory(settings: Settings) -> PolicyFactory:
     def build(instance: Instance) -> Policy:
         try:
             return make_policy(name, options, system=instance.system)
-        except Exception as exc:  # noqa: BLE001  (not installed, a model missing or of another schema, or one onnxruntime refuses)
+        except Exception as exc:
             raise PolicyMissing(f"the {name} policy cannot be built ({type(exc).__name__}: {exc})") from None
 
     return build
@@ -76,6 +76,8 @@ def build_policies(factory: PolicyFactory, name: str, instance: Instance) -> Pol
         primary = factory(instance)
         primary.reset(instance, instance.seed)
     except PolicyMissing as exc:
-        log.warning("policy %s is missing for warehouse %s: every decision will be C-SGH's (%s)", name, instance.name, exc)
+        log.warning(
+            "policy %s is missing for warehouse %s: every decision will be C-SGH's (%s)", name, instance.name, exc
+        )
         return Policies(None, fallback, name, missing=str(exc))
     return Policies(primary, fallback, primary.name)

@@ -17,13 +17,12 @@ from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 from pydantic import TypeAdapter, ValidationError
 
-from olsf.v1 import decision_pb2 as pb
-from olsf.v1 import decision_pb2_grpc as pb_grpc
-
 from olsf.service import protos, schemas
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import ServiceError
 from olsf.service.rest import field_path
+from olsf.v1 import decision_pb2 as pb
+from olsf.v1 import decision_pb2_grpc as pb_grpc
 
 log = logging.getLogger("olsf.service")
 TRANSPORT = "grpc"
@@ -55,14 +54,21 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
         except ValidationError as exc:
             first = exc.errors()[0]
             field = field_path(first.get("loc", ())) or None
-            self._abort(context, "validation_error", f"{field}: {first.get('msg')}" if field else first.get("msg", "invalid"), field)
+            self._abort(
+                context,
+                "validation_error",
+                f"{field}: {first.get('msg')}" if field else first.get("msg", "invalid"),
+                field,
+            )
         except ServiceError as exc:
             self._abort(context, exc.code, exc.message, exc.field)
         except _Abort as exc:
             self._abort(context, exc.code, exc.message, exc.field)
         except Exception:
             log.exception("gRPC %s failed", operation)
-            self._abort(context, "internal", "internal error; the request may be retried with the same request_id", None)
+            self._abort(
+                context, "internal", "internal error; the request may be retried with the same request_id", None
+            )
 
     def _abort(self, context, code: str, message: str, field: str | None):
         self.metrics.errors.labels(TRANSPORT, code).inc()
@@ -127,8 +133,10 @@ _WAREHOUSE_ID = TypeAdapter(schemas.WarehouseId)
 def start_grpc(service: DecisionService, host: str, port: int, *, api_key: str | None = None, workers: int = 32):
     """Start the gRPC server; returns it and the port it listens on (``port=0``: a free one)."""
     limit = 64 * 2**20  # as REST: an L-15 instance is about 0.6 MB
-    server = grpc.server(futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"),
-                         options=[("grpc.max_receive_message_length", limit), ("grpc.max_send_message_length", limit)])  # fmt: skip
+    server = grpc.server(
+        futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"),
+        options=[("grpc.max_receive_message_length", limit), ("grpc.max_send_message_length", limit)],
+    )
     pb_grpc.add_DecisionServiceServicer_to_server(DecisionServicer(service, api_key), server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)

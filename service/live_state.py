@@ -11,10 +11,11 @@ which come back as events.
 
 from __future__ import annotations
 
+from olsf.service.errors import Conflict, Invalid
 from olsf.simulator import events as ev
 from olsf.simulator import transitions
-from olsf.simulator.feasibility import InfeasibleDecision, check, describe_place
 from olsf.simulator.domain import Decision, Instance, Order
+from olsf.simulator.feasibility import InfeasibleDecision, check, describe_place
 from olsf.simulator.state import (
     OrderState,
     RobotState,
@@ -22,8 +23,6 @@ from olsf.simulator.state import (
     ToteState,
     WarehouseState,
 )
-
-from olsf.service.errors import Conflict, Invalid
 
 
 class LiveState(WarehouseState):
@@ -53,7 +52,10 @@ class LiveState(WarehouseState):
 def apply_event(state: LiveState, event: ev.WmsEvent, field: str) -> None:
     """Check one event against the state, then apply it; ``field`` names it in errors (``events[3]``)."""
     if event.t < state.now:
-        raise Conflict(f"event at t={event.t:g} s is before the warehouse's time {state.now:g} s; events come in time order", f"{field}.t")
+        raise Conflict(
+            f"event at t={event.t:g} s is before the warehouse's time {state.now:g} s; events come in time order",
+            f"{field}.t",
+        )
     match event:
         case ev.OrderArrived():
             _arrive(state, event.order, field)
@@ -62,7 +64,9 @@ def apply_event(state: LiveState, event: ev.WmsEvent, field: str) -> None:
         case ev.RobotDeparted():
             robot = _robot(state, event.robot, field)
             if not robot.plan:
-                raise Conflict(f"robot {robot.id!r} has no plan; a robot departs for a stop of its plan", f"{field}.robot")
+                raise Conflict(
+                    f"robot {robot.id!r} has no plan; a robot departs for a stop of its plan", f"{field}.robot"
+                )
             transitions.depart(robot, event.to)
         case ev.LoadStarted() | ev.RobotWaiting() | ev.ToteLoaded():
             _load(state, event, field)
@@ -73,7 +77,9 @@ def apply_event(state: LiveState, event: ev.WmsEvent, field: str) -> None:
         case ev.PicksDone():
             station = _station(state, event.station, field)
             if station.picking != event.tote:
-                raise Conflict(f"station {station.id!r} is picking {station.picking!r}, not {event.tote!r}", f"{field}.tote")
+                raise Conflict(
+                    f"station {station.id!r} is picking {station.picking!r}, not {event.tote!r}", f"{field}.tote"
+                )
             served = state.served.pop(station.id, [])
             transitions.finish_picking(state, station, state.totes[event.tote], served, event.t)
         case ev.RobotIdle():
@@ -101,7 +107,11 @@ def _arrive(state: LiveState, order: Order, field: str) -> None:
         if line.sku not in state.stocked:
             raise Conflict(f"SKU {line.sku!r} is stored in no tote of this warehouse", where)
         if line.qty > state.uncommitted[line.sku]:
-            raise Conflict(f"SKU {line.sku!r}: the order needs {line.qty} units, the stock not claimed by other orders is {state.uncommitted[line.sku]}", where)
+            raise Conflict(
+                f"SKU {line.sku!r}: the order needs {line.qty} units,"
+                f" the stock not claimed by other orders is {state.uncommitted[line.sku]}",
+                where,
+            )
     for line in order.lines:
         state.uncommitted[line.sku] -= line.qty
     state.orders[order.id] = OrderState(order)
@@ -113,7 +123,9 @@ def _load(state: LiveState, event, field: str) -> None:
     tote = _tote(state, event.tote, field)
     stop = robot.plan[0] if robot.plan else None
     if stop is None or stop.action != "load" or stop.tote != tote.id:
-        raise Conflict(f"robot {robot.id!r}'s next stop is {_show_stop(stop)}, not a load of {tote.id!r}", f"{field}.tote")
+        raise Conflict(
+            f"robot {robot.id!r}'s next stop is {_show_stop(stop)}, not a load of {tote.id!r}", f"{field}.tote"
+        )
     at_station = isinstance(stop.place, str)
     if at_station and (tote.where != "station" or tote.station != stop.place):
         raise Conflict(f"tote {tote.id!r} is {_show_tote(tote)}, not at station {stop.place!r}", f"{field}.tote")
@@ -122,11 +134,16 @@ def _load(state: LiveState, event, field: str) -> None:
     busy_at_picker = tote.status in ("queued", "picking")
     if isinstance(event, ev.RobotWaiting):
         if not (at_station and busy_at_picker):
-            raise Conflict(f"tote {tote.id!r} is {tote.status}: a robot waits only for a tote the picker still has", f"{field}.tote")
+            raise Conflict(
+                f"tote {tote.id!r} is {tote.status}: a robot waits only for a tote the picker still has",
+                f"{field}.tote",
+            )
         transitions.wait_for_picker(state, stop.place, tote.id, robot.id)
         return
     if busy_at_picker:
-        raise Conflict(f"tote {tote.id!r} is {tote.status} at station {tote.station!r}: it cannot be loaded yet", f"{field}.tote")
+        raise Conflict(
+            f"tote {tote.id!r} is {tote.status} at station {tote.station!r}: it cannot be loaded yet", f"{field}.tote"
+        )
     if isinstance(event, ev.LoadStarted):
         transitions.start_load(tote)
     else:
@@ -138,9 +155,13 @@ def _unload(state: LiveState, event, field: str) -> None:
     tote = _tote(state, event.tote, field)
     stop = robot.plan[0] if robot.plan else None
     if stop is None or stop.action != "unload" or stop.tote != tote.id or tote.id not in robot.onboard:
-        raise Conflict(f"robot {robot.id!r}'s next stop is {_show_stop(stop)}, not an unload of {tote.id!r}", f"{field}.tote")
+        raise Conflict(
+            f"robot {robot.id!r}'s next stop is {_show_stop(stop)}, not an unload of {tote.id!r}", f"{field}.tote"
+        )
     if isinstance(event, ev.ToteArrived) and stop.place != event.station:
-        raise Conflict(f"tote {tote.id!r} goes to {describe_place(stop.place)}, not station {event.station!r}", f"{field}.station")
+        raise Conflict(
+            f"tote {tote.id!r} goes to {describe_place(stop.place)}, not station {event.station!r}", f"{field}.station"
+        )
     if isinstance(event, ev.ToteStored) and isinstance(stop.place, str):
         raise Conflict(f"tote {tote.id!r} goes to station {stop.place!r}, not to storage", f"{field}.tote")
     transitions.finish_stop(state, robot)
@@ -153,7 +174,10 @@ def _pick_started(state: LiveState, event: ev.PickStarted, field: str) -> None:
         raise Conflict(f"station {station.id!r} is still picking tote {station.picking!r}", f"{field}.station")
     if not station.queue or station.queue[0] != tote.id:
         head = station.queue[0] if station.queue else None
-        raise Conflict(f"tote {tote.id!r} is not at the head of station {station.id!r}'s queue (the head is {head!r})", f"{field}.tote")
+        raise Conflict(
+            f"tote {tote.id!r} is not at the head of station {station.id!r}'s queue (the head is {head!r})",
+            f"{field}.tote",
+        )
     left = tote.qty
     orders = []
     for j, p in enumerate(event.picks):
@@ -164,7 +188,10 @@ def _pick_started(state: LiveState, event: ev.PickStarted, field: str) -> None:
         if order in orders:
             raise Conflict(f"order {p.order!r} is picked twice from one tote", f"{where}.order")
         if p.qty > order.remaining.get(tote.sku, 0):
-            raise Conflict(f"order {p.order!r} needs {order.remaining.get(tote.sku, 0)} units of SKU {tote.sku!r}, not {p.qty}", f"{where}.qty")
+            raise Conflict(
+                f"order {p.order!r} needs {order.remaining.get(tote.sku, 0)} units of SKU {tote.sku!r}, not {p.qty}",
+                f"{where}.qty",
+            )
         if p.qty > left:
             raise Conflict(f"tote {tote.id!r} holds {left} units left, the picks take more", f"{where}.qty")
         left -= p.qty
@@ -203,7 +230,9 @@ def _show_tote(tote: ToteState) -> str:
 
 
 def _show_stop(stop) -> str:
-    return "nothing (it has no plan)" if stop is None else f"{stop.action} {stop.tote!r} at {describe_place(stop.place)}"
+    return (
+        "nothing (it has no plan)" if stop is None else f"{stop.action} {stop.tote!r} at {describe_place(stop.place)}"
+    )
 
 
 # ------------------------------------------------------------------ decisions

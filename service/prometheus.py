@@ -28,17 +28,26 @@ class Metrics:
         self.registry = CollectorRegistry()
         r = self.registry
         self.assign_duration = Histogram(
-            "olsf_assign_duration_seconds", "Time to answer one assign request, in the server, end to end",
-            ["transport", "policy"], buckets=ASSIGN_BUCKETS, registry=r,
-        )  # fmt: skip
+            "olsf_assign_duration_seconds",
+            "Time to answer one assign request, in the server, end to end",
+            ["transport", "policy"],
+            buckets=ASSIGN_BUCKETS,
+            registry=r,
+        )
         self.requests = Counter("olsf_requests", "Requests handled", ["transport", "operation"], registry=r)
-        self.errors = Counter("olsf_errors", "Requests answered with an error, by error code", ["transport", "code"], registry=r)
-        self.fallbacks = Counter("olsf_fallbacks", "Decisions answered by C-SGH instead of the configured policy", ["reason"], registry=r)
+        self.errors = Counter(
+            "olsf_errors", "Requests answered with an error, by error code", ["transport", "code"], registry=r
+        )
+        self.fallbacks = Counter(
+            "olsf_fallbacks", "Decisions answered by C-SGH instead of the configured policy", ["reason"], registry=r
+        )
         self.open_orders = Gauge("olsf_open_orders", "Orders open at stations, all warehouses", registry=r)
         self.busy_robots = Gauge("olsf_busy_robots", "Robots carrying out a plan, all warehouses", registry=r)
         self.warehouses = Gauge("olsf_warehouses", "Registered warehouses", registry=r)
 
-    def watch(self, open_orders: Callable[[], float], busy_robots: Callable[[], float], warehouses: Callable[[], float]) -> None:
+    def watch(
+        self, open_orders: Callable[[], float], busy_robots: Callable[[], float], warehouses: Callable[[], float]
+    ) -> None:
         """Gauges read the live state when scraped."""
         self.open_orders.set_function(open_orders)
         self.busy_robots.set_function(busy_robots)

@@ -15,8 +15,12 @@ from olsf.v1 import decision_pb2 as pb
 
 SYSTEMS = {"SYSTEM_HAI": "hai", "SYSTEM_EXOTEC": "exotec"}
 ACTIONS = {"STOP_ACTION_LOAD": "load", "STOP_ACTION_UNLOAD": "unload"}
-REASONS = {"FALLBACK_REASON_DEADLINE": "deadline", "FALLBACK_REASON_MODEL_MISSING": "model-missing",
-           "FALLBACK_REASON_MODEL_ERROR": "model-error", "FALLBACK_REASON_INFEASIBLE": "infeasible"}  # fmt: skip
+REASONS = {
+    "FALLBACK_REASON_DEADLINE": "deadline",
+    "FALLBACK_REASON_MODEL_MISSING": "model-missing",
+    "FALLBACK_REASON_MODEL_ERROR": "model-error",
+    "FALLBACK_REASON_INFEASIBLE": "infeasible",
+}
 
 
 def _inverse(mapping: dict[str, str]) -> dict[str, str]:
@@ -33,7 +37,7 @@ def to_dict(message) -> dict[str, Any]:
 def _event(data: dict[str, Any]) -> dict[str, Any]:
     if len(data) != 1:
         return {}  # no kind set: validation names events[i].type
-    (kind, body), = data.items()
+    ((kind, body),) = data.items()
     return {"type": kind, **body}
 
 
@@ -104,7 +108,9 @@ def events_response(data: dict[str, Any]) -> pb.ReportEventsResponse:
 
 
 def instance_message(instance: dict[str, Any]) -> pb.Instance:
-    return ParseDict({**instance, "system": _inverse(SYSTEMS)[instance["system"]]}, pb.Instance(), ignore_unknown_fields=True)
+    return ParseDict(
+        {**instance, "system": _inverse(SYSTEMS)[instance["system"]]}, pb.Instance(), ignore_unknown_fields=True
+    )
 
 
 def event_message(event: dict[str, Any]) -> pb.Event:
@@ -117,7 +123,11 @@ def decision_json(msg: pb.AssignResponse) -> dict[str, Any]:
     data = to_dict(msg.decision)
     for plan in data["robot_plans"]:
         plan["stops"] = [
-            {"action": ACTIONS[s["action"]], "tote": s["tote"], **({"station": s["station"]} if s["station"] else {"loc": s["loc"]})}
+            {
+                "action": ACTIONS[s["action"]],
+                "tote": s["tote"],
+                **({"station": s["station"]} if s["station"] else {"loc": s["loc"]}),
+            }
             for s in plan["stops"]
         ]
     return data

@@ -22,13 +22,12 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
+from olsf.service import codec
 from olsf.simulator import events as ev
 from olsf.simulator import instance_io
 from olsf.simulator.domain import Decision, Instance
-from olsf.simulator.state import WarehouseState
 from olsf.simulator.simulation import Simulation
-
-from olsf.service import codec
+from olsf.simulator.state import WarehouseState
 
 RETRIES = 3
 
@@ -113,21 +112,24 @@ class _Grpc:
                 time.sleep(0.05 * 2**attempt)
 
     def register(self, wid: str, body: dict[str, Any]) -> None:
+        from olsf.service.protos import instance_message
         from olsf.v1 import decision_pb2 as pb
 
-        from olsf.service.protos import instance_message
-
-        message = pb.RegisterWarehouseRequest(warehouse_id=wid, request_id=body["request_id"],
-                                              instance=instance_message(body["instance"]),
-                                              order_book_closed=body["order_book_closed"])  # fmt: skip
+        message = pb.RegisterWarehouseRequest(
+            warehouse_id=wid,
+            request_id=body["request_id"],
+            instance=instance_message(body["instance"]),
+            order_book_closed=body["order_book_closed"],
+        )
         self._send(self._stub.RegisterWarehouse, message)
 
     def assign(self, wid: str, body: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+        from olsf.service.protos import decision_json, event_message, to_dict
         from olsf.v1 import decision_pb2 as pb
 
-        from olsf.service.protos import decision_json, event_message, to_dict
-
-        message = pb.AssignRequest(warehouse_id=wid, request_id=body["request_id"], events=[event_message(e) for e in body["events"]])
+        message = pb.AssignRequest(
+            warehouse_id=wid, request_id=body["request_id"], events=[event_message(e) for e in body["events"]]
+        )
         if body.get("now_s") is not None:
             message.now_s = body["now_s"]
         response = self._send(self._stub.Assign, message)
@@ -167,8 +169,10 @@ class RemotePolicy:
         self._arrived = 0
         self._events.clear()
         bare = instance_io.to_json(dataclasses.replace(instance, orders=()))
-        self._client.register(self.warehouse_id, {"request_id": self._request_id(), "instance": bare,
-                                                   "order_book_closed": self._expected == 0})  # fmt: skip
+        self._client.register(
+            self.warehouse_id,
+            {"request_id": self._request_id(), "instance": bare, "order_book_closed": self._expected == 0},
+        )
 
     def observe(self, event: ev.WmsEvent) -> None:
         self._events.append(codec.event_to_json(event))
@@ -194,9 +198,14 @@ class RemotePolicy:
 
 
 def simulate_remote(
-    instance: Instance, url: str, *, seed: int = 0, warehouse_id: str | None = None, api_key: str | None = None,
+    instance: Instance,
+    url: str,
+    *,
+    seed: int = 0,
+    warehouse_id: str | None = None,
+    api_key: str | None = None,
     trace_path: str | Path | None = None,
-) -> dict[str, Any]:  # fmt: skip
+) -> dict[str, Any]:
     """One episode with the service at ``url`` deciding; returns the simulator's summary plus the fallback count."""
     wid = warehouse_id or re.sub(r"[^A-Za-z0-9._-]", "_", f"sim-{instance.name}-{instance.system}-{seed}")
     policy = RemotePolicy(url, wid, api_key=api_key)
@@ -209,6 +218,8 @@ def simulate_remote(
         policy.close()
     served_by = {r["policy"]["robot"] for r in policy.responses}
     summary["policy"] = "remote:" + ",".join(sorted(served_by))
-    summary["fallbacks"] = sum(1 for r in policy.responses if r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED"))
+    summary["fallbacks"] = sum(
+        1 for r in policy.responses if r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED")
+    )
     summary["warehouse_id"] = wid
     return summary

@@ -24,8 +24,13 @@ from olsf.service.prometheus import CONTENT_TYPE
 log = logging.getLogger("olsf.service")
 TRANSPORT = "rest"
 MAX_BODY_BYTES = 64 * 2**20  # an L-15 instance is about 0.6 MB
-ERRORS = {422: {"model": schemas.ErrorBody}, 404: {"model": schemas.ErrorBody}, 409: {"model": schemas.ErrorBody},
-          401: {"model": schemas.ErrorBody}, 503: {"model": schemas.ErrorBody}}  # fmt: skip
+ERRORS = {
+    422: {"model": schemas.ErrorBody},
+    404: {"model": schemas.ErrorBody},
+    409: {"model": schemas.ErrorBody},
+    401: {"model": schemas.ErrorBody},
+    503: {"model": schemas.ErrorBody},
+}
 
 WarehouseIdParam = Annotated[schemas.WarehouseId, Path(description="the warehouse's id (letters, digits, . _ -)")]
 
@@ -35,7 +40,10 @@ def _error(status: int, code: str, message: str, field: str | None) -> JSONRespo
 
 
 def field_path(loc) -> str:
-    """A pydantic error location as a JSON path (``events[3].order.lines[0].qty``), body prefix and union tags dropped."""
+    """A pydantic error location as a JSON path (``events[3].order.lines[0].qty``).
+
+    The body prefix and union tags are dropped.
+    """
     parts = [p for p in loc if p not in ("body", "path", "query", "header")]
     out = ""
     for k, part in enumerate(parts):
@@ -89,7 +97,9 @@ class BodyLimit:
         await response(scope, receive, send)
 
 
-def create_app(service: DecisionService, api_key: str | None = None, *, max_body_bytes: int = MAX_BODY_BYTES) -> FastAPI:
+def create_app(
+    service: DecisionService, api_key: str | None = None, *, max_body_bytes: int = MAX_BODY_BYTES
+) -> FastAPI:
     app = FastAPI(
         title="OLSF decision service",
         version="1",
@@ -97,9 +107,13 @@ def create_app(service: DecisionService, api_key: str | None = None, *, max_body
     )
     metrics = service.metrics
 
-    app.add_middleware(BodyLimit, limit=max_body_bytes, on_reject=lambda: metrics.errors.labels(TRANSPORT, "validation_error").inc())
+    app.add_middleware(
+        BodyLimit, limit=max_body_bytes, on_reject=lambda: metrics.errors.labels(TRANSPORT, "validation_error").inc()
+    )
 
-    def authorized(x_api_key: Annotated[str | None, Header(description="required when the service has an API key")] = None) -> None:
+    def authorized(
+        x_api_key: Annotated[str | None, Header(description="required when the service has an API key")] = None,
+    ) -> None:
         if api_key is not None and not (x_api_key and hmac.compare_digest(x_api_key.encode(), api_key.encode())):
             raise Unauthenticated("this call needs a valid X-API-Key header")
 
@@ -128,19 +142,31 @@ def create_app(service: DecisionService, api_key: str | None = None, *, max_body
         log.exception("%s %s failed", request.method, request.url.path)
         return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
 
-    @app.put("/v1/warehouses/{warehouse_id}", response_model=schemas.RegisterResponse, responses=ERRORS, dependencies=auth)
+    @app.put(
+        "/v1/warehouses/{warehouse_id}", response_model=schemas.RegisterResponse, responses=ERRORS, dependencies=auth
+    )
     async def register(warehouse_id: WarehouseIdParam, body: schemas.RegisterRequest):
         """Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far."""
         metrics.requests.labels(TRANSPORT, "register").inc()
         return await to_thread.run_sync(service.register, warehouse_id, body)
 
-    @app.post("/v1/warehouses/{warehouse_id}/events", response_model=schemas.EventsResponse, responses=ERRORS, dependencies=auth)
+    @app.post(
+        "/v1/warehouses/{warehouse_id}/events",
+        response_model=schemas.EventsResponse,
+        responses=ERRORS,
+        dependencies=auth,
+    )
     async def report(warehouse_id: WarehouseIdParam, body: schemas.EventsRequest):
         """Report what happened, in order; all or nothing."""
         metrics.requests.labels(TRANSPORT, "events").inc()
         return _json(await to_thread.run_sync(service.report, warehouse_id, body))
 
-    @app.post("/v1/warehouses/{warehouse_id}:assign", response_model=schemas.AssignResponse, responses=ERRORS, dependencies=auth)
+    @app.post(
+        "/v1/warehouses/{warehouse_id}:assign",
+        response_model=schemas.AssignResponse,
+        responses=ERRORS,
+        dependencies=auth,
+    )
     async def assign(warehouse_id: WarehouseIdParam, body: schemas.AssignRequest):
         """Apply the events given, then decide: orders to open, tote moves, robot plans."""
         metrics.requests.labels(TRANSPORT, "assign").inc()

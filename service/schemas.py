@@ -2,7 +2,7 @@
 
 REST validates request bodies with them directly; the gRPC servicer turns each message
 into the same dict and validates it here, so both transports accept and reject exactly the
-same requests. Field names and units follow the instance format (PROBLEM.md section 7):
+same requests. Field names and units follow the instance format (docs/problem.md section 7):
 seconds, metres, units. Bounds keep a single request from exhausting the service.
 """
 
@@ -32,7 +32,7 @@ class Strict(BaseModel):
 
 
 class Lenient(BaseModel):
-    """Instance parts: unknown extra fields are allowed and ignored (PROBLEM.md section 7)."""
+    """Instance parts: unknown extra fields are allowed and ignored (docs/problem.md section 7)."""
 
     model_config = ConfigDict(strict=True, extra="ignore")
 
@@ -212,9 +212,20 @@ EventBody = Annotated[
 ]
 EVENT_TYPES = frozenset(
     m.model_fields["type"].annotation.__args__[0]
-    for m in (OrderArrivedBody, OrderBookClosedBody, RobotDepartedBody, LoadStartedBody, RobotWaitingBody, ToteLoadedBody,
-              ToteArrivedBody, ToteStoredBody, PickStartedBody, PicksDoneBody, RobotIdleBody)
-)  # fmt: skip
+    for m in (
+        OrderArrivedBody,
+        OrderBookClosedBody,
+        RobotDepartedBody,
+        LoadStartedBody,
+        RobotWaitingBody,
+        ToteLoadedBody,
+        ToteArrivedBody,
+        ToteStoredBody,
+        PickStartedBody,
+        PicksDoneBody,
+        RobotIdleBody,
+    )
+)
 
 
 class EventsRequest(Strict):

@@ -7,8 +7,8 @@ import logging
 import signal
 
 from olsf.service.decision_service import DecisionService
-from olsf.service.prometheus import Metrics
 from olsf.service.fallback import default_factory
+from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore, RedisStore, Store
 
@@ -36,7 +36,11 @@ def build_service(settings: Settings, *, store: Store | None = None, policy_fact
 
 
 def api_key(settings: Settings) -> str | None:
-    return settings.api_key.get_secret_value() if settings.api_key is not None and settings.api_key.get_secret_value() else None
+    return (
+        settings.api_key.get_secret_value()
+        if settings.api_key is not None and settings.api_key.get_secret_value()
+        else None
+    )
 
 
 def serve(settings: Settings) -> None:
@@ -48,11 +52,24 @@ def serve(settings: Settings) -> None:
 
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     service = build_service(settings)
-    grpc_server, grpc_port = start_grpc(service, settings.host, settings.grpc_port, api_key=api_key(settings),
-                                        workers=settings.grpc_workers)  # fmt: skip
-    log.info("gRPC on %s:%d, REST on %s:%d, policy %s", settings.host, grpc_port, settings.host, settings.port, settings.policy)
-    config = uvicorn.Config(create_app(service, api_key(settings)), host=settings.host, port=settings.port,
-                            log_level=settings.log_level, access_log=False)  # fmt: skip
+    grpc_server, grpc_port = start_grpc(
+        service, settings.host, settings.grpc_port, api_key=api_key(settings), workers=settings.grpc_workers
+    )
+    log.info(
+        "gRPC on %s:%d, REST on %s:%d, policy %s",
+        settings.host,
+        grpc_port,
+        settings.host,
+        settings.port,
+        settings.policy,
+    )
+    config = uvicorn.Config(
+        create_app(service, api_key(settings)),
+        host=settings.host,
+        port=settings.port,
+        log_level=settings.log_level,
+        access_log=False,
+    )
     # uvicorn shuts down gracefully on SIGINT/SIGTERM, then raises the signal again for the
     # handler it found; make that one a no-op, so that gRPC is stopped too and the exit is clean.
     previous = {sig: signal.signal(sig, lambda signum, frame: None) for sig in (signal.SIGINT, signal.SIGTERM)}

@@ -24,7 +24,11 @@ class Settings(BaseSettings):
     model_store: str = "model_store"
     intra_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads per model run")
     deadline_ms: float = Field(50.0, gt=0, le=60_000, description="default deadline of one decision, all stages")
-    redis_url: str | None = Field(None, pattern=r"^(redis|rediss|unix)://", description="redis://host:port/db; unset: in-process store, not durable")
+    redis_url: str | None = Field(
+        None,
+        pattern=r"^(redis|rediss|unix)://",
+        description="redis://host:port/db; unset: in-process store, not durable",
+    )
     api_key: SecretStr | None = Field(None, description="when set, every mutating call must carry it")
     idempotency_ttl_s: int = Field(86_400, ge=60, description="how long a request_id is remembered")
     concurrent_decisions: int = Field(1, ge=1, le=64, description="decisions run at once in the process (others queue)")
@@ -37,5 +41,7 @@ class Settings(BaseSettings):
             if self.api_key is None or not self.api_key.get_secret_value():
                 raise ValueError("OLSF_ENV=production needs OLSF_API_KEY: mutating calls must be authenticated")
             if not self.redis_url:
-                raise ValueError("OLSF_ENV=production needs OLSF_REDIS_URL: the in-process store loses every warehouse on restart")
+                raise ValueError(
+                    "OLSF_ENV=production needs OLSF_REDIS_URL: the in-process store loses every warehouse on restart"
+                )
         return self

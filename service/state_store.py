@@ -34,7 +34,9 @@ class Store(Protocol):
 
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None: ...
 
-    def register(self, warehouse_id: str, registration: dict[str, Any], request_id: str, record: dict[str, Any]) -> None: ...
+    def register(
+        self, warehouse_id: str, registration: dict[str, Any], request_id: str, record: dict[str, Any]
+    ) -> None: ...
 
     def append(self, warehouse_id: str, entry: dict[str, Any], request_id: str, record: dict[str, Any]) -> None: ...
 
@@ -125,7 +127,9 @@ class RedisStore:
             pipe.sadd(self._p + "warehouses", warehouse_id)
             pipe.delete(f"{self._p}wh:{warehouse_id}:log")
             pipe.set(f"{self._p}wh:{warehouse_id}:registration", json.dumps(registration, separators=(",", ":")))
-            pipe.set(f"{self._p}req:{warehouse_id}:{request_id}", json.dumps(record, separators=(",", ":")), ex=self._ttl_s)
+            pipe.set(
+                f"{self._p}req:{warehouse_id}:{request_id}", json.dumps(record, separators=(",", ":")), ex=self._ttl_s
+            )
             pipe.execute()
 
         self._call(write)
@@ -134,7 +138,9 @@ class RedisStore:
         def write():
             pipe = self._r.pipeline(transaction=True)
             pipe.rpush(f"{self._p}wh:{warehouse_id}:log", json.dumps(entry, separators=(",", ":")))
-            pipe.set(f"{self._p}req:{warehouse_id}:{request_id}", json.dumps(record, separators=(",", ":")), ex=self._ttl_s)
+            pipe.set(
+                f"{self._p}req:{warehouse_id}:{request_id}", json.dumps(record, separators=(",", ":")), ex=self._ttl_s
+            )
             pipe.execute()
 
         self._call(write)

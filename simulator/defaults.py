@@ -1,6 +1,6 @@
 """Every default figure of both robot systems, in one place.
 
-Starting values from the project contract (PROBLEM.md section 2). They are typical of
+Starting values from the project contract (docs/problem.md section 2). They are typical of
 published vendor material for multi-tote ACRs (Hai Robotics HaiPick: about 1.5 m/s on the
 floor, 4-8 totes on board, ~8 m racks) and rack-climbing robots (Exotec Skypod: about
 4 m/s on the floor, climbing at ~1 m/s to ~12 m); see docs/simulator.md.

@@ -91,7 +91,11 @@ class DecisionDraft:
         """SKUs on totes that stay at, or are on their way to, the station (this draft's too)."""
         totes = self.state.totes
         skus = {totes[t].sku for t in station.inbound}
-        skus.update(totes[t].sku for t in station.present if totes[t].qty > 0 and totes[t].move is None and t not in self.reserved)
+        skus.update(
+            totes[t].sku
+            for t in station.present
+            if totes[t].qty > 0 and totes[t].move is None and t not in self.reserved
+        )
         skus.update(totes[m.tote].sku for m in self.tote_moves if m.dest == station.id)
         return skus
 

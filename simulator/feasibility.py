@@ -56,7 +56,8 @@ def _check_orders(state: WarehouseState, decision: Decision) -> None:
         opening[op.station] = opening.get(op.station, 0) + 1
         if opening[op.station] > station.free_slots:
             raise InfeasibleDecision(
-                "station_slots", f"station {op.station!r} has {station.free_slots} free slots, decision opens {opening[op.station]}"
+                "station_slots",
+                f"station {op.station!r} has {station.free_slots} free slots, decision opens {opening[op.station]}",
             )
 
 
@@ -70,7 +71,9 @@ def _check_moves(state: WarehouseState, decision: Decision) -> dict:
         if move.tote in new_moves:
             raise InfeasibleDecision("tote_twice", f"tote {move.tote!r} is moved twice")
         if tote.move is not None or tote.where == "robot":
-            raise InfeasibleDecision("tote_reserved", f"tote {move.tote!r} already has a move to {tote.move.dest if tote.move else '?'}")
+            raise InfeasibleDecision(
+                "tote_reserved", f"tote {move.tote!r} already has a move to {tote.move.dest if tote.move else '?'}"
+            )
         if move.dest == STORAGE:
             if tote.where == "storage":
                 raise InfeasibleDecision("move_dest", f"tote {move.tote!r} is already in storage")
@@ -84,7 +87,8 @@ def _check_moves(state: WarehouseState, decision: Decision) -> dict:
             if inbound[move.dest] > station.buffer_room:
                 raise InfeasibleDecision(
                     "station_buffer",
-                    f"station {move.dest!r} has room for {station.buffer_room} more totes, decision sends {inbound[move.dest]}",
+                    f"station {move.dest!r} has room for {station.buffer_room} more totes,"
+                    f" decision sends {inbound[move.dest]}",
                 )
         new_moves[move.tote] = move
     return new_moves
@@ -119,21 +123,31 @@ def _check_plans(state: WarehouseState, decision: Decision, new_moves: dict) -> 
                 if stop.tote in claimed:
                     raise InfeasibleDecision("stop_task", f"{where}: another plan carries this tote")
                 if _place(stop.place) != _place(origin):
-                    raise InfeasibleDecision("stop_place", f"{where}: the tote is at {describe_place(origin)}, not {describe_place(stop.place)}")
+                    raise InfeasibleDecision(
+                        "stop_place",
+                        f"{where}: the tote is at {describe_place(origin)}, not {describe_place(stop.place)}",
+                    )
                 onboard.add(stop.tote)
                 if len(onboard) > capacity:
-                    raise InfeasibleDecision("robot_capacity", f"{where}: {len(onboard)} totes on board > capacity {capacity}")
+                    raise InfeasibleDecision(
+                        "robot_capacity", f"{where}: {len(onboard)} totes on board > capacity {capacity}"
+                    )
             elif stop.action == "unload":
                 if stop.tote not in onboard:
                     raise InfeasibleDecision("stop_sequence", f"{where}: the tote is not on board")
                 if _place(stop.place) != _place(dest):
-                    raise InfeasibleDecision("stop_place", f"{where}: the move goes to {describe_place(dest)}, not {describe_place(stop.place)}")
+                    raise InfeasibleDecision(
+                        "stop_place",
+                        f"{where}: the move goes to {describe_place(dest)}, not {describe_place(stop.place)}",
+                    )
                 onboard.discard(stop.tote)
                 done.add(stop.tote)
             else:
                 raise InfeasibleDecision("stop_sequence", f"{where}: action must be 'load' or 'unload'")
         if onboard:
-            raise InfeasibleDecision("stop_sequence", f"robot {plan.robot!r} ends its plan with {sorted(onboard)} on board")
+            raise InfeasibleDecision(
+                "stop_sequence", f"robot {plan.robot!r} ends its plan with {sorted(onboard)} on board"
+            )
         claimed |= done
 
 

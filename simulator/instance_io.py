@@ -1,4 +1,4 @@
-"""Instance JSON (``olsf-instance/1``, PROBLEM.md section 7): write, read and validate.
+"""Instance JSON (``olsf-instance/1``, docs/problem.md section 7): write, read and validate.
 
 A reader rejects an unknown format version, a missing or mistyped field and every
 inconsistency a simulator could trip on later, with an :class:`InstanceError` naming the
@@ -243,7 +243,9 @@ def from_json(data: Any) -> Instance:
         orders.append(Order(o["id"], arrival, priority, tuple(lines)))
     for sku in skus:
         if demand[sku] > stock[sku]:
-            raise InstanceError("orders", f"demand for SKU {sku!r} ({demand[sku]} units) exceeds its stock ({stock[sku]} units)")
+            raise InstanceError(
+                "orders", f"demand for SKU {sku!r} ({demand[sku]} units) exceeds its stock ({stock[sku]} units)"
+            )
 
     return Instance(name, system, seed, layout, robot_model, station_model, robots, skus, tuple(totes), tuple(orders))
 
@@ -255,5 +257,7 @@ def _loc(tote: dict, path: str, layout: Layout) -> tuple[int, int, int]:
     x, y, z = loc
     bounds = (layout.bays, layout.aisles, layout.levels)
     if not all(0 <= v < b for v, b in zip(loc, bounds)):
-        raise InstanceError(f"{path}.loc", f"{loc} is outside the layout (bays {bounds[0]}, aisles {bounds[1]}, levels {bounds[2]})")
+        raise InstanceError(
+            f"{path}.loc", f"{loc} is outside the layout (bays {bounds[0]}, aisles {bounds[1]}, levels {bounds[2]})"
+        )
     return (x, y, z)

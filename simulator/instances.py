@@ -216,6 +216,5 @@ def _robots(size: InstanceSize, layout: Layout, rng: np.random.Generator):
     xs = rng.integers(0, layout.bays, size=size.robots)
     ys = rng.integers(0, layout.aisles, size=size.robots)
     return tuple(
-        Robot(f"R{i:03d}", float(x) * layout.pitch_m, float(y) * layout.pitch_m)
-        for i, (x, y) in enumerate(zip(xs, ys))
+        Robot(f"R{i:03d}", float(x) * layout.pitch_m, float(y) * layout.pitch_m) for i, (x, y) in enumerate(zip(xs, ys))
     )

@@ -1,4 +1,4 @@
-"""The figures of PROBLEM.md section 4, and the lower bound ``lb_z``."""
+"""The figures of docs/problem.md section 4, and the lower bound ``lb_z``."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Travel and handling times of both systems (PROBLEM.md section 2)."""
+"""Travel and handling times of both systems (docs/problem.md section 2)."""
 
 from __future__ import annotations
 

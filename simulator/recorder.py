@@ -1,6 +1,6 @@
 """Attaches from outside the core: counts journeys, keeps decision times, writes the trace.
 
-The trace (``olsf-trace/1``, PROBLEM.md section 7) is JSON Lines: a header holding the
+The trace (``olsf-trace/1``, docs/problem.md section 7) is JSON Lines: a header holding the
 whole instance (so a trace can be checked with nothing else), the events sorted by start
 time with ties in the order they happened, and a summary line. Wall-clock figures
 (decision times) vary from run to run, so they stay out of the trace unless asked for:
@@ -13,8 +13,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from olsf.simulator.instance_io import to_json
 from olsf.simulator.domain import Instance
+from olsf.simulator.instance_io import to_json
 
 TRACE_FORMAT = "olsf-trace/1"
 WALL_CLOCK_KEYS = ("decision_ms_p50", "decision_ms_p99", "decision_ms_mean")
@@ -46,7 +46,9 @@ class Recorder:
     def decided(self, seconds: float) -> None:
         self.decision_s.append(seconds)
 
-    def trace_lines(self, instance: Instance, policy: str, seed: int, summary: dict[str, Any], *, wall_clock: bool = False):
+    def trace_lines(
+        self, instance: Instance, policy: str, seed: int, summary: dict[str, Any], *, wall_clock: bool = False
+    ):
         header = {"format": TRACE_FORMAT, "instance": to_json(instance), "policy": policy, "seed": seed}
         yield json.dumps(header, separators=(",", ":"))
         for _, _, event in sorted(self._events, key=lambda e: (e[0], e[1])):
@@ -55,7 +57,9 @@ class Recorder:
             summary = {k: v for k, v in summary.items() if k not in WALL_CLOCK_KEYS}
         yield json.dumps({"type": "summary", **summary}, separators=(",", ":"))
 
-    def write_trace(self, path: str | Path, instance: Instance, policy: str, seed: int, summary, *, wall_clock=False) -> None:
+    def write_trace(
+        self, path: str | Path, instance: Instance, policy: str, seed: int, summary, *, wall_clock=False
+    ) -> None:
         with open(path, "w") as fh:
             for line in self.trace_lines(instance, policy, seed, summary, wall_clock=wall_clock):
                 fh.write(line + "\n")

@@ -8,8 +8,8 @@ on the way and drops returns after deliveries.
 
 from __future__ import annotations
 
-from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.domain import Loc, Point, RobotSpec, Stop, ToteMove
+from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import handle_station_s, handle_storage_s, travel_s
 from olsf.simulator.state import WarehouseState
 
@@ -31,7 +31,7 @@ def build_route(state: WarehouseState, start: Point, moves: list[ToteMove]) -> t
     pos, total = start, 0.0
     while loads or onboard:
         best = None
-        for k, (tote, dest, point) in enumerate(onboard):
+        for k, (_tote, _dest, point) in enumerate(onboard):
             t = travel_s(model, pos, point)
             if best is None or t < best[0]:
                 best = (t, 0, k)

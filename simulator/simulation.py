@@ -13,10 +13,10 @@ import time
 from collections.abc import Callable
 
 from olsf.simulator import events, physics, transitions
+from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.engine import EPOCH, Engine
 from olsf.simulator.feasibility import check
 from olsf.simulator.metrics import summarize
-from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.policy_protocol import Policy
 from olsf.simulator.recorder import Recorder
 from olsf.simulator.state import RobotState, StationState, ToteState, WarehouseState
@@ -64,7 +64,7 @@ class Simulation:
     # ------------------------------------------------------------ running
 
     def run(self) -> dict:
-        """Run the episode to its end; returns the summary of PROBLEM.md section 4."""
+        """Run the episode to its end; returns the summary of docs/problem.md section 4."""
         while not self.state.finished:
             if not len(self.engine):
                 raise Stall(self._stall_reason())
@@ -108,7 +108,8 @@ class Simulation:
         s = self.state
         open_orders = sum(1 for o in s.orders.values() if o.status == "open")
         return (
-            f"policy {getattr(self.policy, 'name', 'external')!r} left the warehouse with nothing scheduled at t={s.now:.1f}s: "
+            f"policy {getattr(self.policy, 'name', 'external')!r} left the warehouse"
+            f" with nothing scheduled at t={s.now:.1f}s: "
             f"{len(s.pending)} pending and {open_orders} open orders, {s.totes_away} totes away from storage, "
             f"{len(s.unassigned)} tote moves without a robot, {len(s.idle_robots)} idle robots"
         )
@@ -178,7 +179,15 @@ class Simulation:
         others = self._others_in_aisle(robot, target) if self._model.congestion_kappa else 0
         duration = physics.travel_s(self._model, robot.pos, target, others)
         self.recorder.emit(
-            now, {"type": "travel", "robot": robot.id, "t_start": now, "t_end": now + duration, "from": list(robot.pos), "to": list(target)}
+            now,
+            {
+                "type": "travel",
+                "robot": robot.id,
+                "t_start": now,
+                "t_end": now + duration,
+                "from": list(robot.pos),
+                "to": list(target),
+            },
         )
         robot.busy_s += duration
         robot.travel_m += physics.manhattan_m(robot.pos, target)
@@ -190,7 +199,9 @@ class Simulation:
     def _others_in_aisle(self, robot: RobotState, target) -> int:
         aisle = round(target[1] / self._layout.pitch_m)
         return sum(
-            1 for r in self.state.robots.values() if r is not robot and r.plan and round(r.pos[1] / self._layout.pitch_m) == aisle
+            1
+            for r in self.state.robots.values()
+            if r is not robot and r.plan and round(r.pos[1] / self._layout.pitch_m) == aisle
         )
 
     def _handle(self, robot: RobotState) -> None:
@@ -214,7 +225,8 @@ class Simulation:
             if self._observer is not None:
                 self._observer(events.LoadStarted(now, robot.id, tote.id))
         self.recorder.emit(
-            now, {"type": stop.action, "robot": robot.id, "tote": tote.id, "t_start": now, "t_end": now + duration, **where}
+            now,
+            {"type": stop.action, "robot": robot.id, "tote": tote.id, "t_start": now, "t_end": now + duration, **where},
         )
         robot.busy_s += duration
         self.engine.schedule(now + duration, self._handled, robot)
@@ -255,7 +267,16 @@ class Simulation:
             t += qty * tpu
             self.recorder.emit(
                 start,
-                {"type": "pick", "station": station.id, "tote": tote.id, "order": order.id, "sku": tote.sku, "qty": qty, "t_start": start, "t_end": t},
+                {
+                    "type": "pick",
+                    "station": station.id,
+                    "tote": tote.id,
+                    "order": order.id,
+                    "sku": tote.sku,
+                    "qty": qty,
+                    "t_start": start,
+                    "t_end": t,
+                },
             )
             start = t
             served.append(order)

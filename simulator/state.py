@@ -19,7 +19,7 @@ OrderStatus = Literal["future", "pending", "open", "done"]
 
 
 class ToteState:
-    __slots__ = ("id", "sku", "qty", "home", "where", "station", "status", "move", "robot", "loaded_from")
+    __slots__ = ("home", "id", "loaded_from", "move", "qty", "robot", "sku", "station", "status", "where")
 
     def __init__(self, id: str, sku: str, qty: int, home: Loc):
         self.id = id
@@ -39,7 +39,7 @@ class ToteState:
 
 
 class OrderState:
-    __slots__ = ("id", "order", "status", "station", "remaining", "opened_s", "done_s")
+    __slots__ = ("done_s", "id", "opened_s", "order", "remaining", "station", "status")
 
     def __init__(self, order: Order):
         self.id = order.id
@@ -52,7 +52,7 @@ class OrderState:
 
 
 class StationState:
-    __slots__ = ("id", "spec", "open_orders", "need", "present", "queue", "picking", "inbound", "waiting", "busy_s")
+    __slots__ = ("busy_s", "id", "inbound", "need", "open_orders", "picking", "present", "queue", "spec", "waiting")
 
     def __init__(self, spec):
         self.id: str = spec.id
@@ -76,7 +76,7 @@ class StationState:
 
 
 class RobotState:
-    __slots__ = ("id", "pos", "plan", "onboard", "busy_s", "travel_m")
+    __slots__ = ("busy_s", "id", "onboard", "plan", "pos", "travel_m")
 
     def __init__(self, id: str, pos: Point):
         self.id = id

@@ -15,7 +15,9 @@ STATUS = {
 }
 
 
-def solve(model: cp_model.CpModel, time_limit_s: float, started: float, *, workers: int = 1, seed: int = 0, core: bool = False):
+def solve(
+    model: cp_model.CpModel, time_limit_s: float, started: float, *, workers: int = 1, seed: int = 0, core: bool = False
+):
     """Solve within what is left of ``time_limit_s`` since ``started`` (model building counts).
 
     One search worker by default: the result is then deterministic for a seed, and tables

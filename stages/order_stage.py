@@ -20,8 +20,15 @@ def solve_exact(inp: OrderStageInput, time_limit_s: float = 10.0, *, workers: in
     orders, bins = inp.orders, inp.bins
     capacity = sum(inp.slots(s) for s, _ in bins)
     if capacity < len(orders):
-        return SolveResult("order", "exact", "INFEASIBLE", None, None, time.perf_counter() - started,
-                           reason=f"{len(orders)} orders but only {capacity} slots over {inp.waves} waves")  # fmt: skip
+        return SolveResult(
+            "order",
+            "exact",
+            "INFEASIBLE",
+            None,
+            None,
+            time.perf_counter() - started,
+            reason=f"{len(orders)} orders but only {capacity} slots over {inp.waves} waves",
+        )
     m = cp_model.CpModel()
     x = {(i, j): m.NewBoolVar(f"x{i}_{j}") for i in range(len(orders)) for j in range(len(bins))}
     skus = sorted(set().union(*(s for _, s in orders)))
@@ -94,7 +101,9 @@ def _canonical(inp: OrderStageInput, assignment: dict[str, Bin]) -> dict[str, Bi
 
 def _result(inp: OrderStageInput, method: str, assignment: dict[str, Bin], started: float) -> SolveResult:
     check_order(inp, assignment)
-    return SolveResult("order", method, "HEURISTIC", evaluate_order(inp, assignment), None, time.perf_counter() - started, assignment)
+    return SolveResult(
+        "order", method, "HEURISTIC", evaluate_order(inp, assignment), None, time.perf_counter() - started, assignment
+    )
 
 
 def solve_r3(inp: OrderStageInput) -> SolveResult:
@@ -109,7 +118,7 @@ def _round_robin(inp: OrderStageInput) -> list[Bin]:
     one slot of each station in turn."""
     out: list[Bin] = []
     for w in range(inp.waves):
-        left = {s: slots for s, slots in inp.stations}
+        left = dict(inp.stations)
         while any(left.values()):
             for s, _ in inp.stations:
                 if left[s]:

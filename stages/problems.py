@@ -59,10 +59,16 @@ class SolveResult:
 
     def to_json(self) -> dict:
         return {
-            "stage": self.stage, "method": self.method, "status": self.status, "objective": self.objective,
-            "bound": self.bound, "gap": self.gap, "solve_s": round(self.solve_s, 4), "reason": self.reason,
+            "stage": self.stage,
+            "method": self.method,
+            "status": self.status,
+            "objective": self.objective,
+            "bound": self.bound,
+            "gap": self.gap,
+            "solve_s": round(self.solve_s, 4),
+            "reason": self.reason,
             "solution": solution_json(self.solution),
-        }  # fmt: skip
+        }
 
 
 def solution_json(solution) -> Any:
@@ -233,7 +239,15 @@ def robot_stage_input(instance: Instance, uses: list[tuple[Bin, str, int]], wave
     tasks = []
     for b, tid in sorted({(b, tid) for b, tid, _ in uses if b[1] == wave}):
         tote = totes[tid]
-        tasks.append(RobotTask(tid, layout.floor_point(tote.loc), handle_storage_s(model, layout, tote.loc), points[b[0]], handle_station_s(model)))
+        tasks.append(
+            RobotTask(
+                tid,
+                layout.floor_point(tote.loc),
+                handle_storage_s(model, layout, tote.loc),
+                points[b[0]],
+                handle_station_s(model),
+            )
+        )
     robots = tuple((r.id, r.point) for r in instance.robots)
     return RobotStageInput(tuple(tasks), robots, model.capacity, model.v_floor_mps)
 
@@ -256,7 +270,9 @@ def evaluate_robot(inp: RobotStageInput, routes: dict[str, list[tuple[str, int]]
                 seen.add(k)
                 onboard.add(k)
                 if len(onboard) > inp.capacity:
-                    raise StageInputError(f"robot stage: robot {robot!r} holds {len(onboard)} > capacity {inp.capacity}")
+                    raise StageInputError(
+                        f"robot stage: robot {robot!r} holds {len(onboard)} > capacity {inp.capacity}"
+                    )
                 t += inp.travel_s(pos, task.pickup) + task.pickup_s
                 pos = task.pickup
             else:

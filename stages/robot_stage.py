@@ -88,7 +88,11 @@ def _list_schedule(inp: RobotStageInput, method: str, choose, first_batches=None
 def _nearest_chain(inp: RobotStageInput, pos, left: list[int]) -> list[int]:
     batch, here = [], pos
     while left and len(batch) < inp.capacity:
-        k = min((k for k in left if k not in batch), key=lambda k: (inp.travel_s(here, inp.tasks[k].pickup), k), default=None)
+        k = min(
+            (k for k in left if k not in batch),
+            key=lambda k: (inp.travel_s(here, inp.tasks[k].pickup), k),
+            default=None,
+        )
         if k is None:
             break
         batch.append(k)
@@ -123,7 +127,7 @@ def _least_detour(inp: RobotStageInput, lead: int, left: list[int]) -> list[int]
         if not rest:
             break
 
-        def detour(k: int) -> tuple:
+        def detour(k: int, points=points) -> tuple:
             t = inp.tasks[k]
             return (min(inp.travel_s(t.pickup, q) for q in points) + min(inp.travel_s(t.dropoff, q) for q in points), k)
 
@@ -243,7 +247,10 @@ def lower_bound(inp: RobotStageInput) -> float:
     and the total handling (never shared between robots) split evenly."""
     if not inp.tasks:
         return 0.0
-    longest = max(min(inp.travel_s(start, task.pickup) for _, start in inp.robots) + _task_s(inp, k) for k, task in enumerate(inp.tasks))
+    longest = max(
+        min(inp.travel_s(start, task.pickup) for _, start in inp.robots) + _task_s(inp, k)
+        for k, task in enumerate(inp.tasks)
+    )
     handling = sum(task.pickup_s + task.dropoff_s for task in inp.tasks) / len(inp.robots)
     return max(longest, handling)
 
@@ -276,4 +283,3 @@ def _add_hint(m: cp_model.CpModel, routes, arcs_of, visit, n: int) -> None:
                 m.AddHint(lit, (i, j) in used)
         for i in range(1, n + 1):
             m.AddHint(visit[rid, i], i in nodes)
-

@@ -10,7 +10,6 @@ problem. The learned heads' method (``bq``) runs on the same input, one layer up
 from __future__ import annotations
 
 from olsf.simulator.domain import Instance
-
 from olsf.stages import order_stage, robot_stage, tote_stage
 from olsf.stages.problems import SolveResult, order_stage_input, robot_stage_input, tote_stage_input
 

@@ -16,7 +16,15 @@ import time
 from ortools.sat.python import cp_model
 
 from olsf.stages import cpsat
-from olsf.stages.problems import Bin, SolveResult, StageInputError, ToteStageInput, check_stock, check_tote, evaluate_tote
+from olsf.stages.problems import (
+    Bin,
+    SolveResult,
+    StageInputError,
+    ToteStageInput,
+    check_stock,
+    check_tote,
+    evaluate_tote,
+)
 
 
 def solve_exact(inp: ToteStageInput, time_limit_s: float = 10.0, *, workers: int = 1) -> SolveResult:
@@ -35,7 +43,7 @@ def solve_exact(inp: ToteStageInput, time_limit_s: float = 10.0, *, workers: int
         m = cp_model.CpModel()
         u, a = {}, {}
         for ti, t in enumerate(totes):
-            for bi, (b, units) in enumerate(needs):
+            for bi, (_b, units) in enumerate(needs):
                 cap = min(t.qty, units)
                 u[ti, bi] = m.NewBoolVar(f"u{ti}_{bi}")
                 a[ti, bi] = m.NewIntVar(0, cap, f"a{ti}_{bi}")
@@ -67,8 +75,15 @@ def solve_exact(inp: ToteStageInput, time_limit_s: float = 10.0, *, workers: int
     check_tote(inp, uses)
     moves, travel = evaluate_tote(inp, uses)
     status = "OPTIMAL" if statuses == {"OPTIMAL"} else "FEASIBLE"
-    return SolveResult("tote", "exact", status, moves, moves if status == "OPTIMAL" else bound_moves,
-                       time.perf_counter() - started, _solution(uses, travel))  # fmt: skip
+    return SolveResult(
+        "tote",
+        "exact",
+        status,
+        moves,
+        moves if status == "OPTIMAL" else bound_moves,
+        time.perf_counter() - started,
+        _solution(uses, travel),
+    )
 
 
 def _fullest_first(totes, needs) -> list:

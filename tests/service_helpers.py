@@ -1,4 +1,7 @@
-"""Test helpers for the decision service: an in-process REST client, and a live service on loopback ports (REST and gRPC)."""
+"""Test helpers for the decision service.
+
+An in-process REST client, and a live service on loopback ports (REST and gRPC).
+"""
 
 from __future__ import annotations
 
@@ -31,7 +34,9 @@ class LiveService:
         key = settings.api_key.get_secret_value() if settings.api_key else None
         self.grpc_server, grpc_port = start_grpc(self.service, "127.0.0.1", 0, api_key=key)
         port = free_port()
-        config = uvicorn.Config(create_app(self.service, key), host="127.0.0.1", port=port, log_level="warning", access_log=False)
+        config = uvicorn.Config(
+            create_app(self.service, key), host="127.0.0.1", port=port, log_level="warning", access_log=False
+        )
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(target=lambda: asyncio.run(self._server.serve()), daemon=True)
         self._thread.start()
@@ -73,7 +78,9 @@ def instance_json(name="S-1", system="hai", seed=0, orders=True) -> dict:
 
 
 def register(c, wid="w1", rid="r-reg", **kw):
-    return c.put(f"/v1/warehouses/{wid}", json={"request_id": rid, "instance": instance_json(**kw), "order_book_closed": True})
+    return c.put(
+        f"/v1/warehouses/{wid}", json={"request_id": rid, "instance": instance_json(**kw), "order_book_closed": True}
+    )
 
 
 class Recording:

@@ -69,7 +69,9 @@ def test_cli_exits_2_with_the_field_and_no_traceback(tmp_path, mutate, field, wo
     mutate(data)
     path = tmp_path / "bad.json"
     path.write_text(json.dumps(data))
-    proc = subprocess.run([sys.executable, "-m", "olsf.cli", "simulate", str(path), "--json"], capture_output=True, text=True)
+    proc = subprocess.run(
+        [sys.executable, "-m", "olsf.cli", "simulate", str(path), "--json"], capture_output=True, text=True
+    )
     assert proc.returncode == 2
     assert field in proc.stderr and words in proc.stderr
     assert "Traceback" not in proc.stderr and proc.stdout == ""

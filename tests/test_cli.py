@@ -9,7 +9,9 @@ from trace_checker import check_trace
 
 
 def olsf(*args, ok=True):
-    proc = subprocess.run([sys.executable, "-m", "olsf.cli", *map(str, args)], capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", "olsf.cli", *map(str, args)], capture_output=True, text=True, timeout=300
+    )
     if ok:
         assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
@@ -35,9 +37,24 @@ def test_simulate_a_set_name_prints_a_readable_summary():
 
 
 def test_bench_writes_csv_and_table(tmp_path):
-    out = olsf("bench", "--instances", "S-1..S-2", "--systems", "hai,exotec", "--policies", "r3,csgh",
-               "--seeds", 2, "--workers", 2, "--out", tmp_path, "--quiet")  # fmt: skip
-    rows = list(csv.DictReader(open(tmp_path / "results.csv")))
+    out = olsf(
+        "bench",
+        "--instances",
+        "S-1..S-2",
+        "--systems",
+        "hai,exotec",
+        "--policies",
+        "r3,csgh",
+        "--seeds",
+        2,
+        "--workers",
+        2,
+        "--out",
+        tmp_path,
+        "--quiet",
+    )
+    with open(tmp_path / "results.csv") as f:
+        rows = list(csv.DictReader(f))
     assert len(rows) == 2 * 2 * 2 * 2
     table = (tmp_path / "table.md").read_text()
     assert "| S-1 |" in table and "### exotec" in table and "z csgh" in table
@@ -67,8 +84,23 @@ def test_system_mismatch_with_a_file_is_bad_input(tmp_path):
 
 
 def test_expert_command_writes_data_and_manifest(tmp_path):
-    out = olsf("expert", "--instances", "S-1", "--system", "exotec", "--per-instance", 1, "--val-per-instance", 1,
-               "--workers", 1, "--time-limit", 1, "--out", tmp_path)  # fmt: skip
+    out = olsf(
+        "expert",
+        "--instances",
+        "S-1",
+        "--system",
+        "exotec",
+        "--per-instance",
+        1,
+        "--val-per-instance",
+        1,
+        "--workers",
+        1,
+        "--time-limit",
+        1,
+        "--out",
+        tmp_path,
+    )
     manifest = json.loads((tmp_path / "exotec" / "manifest.json").read_text())
     assert manifest["counts"]["robot"]["val"]["instances"] == 1
     assert "exotec order train: 1 instances" in out.stdout

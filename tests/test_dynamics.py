@@ -1,10 +1,10 @@
-"""The dynamics on the tiny instance, timed by hand from PROBLEM.md sections 2 and 3."""
+"""The dynamics on the tiny instance, timed by hand from docs/problem.md sections 2 and 3."""
 
 import pytest
-
 from conftest import tiny_instance
-from olsf.simulator.metrics import lb_z
+
 from olsf.simulator.domain import STORAGE, Decision, OrderOpen, RobotPlan, Stop, ToteMove
+from olsf.simulator.metrics import lb_z
 from olsf.simulator.simulation import Simulation
 
 
@@ -28,10 +28,12 @@ def test_one_retrieval_pick_and_return_are_timed_as_the_contract_says():
     sim.submit(open_o0_and_bring_t0())
     while "T0" not in [t for t in sim.state.stations["W0"].present if sim.state.totes[t].status == "idle"]:
         assert sim.next_epoch()
-    sim.submit(Decision(
-        tote_moves=(ToteMove("T0", STORAGE),),
-        robot_plans=(RobotPlan("R0", (Stop("load", "T0", "W0"), Stop("unload", "T0", (0, 0, 0)))),),
-    ))  # fmt: skip
+    sim.submit(
+        Decision(
+            tote_moves=(ToteMove("T0", STORAGE),),
+            robot_plans=(RobotPlan("R0", (Stop("load", "T0", "W0"), Stop("unload", "T0", (0, 0, 0)))),),
+        )
+    )
     assert not sim.next_epoch()
     events = [e for _, _, e in sorted(sim.recorder._events, key=lambda x: (x[0], x[1]))]
     spans = [(e["type"], e.get("t_start", e.get("t")), e.get("t_end")) for e in events]

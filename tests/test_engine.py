@@ -1,9 +1,9 @@
+import pytest
+
+from olsf.policies.registry import HEURISTICS, make_policy
 from olsf.simulator.engine import EPOCH, EVENT, Engine
 from olsf.simulator.instances import generate
-from olsf.policies.registry import HEURISTICS, make_policy
 from olsf.simulator.simulation import Simulation
-
-import pytest
 
 
 def test_events_run_by_time_then_priority_then_schedule_order():

@@ -10,19 +10,19 @@ import pytest
 
 pytest.importorskip("pettingzoo")
 
-from pettingzoo.test import parallel_api_test  # noqa: E402
+from pettingzoo.test import parallel_api_test
 
-from olsf.features.online import (  # noqa: E402
+from olsf.features.online import (
     LiveMove,
     order_subproblem,
     robot_subproblem,
     tote_subproblem,
     waiting_demand,
 )
-from olsf.simulator.draft import DecisionDraft  # noqa: E402
-from olsf.training.env import AGENTS, N_FEATURES, WarehouseParallelEnv, tote_view  # noqa: E402
-from olsf.simulator.instances import generate  # noqa: E402
-from olsf.simulator.state import fcfs_key  # noqa: E402
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.instances import generate
+from olsf.simulator.state import fcfs_key
+from olsf.training.env import AGENTS, N_FEATURES, WarehouseParallelEnv, tote_view
 
 SYSTEMS = ("hai", "exotec")
 
@@ -72,10 +72,17 @@ def expected(draft: DecisionDraft, agent: str, k: int):
         if not free:
             return None
         pool = sorted(draft.pending_orders(), key=fcfs_key)
-        obs = order_subproblem(draft, free[0], pool, [draft.free_slots(s) for s in free[1:]], close_allowed=True).observe(k)
+        obs = order_subproblem(
+            draft, free[0], pool, [draft.free_slots(s) for s in free[1:]], close_allowed=True
+        ).observe(k)
         return obs, [(oid, free[0].id) for oid in obs.keys[1:]]
     if agent == "tote":
-        demands = [(s, sku, gap) for s in stations if draft.buffer_room(s) > 0 for sku, gap in sorted(draft.uncovered(s).items())]
+        demands = [
+            (s, sku, gap)
+            for s in stations
+            if draft.buffer_room(s) > 0
+            for sku, gap in sorted(draft.uncovered(s).items())
+        ]
         for station, sku, gap in demands:
             if draft.available(sku):
                 later = waiting_demand(draft).get(sku, 0)

@@ -4,16 +4,26 @@ import json
 
 import pytest
 
-from olsf.training.expert import CLOSE, END, generate_experts, read_records
 from olsf.stages.problems import (
-    OrderStageInput, RobotStageInput, StageTote, RobotTask, ToteStageInput,
-    check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote,
-)  # fmt: skip
+    OrderStageInput,
+    RobotStageInput,
+    RobotTask,
+    StageTote,
+    ToteStageInput,
+    check_order,
+    check_tote,
+    evaluate_order,
+    evaluate_robot,
+    evaluate_tote,
+)
+from olsf.training.expert import CLOSE, END, generate_experts, read_records
 
 
 def replay_order(rec):
     inp = rec["input"]
-    order_in = OrderStageInput(tuple((o, frozenset(k)) for o, k in inp["orders"]), tuple(map(tuple, inp["stations"])), inp["waves"])
+    order_in = OrderStageInput(
+        tuple((o, frozenset(k)) for o, k in inp["orders"]), tuple(map(tuple, inp["stations"])), inp["waves"]
+    )
     bins, current, assignment = order_in.bins, 0, {}
     for chosen, optimal in rec["steps"]:
         assert chosen in optimal
@@ -50,9 +60,14 @@ def replay_tote(rec):
 def replay_robot(rec):
     inp = rec["input"]
     robot_in = RobotStageInput(
-        tuple(RobotTask(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"]) for t in inp["tasks"]),
-        tuple((r, tuple(p)) for r, p in inp["robots"]), inp["capacity"], inp["v_floor_mps"],
-    )  # fmt: skip
+        tuple(
+            RobotTask(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"])
+            for t in inp["tasks"]
+        ),
+        tuple((r, tuple(p)) for r, p in inp["robots"]),
+        inp["capacity"],
+        inp["v_floor_mps"],
+    )
     robots = iter(r for r, _ in robot_in.robots)
     current, routes = next(robots), {}
     for chosen, optimal in rec["steps"]:
@@ -67,7 +82,9 @@ def replay_robot(rec):
 @pytest.mark.parametrize("system", ["hai", "exotec"])
 def test_expert_records_replay_to_their_objective(tmp_path, system):
     manifest = generate_experts(["S-1", "S-2"], system, 2, 1, tmp_path, workers=2, time_limit_s=2.0, progress=False)
-    assert manifest["counts"]["order"]["train"]["instances"] == 4 and manifest["counts"]["order"]["val"]["instances"] == 2
+    assert (
+        manifest["counts"]["order"]["train"]["instances"] == 4 and manifest["counts"]["order"]["val"]["instances"] == 2
+    )
     assert set(range(manifest["train_seeds"][0], manifest["train_seeds"][1] + 1)).isdisjoint(
         range(manifest["val_seeds"][0], manifest["val_seeds"][1] + 1)
     )

@@ -1,10 +1,10 @@
 """Every feasibility rule, by name, on the tiny instance at its first decision epoch."""
 
 import pytest
-
 from conftest import tiny_instance
-from olsf.simulator.feasibility import InfeasibleDecision
+
 from olsf.simulator.domain import STORAGE, Decision, OrderOpen, RobotPlan, Stop, ToteMove
+from olsf.simulator.feasibility import InfeasibleDecision
 from olsf.simulator.simulation import Simulation
 
 HOME = {"T0": (0, 0, 0), "T1": (1, 0, 2), "T2": (2, 1, 1), "T4": (0, 1, 2)}
@@ -25,8 +25,14 @@ def retrieve(tote, station, robot="R0"):
 
 def snapshot(sim):
     s = sim.state
-    return (list(s.pending), dict(s.unassigned), list(s.idle_robots), [(t.move, t.robot) for t in s.totes.values()],
-            [list(st.open_orders) for st in s.stations.values()], [set(st.inbound) for st in s.stations.values()])  # fmt: skip
+    return (
+        list(s.pending),
+        dict(s.unassigned),
+        list(s.idle_robots),
+        [(t.move, t.robot) for t in s.totes.values()],
+        [list(st.open_orders) for st in s.stations.values()],
+        [set(st.inbound) for st in s.stations.values()],
+    )
 
 
 CASES = {
@@ -81,7 +87,10 @@ def test_tote_reserved_by_an_earlier_move():
 def test_robot_twice_and_robot_busy():
     sim = at_first_epoch()
     two = retrieve("T0", "W0")
-    twice = Decision(tote_moves=two.tote_moves + (ToteMove("T2", "W1"),), robot_plans=two.robot_plans + retrieve("T2", "W1").robot_plans)
+    twice = Decision(
+        tote_moves=two.tote_moves + (ToteMove("T2", "W1"),),
+        robot_plans=two.robot_plans + retrieve("T2", "W1").robot_plans,
+    )
     with pytest.raises(InfeasibleDecision) as err:
         sim.submit(twice)
     assert err.value.rule == "robot_twice"
@@ -111,12 +120,22 @@ def test_a_plan_that_ends_with_a_tote_on_board_is_stop_sequence():
 
 def test_robot_capacity_counts_totes_on_board():
     sim = at_first_epoch(system="exotec")  # capacity 1
-    stops = (Stop("load", "T0", (0, 0, 0)), Stop("load", "T2", (2, 1, 1)), Stop("unload", "T0", "W0"), Stop("unload", "T2", "W0"))
+    stops = (
+        Stop("load", "T0", (0, 0, 0)),
+        Stop("load", "T2", (2, 1, 1)),
+        Stop("unload", "T0", "W0"),
+        Stop("unload", "T2", "W0"),
+    )
     bad = Decision(tote_moves=(ToteMove("T0", "W0"), ToteMove("T2", "W0")), robot_plans=(RobotPlan("R0", stops),))
     with pytest.raises(InfeasibleDecision) as err:
         sim.submit(bad)
     assert err.value.rule == "robot_capacity"
-    sequential = (Stop("load", "T0", (0, 0, 0)), Stop("unload", "T0", "W0"), Stop("load", "T2", (2, 1, 1)), Stop("unload", "T2", "W0"))
+    sequential = (
+        Stop("load", "T0", (0, 0, 0)),
+        Stop("unload", "T0", "W0"),
+        Stop("load", "T2", (2, 1, 1)),
+        Stop("unload", "T2", "W0"),
+    )
     sim.submit(Decision(tote_moves=bad.tote_moves, robot_plans=(RobotPlan("R0", sequential),)))
 
 

@@ -17,9 +17,9 @@ from olsf.features import NO_ACTION, SUBPROBLEMS
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem, expert_in_time_order
 from olsf.features.tote import ToteSubproblem
+from olsf.stages.problems import RobotTask, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
 from olsf.training.expert import input_from_json, read_records
 from olsf.training.imitation.replay import N_FEATURES, Samples, replay_record
-from olsf.stages.problems import RobotTask, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
 
 SYSTEMS = ("hai", "exotec")
 STAGES = ("order", "tote", "robot")

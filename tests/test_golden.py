@@ -6,8 +6,8 @@ purpose, and say why in its commit.
 
 import pytest
 
-from olsf.simulator.instances import generate
 from olsf.policies.registry import make_policy
+from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
 GOLDEN = {  # (set, system, policy): (z_final, makespan_s), seed 0

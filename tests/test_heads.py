@@ -16,17 +16,17 @@ import pytest
 torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
+from trace_checker import check_trace  # noqa: E402
+
+from olsf.cli.main import main  # noqa: E402
 from olsf.features import SCHEMA_VERSION, SUBPROBLEMS  # noqa: E402
-from olsf.policies.learned import decode  # noqa: E402
-from olsf.policies.learned import model_store  # noqa: E402
+from olsf.policies.learned import decode, model_store  # noqa: E402
 from olsf.policies.learned.bq import BQPolicy  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
-from olsf.simulator.policy_protocol import DeadlineExceeded  # noqa: E402
 from olsf.policies.learned.stage_solve import solve_bq  # noqa: E402
-from olsf.cli.main import main  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
+from olsf.simulator.policy_protocol import DeadlineExceeded  # noqa: E402
 from olsf.simulator.simulation import Simulation  # noqa: E402
-from trace_checker import check_trace  # noqa: E402
 from olsf.training.expert import input_from_json, read_records  # noqa: E402
 from olsf.training.imitation.export import onnx_bytes  # noqa: E402
 from olsf.training.imitation.network import PolicyHead  # noqa: E402
@@ -42,8 +42,12 @@ def tiny_store(tmp_path_factory):
     store = tmp_path_factory.mktemp("store")
     for system in SYSTEMS:
         for stage in STAGES:
-            train(TrainConfig(stage, system, epochs=1, limit=15, threads=1), store=store,
-                  checkpoints=tmp_path_factory.mktemp("ckpt"), progress=False)  # fmt: skip
+            train(
+                TrainConfig(stage, system, epochs=1, limit=15, threads=1),
+                store=store,
+                checkpoints=tmp_path_factory.mktemp("ckpt"),
+                progress=False,
+            )
     return store
 
 
@@ -69,11 +73,15 @@ def test_onnx_matches_pytorch_on_200_states(stage):
     rng = np.random.default_rng(0)
     worst = 0.0
     for i in range(200):  # real states, features jittered so that no two look alike
-        cont = samples.cont[i % len(samples)] * rng.uniform(0.5, 1.5, size=samples.cont[i % len(samples)].shape).astype(np.float32)
+        cont = samples.cont[i % len(samples)] * rng.uniform(0.5, 1.5, size=samples.cont[i % len(samples)].shape).astype(
+            np.float32
+        )
         kind, mask = samples.kind[i % len(samples)], samples.mask[i % len(samples)]
         got = session.run(None, {"cont": cont[None], "kind": kind[None], "mask": mask[None]})[0][0]
         with torch.no_grad():
-            want = model(torch.from_numpy(cont[None]), torch.from_numpy(kind[None]), torch.from_numpy(mask[None]))[0].numpy()
+            want = model(torch.from_numpy(cont[None]), torch.from_numpy(kind[None]), torch.from_numpy(mask[None]))[
+                0
+            ].numpy()
         worst = max(worst, float(np.abs(got - want)[mask].max()))
         assert np.all(got[~mask] < -1e8)
     assert worst <= 1e-4
@@ -90,7 +98,7 @@ def test_store_round_trip_and_refusals(tmp_path):
     meta_path = folder / "manifest.json"
     meta["feature_schema"] = "olsf-features/0"
     meta_path.write_text(json.dumps(meta))
-    with pytest.raises(model_store.ModelStoreError, match="feature schema 'olsf-features/0'.*retrain"):
+    with pytest.raises(model_store.ModelStoreError, match=r"feature schema 'olsf-features/0'.*retrain"):
         model_store.load(tmp_path, "hai", "order", "1")
     meta["feature_schema"] = SCHEMA_VERSION
     meta_path.write_text(json.dumps(meta))
@@ -109,12 +117,14 @@ def test_bq_method_gives_feasible_solutions_and_beam_is_never_worse(tiny_store, 
         greedy = solve_bq(stage, inp, model)  # solve_bq checks feasibility with the stage's own checker
         wide = solve_bq(stage, inp, model, beam=3)
         assert wide.objective <= greedy.objective + 1e-9
-        assert greedy.objective >= rec["objective"] - 1e-6 or rec["status"] != "OPTIMAL"  # nothing beats a proven optimum
+        assert (
+            greedy.objective >= rec["objective"] - 1e-6 or rec["status"] != "OPTIMAL"
+        )  # nothing beats a proven optimum
 
 
 def test_decoding_is_deterministic(tiny_store):
     model = OnnxHead.load(tiny_store, "hai", "order")
-    rec, inp = next(val_inputs("hai", "order", 1))
+    _rec, inp = next(val_inputs("hai", "order", 1))
     runs = [solve_bq("order", inp, model, beam=b).solution for b in (1, 1, 3, 3)]
     assert runs[0] == runs[1] and runs[2] == runs[3]
 
@@ -141,8 +151,25 @@ def test_bq_policy_runs_episodes_that_pass_the_trace_checker(tiny_store, tmp_pat
 
 def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):
     store = tmp_path / "store"
-    argv = ["train", "imitate", "--stage", "tote", "--system", "exotec", "--epochs", "1", "--limit", "10",
-            "--store", str(store), "--checkpoints", str(tmp_path / "ckpt"), "--quiet", "--threads", "1"]  # fmt: skip
+    argv = [
+        "train",
+        "imitate",
+        "--stage",
+        "tote",
+        "--system",
+        "exotec",
+        "--epochs",
+        "1",
+        "--limit",
+        "10",
+        "--store",
+        str(store),
+        "--checkpoints",
+        str(tmp_path / "ckpt"),
+        "--quiet",
+        "--threads",
+        "1",
+    ]
     assert main(argv) == 0
     assert "model written to" in capsys.readouterr().out
     data, manifest = model_store.load(store, "exotec", "tote")
@@ -170,8 +197,12 @@ def test_solve_method_bq_from_the_command_line(tiny_store, capsys):
 def test_training_is_reproducible_byte_for_byte(tmp_path):
     shas = []
     for run in ("a", "b"):
-        train(TrainConfig("order", "exotec", epochs=2, limit=12, threads=1, seed=7), store=tmp_path / run,
-              checkpoints=tmp_path / f"ckpt-{run}", progress=False)  # fmt: skip
+        train(
+            TrainConfig("order", "exotec", epochs=2, limit=12, threads=1, seed=7),
+            store=tmp_path / run,
+            checkpoints=tmp_path / f"ckpt-{run}",
+            progress=False,
+        )
         shas.append(model_store.load(tmp_path / run, "exotec", "order")[1]["sha256"])
     assert shas[0] == shas[1]
 

@@ -28,8 +28,12 @@ def test_generated_sizes_equal_table_1(row, system):
     name, skus, orders, robots, stations, totes = row[0], *map(int, row[1:])
     inst = generate(name, system, seed=3)
     assert (len(inst.skus), len(inst.orders), len(inst.robots), len(inst.layout.stations), len(inst.totes)) == (
-        skus, orders, robots, stations, totes,
-    )  # fmt: skip
+        skus,
+        orders,
+        robots,
+        stations,
+        totes,
+    )
     assert len({t.loc for t in inst.totes}) == totes  # one tote per location
     assert inst.layout.bays * inst.layout.aisles * inst.layout.levels >= totes
     demand, stock = {}, {}

@@ -74,9 +74,14 @@ def imports(module: str, source: str, is_package: bool = False) -> list[tuple[in
             found.append((node.lineno, target))
             # ``from olsf.policies import registry`` imports the submodule: check it as such
             found += [(node.lineno, f"{target}.{alias.name}") for alias in node.names if target.startswith("olsf")]
-        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", None)) == "import_module":
-            if node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str):
-                found.append((node.lineno, node.args[0].value))
+        elif (
+            isinstance(node, ast.Call)
+            and getattr(node.func, "attr", getattr(node.func, "id", None)) == "import_module"
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
+            found.append((node.lineno, node.args[0].value))
     return found
 
 
@@ -142,5 +147,7 @@ def test_only_the_olsf_namespace_is_installed(tmp_path):
         "print(sorted(n for n in ('simulator', 'service', 'training', 'features', 'heads', 'policies', 'stages', 'cli')"
         " if u.find_spec(n) is not None))"
     )
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True, timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, check=True, timeout=60
+    )
     assert out.stdout.strip() == "[]"

@@ -14,7 +14,12 @@ def layout(level_height=0.45):
 )
 def test_system_defaults_are_the_contract_values(system, v_floor, v_vertical, t_handle, capacity):
     model = defaults.ROBOT_SPECS[system]
-    assert (model.v_floor_mps, model.v_vertical_mps, model.t_handle_s, model.capacity) == (v_floor, v_vertical, t_handle, capacity)
+    assert (model.v_floor_mps, model.v_vertical_mps, model.t_handle_s, model.capacity) == (
+        v_floor,
+        v_vertical,
+        t_handle,
+        capacity,
+    )
 
 
 @pytest.mark.parametrize("system", ["hai", "exotec"])

@@ -5,13 +5,13 @@ from dataclasses import replace
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from olsf.simulator.defaults import ROBOT_SPECS, STATION_SPEC
-from olsf.simulator.metrics import lb_z
-from olsf.simulator.domain import Instance, Layout, Order, OrderLine, Robot, Station, Tote
-from olsf.policies.registry import HEURISTICS, make_policy
-from olsf.simulator.simulation import Simulation
 from trace_checker import check_trace
+
+from olsf.policies.registry import HEURISTICS, make_policy
+from olsf.simulator.defaults import ROBOT_SPECS, STATION_SPEC
+from olsf.simulator.domain import Instance, Layout, Order, OrderLine, Robot, Station, Tote
+from olsf.simulator.metrics import lb_z
+from olsf.simulator.simulation import Simulation
 
 
 @st.composite
@@ -31,7 +31,11 @@ def small_instances(draw) -> Instance:
     for i in range(draw(st.integers(1, 6))):
         chosen = draw(st.lists(st.sampled_from(skus), min_size=1, max_size=min(3, len(skus)), unique=True))
         arrival = draw(st.sampled_from([0.0, 0.0, 12.5, 40.0, 95.0]))
-        orders.append(Order(f"O{i}", arrival, draw(st.integers(0, 2)), tuple(OrderLine(s, draw(st.integers(1, 3))) for s in chosen)))
+        orders.append(
+            Order(
+                f"O{i}", arrival, draw(st.integers(0, 2)), tuple(OrderLine(s, draw(st.integers(1, 3))) for s in chosen)
+            )
+        )
     totes, k = [], 0
     for s, n in zip(skus, per_sku):
         for _ in range(n):
@@ -41,16 +45,25 @@ def small_instances(draw) -> Instance:
     stocked = {t.sku for t in totes}
     orders = [o for o in orders if all(line.sku in stocked for line in o.lines)]
     for s in stocked:  # stock covers demand: top up the first tote of each SKU
-        short = sum(line.qty for o in orders for line in o.lines if line.sku == s) - sum(t.qty for t in totes if t.sku == s)
+        short = sum(line.qty for o in orders for line in o.lines if line.sku == s) - sum(
+            t.qty for t in totes if t.sku == s
+        )
         if short > 0:
             first = next(i for i, t in enumerate(totes) if t.sku == s)
             totes[first] = replace(totes[first], qty=totes[first].qty + short)
-    robots = tuple(Robot(f"R{i}", 1.2 * draw(st.integers(0, bays - 1)), 1.2 * draw(st.integers(0, aisles - 1))) for i in range(draw(st.integers(1, 3))))
+    robots = tuple(
+        Robot(f"R{i}", 1.2 * draw(st.integers(0, bays - 1)), 1.2 * draw(st.integers(0, aisles - 1)))
+        for i in range(draw(st.integers(1, 3)))
+    )
     return Instance("random", system, 0, layout, model, STATION_SPEC, robots, tuple(skus), tuple(totes), tuple(orders))
 
 
 @pytest.mark.parametrize("policy", HEURISTICS)
-@settings(max_examples=int(__import__("os").environ.get("OLSF_PROPERTY_EXAMPLES", "40")), deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=int(__import__("os").environ.get("OLSF_PROPERTY_EXAMPLES", "40")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(instance=small_instances())
 def test_every_policy_finishes_feasibly(tmp_path_factory, policy, instance):
     sim = Simulation(instance, make_policy(policy), trace=True, max_epochs=5000)  # a livelock fails, not hangs

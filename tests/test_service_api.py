@@ -86,7 +86,8 @@ def test_contradicting_event_409_changes_nothing(c):
     plan = decision["robot_plans"][0]
     first = plan["stops"][0]
     before = _state(c)
-    # the first stop loads a tote from storage; reporting it arrived at a station it was never carried to is a contradiction
+    # the first stop loads a tote from storage; reporting it arrived at a station it was never
+    # carried to is a contradiction
     events = [
         {"type": "robot_departed", "t": 1.0, "robot": plan["robot"], "to": [0.0, 0.0]},
         {"type": "tote_arrived", "t": 2.0, "robot": plan["robot"], "tote": first["tote"], "station": "W0"},
@@ -97,11 +98,21 @@ def test_contradicting_event_409_changes_nothing(c):
     assert _state(c) == before  # the valid first event was not applied either
     # a tote loaded by a robot whose plan does not carry it
     other = next(p for p in decision["robot_plans"][1:] if p["stops"][0]["tote"] != first["tote"])
-    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e2", "events": [
-        {"type": "tote_loaded", "t": 1.0, "robot": other["robot"], "tote": first["tote"]}]})  # fmt: skip
+    r = c.post(
+        "/v1/warehouses/w1/events",
+        json={
+            "request_id": "e2",
+            "events": [{"type": "tote_loaded", "t": 1.0, "robot": other["robot"], "tote": first["tote"]}],
+        },
+    )
     assert r.status_code == 409 and r.json()["error"]["field"] == "events[0].tote"
-    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e3", "events": [
-        {"type": "order_arrived", "t": 1.0, "order": {"id": "X", "lines": [{"sku": "nope", "qty": 1}]}}]})  # fmt: skip
+    r = c.post(
+        "/v1/warehouses/w1/events",
+        json={
+            "request_id": "e3",
+            "events": [{"type": "order_arrived", "t": 1.0, "order": {"id": "X", "lines": [{"sku": "nope", "qty": 1}]}}],
+        },
+    )
     assert r.status_code == 409 and r.json()["error"]["field"] == "events[0].order.id"  # the order book is closed
     r = c.post("/v1/warehouses/w1/events", json={"request_id": "e4", "events": [{"type": "teleported", "t": 1.0}]})
     assert r.status_code == 422 and r.json()["error"]["field"].startswith("events[0]")
@@ -122,7 +133,9 @@ def test_events_apply(c):
     s = r.json()["summary"]
     assert s["totes"]["robot"] == 1 and s["now_s"] == 14.0 and s["events_applied"] == 3
     # time order
-    r = c.post("/v1/warehouses/w1/events", json={"request_id": "e2", "events": [{"type": "order_book_closed", "t": 1.0}]})
+    r = c.post(
+        "/v1/warehouses/w1/events", json={"request_id": "e2", "events": [{"type": "order_book_closed", "t": 1.0}]}
+    )
     assert r.status_code == 409 and r.json()["error"]["field"] == "events[0].t"
 
 
@@ -186,5 +199,9 @@ def test_body_limit():
 
     r = c.post("/v1/warehouses/w1/events", content=chunks(), headers={"content-type": "application/json"})
     assert r.status_code == 413
-    r = c.post("/v1/warehouses/w1/events", content=iter([b'{"request_id": "r", ', b'"events": []}']), headers={"content-type": "application/json"})
+    r = c.post(
+        "/v1/warehouses/w1/events",
+        content=iter([b'{"request_id": "r", ', b'"events": []}']),
+        headers={"content-type": "application/json"},
+    )
     assert r.status_code == 404  # a small chunked body goes through

@@ -23,8 +23,17 @@ def _nice():
 
 
 def olsf(*args, **kw):
-    return subprocess.run([sys.executable, "-m", "olsf.cli", *args], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120,
-                          check=False, preexec_fn=_nice, **kw)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "olsf.cli", *args],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        preexec_fn=_nice,
+        **kw,
+    )
 
 
 def _get(url: str) -> str:
@@ -34,8 +43,25 @@ def _get(url: str) -> str:
 
 def test_serve_simulate_metrics_stop(capsys):
     port, grpc_port = free_port(), free_port()
-    server = subprocess.Popen([sys.executable, "-m", "olsf.cli", "serve", "--port", str(port), "--grpc-port", str(grpc_port),
-                               "--policy", "csgh"], cwd=ROOT, env=ENV, stderr=subprocess.PIPE, text=True, preexec_fn=_nice)  # fmt: skip
+    server = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "olsf.cli",
+            "serve",
+            "--port",
+            str(port),
+            "--grpc-port",
+            str(grpc_port),
+            "--policy",
+            "csgh",
+        ],
+        cwd=ROOT,
+        env=ENV,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_nice,
+    )
     try:
         deadline = time.monotonic() + 60
         while True:
@@ -74,18 +100,28 @@ def test_service_never_imports_torch():
     """The service's image has no torch: serving, the bq policy included, must not import it."""
     code = (
         "import sys\n"
-        "from service.server import build_service\n"
-        "from service.settings import Settings\n"
-        "from service import rest, grpc_server, remote\n"
-        "from service.schemas import RegisterRequest\n"
-        "from simulator import instance_io\n"
-        "from simulator.instances import generate\n"
+        "from olsf.service.server import build_service\n"
+        "from olsf.service.settings import Settings\n"
+        "from olsf.service import rest, grpc_server, remote\n"
+        "from olsf.service.schemas import RegisterRequest\n"
+        "from olsf.simulator import instance_io\n"
+        "from olsf.simulator.instances import generate\n"
         "svc = build_service(Settings(policy='bq'))\n"
-        "svc.register('w', RegisterRequest.model_validate({'request_id': 'r', 'instance': instance_io.to_json(generate('S-1', 'hai', 0))}))\n"
+        "svc.register('w', RegisterRequest.model_validate("
+        "{'request_id': 'r', 'instance': instance_io.to_json(generate('S-1', 'hai', 0))}))\n"
+        "assert svc.warehouses['w'].policies.primary is not None, svc.warehouses['w'].policies.missing\n"
         "assert 'torch' not in sys.modules, 'torch was imported'\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=120, check=False,
-                       preexec_fn=_nice)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+        preexec_fn=_nice,
+    )
     assert r.returncode == 0, r.stderr
 
 

@@ -9,12 +9,12 @@ import pytest
 from service_helpers import Recording, live_service
 
 from olsf.cli.main import main
+from olsf.policies.registry import make_policy
 from olsf.service import codec
 from olsf.service.remote import RemotePolicy, simulate_remote
 from olsf.service.settings import Settings
 from olsf.simulator import instance_io
 from olsf.simulator.instances import generate
-from olsf.policies.registry import make_policy
 from olsf.simulator.simulation import Simulation
 
 CASES = [("S-3", "hai", 0), ("L-1", "exotec", 3), ("L-2", "hai", 1)]

@@ -87,16 +87,27 @@ def _endless_model() -> bytes:
     body = helper.make_graph(
         [helper.make_node("Identity", ["cond_in"], ["cond_out"]), helper.make_node("Add", ["x_in", "one"], ["x_out"])],
         "body",
-        [helper.make_tensor_value_info("i", TensorProto.INT64, []), helper.make_tensor_value_info("cond_in", TensorProto.BOOL, []),
-         helper.make_tensor_value_info("x_in", TensorProto.FLOAT, [16])],
-        [helper.make_tensor_value_info("cond_out", TensorProto.BOOL, []), helper.make_tensor_value_info("x_out", TensorProto.FLOAT, [16])],
+        [
+            helper.make_tensor_value_info("i", TensorProto.INT64, []),
+            helper.make_tensor_value_info("cond_in", TensorProto.BOOL, []),
+            helper.make_tensor_value_info("x_in", TensorProto.FLOAT, [16]),
+        ],
+        [
+            helper.make_tensor_value_info("cond_out", TensorProto.BOOL, []),
+            helper.make_tensor_value_info("x_out", TensorProto.FLOAT, [16]),
+        ],
         [helper.make_tensor("one", TensorProto.FLOAT, [1], [1.0])],
-    )  # fmt: skip
+    )
     graph = helper.make_graph(
-        [helper.make_node("Loop", ["trips", "cond", "x"], ["y"], body=body)], "endless",
-        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [16])], [helper.make_tensor_value_info("y", TensorProto.FLOAT, [16])],
-        [helper.make_tensor("trips", TensorProto.INT64, [], [10**10]), helper.make_tensor("cond", TensorProto.BOOL, [], [True])],
-    )  # fmt: skip
+        [helper.make_node("Loop", ["trips", "cond", "x"], ["y"], body=body)],
+        "endless",
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [16])],
+        [helper.make_tensor_value_info("y", TensorProto.FLOAT, [16])],
+        [
+            helper.make_tensor("trips", TensorProto.INT64, [], [10**10]),
+            helper.make_tensor("cond", TensorProto.BOOL, [], [True]),
+        ],
+    )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 9
     onnx.checker.check_model(model)

@@ -38,7 +38,9 @@ def test_dockerfile():
     assert "HEALTHCHECK" in text and "/healthz" in text
     assert "-c constraints.txt '.[serve]'" in text and "COPY --chown=olsf:olsf model_store/" in text
     code = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
-    assert "torch" not in code.replace('! /opt/olsf/bin/python -c "import torch"', "")  # and the build proves it is absent
+    assert "torch" not in code.replace(
+        '! /opt/olsf/bin/python -c "import torch"', ""
+    )  # and the build proves it is absent
     assert 'CMD ["olsf", "serve"]' in text
 
 
@@ -48,10 +50,14 @@ def package_dirs() -> dict[str, str]:
 
 
 def test_image_holds_every_package_the_service_imports():
-    code = ("import sys, olsf.service.server, olsf.service.rest, olsf.service.grpc_server, olsf.service.remote\n"
-            "import olsf.policies.learned.bq\n"
-            "print(' '.join(sorted(m for m in sys.modules if m.startswith('olsf.'))))")
-    imported = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120).stdout.split()
+    code = (
+        "import sys, olsf.service.server, olsf.service.rest, olsf.service.grpc_server, olsf.service.remote\n"
+        "import olsf.policies.learned.bq\n"
+        "print(' '.join(sorted(m for m in sys.modules if m.startswith('olsf.'))))"
+    )
+    imported = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, timeout=120
+    ).stdout.split()
     dirs = package_dirs()
     used = {dirs[".".join(m.split(".")[:2])].split("/")[0] for m in imported}
     copied = set(re.findall(r"^COPY (\w+)/ \1/$", (ROOT / "Dockerfile").read_text(), re.MULTILINE))
@@ -79,7 +85,9 @@ def test_compose_wiring():
 
 def test_dashboard_uses_exported_metrics():
     dashboard = json.loads((ROOT / "deploy/grafana/dashboards/olsf-service.json").read_text())
-    datasource = yaml.safe_load((ROOT / "deploy/grafana/provisioning/datasources/prometheus.yml").read_text())["datasources"][0]
+    datasource = yaml.safe_load((ROOT / "deploy/grafana/provisioning/datasources/prometheus.yml").read_text())[
+        "datasources"
+    ][0]
     exported = exported_metrics()
     used = set()
     for panel in dashboard["panels"]:

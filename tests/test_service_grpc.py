@@ -12,21 +12,35 @@ from grpc_health.v1 import health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection_pb2, reflection_pb2_grpc
 from service_helpers import live_service
 
-from olsf.v1 import decision_pb2 as pb
-from olsf.v1 import decision_pb2_grpc as pb_grpc
 from olsf.service.protos import instance_message
 from olsf.service.settings import Settings
 from olsf.simulator import instance_io
 from olsf.simulator.instances import generate
+from olsf.v1 import decision_pb2 as pb
+from olsf.v1 import decision_pb2_grpc as pb_grpc
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_stubs_regenerate_identically(tmp_path):
-    subprocess.run([sys.executable, "-m", "grpc_tools.protoc", "-Iproto", f"--python_out={tmp_path}", f"--pyi_out={tmp_path}",
-                    f"--grpc_python_out={tmp_path}", "proto/olsf/v1/decision.proto"], cwd=ROOT, check=True)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "grpc_tools.protoc",
+            "-Iproto",
+            f"--python_out={tmp_path}",
+            f"--pyi_out={tmp_path}",
+            f"--grpc_python_out={tmp_path}",
+            "proto/olsf/v1/decision.proto",
+        ],
+        cwd=ROOT,
+        check=True,
+    )
     for name in ("decision_pb2.py", "decision_pb2.pyi", "decision_pb2_grpc.py"):
-        assert filecmp.cmp(tmp_path / "olsf/v1" / name, ROOT / "proto/olsf/v1" / name, shallow=False), f"proto/olsf/v1/{name} is stale"
+        assert filecmp.cmp(tmp_path / "olsf/v1" / name, ROOT / "proto/olsf/v1" / name, shallow=False), (
+            f"proto/olsf/v1/{name} is stale"
+        )
 
 
 def test_proto_conventions():
@@ -55,8 +69,12 @@ KEY = (("x-api-key", "k3y"),)
 
 def _register(stub, wid="g1", rid="reg"):
     inst = instance_io.to_json(generate("S-1", "exotec", 0))
-    return stub.RegisterWarehouse(pb.RegisterWarehouseRequest(warehouse_id=wid, request_id=rid, instance=instance_message(inst),
-                                                              order_book_closed=True), metadata=KEY)  # fmt: skip
+    return stub.RegisterWarehouse(
+        pb.RegisterWarehouseRequest(
+            warehouse_id=wid, request_id=rid, instance=instance_message(inst), order_book_closed=True
+        ),
+        metadata=KEY,
+    )
 
 
 def test_register_assign_get(channel):
@@ -97,7 +115,10 @@ def test_errors_map_to_codes(channel):
 
 def test_health_and_reflection(channel):
     health = health_pb2_grpc.HealthStub(channel)
-    assert health.Check(health_pb2.HealthCheckRequest(service="olsf.v1.DecisionService")).status == health_pb2.HealthCheckResponse.SERVING
+    assert (
+        health.Check(health_pb2.HealthCheckRequest(service="olsf.v1.DecisionService")).status
+        == health_pb2.HealthCheckResponse.SERVING
+    )
     refl = reflection_pb2_grpc.ServerReflectionStub(channel)
     answers = list(refl.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")])))
     names = {s.name for s in answers[0].list_services_response.service}

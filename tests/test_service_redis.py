@@ -4,11 +4,11 @@ import redis
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import LiveService, Recording, client, register
 
+from olsf.policies.registry import make_policy
 from olsf.service.remote import RemotePolicy
 from olsf.service.settings import Settings
 from olsf.service.state_store import RedisStore
 from olsf.simulator.instances import generate
-from olsf.policies.registry import make_policy
 from olsf.simulator.simulation import Simulation
 
 

@@ -4,7 +4,6 @@ validity, time limits and infeasible inputs."""
 import json
 import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -13,9 +12,16 @@ from scipy.optimize import LinearConstraint, milp
 from olsf.simulator.instances import generate
 from olsf.stages import cpsat, order_stage, robot_stage, tote_stage
 from olsf.stages.problems import (
-    OrderStageInput, RobotStageInput, StageInputError, StageTote, RobotTask, ToteStageInput,
-    check_order, check_tote, evaluate_robot,
-)  # fmt: skip
+    OrderStageInput,
+    RobotStageInput,
+    RobotTask,
+    StageInputError,
+    StageTote,
+    ToteStageInput,
+    check_order,
+    check_tote,
+    evaluate_robot,
+)
 from olsf.stages.solve import stage_input
 
 
@@ -25,8 +31,8 @@ def highs_order_optimum(inp: OrderStageInput) -> int:
     orders, bins = inp.orders, inp.bins
     skus = sorted(set().union(*(need for _, need in orders)))
     nx, ny = len(orders) * len(bins), len(skus) * len(bins)
-    xi = lambda i, j: i * len(bins) + j  # noqa: E731
-    yi = lambda k, j: nx + k * len(bins) + j  # noqa: E731
+    xi = lambda i, j: i * len(bins) + j
+    yi = lambda k, j: nx + k * len(bins) + j
     rows, lo, hi = [], [], []
     for i in range(len(orders)):  # each order in one bin
         r = np.zeros(nx + ny)
@@ -113,7 +119,9 @@ def test_infeasible_inputs_say_why():
 def test_robot_routes_are_checked_for_capacity_and_order():
     tasks = (RobotTask("T0", (0.0, 0.0), 1.0, (0.0, 3.0), 1.0), RobotTask("T1", (1.0, 0.0), 1.0, (0.0, 3.0), 1.0))
     inp = RobotStageInput(tasks, (("R0", (0.0, 0.0)),), capacity=1, v_floor_mps=1.0)
-    assert evaluate_robot(inp, {"R0": [("P", 0), ("D", 0), ("P", 1), ("D", 1)]}) == pytest.approx(1 + 3 + 1 + 4 + 1 + 4 + 1)
+    assert evaluate_robot(inp, {"R0": [("P", 0), ("D", 0), ("P", 1), ("D", 1)]}) == pytest.approx(
+        1 + 3 + 1 + 4 + 1 + 4 + 1
+    )
     with pytest.raises(StageInputError, match="capacity"):
         evaluate_robot(inp, {"R0": [("P", 0), ("P", 1), ("D", 0), ("D", 1)]})
     with pytest.raises(StageInputError, match="does not hold"):
@@ -132,7 +140,7 @@ def test_small_robot_stage_is_solved_to_optimality():
 
 
 def test_cli_solve_json_and_bad_limit():
-    run = lambda *a: subprocess.run([sys.executable, "-m", "olsf.cli", "solve", *a], capture_output=True, text=True)  # noqa: E731
+    run = lambda *a: subprocess.run([sys.executable, "-m", "olsf.cli", "solve", *a], capture_output=True, text=True)
     proc = run("S-2", "--stage", "order", "--json", "--time-limit", "5")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
@@ -145,9 +153,10 @@ def test_cli_solve_json_and_bad_limit():
 
 @pytest.mark.parametrize("system", ["hai", "exotec"])
 def test_rolling_horizon_policy_runs_feasibly(tmp_path, system):
+    from trace_checker import check_trace
+
     from olsf.policies.registry import PolicyOptions, make_policy
     from olsf.simulator.simulation import Simulation
-    from trace_checker import check_trace
 
     sim = Simulation(generate("S-4", system, 2), make_policy("cpsat-rh", PolicyOptions(time_limit_s=0.05)), trace=True)
     summary = sim.run()

@@ -3,6 +3,7 @@
 One valid trace (retrieve T1 to S1, pick 2 units for O1, order done, return T1 home) and,
 for every rule, a small mutation of it that must fail with that rule.
 """
+
 import copy
 import json
 import sys
@@ -11,15 +12,24 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from trace_checker import TraceViolation, check_trace  # noqa: E402
+from trace_checker import TraceViolation, check_trace
 
 # Robot R1 and station S1 stand at (0, 0); tote T1 is stored at loc [2, 1, 1], whose
 # floor point is (2, 1): 3 m away, 3 s of travel. Handling there takes 2 + 2*1*0.5/0.5 = 4 s,
 # at the station 2 s; a pick of 2 units at least 2 s.
 INSTANCE = {
-    "format": "olsf-instance/1", "name": "tiny", "system": "hai", "seed": 0,
-    "layout": {"bays": 4, "aisles": 2, "levels": 2, "pitch_m": 1.0, "level_height_m": 0.5,
-               "stations": [{"id": "S1", "x_m": 0.0, "y_m": 0.0, "slots": 1, "buffer": 1}]},
+    "format": "olsf-instance/1",
+    "name": "tiny",
+    "system": "hai",
+    "seed": 0,
+    "layout": {
+        "bays": 4,
+        "aisles": 2,
+        "levels": 2,
+        "pitch_m": 1.0,
+        "level_height_m": 0.5,
+        "stations": [{"id": "S1", "x_m": 0.0, "y_m": 0.0, "slots": 1, "buffer": 1}],
+    },
     "robot_model": {"capacity": 2, "v_floor_mps": 1.0, "v_vertical_mps": 0.5, "t_handle_s": 2.0},
     "station_model": {"t_present_s": 1.0, "t_pick_unit_s": 1.0},
     "robots": [{"id": "R1", "x_m": 0.0, "y_m": 0.0}],
@@ -27,8 +37,15 @@ INSTANCE = {
     "totes": [{"id": "T1", "sku": "A", "qty": 5, "loc": [2, 1, 1]}],
     "orders": [{"id": "O1", "arrival_s": 0.0, "priority": 0, "lines": [{"sku": "A", "qty": 2}]}],
 }
-SUMMARY = {"type": "summary", "z_final": 2, "retrievals": 1, "returns": 1, "transfers": 0,
-           "lb_z": 2, "makespan_s": 15.0}
+SUMMARY = {
+    "type": "summary",
+    "z_final": 2,
+    "retrievals": 1,
+    "returns": 1,
+    "transfers": 0,
+    "lb_z": 2,
+    "makespan_s": 15.0,
+}
 
 # Indices into valid_events(); line number in the trace = index + 2.
 OPEN, GO, LOAD, BACK, UNLOAD, PICK, DONE, TAKE, GO_HOME, STORE = range(10)
@@ -43,8 +60,16 @@ def handle(kind, t0, t1, tote="T1", robot="R1", **place):
 
 
 def pick(t0, t1, qty=2, tote="T1", order="O1", sku="A", station="S1"):
-    return {"type": "pick", "station": station, "tote": tote, "order": order, "sku": sku,
-            "qty": qty, "t_start": t0, "t_end": t1}
+    return {
+        "type": "pick",
+        "station": station,
+        "tote": tote,
+        "order": order,
+        "sku": sku,
+        "qty": qty,
+        "t_start": t0,
+        "t_end": t1,
+    }
 
 
 def order_event(kind, t, order="O1", station="S1"):
@@ -116,7 +141,7 @@ def test_valid_trace_from_file(tmp_path, instance, events):
 
 def test_transfer_is_counted(instance, events):
     add_station_s2(instance)
-    moved = events[:TAKE + 1] + [
+    moved = events[: TAKE + 1] + [
         travel(17.0, 21.0, [0.0, 0.0], [4.0, 0.0]),
         handle("unload", 21.0, 23.0, station="S2"),
         handle("load", 23.0, 25.0, station="S2"),
@@ -194,7 +219,7 @@ def test_station_handling_too_fast(instance, events):
 def test_capacity_exceeded(instance, events):
     instance["robot_model"]["capacity"] = 1
     add_tote(instance, "T2", [2, 1, 0])
-    assert_rule("capacity", instance, events[:LOAD + 1] + [handle("load", 7.0, 9.0, tote="T2", loc=[2, 1, 0])])
+    assert_rule("capacity", instance, events[: LOAD + 1] + [handle("load", 7.0, 9.0, tote="T2", loc=[2, 1, 0])])
 
 
 def test_load_where_the_tote_is_not(instance, events):
@@ -208,13 +233,13 @@ def test_unload_of_tote_not_aboard(instance, events):
 
 
 def test_load_at_station_of_tote_not_there(instance, events):
-    assert_rule("tote_location", instance, events[:BACK + 1] + [handle("load", 10.0, 12.0, station="S1")])
+    assert_rule("tote_location", instance, events[: BACK + 1] + [handle("load", 10.0, 12.0, station="S1")])
 
 
 def test_load_before_unload_ends(instance, events):
     instance["robots"].append({"id": "R2", "x_m": 0.0, "y_m": 0.0})
     late = handle("load", 11.0, 13.0, robot="R2", station="S1")
-    assert_rule("tote_location", instance, events[:UNLOAD + 1] + [late])
+    assert_rule("tote_location", instance, events[: UNLOAD + 1] + [late])
 
 
 def test_return_to_occupied_location(instance, events):
@@ -228,8 +253,9 @@ def test_instance_totes_share_a_location(instance, events):
     assert_rule("location_occupied", instance, events)
 
 
-@pytest.mark.parametrize("index, field, value", [
-    (GO, "robot", "R9"), (LOAD, "tote", "T9"), (OPEN, "order", "O9"), (OPEN, "station", "S9")])
+@pytest.mark.parametrize(
+    "index, field, value", [(GO, "robot", "R9"), (LOAD, "tote", "T9"), (OPEN, "order", "O9"), (OPEN, "station", "S9")]
+)
 def test_unknown_ids(instance, events, index, field, value):
     events[index][field] = value
     violation = assert_rule("unknown_id", instance, events)
@@ -244,8 +270,7 @@ def test_station_buffer_exceeded(instance, events):
 
 # -- orders and picks -----------------------------------------------------------------
 def test_slots_exceeded(instance, events):
-    instance["orders"].append({"id": "O2", "arrival_s": 0.0, "priority": 0,
-                               "lines": [{"sku": "A", "qty": 1}]})
+    instance["orders"].append({"id": "O2", "arrival_s": 0.0, "priority": 0, "lines": [{"sku": "A", "qty": 1}]})
     events.insert(OPEN + 1, order_event("order_open", 0.0, order="O2"))
     assert_rule("slots", instance, events)
 
@@ -296,7 +321,7 @@ def test_tote_loaded_away_during_pick(instance, events):
 
 
 def test_picks_overlap(instance, events):
-    events[PICK:PICK + 1] = [pick(12.0, 14.0, qty=1), pick(13.0, 15.0, qty=1)]
+    events[PICK : PICK + 1] = [pick(12.0, 14.0, qty=1), pick(13.0, 15.0, qty=1)]
     assert_rule("picker_overlap", instance, events)
 
 
@@ -337,12 +362,12 @@ def test_tote_left_at_station(instance, events):
 
 
 def test_storage_to_storage_journey(instance, events):
-    moved = events[:LOAD + 1] + [handle("unload", 7.0, 11.0, loc=[2, 1, 1])]
+    moved = events[: LOAD + 1] + [handle("unload", 7.0, 11.0, loc=[2, 1, 1])]
     assert_rule("journey_kind", instance, moved)
 
 
 def test_station_to_same_station_journey(instance, events):
-    moved = events[:TAKE + 1] + [handle("unload", 17.0, 19.0, station="S1")]
+    moved = events[: TAKE + 1] + [handle("unload", 17.0, 19.0, station="S1")]
     assert_rule("journey_kind", instance, moved)
 
 

@@ -1,4 +1,4 @@
-"""Independent checker for ``olsf-trace/1`` traces (shared/spec/PROBLEM.md §2-§4, §7).
+"""Independent checker for ``olsf-trace/1`` traces (docs/problem.md sections 2-4 and 7).
 
 Written from the spec alone, without the simulator's code, so that it can catch the
 simulator's mistakes. Units: seconds and metres; floats are compared with ``TOL``.
@@ -12,11 +12,12 @@ may only be loaded away from a station at or after its last pick there has ended
 Usage: ``check_trace(path_or_lines) -> {"z_final", "retrievals", "returns", "transfers",
 "orders_done"}``; the first violation raises ``TraceViolation`` with a snake_case ``rule``.
 """
+
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Iterable, Iterator, Union
 
 TOL = 1e-6
 TRACE_FORMAT = "olsf-trace/1"
@@ -33,7 +34,7 @@ class TraceViolation(Exception):
         self.message = message
 
 
-def check_trace(source: Union[str, Path, Iterable[str]]) -> dict:
+def check_trace(source: str | Path | Iterable[str]) -> dict:
     """Check a trace file (path) or an iterable of JSON lines; return the counted figures."""
     checker = None
     summary_seen = False
@@ -43,7 +44,7 @@ def check_trace(source: Union[str, Path, Iterable[str]]) -> dict:
         try:
             record = json.loads(text)
         except json.JSONDecodeError as exc:
-            raise TraceViolation("format", f"line {n}: rule format: not JSON ({exc})")
+            raise TraceViolation("format", f"line {n}: rule format: not JSON ({exc})") from exc
         if checker is None:
             checker = _Checker(n, record)
         elif summary_seen:
@@ -97,7 +98,7 @@ class _Checker:
             if len(tids) > 1:
                 self.fail(n, "location_occupied", f"totes {', '.join(tids)} share loc {list(loc)}")
         self.last_start = float("-inf")
-        self.journeys = {k: 0 for k in COUNTED}
+        self.journeys = dict.fromkeys(COUNTED, 0)
         self.orders_done = 0
 
     def _load_instance(self, inst: dict) -> None:
@@ -108,16 +109,31 @@ class _Checker:
         self.capacity = int(rm["capacity"])
         self.v_floor, self.v_vert = float(rm["v_floor_mps"]), float(rm["v_vertical_mps"])
         self.t_handle, self.t_unit = float(rm["t_handle_s"]), float(sm["t_pick_unit_s"])
-        self.stations = {s["id"]: {"pos": (float(s["x_m"]), float(s["y_m"])), "slots": int(s["slots"]),
-                                   "buffer": int(s["buffer"]), "totes": set(), "open": set(),
-                                   "picker_free": float("-inf")} for s in lay["stations"]}
-        self.robots = {r["id"]: {"pos": (float(r["x_m"]), float(r["y_m"])), "free_at": float("-inf"),
-                                 "aboard": {}} for r in inst["robots"]}
+        self.stations = {
+            s["id"]: {
+                "pos": (float(s["x_m"]), float(s["y_m"])),
+                "slots": int(s["slots"]),
+                "buffer": int(s["buffer"]),
+                "totes": set(),
+                "open": set(),
+                "picker_free": float("-inf"),
+            }
+            for s in lay["stations"]
+        }
+        self.robots = {
+            r["id"]: {"pos": (float(r["x_m"]), float(r["y_m"])), "free_at": float("-inf"), "aboard": {}}
+            for r in inst["robots"]
+        }
         self.totes, self.stored, self._initial_locs = {}, {}, {}
         for t in inst["totes"]:
             loc = _loc(t["loc"])
-            self.totes[t["id"]] = {"sku": t["sku"], "qty": t["qty"], "where": ("loc", loc),
-                                   "since": float("-inf"), "last_pick_end": float("-inf")}
+            self.totes[t["id"]] = {
+                "sku": t["sku"],
+                "qty": t["qty"],
+                "where": ("loc", loc),
+                "since": float("-inf"),
+                "last_pick_end": float("-inf"),
+            }
             self.stored[loc] = t["id"]
             self._initial_locs.setdefault(loc, []).append(t["id"])
         self.orders = {}
@@ -125,8 +141,13 @@ class _Checker:
             demand: dict = {}
             for line in o["lines"]:
                 demand[line["sku"]] = demand.get(line["sku"], 0) + line["qty"]
-            self.orders[o["id"]] = {"arrival": float(o["arrival_s"]), "left": demand, "state": "pending",
-                                    "station": None, "last_pick_end": float("-inf")}
+            self.orders[o["id"]] = {
+                "arrival": float(o["arrival_s"]),
+                "left": demand,
+                "state": "pending",
+                "station": None,
+                "last_pick_end": float("-inf"),
+            }
         self.lb_z = self._lower_bound(inst)
 
     def _lower_bound(self, inst: dict) -> int:
@@ -158,8 +179,14 @@ class _Checker:
 
     # -- dispatch and ordering -------------------------------------------------------
     def event(self, n: int, ev) -> None:
-        handlers = {"order_open": self.order_open, "order_done": self.order_done, "travel": self.travel,
-                    "load": self.load, "unload": self.unload, "pick": self.pick}
+        handlers = {
+            "order_open": self.order_open,
+            "order_done": self.order_done,
+            "travel": self.travel,
+            "load": self.load,
+            "unload": self.unload,
+            "pick": self.pick,
+        }
         if not isinstance(ev, dict) or ev.get("type") not in handlers:
             self.fail(n, "format", f"unknown event {ev!r}")
         try:
@@ -177,8 +204,11 @@ class _Checker:
         robot = self._entity(n, self.robots, "robot", rid)
         t0, t1 = float(ev["t_start"]), float(ev["t_end"])
         if t0 < robot["free_at"] - TOL:
-            self.fail(n, "robot_overlap", f"robot {rid} starts {ev['type']} at {t0} "
-                                          f"before its previous action ends at {robot['free_at']}")
+            self.fail(
+                n,
+                "robot_overlap",
+                f"robot {rid} starts {ev['type']} at {t0} before its previous action ends at {robot['free_at']}",
+            )
         robot["free_at"] = t1
         return rid, robot, t0, t1
 
@@ -209,58 +239,70 @@ class _Checker:
             station = self._entity(n, self.stations, "station", ev["station"])
             place, point, need = ("station", ev["station"]), station["pos"], self.t_handle
         if not _same(robot["pos"], point):
-            self.fail(n, "robot_position", f"robot {rid} at {list(robot['pos'])} cannot {ev['type']} "
-                                           f"tote {tid} at {_place_name(place)} (floor point {list(point)})")
+            self.fail(
+                n,
+                "robot_position",
+                f"robot {rid} at {list(robot['pos'])} cannot {ev['type']} "
+                f"tote {tid} at {_place_name(place)} (floor point {list(point)})",
+            )
         if t1 - t0 < need - TOL:
-            self.fail(n, "handle_time", f"robot {rid} {ev['type']} of tote {tid} lasts {t1 - t0:.6g} s "
-                                        f"< {need:.6g} s")
+            self.fail(n, "handle_time", f"robot {rid} {ev['type']} of tote {tid} lasts {t1 - t0:.6g} s < {need:.6g} s")
         return rid, robot, tid, tote, place, t0, t1
 
     # -- totes: tote_location, location_occupied, capacity, station_buffer, journeys --
     def load(self, n: int, ev: dict) -> None:
         rid, robot, tid, tote, place, t0, _ = self._handling(n, ev)
         if tote["where"] != place:
-            self.fail(n, "tote_location", f"robot {rid} loads tote {tid} at {_place_name(place)} "
-                                          f"but it is at {_place_name(tote['where'])}")
+            self.fail(
+                n,
+                "tote_location",
+                f"robot {rid} loads tote {tid} at {_place_name(place)} but it is at {_place_name(tote['where'])}",
+            )
         if t0 < tote["since"] - TOL:
-            self.fail(n, "tote_location", f"tote {tid} loaded at {t0} before its unload there ends "
-                                          f"at {tote['since']}")
+            self.fail(n, "tote_location", f"tote {tid} loaded at {t0} before its unload there ends at {tote['since']}")
         if place[0] == "station":
             if t0 < tote["last_pick_end"] - TOL:
-                self.fail(n, "pick", f"tote {tid} loaded away from station {place[1]} at {t0} "
-                                     f"before its pick ends at {tote['last_pick_end']}")
+                self.fail(
+                    n,
+                    "pick",
+                    f"tote {tid} loaded away from station {place[1]} at {t0} "
+                    f"before its pick ends at {tote['last_pick_end']}",
+                )
             self.stations[place[1]]["totes"].discard(tid)
         else:
             del self.stored[place[1]]
         robot["aboard"][tid] = place
         tote["where"] = ("robot", rid)
         if len(robot["aboard"]) > self.capacity:
-            self.fail(n, "capacity", f"robot {rid} carries {len(robot['aboard'])} totes "
-                                     f"> capacity {self.capacity}")
+            self.fail(n, "capacity", f"robot {rid} carries {len(robot['aboard'])} totes > capacity {self.capacity}")
 
     def unload(self, n: int, ev: dict) -> None:
         rid, robot, tid, tote, place, _, t1 = self._handling(n, ev)
         if tote["where"] != ("robot", rid):
-            self.fail(n, "tote_location", f"robot {rid} unloads tote {tid} which is at "
-                                          f"{_place_name(tote['where'])}")
+            self.fail(n, "tote_location", f"robot {rid} unloads tote {tid} which is at {_place_name(tote['where'])}")
         if place[0] == "loc":
             if place[1] in self.stored:
-                self.fail(n, "location_occupied", f"tote {tid} unloaded at {_place_name(place)} "
-                                                  f"which holds tote {self.stored[place[1]]}")
+                self.fail(
+                    n,
+                    "location_occupied",
+                    f"tote {tid} unloaded at {_place_name(place)} which holds tote {self.stored[place[1]]}",
+                )
             self.stored[place[1]] = tid
         else:
             station = self.stations[place[1]]
             station["totes"].add(tid)
             if len(station["totes"]) > station["buffer"]:
-                self.fail(n, "station_buffer", f"station {place[1]} holds {len(station['totes'])} totes "
-                                               f"> buffer {station['buffer']}")
+                self.fail(
+                    n,
+                    "station_buffer",
+                    f"station {place[1]} holds {len(station['totes'])} totes > buffer {station['buffer']}",
+                )
         tote["where"], tote["since"] = place, t1
         self._journey(n, tid, robot["aboard"].pop(tid), place)
 
     def _journey(self, n: int, tid: str, origin: tuple, dest: tuple) -> None:
         if origin[0] == "loc" and dest[0] == "loc":
-            self.fail(n, "journey_kind", f"tote {tid} moved storage -> storage "
-                                         f"({list(origin[1])} -> {list(dest[1])})")
+            self.fail(n, "journey_kind", f"tote {tid} moved storage -> storage ({list(origin[1])} -> {list(dest[1])})")
         if origin == dest:
             self.fail(n, "journey_kind", f"tote {tid} moved from station {origin[1]} to itself")
         kind = "retrievals" if origin[0] == "loc" else "returns" if dest[0] == "loc" else "transfers"
@@ -278,8 +320,7 @@ class _Checker:
         station["open"].add(oid)
         order["state"], order["station"] = "open", sid
         if len(station["open"]) > station["slots"]:
-            self.fail(n, "slots", f"station {sid} has {len(station['open'])} open orders "
-                                  f"> slots {station['slots']}")
+            self.fail(n, "slots", f"station {sid} has {len(station['open'])} open orders > slots {station['slots']}")
 
     def pick(self, n: int, ev: dict) -> None:
         sid, tid, oid, sku, qty = ev["station"], ev["tote"], ev["order"], ev["sku"], ev["qty"]
@@ -288,27 +329,36 @@ class _Checker:
         order = self._entity(n, self.orders, "order", oid)
         t0, t1 = float(ev["t_start"]), float(ev["t_end"])
         if t0 < station["picker_free"] - TOL:
-            self.fail(n, "picker_overlap", f"station {sid} pick of tote {tid} starts at {t0} "
-                                           f"before the previous pick ends at {station['picker_free']}")
+            self.fail(
+                n,
+                "picker_overlap",
+                f"station {sid} pick of tote {tid} starts at {t0} "
+                f"before the previous pick ends at {station['picker_free']}",
+            )
         station["picker_free"] = max(station["picker_free"], t1)
         if tote["where"] != ("station", sid):
             self.fail(n, "pick", f"tote {tid} picked at station {sid} but is at {_place_name(tote['where'])}")
         if t0 < tote["since"] - TOL:
             self.fail(n, "pick", f"pick of tote {tid} at {t0} before its unload ends at {tote['since']}")
         if order["state"] != "open" or order["station"] != sid:
-            self.fail(n, "pick", f"order {oid} is not open at station {sid} "
-                                 f"({order['state']}, station {order['station']})")
+            self.fail(
+                n, "pick", f"order {oid} is not open at station {sid} ({order['state']}, station {order['station']})"
+            )
         if sku != tote["sku"] or sku not in order["left"]:
-            self.fail(n, "pick", f"sku {sku!r} is not tote {tid}'s sku {tote['sku']!r} "
-                                 f"or not a line of order {oid}")
+            self.fail(n, "pick", f"sku {sku!r} is not tote {tid}'s sku {tote['sku']!r} or not a line of order {oid}")
         if not (isinstance(qty, int) and qty > 0):
             self.fail(n, "pick", f"pick qty {qty!r} must be a positive integer")
         if qty > tote["qty"] or qty > order["left"][sku]:
-            self.fail(n, "pick", f"pick of {qty} x {sku} exceeds tote {tid}'s {tote['qty']} left "
-                                 f"or order {oid}'s {order['left'][sku]} left")
+            self.fail(
+                n,
+                "pick",
+                f"pick of {qty} x {sku} exceeds tote {tid}'s {tote['qty']} left "
+                f"or order {oid}'s {order['left'][sku]} left",
+            )
         if t1 - t0 < qty * self.t_unit - TOL:
-            self.fail(n, "pick_time", f"pick of {qty} units from tote {tid} lasts {t1 - t0:.6g} s "
-                                      f"< {qty * self.t_unit:.6g} s")
+            self.fail(
+                n, "pick_time", f"pick of {qty} units from tote {tid} lasts {t1 - t0:.6g} s < {qty * self.t_unit:.6g} s"
+            )
         tote["qty"] -= qty
         order["left"][sku] -= qty
         tote["last_pick_end"] = max(tote["last_pick_end"], t1)
@@ -319,14 +369,16 @@ class _Checker:
         order = self._entity(n, self.orders, "order", oid)
         station = self._entity(n, self.stations, "station", sid)
         if order["state"] != "open" or order["station"] != sid:
-            self.fail(n, "order_done", f"order {oid} done at station {sid} but it is {order['state']} "
-                                       f"(station {order['station']})")
+            self.fail(
+                n,
+                "order_done",
+                f"order {oid} done at station {sid} but it is {order['state']} (station {order['station']})",
+            )
         missing = {sku: q for sku, q in order["left"].items() if q > 0}
         if missing:
             self.fail(n, "order_done", f"order {oid} done with demand left {missing}")
         if t < order["last_pick_end"] - TOL:
-            self.fail(n, "order_done", f"order {oid} done at {t} before its last pick ends "
-                                       f"at {order['last_pick_end']}")
+            self.fail(n, "order_done", f"order {oid} done at {t} before its last pick ends at {order['last_pick_end']}")
         station["open"].discard(oid)
         order["state"] = "done"
         self.orders_done += 1
@@ -336,8 +388,7 @@ class _Checker:
         undone = sorted(oid for oid, o in self.orders.items() if o["state"] != "done")
         if undone:
             self.fail(n, "end_state", f"orders not done at the end: {', '.join(undone)}")
-        astray = sorted(f"{tid} ({_place_name(t['where'])})" for tid, t in self.totes.items()
-                        if t["where"][0] != "loc")
+        astray = sorted(f"{tid} ({_place_name(t['where'])})" for tid, t in self.totes.items() if t["where"][0] != "loc")
         if astray:
             self.fail(n, "end_state", f"totes not stored at the end: {', '.join(astray)}")
 

@@ -3,7 +3,7 @@
 Candidates, features and masks come from the one feature-and-mask module
 (:mod:`features`, through the live-draft builders of :mod:`features.online`); this module
 only chooses which stage subproblem each agent faces, pads its observation to a fixed
-size and applies the chosen row. Agents, one per decision stage of PROBLEM.md section 3:
+size and applies the chosen row. Agents, one per decision stage of docs/problem.md section 3:
 
 * ``order``: the first station (by id) with a free slot; the order subproblem over the
   pending orders, first come first served, the later stations' free slots as the later
@@ -59,6 +59,7 @@ undiscounted return of an episode is ``-z_final``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import gymnasium
 import numpy as np
@@ -75,14 +76,12 @@ from olsf.features.online import (
     tote_subproblem,
     waiting_demand,
 )
-
 from olsf.simulator import instances
-from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.domain import STORAGE, Instance, System
+from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.routing import plan_route
-from olsf.simulator.state import fcfs_key
-from olsf.simulator.state import WarehouseState
 from olsf.simulator.simulation import Simulation, Stall
+from olsf.simulator.state import WarehouseState, fcfs_key
 
 AGENTS = STAGES
 N_FEATURES = {"order": order_stage.N_FEATURES, "tote": tote_stage.N_FEATURES, "robot": robot_stage.N_FEATURES}
@@ -134,7 +133,9 @@ def robot_view(draft: DecisionDraft, k: int) -> View:
     if sub.done:  # no idle robot or no waiting move
         return View(None)
     obs = sub.observe(k)
-    return View(obs, tuple((sub.current.id, tasks[i].tote.id) for _, i in obs.keys[1:]))  # pickups only: nothing on board
+    return View(
+        obs, tuple((sub.current.id, tasks[i].tote.id) for _, i in obs.keys[1:])
+    )  # pickups only: nothing on board
 
 
 VIEWS = {"order": order_view, "tote": tote_view, "robot": robot_view}
@@ -176,17 +177,20 @@ def pad(view: View, n_features: int, k: int) -> dict[str, np.ndarray]:
 def global_counts(state: WarehouseState) -> np.ndarray:
     """The figures named by :data:`GLOBAL`, raw."""
     stations = list(state.stations.values())
-    return np.array([
-        state.now,
-        len(state.pending),
-        sum(len(s.open_orders) for s in stations),
-        state.orders_done,
-        len(state.idle_robots),
-        state.totes_away,
-        len(state.unassigned),
-        sum(s.free_slots for s in stations),
-        sum(max(s.buffer_room, 0) for s in stations),
-    ], dtype=np.float32)  # fmt: skip
+    return np.array(
+        [
+            state.now,
+            len(state.pending),
+            sum(len(s.open_orders) for s in stations),
+            state.orders_done,
+            len(state.idle_robots),
+            state.totes_away,
+            len(state.unassigned),
+            sum(s.free_slots for s in stations),
+            sum(max(s.buffer_room, 0) for s in stations),
+        ],
+        dtype=np.float32,
+    )
 
 
 def _unbounded(size: int) -> gymnasium.spaces.Box:
@@ -197,7 +201,7 @@ def _unbounded(size: int) -> gymnasium.spaces.Box:
 
 
 class WarehouseParallelEnv(ParallelEnv):
-    metadata = {"name": "olsf_warehouse_v1", "render_modes": []}
+    metadata: ClassVar[dict] = {"name": "olsf_warehouse_v1", "render_modes": []}
 
     def __init__(
         self,
@@ -210,7 +214,9 @@ class WarehouseParallelEnv(ParallelEnv):
         render_mode: str | None = None,
     ):
         if render_mode is not None:
-            raise ValueError(f"render_mode {render_mode!r} is not supported; render_modes: {self.metadata['render_modes']}")
+            raise ValueError(
+                f"render_mode {render_mode!r} is not supported; render_modes: {self.metadata['render_modes']}"
+            )
         if k_candidates < 1 or max_steps < 1:
             raise ValueError("k_candidates and max_steps must be at least 1")
         self.instance_name = instance_name
@@ -241,7 +247,11 @@ class WarehouseParallelEnv(ParallelEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         seed = 0 if seed is None else seed
-        inst = self.fixed_instance if self.fixed_instance is not None else instances.generate(self.instance_name, self.system, seed)
+        inst = (
+            self.fixed_instance
+            if self.fixed_instance is not None
+            else instances.generate(self.instance_name, self.system, seed)
+        )
         self.sim = Simulation(inst, None, seed=seed)
         self._steps = 0
         self._stalled = False

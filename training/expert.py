@@ -20,6 +20,7 @@ Layout: ``DIR/<system>/<stage>/{train,val}.jsonl.gz`` and ``DIR/<system>/manifes
 
 from __future__ import annotations
 
+import contextlib
 import gzip
 import json
 import time
@@ -30,7 +31,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from olsf.simulator.instances import generate
-from olsf.stages.problems import OrderStageInput, RobotStageInput, StageTote, RobotTask, ToteStageInput
+from olsf.stages.problems import OrderStageInput, RobotStageInput, RobotTask, StageTote, ToteStageInput
 from olsf.stages.solve import STAGES, run_method, stage_input
 
 TRAIN_SEED_BASE = 10_000
@@ -40,12 +41,23 @@ CLOSE, END = "CLOSE", "END"
 
 def input_json(inp) -> dict:
     if isinstance(inp, OrderStageInput):
-        return {"orders": [[o, sorted(k)] for o, k in inp.orders], "stations": [list(s) for s in inp.stations], "waves": inp.waves}
+        return {
+            "orders": [[o, sorted(k)] for o, k in inp.orders],
+            "stations": [list(s) for s in inp.stations],
+            "waves": inp.waves,
+        }
     if isinstance(inp, ToteStageInput):
-        return {"bins": [[list(b), [list(line) for line in lines]] for b, lines in inp.bins], "totes": [asdict(t) for t in inp.totes]}
+        return {
+            "bins": [[list(b), [list(line) for line in lines]] for b, lines in inp.bins],
+            "totes": [asdict(t) for t in inp.totes],
+        }
     if isinstance(inp, RobotStageInput):
-        return {"tasks": [asdict(t) for t in inp.tasks], "robots": [[r, list(p)] for r, p in inp.robots],
-                "capacity": inp.capacity, "v_floor_mps": inp.v_floor_mps}  # fmt: skip
+        return {
+            "tasks": [asdict(t) for t in inp.tasks],
+            "robots": [[r, list(p)] for r, p in inp.robots],
+            "capacity": inp.capacity,
+            "v_floor_mps": inp.v_floor_mps,
+        }
     raise TypeError(type(inp))
 
 
@@ -58,8 +70,13 @@ def input_from_json(stage: str, data: dict):
         bins = tuple(((b[0], b[1]), tuple((sku, units) for sku, units in lines)) for b, lines in data["bins"])
         return ToteStageInput(bins, tuple(StageTote(t["id"], t["sku"], t["qty"], t["trip_s"]) for t in data["totes"]))
     if stage == "robot":
-        tasks = tuple(RobotTask(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"]) for t in data["tasks"])
-        return RobotStageInput(tasks, tuple((r, tuple(p)) for r, p in data["robots"]), data["capacity"], data["v_floor_mps"])
+        tasks = tuple(
+            RobotTask(t["tote"], tuple(t["pickup"]), t["pickup_s"], tuple(t["dropoff"]), t["dropoff_s"])
+            for t in data["tasks"]
+        )
+        return RobotStageInput(
+            tasks, tuple((r, tuple(p)) for r, p in data["robots"]), data["capacity"], data["v_floor_mps"]
+        )
     raise ValueError(f"unknown stage {stage!r}")
 
 
@@ -101,8 +118,11 @@ def robot_steps(inp: RobotStageInput, routes: dict) -> list:
     return steps
 
 
-STEPS = {"order": lambda inp, r: order_steps(inp, r.solution), "tote": lambda inp, r: tote_steps(inp, r.solution["uses"]),
-         "robot": lambda inp, r: robot_steps(inp, r.solution)}  # fmt: skip
+STEPS = {
+    "order": lambda inp, r: order_steps(inp, r.solution),
+    "tote": lambda inp, r: tote_steps(inp, r.solution["uses"]),
+    "robot": lambda inp, r: robot_steps(inp, r.solution),
+}
 
 
 def expert_job(job: tuple[str, str, int, str, float]) -> list[dict]:
@@ -114,45 +134,69 @@ def expert_job(job: tuple[str, str, int, str, float]) -> list[dict]:
         result = run_method(stage, "exact", inp, time_limit_s)
         if result.objective is None:
             continue
-        records.append({
-            "instance": name, "system": system, "seed": seed, "split": split, "stage": stage,
-            "status": result.status, "objective": result.objective, "bound": result.bound,
-            "solve_s": round(result.solve_s, 4), "input": input_json(inp), "steps": STEPS[stage](inp, result),
-        })  # fmt: skip
+        records.append(
+            {
+                "instance": name,
+                "system": system,
+                "seed": seed,
+                "split": split,
+                "stage": stage,
+                "status": result.status,
+                "objective": result.objective,
+                "bound": result.bound,
+                "solve_s": round(result.solve_s, 4),
+                "input": input_json(inp),
+                "steps": STEPS[stage](inp, result),
+            }
+        )
     return records
 
 
-def generate_experts(names: list[str], system: str, per_instance: int, val_per_instance: int, out: Path,
-                     *, workers: int = 1, time_limit_s: float = 2.0, progress: bool = True) -> dict:  # fmt: skip
+def generate_experts(
+    names: list[str],
+    system: str,
+    per_instance: int,
+    val_per_instance: int,
+    out: Path,
+    *,
+    workers: int = 1,
+    time_limit_s: float = 2.0,
+    progress: bool = True,
+) -> dict:
     jobs = [(n, system, TRAIN_SEED_BASE + i, "train", time_limit_s) for n in names for i in range(per_instance)]
     jobs += [(n, system, VAL_SEED_BASE + i, "val", time_limit_s) for n in names for i in range(val_per_instance)]
     root = out / system
     files = {}
-    for stage in STAGES:
-        (root / stage).mkdir(parents=True, exist_ok=True)
-        for split in ("train", "val"):
-            files[stage, split] = gzip.open(root / stage / f"{split}.jsonl.gz", "wt")
-    counts: dict = {}
-    started = time.perf_counter()
-    try:
+    with contextlib.ExitStack() as stack:
+        for stage in STAGES:
+            (root / stage).mkdir(parents=True, exist_ok=True)
+            for split in ("train", "val"):
+                files[stage, split] = stack.enter_context(gzip.open(root / stage / f"{split}.jsonl.gz", "wt"))
+        counts: dict = {}
+        started = time.perf_counter()
         with ProcessPoolExecutor(workers) as pool:
-            for records in tqdm(pool.map(expert_job, jobs, chunksize=2), total=len(jobs), desc=f"experts {system}", disable=not progress):
+            for records in tqdm(
+                pool.map(expert_job, jobs, chunksize=2), total=len(jobs), desc=f"experts {system}", disable=not progress
+            ):
                 for rec in records:
                     files[rec["stage"], rec["split"]].write(json.dumps(rec, separators=(",", ":")) + "\n")
-                    c = counts.setdefault(rec["stage"], {}).setdefault(rec["split"], {"instances": 0, "steps": 0, "status": {}})
+                    c = counts.setdefault(rec["stage"], {}).setdefault(
+                        rec["split"], {"instances": 0, "steps": 0, "status": {}}
+                    )
                     c["instances"] += 1
                     c["steps"] += len(rec["steps"])
                     c["status"][rec["status"]] = c["status"].get(rec["status"], 0) + 1
-    finally:
-        for fh in files.values():
-            fh.close()
     manifest = {
-        "format": "olsf-expert/1", "system": system, "instance_sets": names,
+        "format": "olsf-expert/1",
+        "system": system,
+        "instance_sets": names,
         "train_seeds": [TRAIN_SEED_BASE, TRAIN_SEED_BASE + per_instance - 1] if per_instance else [],
         "val_seeds": [VAL_SEED_BASE, VAL_SEED_BASE + val_per_instance - 1] if val_per_instance else [],
-        "time_limit_s": time_limit_s, "solver": "OR-Tools CP-SAT, 1 worker", "counts": counts,
+        "time_limit_s": time_limit_s,
+        "solver": "OR-Tools CP-SAT, 1 worker",
+        "counts": counts,
         "wall_s": round(time.perf_counter() - started, 1),
-    }  # fmt: skip
+    }
     (root / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
 

@@ -29,13 +29,12 @@ from olsf.features.online import (
     tote_subproblem,
     waiting_demand,
 )
-from olsf.simulator.draft import DecisionDraft
-from olsf.simulator.domain import Decision, Instance, Stop
 from olsf.policies.csgh import CSGHPolicy
-from olsf.simulator.state import StationState, WarehouseState
-
-from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.policies.learned.model_store import DEFAULT_STORE
+from olsf.policies.learned.onnx_head import OnnxHead
+from olsf.simulator.domain import Decision, Instance, Stop
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.state import StationState, WarehouseState
 
 STAGES = ("order", "tote", "robot")
 TOTE_MEMO_SIZE = 65_536
@@ -71,7 +70,7 @@ class BQPolicy(CSGHPolicy):
 
     def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
         self._deadline = deadline
-        self.last_timing = {s: 0.0 for s in STAGES}
+        self.last_timing = dict.fromkeys(STAGES, 0.0)
         return super().decide(state)
 
     def _choose(self, stage: str, sub) -> object:
@@ -143,6 +142,10 @@ class BQPolicy(CSGHPolicy):
             for action, i in route:
                 if action == "P" and not online[i].existing:
                     draft.move(online[i].tote.id, online[i].dest)
-            stops = [Stop("load", online[i].tote.id, online[i].origin_place) if a == "P" else Stop("unload", online[i].tote.id, online[i].dest_place)
-                     for a, i in route]  # fmt: skip
+            stops = [
+                Stop("load", online[i].tote.id, online[i].origin_place)
+                if a == "P"
+                else Stop("unload", online[i].tote.id, online[i].dest_place)
+                for a, i in route
+            ]
             draft.plan(rid, stops)

@@ -14,7 +14,6 @@ from collections.abc import Callable
 import numpy as np
 
 from olsf.features.observation import pad_rows
-
 from olsf.policies.learned.onnx_head import OnnxHead
 
 
@@ -28,7 +27,9 @@ def greedy(sub, model: OnnxHead, deadline: float | None = None):
 
 
 def batch_feed(observations: list) -> dict[str, np.ndarray]:
-    cont, kind, mask = pad_rows([o.cont for o in observations], [o.kind for o in observations], [o.mask for o in observations])
+    cont, kind, mask = pad_rows(
+        [o.cont for o in observations], [o.kind for o in observations], [o.mask for o in observations]
+    )
     return {"cont": cont, "kind": kind, "mask": mask}
 
 

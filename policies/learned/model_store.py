@@ -37,8 +37,10 @@ def stage_dir(store: str | Path, system: str, stage: str) -> Path:
 def current_version(store: str | Path, system: str, stage: str) -> str:
     pointer = stage_dir(store, system, stage) / "current"
     if not pointer.is_file():
-        raise ModelStoreError(f"no {system}/{stage} model in {store} (missing {pointer}); train one with "
-                              f"`olsf train imitate --stage {stage} --system {system}`")  # fmt: skip
+        raise ModelStoreError(
+            f"no {system}/{stage} model in {store} (missing {pointer}); train one with "
+            f"`olsf train imitate --stage {stage} --system {system}`"
+        )
     return pointer.read_text().strip()
 
 
@@ -54,8 +56,10 @@ def load(store: str | Path, system: str, stage: str, version: str | None = None)
     except json.JSONDecodeError as exc:
         raise ModelStoreError(f"{folder / 'manifest.json'}: not valid JSON ({exc})") from None
     if manifest.get("feature_schema") != SCHEMA_VERSION:
-        raise ModelStoreError(f"{system}/{stage} version {version!r} was trained on feature schema "
-                              f"{manifest.get('feature_schema')!r}, this code speaks {SCHEMA_VERSION!r}: retrain it")  # fmt: skip
+        raise ModelStoreError(
+            f"{system}/{stage} version {version!r} was trained on feature schema "
+            f"{manifest.get('feature_schema')!r}, this code speaks {SCHEMA_VERSION!r}: retrain it"
+        )
     if manifest.get("sha256") != sha256(data):
         raise ModelStoreError(f"{folder / 'model.onnx'}: sha256 does not match its manifest (corrupted or replaced)")
     return data, manifest
@@ -71,8 +75,15 @@ def save(store: str | Path, system: str, stage: str, data: bytes, manifest: dict
     folder = root / version
     folder.mkdir(exist_ok=True)
     (folder / "model.onnx").write_bytes(data)
-    full = {"format": MANIFEST_FORMAT, "system": system, "stage": stage, "version": version,
-            "feature_schema": SCHEMA_VERSION, "sha256": sha256(data), **manifest}  # fmt: skip
+    full = {
+        "format": MANIFEST_FORMAT,
+        "system": system,
+        "stage": stage,
+        "version": version,
+        "feature_schema": SCHEMA_VERSION,
+        "sha256": sha256(data),
+        **manifest,
+    }
     (folder / "manifest.json").write_text(json.dumps(full, indent=2) + "\n")
     (root / "current").write_text(version + "\n")
     return folder

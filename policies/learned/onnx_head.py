@@ -37,7 +37,9 @@ class OnnxHead:
         self._lock = threading.Lock()
 
     @classmethod
-    def load(cls, store: str | Path, system: str, stage: str, *, version: str | None = None, intra_op_threads: int = 1) -> OnnxHead:
+    def load(
+        cls, store: str | Path, system: str, stage: str, *, version: str | None = None, intra_op_threads: int = 1
+    ) -> OnnxHead:
         data, manifest = model_store.load(store, system, stage, version)
         return cls(data, manifest, intra_op_threads=intra_op_threads)
 

@@ -6,6 +6,9 @@ import time
 from pathlib import Path
 
 from olsf.features import SUBPROBLEMS
+from olsf.policies.learned import decode
+from olsf.policies.learned.model_store import DEFAULT_STORE
+from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.stages.problems import (
     SolveResult,
     check_order,
@@ -14,10 +17,6 @@ from olsf.stages.problems import (
     evaluate_robot,
     evaluate_tote,
 )
-
-from olsf.policies.learned import decode
-from olsf.policies.learned.onnx_head import OnnxHead
-from olsf.policies.learned.model_store import DEFAULT_STORE
 
 
 def ranking(stage: str, inp, sub):
@@ -43,8 +42,15 @@ def solution_of(stage: str, inp, sub):
     return evaluate_robot(inp, sub.routes), sub.routes
 
 
-def solve_bq(stage: str, inp, model: OnnxHead | None = None, *, system: str | None = None,
-             store: str | Path = DEFAULT_STORE, beam: int = 1) -> SolveResult:  # fmt: skip
+def solve_bq(
+    stage: str,
+    inp,
+    model: OnnxHead | None = None,
+    *,
+    system: str | None = None,
+    store: str | Path = DEFAULT_STORE,
+    beam: int = 1,
+) -> SolveResult:
     if model is None:
         model = OnnxHead.load(store, system, stage)
     started = time.perf_counter()

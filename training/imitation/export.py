@@ -22,6 +22,14 @@ def onnx_bytes(model: PolicyHead) -> bytes:
     axes = {name: {0: "batch", 1: "candidates"} for name in (*INPUTS, OUTPUT)}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the exporter's notes on the legacy path are not ours to act on
-        torch.onnx.export(model, example, buffer, input_names=list(INPUTS), output_names=[OUTPUT],
-                          dynamic_axes=axes, opset_version=OPSET, dynamo=False)  # fmt: skip
+        torch.onnx.export(
+            model,
+            example,
+            buffer,
+            input_names=list(INPUTS),
+            output_names=[OUTPUT],
+            dynamic_axes=axes,
+            opset_version=OPSET,
+            dynamo=False,
+        )
     return buffer.getvalue()

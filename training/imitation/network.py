@@ -46,10 +46,27 @@ class ReZeroLayer(nn.Module):
 
 
 class PolicyHead(nn.Module):
-    def __init__(self, n_features: int, *, d: int = 128, layers: int = 3, heads: int = 8, ff: int = 256,
-                 n_kinds: int = 3, kind_dim: int = 16):  # fmt: skip
+    def __init__(
+        self,
+        n_features: int,
+        *,
+        d: int = 128,
+        layers: int = 3,
+        heads: int = 8,
+        ff: int = 256,
+        n_kinds: int = 3,
+        kind_dim: int = 16,
+    ):
         super().__init__()
-        self.config = {"n_features": n_features, "d": d, "layers": layers, "heads": heads, "ff": ff, "n_kinds": n_kinds, "kind_dim": kind_dim}
+        self.config = {
+            "n_features": n_features,
+            "d": d,
+            "layers": layers,
+            "heads": heads,
+            "ff": ff,
+            "n_kinds": n_kinds,
+            "kind_dim": kind_dim,
+        }
         self.register_buffer("mean", torch.zeros(n_features))
         self.register_buffer("std", torch.ones(n_features))
         self.kind = nn.Embedding(n_kinds, kind_dim)

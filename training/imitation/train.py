@@ -29,7 +29,6 @@ from tqdm import tqdm
 
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
-
 from olsf.training.imitation.export import onnx_bytes
 from olsf.training.imitation.network import PolicyHead
 from olsf.training.imitation.replay import COUPLING, K_DEFAULTS, N_FEATURES, Samples, load_samples
@@ -76,7 +75,9 @@ def standardisation(samples: Samples) -> tuple[np.ndarray, np.ndarray]:
     return rows.mean(axis=0), np.where(std > 1e-6, std, 1.0)
 
 
-def loss_terms(model: PolicyHead, batch, coupling_cols: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def loss_terms(
+    model: PolicyHead, batch, coupling_cols: tuple[int, ...]
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     cont, kind, mask, target = batch
     logp = model(cont, kind, mask)
     ce = -torch.logsumexp(torch.where(target, logp, -1e9), dim=-1)
@@ -100,8 +101,15 @@ def evaluate(model: PolicyHead, samples: Samples, cfg: TrainConfig) -> dict:
     return {"ce": ce_sum / n, "coupling": cp_sum / n, "accuracy": acc_sum / n}
 
 
-def train(cfg: TrainConfig, *, store: str | Path = model_store.DEFAULT_STORE, checkpoints: str | Path = "runs/train",
-          version: str | None = None, progress: bool = True, command: str = "") -> dict:  # fmt: skip
+def train(
+    cfg: TrainConfig,
+    *,
+    store: str | Path = model_store.DEFAULT_STORE,
+    checkpoints: str | Path = "runs/train",
+    version: str | None = None,
+    progress: bool = True,
+    command: str = "",
+) -> dict:
     started = time.perf_counter()
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
@@ -140,8 +148,13 @@ def train(cfg: TrainConfig, *, store: str | Path = model_store.DEFAULT_STORE, ch
         bar.set_postfix(val_ce=f"{val['ce']:.3f}", val_acc=f"{val['accuracy']:.3f}")
         if best is None or val["ce"] < best[0]:
             best = (val["ce"], epoch, {key: v.clone() for key, v in model.state_dict().items()})
-            torch.save({"config": model.config, "state": best[2], "epoch": epoch, "train": asdict(cfg)}, ckpt_dir / "best.pt")
-        torch.save({"config": model.config, "state": model.state_dict(), "epoch": epoch, "train": asdict(cfg)}, ckpt_dir / "last.pt")
+            torch.save(
+                {"config": model.config, "state": best[2], "epoch": epoch, "train": asdict(cfg)}, ckpt_dir / "best.pt"
+            )
+        torch.save(
+            {"config": model.config, "state": model.state_dict(), "epoch": epoch, "train": asdict(cfg)},
+            ckpt_dir / "last.pt",
+        )
         if (time.perf_counter() - started) / 60 > cfg.max_minutes:
             break  # the time budget: keep the best epoch so far
 
@@ -149,14 +162,26 @@ def train(cfg: TrainConfig, *, store: str | Path = model_store.DEFAULT_STORE, ch
     final = {"train": evaluate(model, train_set, cfg), "val": evaluate(model, val_set, cfg)}
     data_manifest_path = data / "manifest.json"
     manifest = {
-        "command": command, "config": asdict(cfg), "k": k, "model": model.config, "best_epoch": best[1],
-        "epochs_run": len(history), "train_minutes": round((time.perf_counter() - started) / 60, 2),
+        "command": command,
+        "config": asdict(cfg),
+        "k": k,
+        "model": model.config,
+        "best_epoch": best[1],
+        "epochs_run": len(history),
+        "train_minutes": round((time.perf_counter() - started) / 60, 2),
         "samples": {"train": len(train_set), "val": len(val_set)},
-        "replay": {"steps": train_set.steps, "forced": train_set.forced, "cut_by_k": train_set.cut,
-                   "val_cut_by_k": val_set.cut},
+        "replay": {
+            "steps": train_set.steps,
+            "forced": train_set.forced,
+            "cut_by_k": train_set.cut,
+            "val_cut_by_k": val_set.cut,
+        },
         "metrics": {split: {key: round(v, 5) for key, v in m.items()} for split, m in final.items()},
         "history": history,
         "training_data": json.loads(data_manifest_path.read_text()) if data_manifest_path.exists() else None,
-    }  # fmt: skip
+    }
     folder = model_store.save(store, cfg.system, cfg.stage, onnx_bytes(model), manifest, version)
-    return {"folder": str(folder), **{key: manifest[key] for key in ("best_epoch", "epochs_run", "train_minutes", "samples", "replay", "metrics")}}
+    return {
+        "folder": str(folder),
+        **{key: manifest[key] for key in ("best_epoch", "epochs_run", "train_minutes", "samples", "replay", "metrics")},
+    }
