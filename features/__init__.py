@@ -3,13 +3,13 @@
 Every caller (the simulator env, the imitation trainer, the ``bq`` policy behind the
 service) turns a stage state into an :class:`Observation` here and nowhere else:
 
-* :mod:`features.order`: fill the current bin (a station's free slots) with orders;
-* :mod:`features.tote`: choose the totes that cover the current (station, SKU) demand;
-* :mod:`features.robot`: build the current robot's route stop by stop.
+* :mod:`olsf.features.order`: fill the current bin (a station's free slots) with orders;
+* :mod:`olsf.features.tote`: choose the totes that cover the current (station, SKU) demand;
+* :mod:`olsf.features.robot`: build the current robot's route stop by stop.
 
 Each module holds a small mutable *subproblem* (the remaining problem after the actions
 so far: BQ-NCO's tail recursion), built either from a static stage input (training,
-``olsf solve --method bq``) or from a live :class:`~simulator.draft.DecisionDraft`
+``olsf solve --method bq``) or from a live :class:`~olsf.simulator.draft.DecisionDraft`
 (the online policy), an ``observe`` that lists candidates and features, and an ``apply``.
 """
 

@@ -55,7 +55,7 @@ def tote_subproblem(
 ) -> ToteSubproblem:
     state = draft.state
     model, layout = state.instance.robot_model, state.instance.layout
-    # rounded as in the static tote stage the heads were trained on (training.stages.problems)
+    # rounded as in the static tote stage the heads were trained on (olsf.stages.problems)
     trip = {
         tid: {station.id: round(round_trip_s(model, layout, state.totes[tid].home, station.spec.point), 3)}
         for tid in candidates

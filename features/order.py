@@ -46,7 +46,7 @@ class OrderSubproblem:
 
     @classmethod
     def from_input(cls, inp) -> OrderSubproblem:
-        """From a static :class:`~training.stages.problems.OrderStageInput`: bins in canonical order."""
+        """From a static :class:`~olsf.stages.problems.OrderStageInput`: bins in canonical order."""
         slots = dict(inp.stations)
         return cls(list(inp.orders), [slots[s] for s, _ in inp.bins])
 

@@ -54,7 +54,7 @@ class ToteSubproblem:
 
     @classmethod
     def from_input(cls, inp) -> ToteSubproblem:
-        """From a static :class:`~training.stages.problems.ToteStageInput`."""
+        """From a static :class:`~olsf.stages.problems.ToteStageInput`."""
         demands = [(b, b[0], sku, units) for b, lines in inp.bins for sku, units in lines]
         return cls(demands, {t.id: (t.sku, t.qty) for t in inp.totes}, {t.id: t.trip_s for t in inp.totes})
 

@@ -1,4 +1,4 @@
-"""Between the wire models (``schemas``) and the domain model (``simulator.model``, ``simulator.events``).
+"""Between the wire models (``schemas``) and the domain model (``olsf.simulator.domain``, ``olsf.simulator.events``).
 
 The same plain JSON forms are what the store logs and what the remote client sends, so a
 decision or an event has one JSON shape everywhere.

@@ -1,10 +1,10 @@
 """The service's live state, and WMS events and decisions applied to it.
 
-:class:`LiveState` is the simulator's :class:`~simulator.state.WarehouseState` as the
+:class:`LiveState` is the simulator's :class:`~olsf.simulator.state.WarehouseState` as the
 service holds it: orders join when they arrive rather than being known in advance, and
 "all orders arrived" means the WMS closed the order book. Every event is checked against
 the state before it changes anything (a contradiction raises :class:`Conflict` naming the
-field), then applied through :mod:`simulator.transitions`, exactly as the simulator
+field), then applied through :mod:`olsf.simulator.transitions`, exactly as the simulator
 applies it. A decision is applied as the simulator's ``apply`` does, less the physics,
 which come back as events.
 """
@@ -242,7 +242,7 @@ def apply_decision(state: LiveState, decision: Decision, *, checked: bool = Fals
     """Check the decision whole (unless the caller just did), then apply its reservations as
     the simulator does.
 
-    Raises :class:`~simulator.feasibility.InfeasibleDecision` and changes nothing if it breaks a rule.
+    Raises :class:`~olsf.simulator.feasibility.InfeasibleDecision` and changes nothing if it breaks a rule.
     """
     if not checked:
         check(state, decision)

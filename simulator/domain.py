@@ -6,7 +6,7 @@ along the aisle, aisle, level); their floor point is ``(x * pitch_m, y * pitch_m
 their height ``z * level_height_m``. All ids are strings.
 
 Input side (the instance) and output side (the decision) are frozen, slotted dataclasses.
-The mutable run-time state lives in :mod:`simulator.state`.
+The mutable run-time state lives in :mod:`olsf.simulator.state`.
 """
 
 from __future__ import annotations

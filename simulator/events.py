@@ -2,7 +2,7 @@
 
 The simulator emits these events to an observer as they happen (``Simulation(observer=...)``),
 and the decision service applies the same events to its own copy of the state
-(``service/events.py``), both through :mod:`simulator.transitions`. So a simulator driving
+(``service/live_state.py``), both through :mod:`olsf.simulator.transitions`. So a simulator driving
 the service as its WMS and the service see one and the same state at every decision epoch.
 
 Times ``t`` are seconds of simulated (or wall) time; points are floor points in metres.

@@ -39,7 +39,7 @@ class Simulation:
     ):
         """With ``policy=None`` the caller decides: ``next_epoch()`` then ``submit(decision)``.
 
-        ``observer`` receives every WMS event (:mod:`simulator.events`) as it happens, so that
+        ``observer`` receives every WMS event (:mod:`olsf.simulator.events`) as it happens, so that
         the run can drive a remote decision service.
         """
         self.instance = instance

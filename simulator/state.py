@@ -1,6 +1,6 @@
 """The live warehouse state: what a policy sees at a decision epoch.
 
-The simulator mutates it (see :mod:`simulator.warehouse`); policies, the feasibility check
+The simulator mutates it (see :mod:`olsf.simulator.simulation`); policies, the feasibility check
 and the feature module only read it. The queries here (free slots, buffer room, uncovered
 demand, totes ready to leave) are the shared vocabulary of every policy, so that all of
 them mean the same thing by "an order's demand is covered".

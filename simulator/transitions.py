@@ -1,7 +1,7 @@
 """How each thing that happens changes the warehouse state, written once.
 
-The simulator calls these as its events fire (:mod:`simulator.warehouse`); the decision
-service calls them as a WMS reports the same events (:mod:`simulator.events`). They only
+The simulator calls these as its events fire (:mod:`olsf.simulator.simulation`); the decision
+service calls them as a WMS reports the same events (:mod:`olsf.simulator.events`). They only
 mutate the state: timing, statistics and the trace stay with the simulator. Preconditions
 are the caller's: the simulator meets them by construction, the service checks them first.
 """

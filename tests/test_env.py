@@ -1,5 +1,5 @@
 """The PettingZoo view of the simulator: API contract, determinism, return = -z_final, and
-one encoder: every agent's rows are what :mod:`features.online` builds for the same draft."""
+one encoder: every agent's rows are what :mod:`olsf.features.online` builds for the same draft."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def first_orders(n: int):
 
 
 def expected(draft: DecisionDraft, agent: str, k: int):
-    """(observation, row keys) of the env's subproblem choice (simulator/env.py docstring),
+    """(observation, row keys) of the env's subproblem choice (training/env.py docstring),
     made here straight from features.online; None where the agent has nothing to decide."""
     state = draft.state
     stations = sorted(state.stations.values(), key=lambda s: s.id)

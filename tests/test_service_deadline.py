@@ -162,7 +162,7 @@ def test_runaway_onnx_run_is_terminated():
 
 
 def test_runaway_run_of_a_stage_model_is_terminated():
-    """The same through the heads' own runtime (``heads.runtime.OnnxHead``): its ``cancel`` stops
+    """The same through the heads' own runtime (``olsf.policies.learned.onnx_head.OnnxHead``): its ``cancel`` stops
     the run and it raises ``DeadlineExceeded``, which the service maps to the deadline fallback."""
     runtime = pytest.importorskip("olsf.policies.learned.onnx_head")
     model = runtime.OnnxHead(_endless_model(), {"k": 1})

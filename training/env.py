@@ -1,7 +1,7 @@
 """The multi-agent RL view of the simulator: a PettingZoo ``ParallelEnv``.
 
 Candidates, features and masks come from the one feature-and-mask module
-(:mod:`features`, through the live-draft builders of :mod:`features.online`); this module
+(:mod:`olsf.features`, through the live-draft builders of :mod:`olsf.features.online`); this module
 only chooses which stage subproblem each agent faces, pads its observation to a fixed
 size and applies the chosen row. Agents, one per decision stage of docs/problem.md section 3:
 
@@ -37,7 +37,7 @@ module's ``N_FEATURES``), with ``k = k_candidates``: ``"observation"``, float32 
 (0 no action, then the stage's candidate kinds) and the ``F`` raw features (unbounded: the
 model standardises them); ``"action_mask"``, int8 of ``k + 1``. Rows past the subproblem's
 are zero and masked. ``candidate_keys(agent)`` says what rows 1.. mean; ``view(agent).obs``
-is the module's unpadded :class:`~features.Observation`.
+is the module's unpadded :class:`~olsf.features.Observation`.
 
 ``state()``: :data:`GLOBAL` (raw counts and the time in seconds), then the three padded
 observations in agent order.
