@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from olsf.policies.csgh import CSGHParams, CSGHPolicy
+from olsf.policies.csgh import csgh
+from olsf.policies.csgh_params import CSGHParams
 from olsf.simulator.instances import expand_names, generate
 from olsf.simulator.simulation import Simulation
 
@@ -106,7 +107,7 @@ def encode(params: CSGHParams) -> np.ndarray:
 
 def episode(job: tuple[dict, str, str, int]) -> float:
     params, name, system, seed = job
-    summary = Simulation(generate(name, system, seed), CSGHPolicy(CSGHParams(**params)), seed=seed).run()
+    summary = Simulation(generate(name, system, seed), csgh(CSGHParams(**params)), seed=seed).run()
     return summary["z_final"] / summary["lb_z"]
 
 

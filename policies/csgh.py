@@ -23,93 +23,42 @@ At every epoch, in a rolling horizon:
    value exceeds the detour they cost (same weights), e.g. returns at the station where
    it delivers.
 
-The defaults were chosen by grid search on training seeds 1000-1001 (``bench/tune_csgh.py``;
-docs/baselines.md has the grid); benchmarks report seeds below 1000.
+C-SGH is the epoch pipeline (:mod:`olsf.policies.pipeline`) with the four C-SGH choosers
+below; the task list and its values are the pipeline's. Its parameters and their named
+settings are in :mod:`olsf.policies.csgh_params` (docs/baselines.md says how they were
+tuned); benchmarks report seeds the tuning never saw.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from olsf.simulator.domain import STORAGE, Decision, Instance, Point
-from olsf.simulator.draft import DecisionDraft
+from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
+from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
-from olsf.simulator.routing import place_time_s, plan_route
-from olsf.simulator.state import StationState, ToteState, WarehouseState, fcfs_key
+from olsf.simulator.routing import plan_route
+from olsf.simulator.state import StationState, ToteState
 
 
-@dataclass(frozen=True, slots=True)
-class CSGHParams:
-    alpha: float = 1.0  # weight of the batching utility
-    beta: float = 8.0  # weight of robot minutes (only beta / alpha matters to the matching)
-    window: float = 1000  # pending orders in the active pool
-    pool_weight: float = 0.5  # a pool order's share in f_batch next to an open order's
-    transfer_bonus: float = 1.0  # utility of saving a return and a retrieval
-    return_utility: float = 0.5  # base utility of taking an unneeded tote home
-    age_scale_s: float = 600.0  # waiting this long is worth one SKU of affinity
-    priority_weight: float = 0.5  # affinity of one priority level
-    prefer_large: float = 1.0  # 1: fetch the fullest stored tote, 0: the nearest that covers the gap
-    hold_reserve: float = 2  # buffer room a station keeps free while it holds totes
-    hold_share: float = 0.05  # hold an unneeded tote if this share of orders seen so far needs its SKU
-
-
-@dataclass(slots=True)
-class ScoredMove:
-    tote: ToteState
-    dest: str  # station id or STORAGE
-    value: float  # alpha-free utility (f_batch, bonuses)
-    origin: Point
-    dest_point: Point
-    work_s: float  # origin handling + travel to destination + destination handling
-    existing: bool = False  # a move decided earlier that waits for a robot
-
-
-class CSGHPolicy:
-    name = "csgh"
-
-    def __init__(self, params: CSGHParams | None = None):
-        self.params = params or CSGHParams()
+class _Params:
+    def __init__(self, params: CSGHParams):
+        self.params = params
 
     def reset(self, instance: Instance, seed: int) -> None:
-        self._capacity = instance.robot_model.capacity
-        self._v = instance.robot_model.v_floor_mps
-        self._seen: set[str] = set()
-        self._sku_orders: dict[str, int] = {}  # SKU -> arrived orders that needed it
+        pass
 
-    def _observe(self, state: WarehouseState) -> None:
-        for oid in state.pending:
-            if oid not in self._seen:
-                self._seen.add(oid)
-                for sku in state.orders[oid].order.lines:
-                    self._sku_orders[sku.sku] = self._sku_orders.get(sku.sku, 0) + 1
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
-        self._observe(state)
-        draft = DecisionDraft(state)
-        pool = sorted(draft.pending_orders(), key=fcfs_key)[: int(self.params.window)]
-        pool = self._open_orders(draft, pool)
-        pool_demand: dict[str, int] = {}
-        for order in pool:
-            for sku in order.remaining:
-                pool_demand[sku] = pool_demand.get(sku, 0) + 1
-        robots = draft.idle_robots()
-        if robots:
-            tasks = self._tasks(draft, pool_demand)
-            if tasks:
-                self._assign(draft, robots, tasks)
-        return draft.decision()
+class CSGHOrder(_Params):
+    """A free slot opens the pool order with the highest affinity to its station."""
 
-    # ---------------------------------------------------------- order stage
-
-    def _open_orders(self, draft: DecisionDraft, pool: list) -> list:
+    def open_orders(self, epoch: Epoch) -> None:
         p = self.params
-        state = draft.state
+        draft, state, pool = epoch.draft, epoch.state, epoch.pool
         free = [s for s in state.stations.values() if draft.free_slots(s) > 0]
         if not free or not pool:
-            return pool
+            return
         supplied = {s.id: draft.supplied_skus(s) for s in free}
         needed = {s.id: {k for k, v in s.need.items() if v > 0} for s in free}
         while free and pool:
@@ -131,110 +80,54 @@ class CSGHPolicy:
             needed[station.id].update(order.remaining)
             if draft.free_slots(station) == 0:
                 free.remove(station)
-        return pool
 
-    # ----------------------------------------------------------- tote stage
 
-    def _tasks(self, draft: DecisionDraft, pool_demand: dict[str, int]) -> list[ScoredMove]:
-        p = self.params
-        state = draft.state
-        spare: dict[str, list[ToteState]] = {}
-        for station in state.stations.values():
-            for tote in draft.leaving_candidates(station):
-                spare.setdefault(tote.sku, []).append(tote)
-        used: set[str] = set()
-        tasks: list[ScoredMove] = []
-        for station in state.stations.values():
-            room = draft.buffer_room(station)
-            if room <= 0:
-                continue
-            open_counts = self._open_counts(draft, station)
-            needs = sorted(draft.uncovered(station).items(), key=lambda kv: (-open_counts.get(kv[0], 0), kv[0]))
-            for sku, gap in needs[:room]:
-                f_batch = open_counts.get(sku, 0) + p.pool_weight * pool_demand.get(sku, 0)
-                tote = self._pick_tote(draft, station, sku, gap, spare.get(sku, ()), used)
-                if tote is None:
-                    continue
-                used.add(tote.id)
-                bonus = p.transfer_bonus if tote.where == "station" else 0.0
-                tasks.append(self._task(state, tote, station.id, f_batch + bonus))
-        for station in state.stations.values():
-            hold = station.buffer_room >= self.params.hold_reserve
-            for tote in draft.leaving_candidates(station):
-                if tote.id in used:
-                    continue
-                if (
-                    hold
-                    and tote.qty > 0
-                    and (pool_demand.get(tote.sku, 0) > 0 or (not state.all_arrived and self._popular(tote.sku)))
-                ):
-                    continue
-                pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
-                tasks.append(self._task(state, tote, STORAGE, p.return_utility + pressure))
-        for tid, move in draft.waiting_moves.items():  # moves decided earlier without a robot
-            tasks.append(self._task(state, state.totes[tid], move.dest, 1.0, existing=True))
-        return tasks
+class CSGHTote(_Params):
+    """A covering transfer first, else the fullest stored tote (or the nearest that covers the gap)."""
 
-    def _popular(self, sku: str) -> bool:
-        return self._sku_orders.get(sku, 0) >= self.params.hold_share * max(len(self._seen), 1)
-
-    @staticmethod
-    def _open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:
-        counts: dict[str, int] = {}
-        orders = draft.state.orders
-        ids = list(station.open_orders) + [op.order for op in draft.open_orders if op.station == station.id]
-        for oid in ids:
-            for sku, units in orders[oid].remaining.items():
-                if units > 0:
-                    counts[sku] = counts.get(sku, 0) + 1
-        return counts
-
-    def _pick_tote(self, draft, station: StationState, sku: str, gap: int, spare, used) -> ToteState | None:
-        """A spare tote elsewhere if one covers the gap, else the nearest stored tote that does,
-        else the largest."""
-        state = draft.state
-        for tote in spare:
-            if tote.id not in used and tote.station != station.id and tote.qty >= gap:
-                return tote
+    def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
+        transfer = covering_transfer(demand)
+        if transfer is not None:
+            return transfer
+        state, station, gap = epoch.state, demand.station, demand.gap
         best, best_key = None, None
-        for tid in draft.available(sku):
-            if tid in used:
-                continue
+        for tid in demand.stored:
             tote = state.totes[tid]
             covers = tote.qty >= gap
             if self.params.prefer_large:
                 key = (-tote.qty, manhattan_m(station.spec.point, state.point_of(tote.home)), tid)
             else:
-                key = (
-                    not covers,
-                    manhattan_m(station.spec.point, state.point_of(tote.home)) if covers else -tote.qty,
-                    tid,
-                )
+                d = manhattan_m(station.spec.point, state.point_of(tote.home))
+                key = (not covers, d if covers else -tote.qty, tid)
             if best_key is None or key < best_key:
                 best, best_key = tote, key
         return best
 
-    def _task(
-        self, state: WarehouseState, tote: ToteState, dest: str, value: float, existing: bool = False
-    ) -> ScoredMove:
-        origin_place = state.place_of(tote)
-        dest_place = tote.home if dest == STORAGE else dest
-        origin, dest_point = state.point_of(origin_place), state.point_of(dest_place)
-        work = (
-            place_time_s(state, origin_place)
-            + manhattan_m(origin, dest_point) / self._v
-            + place_time_s(state, dest_place)
-        )
-        return ScoredMove(tote, dest, value, origin, dest_point, work, existing)
 
-    # ---------------------------------------------------------- robot stage
+class CSGHHold(_Params):
+    """Keep an unneeded tote at its station while there is room and a pool order needs its
+    SKU, or (more orders to come) its SKU is popular among the orders seen so far."""
 
-    def _assign(self, draft: DecisionDraft, robots: list[str], tasks: list[ScoredMove]) -> None:
+    def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
         p = self.params
-        state = draft.state
+        if station.buffer_room < p.hold_reserve or tote.qty <= 0:
+            return False
+        if epoch.pool_demand.get(tote.sku, 0) > 0:
+            return True
+        return not epoch.state.all_arrived and epoch.popularity.share_at_least(tote.sku, p.hold_share)
+
+
+class CSGHRobot(_Params):
+    """Maximum-weight robot-task matching (Hungarian), then capacity filled with detours worth taking."""
+
+    def assign(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
+        p = self.params
+        draft, state = epoch.draft, epoch.state
+        v = state.instance.robot_model.v_floor_mps
+        capacity = state.instance.robot_model.capacity
         pos = np.array([state.robots[r].pos for r in robots])
         origins = np.array([t.origin for t in tasks])
-        to_origin_s = np.abs(pos[:, None, :] - origins[None, :, :]).sum(axis=2) / self._v
+        to_origin_s = np.abs(pos[:, None, :] - origins[None, :, :]).sum(axis=2) / v
         work_s = np.array([t.work_s for t in tasks])
         value = np.array([t.value for t in tasks])
         weights = p.alpha * value[None, :] - p.beta * (to_origin_s + work_s[None, :]) / 60.0
@@ -243,31 +136,27 @@ class CSGHPolicy:
         rest = [k for k in range(len(tasks)) if k not in matched]
         for r, k in zip(rows.tolist(), cols.tolist()):
             chosen = [tasks[k]]
-            if self._capacity > 1:
-                chosen += self._fill(tasks, rest, chosen[0])
+            if capacity > 1:
+                chosen += self._fill(tasks, rest, chosen[0], capacity, v)
             for task in chosen:
                 if not task.existing:
                     draft.move(task.tote.id, task.dest)
             plan_route(draft, robots[r], [t.tote.id for t in chosen])
 
-    def _fill(self, tasks: list[ScoredMove], rest: list[int], lead: ScoredMove) -> list[ScoredMove]:
+    def _fill(self, tasks: list[ScoredMove], rest: list[int], lead: ScoredMove, capacity: int, v: float):
         """Unmatched tasks worth their detour from the lead task's trip, up to capacity."""
         p = self.params
         points = [lead.origin, lead.dest_point]
         extra: list[ScoredMove] = []
-        while rest and len(extra) + 1 < self._capacity:
+        while rest and len(extra) + 1 < capacity:
             best = None
             for k in rest:
                 task = tasks[k]
                 detour_m = min(manhattan_m(task.origin, q) for q in points) + min(
                     manhattan_m(task.dest_point, q) for q in points
                 )
-                gain = (
-                    p.alpha * task.value
-                    - p.beta
-                    * (detour_m / self._v + task.work_s - manhattan_m(task.origin, task.dest_point) / self._v)
-                    / 60.0
-                )
+                own_m = manhattan_m(task.origin, task.dest_point)
+                gain = p.alpha * task.value - p.beta * (detour_m / v + task.work_s - own_m / v) / 60.0
                 if gain > 0 and (best is None or gain > best[0]):
                     best = (gain, k)
             if best is None:
@@ -277,3 +166,16 @@ class CSGHPolicy:
             extra.append(task)
             points += [task.origin, task.dest_point]
         return extra
+
+
+def csgh(params: CSGHParams | None = None, *, name: str = "csgh") -> EpochPipeline:
+    """C-SGH: the pipeline with its four choosers, all on ``params``."""
+    params = params or CSGHParams()
+    return EpochPipeline(
+        name,
+        order=CSGHOrder(params),
+        tote=CSGHTote(params),
+        hold=CSGHHold(params),
+        robot=CSGHRobot(params),
+        params=params,
+    )

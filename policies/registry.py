@@ -40,9 +40,16 @@ def _g3(options: PolicyOptions, system: System | None) -> Policy:
 
 
 def _csgh(options: PolicyOptions, system: System | None) -> Policy:
-    from olsf.policies.csgh import CSGHPolicy
+    from olsf.policies.csgh import csgh
 
-    return CSGHPolicy()
+    return csgh()
+
+
+def _csgh_v1(options: PolicyOptions, system: System | None) -> Policy:
+    from olsf.policies.csgh import csgh
+    from olsf.policies.csgh_params import V1
+
+    return csgh(V1, name="csgh-v1")
 
 
 def _cpsat_rh(options: PolicyOptions, system: System | None) -> Policy:
@@ -54,9 +61,9 @@ def _cpsat_rh(options: PolicyOptions, system: System | None) -> Policy:
 
 
 def _bq(options: PolicyOptions, system: System | None) -> Policy:
-    from olsf.policies.learned.bq import BQPolicy
+    from olsf.policies.learned.bq import bq
 
-    return BQPolicy(system, store=options.model_store, intra_op_threads=options.intra_op_threads)
+    return bq(system, store=options.model_store, intra_op_threads=options.intra_op_threads)
 
 
 #: name -> factory(options, system); ``system`` given, a policy loads what it needs now (the
@@ -65,6 +72,7 @@ REGISTRY: dict[str, Callable[[PolicyOptions, System | None], Policy]] = {
     "r3": _r3,
     "g3": _g3,
     "csgh": _csgh,
+    "csgh-v1": _csgh_v1,
     "cpsat-rh": _cpsat_rh,
     "bq": _bq,
 }

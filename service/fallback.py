@@ -13,7 +13,8 @@ import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from olsf.policies.csgh import CSGHPolicy
+from olsf.policies.csgh import csgh
+from olsf.policies.pipeline import EpochPipeline
 from olsf.policies.registry import PolicyOptions, check_name, make_policy
 from olsf.service.settings import Settings
 from olsf.simulator.domain import Decision, Instance
@@ -38,7 +39,7 @@ class PolicyMissing(Exception):
 @dataclass
 class Policies:
     primary: Policy | None  # None: missing
-    fallback: CSGHPolicy
+    fallback: EpochPipeline  # C-SGH
     primary_name: str
     missing: str | None = None  # why the primary is missing
 
@@ -70,7 +71,7 @@ def default_factory(settings: Settings) -> PolicyFactory:
 
 
 def build_policies(factory: PolicyFactory, name: str, instance: Instance) -> Policies:
-    fallback = CSGHPolicy()
+    fallback = csgh()
     fallback.reset(instance, instance.seed)
     try:
         primary = factory(instance)

@@ -15,7 +15,7 @@ log = logging.getLogger("olsf.service")
 class Watchdog:
     """One thread that calls a callback when its deadline passes, unless disarmed before.
 
-    It stops a runaway model run (``BQPolicy.cancel`` sets onnxruntime's ``RunOptions.terminate``).
+    It stops a runaway model run (``bq``'s ``cancel`` sets onnxruntime's ``RunOptions.terminate``).
     """
 
     def __init__(self) -> None:

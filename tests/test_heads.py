@@ -21,7 +21,7 @@ from trace_checker import check_trace  # noqa: E402
 from olsf.cli.main import main  # noqa: E402
 from olsf.features import SCHEMA_VERSION, SUBPROBLEMS  # noqa: E402
 from olsf.policies.learned import decode, model_store  # noqa: E402
-from olsf.policies.learned.bq import BQPolicy  # noqa: E402
+from olsf.policies.learned.bq import bq  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
 from olsf.policies.learned.stage_solve import solve_bq  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
@@ -140,12 +140,12 @@ def test_a_passed_deadline_stops_decoding(tiny_store):
 @pytest.mark.parametrize("system", SYSTEMS)
 def test_bq_policy_runs_episodes_that_pass_the_trace_checker(tiny_store, tmp_path, system):
     for name in ("S-2", "L-1"):
-        sim = Simulation(generate(name, system, 5), BQPolicy(store=tiny_store), seed=5, trace=True)
+        sim = Simulation(generate(name, system, 5), bq(store=tiny_store), seed=5, trace=True)
         summary = sim.run()
         path = tmp_path / f"{name}-{system}.jsonl"
         sim.write_trace(path)
         assert check_trace(path)["z_final"] == summary["z_final"]
-        again = Simulation(generate(name, system, 5), BQPolicy(store=tiny_store), seed=5).run()
+        again = Simulation(generate(name, system, 5), bq(store=tiny_store), seed=5).run()
         assert again["z_final"] == summary["z_final"] and again["makespan_s"] == summary["makespan_s"]
 
 

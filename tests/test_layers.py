@@ -137,7 +137,7 @@ def test_the_checker_names_an_uphill_import(module, source, words):
 def test_downhill_and_own_layer_imports_pass():
     source = "from olsf.simulator.domain import Decision\nfrom olsf.policies import csgh\nfrom . import tote_rules\n"
     assert violations("olsf.policies.r3", source) == []
-    assert violations(REGISTRY, "from olsf.policies.learned.bq import BQPolicy") == []
+    assert violations(REGISTRY, "from olsf.policies.learned.bq import bq") == []
 
 
 def test_only_the_olsf_namespace_is_installed(tmp_path):

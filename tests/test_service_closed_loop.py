@@ -108,7 +108,7 @@ def test_bq_remote_matches_in_process():
     """The learned policy over the service, where its models are in model_store/ (deadline out of the way)."""
     heads = pytest.importorskip("olsf.policies.learned.bq")
     try:
-        local = heads.BQPolicy("hai")
+        local = heads.bq("hai")
     except ValueError as exc:  # heads.store.ModelStoreError: no trained heads for hai yet
         pytest.skip(f"no bq models: {exc}")
     instance = generate("S-3", "hai", 0)

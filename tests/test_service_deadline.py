@@ -24,7 +24,7 @@ def test_model_missing_falls_back(tmp_path):
 
 
 class SlowPolicy:
-    """Takes 0.5 s unless its deadline passes or it is cancelled first; honours both, as BQPolicy does."""
+    """Takes 0.5 s unless its deadline passes or it is cancelled first; honours both, as ``bq`` does."""
 
     name = "slow"
 

@@ -1,14 +1,14 @@
-"""Policy ``bq``: the order, tote and robot heads in sequence, through onnxruntime.
+"""Policy ``bq``: the order, tote and robot heads as choosers of the epoch pipeline.
 
-The epoch loop is C-SGH's (its active order pool, its transfer-first and return/hold
-rules, its task list); the three choices that C-SGH makes with hand-set scores are made by
-the learned heads instead, each on the remaining subproblem that the shared feature
-module builds from the decision draft:
+The pipeline (:mod:`olsf.policies.pipeline`: C-SGH's active order pool, task list and
+values) is shared with ``csgh``; three of its four choosers are learned heads here, each
+deciding on the remaining subproblem that the shared feature module builds from the draft,
+and the hold chooser is C-SGH's rule:
 
 * order head: for each station with free slots (by id), which pool order fills the next
   slot (a free slot is never left idle while orders wait);
 * tote head: for each uncovered SKU demand, which stored tote to fetch (a spare tote at
-  another station still goes first, as in C-SGH);
+  another station that covers the demand still goes first, as in C-SGH);
 * robot head: the idle robots' next trips over the task list, stop by stop, the robot with
   the earliest clock first, up to ``capacity`` pickups each (one trip per epoch, so that
   robots freed soon can take the rest).
@@ -22,120 +22,128 @@ from pathlib import Path
 import numpy as np
 
 from olsf.features import NO_ACTION
-from olsf.features.online import (
-    LiveMove,
-    order_subproblem,
-    robot_subproblem,
-    tote_subproblem,
-    waiting_demand,
-)
-from olsf.policies.csgh import CSGHPolicy
+from olsf.features.online import LiveMove, order_subproblem, robot_subproblem, tote_subproblem, waiting_demand
+from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.policies.csgh_params import CSGHParams
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.onnx_head import OnnxHead
-from olsf.simulator.domain import Decision, Instance, Stop
-from olsf.simulator.draft import DecisionDraft
-from olsf.simulator.state import StationState, WarehouseState
+from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
+from olsf.simulator.domain import Instance, Stop
+from olsf.simulator.state import ToteState
 
 STAGES = ("order", "tote", "robot")
 TOTE_MEMO_SIZE = 65_536
 
 
-class BQPolicy(CSGHPolicy):
-    name = "bq"
+class Heads:
+    """The three ONNX heads of one system, shared by the learned choosers of a policy."""
 
     def __init__(self, system: str | None = None, store: str | Path = DEFAULT_STORE, intra_op_threads: int = 1):
-        super().__init__()
         self.store, self.threads = store, intra_op_threads
         self.models: dict[str, OnnxHead] = {}
         self.system: str | None = None
-        self.last_timing: dict[str, float] = {}
-        self._deadline: float | None = None
-        self._tote_memo: dict[tuple, object] = {}
         if system is not None:
-            self._load(system)
+            self.load(system)
 
-    def _load(self, system: str) -> None:
+    def load(self, system: str) -> None:
         if system != self.system:
             self.models = {s: OnnxHead.load(self.store, system, s, intra_op_threads=self.threads) for s in STAGES}
             self.system = system
-
-    def reset(self, instance: Instance, seed: int) -> None:
-        super().reset(instance, seed)
-        self._tote_memo = {}
-        self._load(instance.system)
 
     def cancel(self) -> None:
         for model in self.models.values():
             model.cancel()
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
-        self._deadline = deadline
-        self.last_timing = dict.fromkeys(STAGES, 0.0)
-        return super().decide(state)
-
-    def _choose(self, stage: str, sub) -> object:
-        """One step of a head on ``sub``: the key of the chosen row."""
+    def choose(self, stage: str, sub, epoch: Epoch) -> object:
+        """One step of a head on ``sub``: the key of the chosen row (timed into ``epoch.timing``)."""
         obs = sub.observe(self.models[stage].k)
         valid = np.flatnonzero(obs.mask)
         if len(valid) == 1:
             return obs.keys[valid[0]]
         started = time.perf_counter()
-        logp = self.models[stage].log_probs(obs, self._deadline)
-        self.last_timing[stage] += time.perf_counter() - started
+        logp = self.models[stage].log_probs(obs, epoch.deadline)
+        epoch.timing[stage] += time.perf_counter() - started
         return obs.keys[int(np.argmax(logp))]
 
-    # ---------------------------------------------------------- order head
 
-    def _open_orders(self, draft: DecisionDraft, pool: list) -> list:
-        state = draft.state
-        free = [s for s in sorted(state.stations.values(), key=lambda s: s.id) if draft.free_slots(s) > 0]
+class _Learned:
+    def __init__(self, heads: Heads):
+        self.heads = heads
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self.heads.load(instance.system)
+
+    def cancel(self) -> None:
+        self.heads.cancel()
+
+
+class HeadOrder(_Learned):
+    stage = "order"
+
+    def open_orders(self, epoch: Epoch) -> None:
+        draft, pool = epoch.draft, epoch.pool
+        free = [s for s in sorted(draft.state.stations.values(), key=lambda s: s.id) if draft.free_slots(s) > 0]
         for k, station in enumerate(free):
             if not pool:
                 break
             by_id = {o.id: o for o in pool}
             sub = order_subproblem(draft, station, pool, [draft.free_slots(s) for s in free[k + 1 :]])
             while sub.slots_left > 0 and not sub.done:
-                key = self._choose("order", sub)
+                key = self.heads.choose("order", sub, epoch)
                 if key == NO_ACTION:
                     break
                 sub.apply(key)
                 draft.open(key, station.id)
                 pool.remove(by_id[key])
-        return pool
 
-    # ----------------------------------------------------------- tote head
 
-    def _pick_tote(self, draft, station: StationState, sku: str, gap: int, spare, used):
-        state = draft.state
-        for tote in spare:  # C-SGH's rule: a spare tote elsewhere that covers the gap goes first
-            if tote.id not in used and tote.station != station.id and tote.qty >= gap:
-                return tote
-        candidates = [tid for tid in draft.available(sku) if tid not in used]
-        if not candidates:
+class HeadTote(_Learned):
+    stage = "tote"
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        self._memo: dict[tuple, object] = {}
+        self._epoch: Epoch | None = None
+
+    def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
+        transfer = covering_transfer(demand)
+        if transfer is not None:
+            return transfer
+        if not demand.stored:
             return None
+        state = epoch.state
+        if self._epoch is not epoch:  # the waiting orders' demand, once per epoch
+            self._epoch, self._waiting = epoch, waiting_demand(epoch.draft)
+        later = self._waiting.get(demand.sku, 0)
         # The head is a pure function of this subproblem, and an unserved demand asks the
         # same question epoch after epoch until a robot is free: remember the answers.
-        later = self._waiting.get(sku, 0)
-        memo_key = (station.id, sku, gap, later, tuple((tid, state.totes[tid].qty) for tid in candidates))
-        key = self._tote_memo.get(memo_key)
+        candidates = list(demand.stored)
+        memo_key = (
+            demand.station.id,
+            demand.sku,
+            demand.gap,
+            later,
+            tuple((t, state.totes[t].qty) for t in candidates),
+        )
+        key = self._memo.get(memo_key)
         if key is None:
-            key = self._choose("tote", tote_subproblem(draft, station, sku, gap, candidates, later))
-            if len(self._tote_memo) >= TOTE_MEMO_SIZE:
-                self._tote_memo.clear()
-            self._tote_memo[memo_key] = key
+            sub = tote_subproblem(epoch.draft, demand.station, demand.sku, demand.gap, candidates, later)
+            key = self.heads.choose("tote", sub, epoch)
+            if len(self._memo) >= TOTE_MEMO_SIZE:
+                self._memo.clear()
+            self._memo[memo_key] = key
         return None if key == NO_ACTION else state.totes[key]
 
-    def _tasks(self, draft: DecisionDraft, pool_demand: dict[str, int]):
-        self._waiting = waiting_demand(draft)
-        return super()._tasks(draft, pool_demand)
 
-    # ---------------------------------------------------------- robot head
+class HeadRobot(_Learned):
+    stage = "robot"
 
-    def _assign(self, draft: DecisionDraft, robots: list[str], tasks: list) -> None:
+    def assign(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
+        draft = epoch.draft
         online = [LiveMove(draft.state, t.tote, t.dest, existing=t.existing) for t in tasks]
         sub = robot_subproblem(draft, robots, online)
         while not sub.done:
-            sub.apply(self._choose("robot", sub))
+            sub.apply(self.heads.choose("robot", sub, epoch))
         for rid, route in sub.routes.items():
             if not route:
                 continue
@@ -149,3 +157,28 @@ class BQPolicy(CSGHPolicy):
                 for a, i in route
             ]
             draft.plan(rid, stops)
+
+
+def bq(
+    system: str | None = None,
+    *,
+    store: str | Path = DEFAULT_STORE,
+    intra_op_threads: int = 1,
+    stages: tuple[str, ...] = STAGES,
+    params: CSGHParams | None = None,
+    name: str = "bq",
+) -> EpochPipeline:
+    """The learned heads for ``stages`` (all three by default), C-SGH's choosers for the rest.
+
+    ``system`` given, the heads load now (a missing model fails here); else at ``reset``.
+    """
+    params = params or CSGHParams()
+    heads = Heads(system, store, intra_op_threads)
+    return EpochPipeline(
+        name,
+        order=HeadOrder(heads) if "order" in stages else CSGHOrder(params),
+        tote=HeadTote(heads) if "tote" in stages else CSGHTote(params),
+        hold=CSGHHold(params),
+        robot=HeadRobot(heads) if "robot" in stages else CSGHRobot(params),
+        params=params,
+    )

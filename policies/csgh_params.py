@@ -1,0 +1,29 @@
+"""C-SGH's parameters, and the named settings the registry offers.
+
+``CSGHParams()`` is the setting chosen by the first grid search (4 of the parameters, on
+training seeds 1000-1001; docs/baselines.md). It stays available as the preset
+``csgh-v1``, so that earlier tables can be rerun.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True, slots=True)
+class CSGHParams:
+    alpha: float = 1.0  # weight of the batching utility
+    beta: float = 8.0  # weight of robot minutes (only beta / alpha matters to the matching)
+    window: float = 1000  # pending orders in the active pool
+    pool_weight: float = 0.5  # a pool order's share in f_batch next to an open order's
+    transfer_bonus: float = 1.0  # utility of saving a return and a retrieval
+    return_utility: float = 0.5  # base utility of taking an unneeded tote home
+    age_scale_s: float = 600.0  # waiting this long is worth one SKU of affinity
+    priority_weight: float = 0.5  # affinity of one priority level
+    prefer_large: float = 1.0  # 1: fetch the fullest stored tote, 0: the nearest that covers the gap
+    hold_reserve: float = 2  # buffer room a station keeps free while it holds totes
+    hold_share: float = 0.05  # hold an unneeded tote if this share of orders seen so far needs its SKU
+
+
+#: the first grid search's setting (docs/baselines.md), for both systems
+V1 = CSGHParams()

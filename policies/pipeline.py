@@ -1,0 +1,249 @@
+"""One decision epoch as a fixed sequence of stage choosers over one decision draft.
+
+``csgh``, ``bq`` and every mix of their parts are this one pipeline with other choosers;
+no policy subclasses another. An epoch runs, on a :class:`DecisionDraft` of the state:
+
+1. **order**: the active pool (the ``window`` pending orders first in line) and the
+   stations' free slots; the order chooser opens pool orders at stations;
+2. **tote**: when a robot is idle, each station with buffer room, its uncovered SKU
+   demands (most-needed first, up to the room): the tote chooser picks a spare tote at
+   another station (a transfer) or a stored one, or none;
+3. **hold**: every tote no open order needs any more: the hold chooser keeps it at its
+   station (to batch with orders still to come) or it goes home;
+4. **robot**: the idle robots and the task list (this epoch's moves, each with the value
+   C-SGH's matching weighs, and the moves decided earlier that wait for a robot): the robot
+   chooser gives robots routes.
+
+The task values (``f_batch`` of the paper's Appendix A, a transfer's bonus, a return's
+utility and station pressure) are part of the pipeline, with C-SGH's parameters, so every
+robot chooser sees the same list. Choosers keep no state between epochs except what they
+say they do (a head's answers, memoised); the SKU popularity over the orders seen so far
+is the pipeline's, in :class:`Epoch`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+from olsf.policies.csgh_params import CSGHParams
+from olsf.simulator.domain import STORAGE, Decision, Instance, Point
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.physics import manhattan_m
+from olsf.simulator.policy_protocol import Cancellable
+from olsf.simulator.routing import place_time_s
+from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState, fcfs_key
+
+
+@dataclass(slots=True)
+class ScoredMove:
+    """A tote move as a robot-stage task, with the utility C-SGH's matching weighs."""
+
+    tote: ToteState
+    dest: str  # station id or STORAGE
+    value: float  # alpha-free utility (f_batch, bonuses)
+    origin: Point
+    dest_point: Point
+    work_s: float  # origin handling + travel to destination + destination handling
+    existing: bool = False  # a move decided earlier that waits for a robot
+
+
+class SkuPopularity:
+    """How many of the orders seen so far (arrived) needed each SKU."""
+
+    def __init__(self) -> None:
+        self.seen: set[str] = set()
+        self.orders: dict[str, int] = {}
+
+    def observe(self, state: WarehouseState) -> None:
+        for oid in state.pending:
+            if oid not in self.seen:
+                self.seen.add(oid)
+                for line in state.orders[oid].order.lines:
+                    self.orders[line.sku] = self.orders.get(line.sku, 0) + 1
+
+    def share_at_least(self, sku: str, share: float) -> bool:
+        return self.orders.get(sku, 0) >= share * max(len(self.seen), 1)
+
+
+@dataclass
+class Epoch:
+    """What the stages of one epoch share."""
+
+    draft: DecisionDraft
+    pool: list[OrderState]  # the active pool; the order stage removes what it opens
+    popularity: SkuPopularity
+    deadline: float | None = None  # time.monotonic() by which the decision is due
+    pool_demand: dict[str, int] = field(default_factory=dict)  # SKU -> pool orders needing it, after the order stage
+    timing: dict[str, float] = field(default_factory=dict)  # seconds per stage spent in learned heads
+
+    @property
+    def state(self) -> WarehouseState:
+        return self.draft.state
+
+
+@dataclass(frozen=True, slots=True)
+class Demand:
+    """One uncovered (station, SKU) demand the tote stage serves."""
+
+    station: StationState
+    sku: str
+    gap: int  # units the station's open orders still lack
+    transfers: tuple[ToteState, ...]  # totes of the SKU leaving other stations (or this one), not yet taken
+    stored: tuple[str, ...]  # stored totes of the SKU with units left, not yet taken
+
+
+def covering_transfer(demand: Demand) -> ToteState | None:
+    """C-SGH's first rule: a spare tote at another station that covers the gap (a transfer
+    saves a return and a retrieval)."""
+    for tote in demand.transfers:
+        if tote.station != demand.station.id and tote.qty >= demand.gap:
+            return tote
+    return None
+
+
+class Chooser(Protocol):
+    def reset(self, instance: Instance, seed: int) -> None: ...
+
+
+class OrderChooser(Chooser, Protocol):
+    def open_orders(self, epoch: Epoch) -> None:
+        """Open pool orders at stations with free slots (``draft.open``), removing them from ``epoch.pool``."""
+
+
+class ToteChooser(Chooser, Protocol):
+    def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
+        """The tote to send to ``demand.station`` (a transfer or a stored tote), or None."""
+
+
+class HoldChooser(Chooser, Protocol):
+    def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
+        """True: ``tote``, needed by no open order, stays at ``station``; False: it goes home."""
+
+
+class RobotChooser(Chooser, Protocol):
+    def assign(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
+        """Give idle ``robots`` routes over ``tasks`` (``draft.move`` for new moves, ``draft.plan``)."""
+
+
+@runtime_checkable
+class TimedChooser(Protocol):
+    #: the stage whose time this chooser adds to ``Epoch.timing`` (a learned head)
+    stage: str
+
+
+class EpochPipeline:
+    """A policy assembled from four stage choosers (module docstring)."""
+
+    def __init__(
+        self,
+        name: str,
+        *,
+        order: OrderChooser,
+        tote: ToteChooser,
+        hold: HoldChooser,
+        robot: RobotChooser,
+        params: CSGHParams | None = None,
+    ):
+        self.name = name
+        self.order, self.tote, self.hold, self.robot = order, tote, hold, robot
+        self.params = params or CSGHParams()
+        self.last_timing: Mapping[str, float] = {}
+        self._popularity = SkuPopularity()
+
+    @property
+    def choosers(self) -> tuple[Chooser, ...]:
+        return (self.order, self.tote, self.hold, self.robot)
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self._popularity = SkuPopularity()
+        for chooser in self.choosers:
+            chooser.reset(instance, seed)
+
+    def cancel(self) -> None:
+        """Stop a learned chooser's run in flight (thread-safe)."""
+        for chooser in self.choosers:
+            if isinstance(chooser, Cancellable):
+                chooser.cancel()
+
+    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+        self._popularity.observe(state)
+        draft = DecisionDraft(state)
+        pool = sorted(draft.pending_orders(), key=fcfs_key)[: int(self.params.window)]
+        epoch = Epoch(draft, pool, self._popularity, deadline)
+        epoch.timing = {c.stage: 0.0 for c in self.choosers if isinstance(c, TimedChooser)}
+        self.order.open_orders(epoch)
+        for order in epoch.pool:
+            for sku in order.remaining:
+                epoch.pool_demand[sku] = epoch.pool_demand.get(sku, 0) + 1
+        robots = draft.idle_robots()
+        if robots:  # totes are sent only when a robot can start now; later epochs see fresher demand
+            tasks = self._tasks(epoch)
+            if tasks:
+                self.robot.assign(epoch, robots, tasks)
+        self.last_timing = epoch.timing
+        return draft.decision()
+
+    # ------------------------------------------------------------ tote and hold stages
+
+    def _tasks(self, epoch: Epoch) -> list[ScoredMove]:
+        p = self.params
+        draft, state = epoch.draft, epoch.state
+        spare: dict[str, list[ToteState]] = {}
+        for station in state.stations.values():
+            for tote in draft.leaving_candidates(station):
+                spare.setdefault(tote.sku, []).append(tote)
+        used: set[str] = set()
+        tasks: list[ScoredMove] = []
+        for station in state.stations.values():
+            room = draft.buffer_room(station)
+            if room <= 0:
+                continue
+            open_counts = _open_counts(draft, station)
+            needs = sorted(draft.uncovered(station).items(), key=lambda kv: (-open_counts.get(kv[0], 0), kv[0]))
+            for sku, gap in needs[:room]:
+                f_batch = open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0)
+                demand = Demand(
+                    station,
+                    sku,
+                    gap,
+                    tuple(t for t in spare.get(sku, ()) if t.id not in used),
+                    tuple(t for t in draft.available(sku) if t not in used),
+                )
+                tote = self.tote.pick(epoch, demand)
+                if tote is None:
+                    continue
+                used.add(tote.id)
+                bonus = p.transfer_bonus if tote.where == "station" else 0.0
+                tasks.append(scored_move(state, tote, station.id, f_batch + bonus))
+        for station in state.stations.values():
+            for tote in draft.leaving_candidates(station):
+                if tote.id in used or self.hold.hold(epoch, station, tote):
+                    continue
+                pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
+                tasks.append(scored_move(state, tote, STORAGE, p.return_utility + pressure))
+        for tid, move in draft.waiting_moves.items():  # moves decided earlier without a robot
+            tasks.append(scored_move(state, state.totes[tid], move.dest, 1.0, existing=True))
+        return tasks
+
+
+def _open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:
+    """SKU -> open orders at ``station`` (this epoch's included) that still need it."""
+    counts: dict[str, int] = {}
+    orders = draft.state.orders
+    ids = list(station.open_orders) + [op.order for op in draft.open_orders if op.station == station.id]
+    for oid in ids:
+        for sku, units in orders[oid].remaining.items():
+            if units > 0:
+                counts[sku] = counts.get(sku, 0) + 1
+    return counts
+
+
+def scored_move(state: WarehouseState, tote: ToteState, dest: str, value: float, existing: bool = False) -> ScoredMove:
+    origin_place = state.place_of(tote)
+    dest_place = tote.home if dest == STORAGE else dest
+    origin, dest_point = state.point_of(origin_place), state.point_of(dest_place)
+    v = state.instance.robot_model.v_floor_mps
+    work = place_time_s(state, origin_place) + manhattan_m(origin, dest_point) / v + place_time_s(state, dest_place)
+    return ScoredMove(tote, dest, value, origin, dest_point, work, existing)

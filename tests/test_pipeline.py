@@ -1,0 +1,90 @@
+"""The epoch pipeline: policies assembled from stage choosers, each part pluggable."""
+
+import pytest
+from trace_checker import check_trace
+
+from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote, csgh
+from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.pipeline import Demand, EpochPipeline
+from olsf.policies.registry import make_policy
+from olsf.simulator.instances import generate
+from olsf.simulator.policy_protocol import Cancellable, Policy, StageTimed
+from olsf.simulator.simulation import Simulation
+
+
+class NeverHold(CSGHHold):
+    def hold(self, epoch, station, tote):
+        return False
+
+
+class RecordingTote(CSGHTote):
+    def __init__(self, params):
+        super().__init__(params)
+        self.demands: list[Demand] = []
+
+    def pick(self, epoch, demand):
+        self.demands.append(demand)
+        return super().pick(epoch, demand)
+
+
+def assembled(**parts) -> EpochPipeline:
+    p = CSGHParams()
+    choosers = {"order": CSGHOrder(p), "tote": CSGHTote(p), "hold": CSGHHold(p), "robot": CSGHRobot(p), **parts}
+    return EpochPipeline("assembled", **choosers, params=p)
+
+
+def run(policy, name="L-2", system="hai", seed=0):
+    sim = Simulation(generate(name, system, seed), policy, seed=seed, trace=True)
+    return sim.run(), sim
+
+
+def trace(sim, path) -> list[str]:
+    sim.write_trace(path)
+    return path.read_text().splitlines()
+
+
+def test_csgh_from_its_parts_is_csgh(tmp_path):
+    """The registry's csgh-v1 and a pipeline assembled from the C-SGH choosers decide alike."""
+    a, sim_a = run(make_policy("csgh-v1"))
+    b, sim_b = run(assembled())
+    assert a["z_final"] == b["z_final"] and a["makespan_s"] == b["makespan_s"]
+    assert trace(sim_a, tmp_path / "a.jsonl")[1:] == trace(sim_b, tmp_path / "b.jsonl")[1:]  # all but the header
+
+
+@pytest.mark.parametrize("system", ["hai", "exotec"])
+def test_a_swapped_hold_chooser_takes_effect_and_stays_feasible(system, tmp_path):
+    base, _ = run(assembled(), system=system)
+    never, sim = run(assembled(hold=NeverHold(CSGHParams())), system=system)
+    assert never != base  # the chooser was used
+    figures = check_trace(trace(sim, tmp_path / "t.jsonl"))
+    assert figures["z_final"] == never["z_final"]
+
+
+def test_the_tote_chooser_sees_untaken_candidates_only():
+    tote = RecordingTote(CSGHParams())
+    run(assembled(tote=tote), name="S-3")
+    assert tote.demands
+    for d in tote.demands:
+        assert d.gap > 0 and d.sku
+        assert all(t.sku == d.sku for t in d.transfers)
+        assert len(set(d.stored)) == len(d.stored)
+
+
+def test_the_pipeline_declares_what_the_service_asks_for():
+    policy = csgh()
+    assert isinstance(policy, Policy) and isinstance(policy, Cancellable) and isinstance(policy, StageTimed)
+    policy.reset(generate("S-1", "hai", 0), 0)
+    policy.cancel()  # no learned chooser: nothing to stop, and no error
+    run(policy, name="S-1")
+    assert policy.last_timing == {}  # only learned heads report stage time
+
+
+def test_cancel_reaches_a_cancellable_chooser():
+    class Stoppable(CSGHRobot):
+        cancelled = 0
+
+        def cancel(self):
+            Stoppable.cancelled += 1
+
+    assembled(robot=Stoppable(CSGHParams())).cancel()
+    assert Stoppable.cancelled == 1
