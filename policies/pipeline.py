@@ -23,7 +23,7 @@ is the pipeline's, in :class:`Epoch`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -128,6 +128,36 @@ class RobotChooser(Chooser, Protocol):
 
 
 @runtime_checkable
+class SteppedChooser(Protocol):
+    """A chooser that does not answer itself: its stage is a sequence of subproblem rows
+    (:mod:`olsf.features.actions`), each answered by whoever drives :meth:`EpochPipeline.run`
+    (the RL env's agent). ``steps`` takes the arguments of the stage's direct method."""
+
+    stage: str
+
+    def steps(self, epoch: Epoch, *args) -> Generator: ...
+
+
+@dataclass(frozen=True, slots=True)
+class Ask:
+    """The pipeline waits for the row an agent chooses on ``sub`` (a features subproblem)."""
+
+    stage: str
+    sub: object
+    epoch: Epoch
+
+
+def _asked(stage: str, epoch: Epoch, steps: Generator) -> Generator[Ask, object, object]:
+    """Forward a stage's steps as :class:`Ask` requests; the steps' return value."""
+    try:
+        sub = next(steps)
+        while True:
+            sub = steps.send((yield Ask(stage, sub, epoch)))
+    except StopIteration as stop:
+        return stop.value
+
+
+@runtime_checkable
 class TimedChooser(Protocol):
     #: the stage whose time this chooser adds to ``Epoch.timing`` (a learned head)
     stage: str
@@ -168,26 +198,43 @@ class EpochPipeline:
                 chooser.cancel()
 
     def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+        run = self.run(state, deadline)
+        try:
+            ask = next(run)
+        except StopIteration as done:
+            return done.value
+        run.close()
+        raise TypeError(f"{self.name}: the {ask.stage} chooser waits for an agent; drive run() instead (the env)")
+
+    def run(self, state: WarehouseState, deadline: float | None = None) -> Generator[Ask, object, Decision]:
+        """One epoch; yields an :class:`Ask` wherever a stepped chooser needs a row chosen
+        and is sent the row's key; returns the decision."""
         self._popularity.observe(state)
         draft = DecisionDraft(state)
         pool = sorted(draft.pending_orders(), key=fcfs_key)[: int(self.params.window)]
         epoch = Epoch(draft, pool, self._popularity, deadline)
         epoch.timing = {c.stage: 0.0 for c in self.choosers if isinstance(c, TimedChooser)}
-        self.order.open_orders(epoch)
+        if isinstance(self.order, SteppedChooser):
+            yield from _asked("order", epoch, self.order.steps(epoch))
+        else:
+            self.order.open_orders(epoch)
         for order in epoch.pool:
             for sku in order.remaining:
                 epoch.pool_demand[sku] = epoch.pool_demand.get(sku, 0) + 1
         robots = draft.idle_robots()
         if robots:  # totes are sent only when a robot can start now; later epochs see fresher demand
-            tasks = self._tasks(epoch)
+            tasks = yield from self._tasks(epoch)
             if tasks:
-                self.robot.assign(epoch, robots, tasks)
+                if isinstance(self.robot, SteppedChooser):
+                    yield from _asked("robot", epoch, self.robot.steps(epoch, robots, tasks))
+                else:
+                    self.robot.assign(epoch, robots, tasks)
         self.last_timing = epoch.timing
         return draft.decision()
 
     # ------------------------------------------------------------ tote and hold stages
 
-    def _tasks(self, epoch: Epoch) -> list[ScoredMove]:
+    def _tasks(self, epoch: Epoch) -> Generator[Ask, object, list[ScoredMove]]:
         p = self.params
         draft, state = epoch.draft, epoch.state
         spare: dict[str, list[ToteState]] = {}
@@ -211,7 +258,10 @@ class EpochPipeline:
                     tuple(t for t in spare.get(sku, ()) if t.id not in used),
                     tuple(t for t in draft.available(sku) if t not in used),
                 )
-                tote = self.tote.pick(epoch, demand)
+                if isinstance(self.tote, SteppedChooser):
+                    tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
+                else:
+                    tote = self.tote.pick(epoch, demand)
                 if tote is None:
                     continue
                 used.add(tote.id)

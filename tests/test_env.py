@@ -1,271 +1,123 @@
-"""The PettingZoo view of the simulator: API contract, determinism, return = -z_final, and
-one encoder: every agent's rows are what :mod:`olsf.features.online` builds for the same draft."""
+"""The PettingZoo view of the simulator: the AEC API contract, the env is the online pipeline
+(the heads' choices give bq's trace), the return is -z_final, determinism, bad actions."""
 
 from __future__ import annotations
-
-import dataclasses
 
 import numpy as np
 import pytest
 
 pytest.importorskip("pettingzoo")
 
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import api_test
 
-from olsf.features.online import (
-    LiveMove,
-    order_subproblem,
-    robot_subproblem,
-    tote_subproblem,
-    waiting_demand,
-)
-from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.instances import generate
-from olsf.simulator.state import fcfs_key
-from olsf.training.env import AGENTS, N_FEATURES, WarehouseParallelEnv, tote_view
+from olsf.simulator.simulation import Simulation
+from olsf.training.env import AGENTS, WarehouseEnv
 
 SYSTEMS = ("hai", "exotec")
 
 
-def greedy(obs) -> dict[str, int]:
-    return {a: 1 if o["action_mask"][1] else 0 for a, o in obs.items()}
+def first_valid(obs, rng=None) -> int:
+    valid = np.flatnonzero(obs["action_mask"])
+    return int(valid[1] if len(valid) > 1 else valid[0])
 
 
-def random_actions(obs, rng: np.random.Generator) -> dict[str, int]:
-    return {a: int(rng.choice(np.flatnonzero(o["action_mask"]))) for a, o in obs.items()}
+def random_valid(obs, rng: np.random.Generator) -> int:
+    return int(rng.choice(np.flatnonzero(obs["action_mask"])))
 
 
-def rows(env: WarehouseParallelEnv, agent: str, o) -> tuple[np.ndarray, np.ndarray]:
-    """The padded observation back as (kind, cont) per row."""
-    table = o["observation"].reshape(env.k + 1, N_FEATURES[agent] + 1)
-    return table[:, 0], table[:, 1:]
+def play(env: WarehouseEnv, choose, seed: int = 0, rng=None) -> dict:
+    """One episode; the sum of rewards one agent received, and what the env saw."""
+    env.reset(seed=seed)
+    total, steps = 0.0, 0
+    for agent in env.agent_iter():
+        obs, _, term, trunc, _ = env.last()
+        if term or trunc:
+            env.step(None)
+            continue
+        assert env.observation_space(agent).contains(obs) and agent == env.ask.stage
+        assert env.state_space.contains(env.state())
+        env.step(choose(obs, rng))
+        total += env.rewards[agent]
+        steps += 1
+    return {"return": total, "steps": steps, "z": env.z, "finished": env.sim.state.finished}
 
 
-def check_views(env: WarehouseParallelEnv, obs) -> None:
-    for agent, o in obs.items():
-        assert env.observation_space(agent).contains(o)
-        mask, n = o["action_mask"], 1 + len(env.candidate_keys(agent))
-        assert mask.any()  # never a fully masked row set
-        assert not mask[n:].any()  # padding is masked
-        if n == 1:
-            assert mask[0] == 1  # nothing to decide: row 0 alone, valid
-        kind, cont = rows(env, agent, o)
-        assert not kind[n:].any() and not cont[n:].any()
-        assert np.isfinite(o["observation"]).all()
-    assert env.state_space.contains(env.state())
-
-
-def first_orders(n: int):
-    """S-1 (hai, seed 0) cut to its first ``n`` orders; one fits the later stations' slots,
-    so the order agent may pass."""
-    instance = generate("S-1", "hai", 0)
-    return dataclasses.replace(instance, orders=instance.orders[:n])
-
-
-def expected(draft: DecisionDraft, agent: str, k: int):
-    """(observation, row keys) of the env's subproblem choice (training/env.py docstring),
-    made here straight from features.online; None where the agent has nothing to decide."""
-    state = draft.state
-    stations = sorted(state.stations.values(), key=lambda s: s.id)
-    if agent == "order":
-        free = [s for s in stations if draft.free_slots(s) > 0]
-        if not free:
-            return None
-        pool = sorted(draft.pending_orders(), key=fcfs_key)
-        obs = order_subproblem(
-            draft, free[0], pool, [draft.free_slots(s) for s in free[1:]], close_allowed=True
-        ).observe(k)
-        return obs, [(oid, free[0].id) for oid in obs.keys[1:]]
-    if agent == "tote":
-        demands = [
-            (s, sku, gap)
-            for s in stations
-            if draft.buffer_room(s) > 0
-            for sku, gap in sorted(draft.uncovered(s).items())
-        ]
-        for station, sku, gap in demands:
-            if draft.available(sku):
-                later = waiting_demand(draft).get(sku, 0)
-                obs = tote_subproblem(draft, station, sku, gap, draft.available(sku), later).observe(k)
-                return obs, [(tid, station.id) for tid in obs.keys[1:]]
-        return None
-    tasks = [LiveMove(state, state.totes[t], m.dest, existing=True) for t, m in draft.waiting_moves.items()]
-    sub = robot_subproblem(draft, draft.idle_robots(), tasks, trip_limit=1)
-    if sub.done:
-        return None
-    obs = sub.observe(k)
-    return obs, [(sub.current.id, tasks[i].tote.id) for _, i in obs.keys[1:]]
+def test_pettingzoo_api():
+    api_test(WarehouseEnv("S-2", "hai"), num_cycles=300)
 
 
 @pytest.mark.parametrize("system", SYSTEMS)
-def test_parallel_api(system):
-    parallel_api_test(WarehouseParallelEnv("S-1", system), num_cycles=200)
-
-
-def test_spaces_are_stable_objects():
-    env = WarehouseParallelEnv("S-1", k_candidates=4)
-    for agent in AGENTS:
-        assert env.observation_space(agent) is env.observation_space(agent)
-        assert env.action_space(agent) is env.action_space(agent)
-        assert env.action_space(agent).n == 5
-        assert env.observation_space(agent)["observation"].shape == (5 * (N_FEATURES[agent] + 1),)
-    env.reset(seed=3)
-    assert env.state().shape == env.state_space.shape
+def test_return_is_minus_z_final(system):
+    out = play(WarehouseEnv("S-4", system), first_valid)
+    assert out["finished"] and out["steps"] > 0
+    assert out["return"] == -out["z"] and out["z"] > 0
 
 
 @pytest.mark.parametrize("system", SYSTEMS)
-def test_rows_are_the_feature_modules(system):
-    """One encoder: the env's kinds, features and masks equal features.online's on the same draft."""
-    env = WarehouseParallelEnv("S-2", system, k_candidates=8)
-    obs, _ = env.reset(seed=2)
-    seen = dict.fromkeys(AGENTS, 0)
-    while env.agents:
-        draft = DecisionDraft(env.sim.state)
-        for agent in AGENTS:
-            want = expected(draft, agent, env.k)
-            assert (want is None) == (env.view(agent).obs is None)
-            if want is None:
-                assert obs[agent]["action_mask"].tolist() == [1] + [0] * env.k
-                continue
-            seen[agent] += 1
-            want_obs, want_keys = want
-            kind, cont = rows(env, agent, obs[agent])
-            n = len(want_obs)
-            np.testing.assert_array_equal(kind[:n], want_obs.kind)
-            np.testing.assert_array_equal(cont[:n], want_obs.cont)
-            np.testing.assert_array_equal(obs[agent]["action_mask"][:n], want_obs.mask)
-            assert env.candidate_keys(agent) == want_keys
-        obs, *_ = env.step(greedy(obs))
-    assert all(seen.values())
+def test_random_valid_actions_keep_the_warehouse_feasible(system):
+    """Every masked-valid action is applied and the simulator's feasibility check accepts
+    every decision; the return still counts each committed move once."""
+    env = WarehouseEnv("S-2", system, max_steps=20_000)
+    out = play(env, random_valid, seed=3, rng=np.random.default_rng(0))
+    assert out["finished"] and out["return"] == -env.moves_committed == -out["z"]
 
 
-@pytest.mark.parametrize("system", SYSTEMS)
-def test_same_seed_same_episode(system):
-    runs = []
-    for _ in range(2):
-        env = WarehouseParallelEnv("S-2", system, max_steps=300)
-        rng = np.random.default_rng(0)
-        obs, _ = env.reset(seed=5)
-        trajectory = [(obs, None)]
-        while env.agents:
-            obs, rewards, *_ = env.step(random_actions(obs, rng))
-            trajectory.append((obs, rewards))
-        runs.append(trajectory)
-    assert len(runs[0]) == len(runs[1])
-    for (obs_a, rew_a), (obs_b, rew_b) in zip(*runs):
-        assert rew_a == rew_b
-        assert obs_a.keys() == obs_b.keys()
-        for agent in obs_a:
-            for key in ("observation", "action_mask"):
-                np.testing.assert_array_equal(obs_a[agent][key], obs_b[agent][key])
+def test_the_env_is_the_online_pipeline(tmp_path):
+    """Driven by the shipped heads' greedy choices, the env makes bq's decisions: same trace."""
+    ort = pytest.importorskip("onnxruntime")  # noqa: F841
+    from olsf.policies.learned.model_store import DEFAULT_STORE
+    from olsf.policies.learned.onnx_head import OnnxHead
+    from olsf.policies.registry import make_policy
+
+    for system in SYSTEMS:
+        heads = {stage: OnnxHead.load(DEFAULT_STORE, system, stage) for stage in AGENTS}
+        env = WarehouseEnv("S-6", system, trace=True)
+
+        def greedy(obs, rng, env=env, heads=heads):
+            o = env.ask.sub.observe(heads[env.ask.stage].k)
+            valid = np.flatnonzero(o.mask)
+            return int(valid[0]) if len(valid) == 1 else int(np.argmax(heads[env.ask.stage].log_probs(o)))
+
+        play(env, greedy, seed=4)
+        env.sim.write_trace(tmp_path / "env.jsonl")
+        sim = Simulation(generate("S-6", system, 4), make_policy("bq", system=system), seed=4, trace=True)
+        sim.run()
+        sim.write_trace(tmp_path / "bq.jsonl")
+        ours, theirs = ((tmp_path / f).read_text().splitlines() for f in ("env.jsonl", "bq.jsonl"))
+        assert ours[1:] == theirs[1:], system  # all but the header (policy name)
 
 
-@pytest.mark.parametrize("system", SYSTEMS)
-def test_greedy_episode_return_is_minus_z_final(system):
-    env = WarehouseParallelEnv("S-2", system)
-    obs, infos = env.reset(seed=0)
-    assert infos["order"]["z"] == 0 and infos["order"]["sim_time"] == 0.0
-    ret, terminated = 0.0, {}
-    while env.agents:
-        check_views(env, obs)
-        obs, rewards, terminated, truncated, infos = env.step(greedy(obs))
-        assert len(set(rewards.values())) == 1  # one team reward
-        ret += rewards["order"]
-    summary = env.sim.summary()
-    assert all(terminated.values()) and not any(truncated.values())
-    assert ret == -summary["z_final"] == -infos["robot"]["z"]
-    assert summary["orders_done"] == summary["orders"]
-    assert env.sim.state.finished and env.agents == []
+def test_same_seed_same_episode(tmp_path):
+    traces = []
+    for run in range(2):
+        env = WarehouseEnv("S-3", "exotec", trace=True)
+        play(env, random_valid, seed=1, rng=np.random.default_rng(7))
+        env.sim.write_trace(tmp_path / f"{run}.jsonl")
+        traces.append((tmp_path / f"{run}.jsonl").read_bytes())
+    assert traces[0] == traces[1]
 
 
-@pytest.mark.parametrize("system", SYSTEMS)
-def test_random_play_keeps_mask_and_spaces(system):
-    env = WarehouseParallelEnv("S-1", system)
-    rng = np.random.default_rng(1)
-    for seed in range(3):
-        obs, _ = env.reset(seed=seed)
-        ret = 0.0
-        while env.agents:
-            check_views(env, obs)
-            obs, rewards, terminated, *_ = env.step(random_actions(obs, rng))
-            ret += rewards["order"]
-        assert all(terminated.values())  # the return rule lets every episode finish
-        assert ret == -env.sim.summary()["z_final"]
-
-
-def test_all_no_action_on_an_idle_warehouse_truncates():
-    env = WarehouseParallelEnv(instance=first_orders(1))
-    obs, _ = env.reset(seed=0)  # the order fits another station's slots: the order agent may pass
-    assert all(o["action_mask"][0] == 1 for o in obs.values())
-    _, _, terminated, truncated, infos = env.step(dict.fromkeys(AGENTS, 0))
-    assert all(truncated.values()) and not any(terminated.values())
-    assert infos["order"]["stalled"] and env.agents == []
-    with pytest.raises(RuntimeError):
-        env.step(dict.fromkeys(AGENTS, 0))
-
-
-def test_max_steps_truncates():
-    env = WarehouseParallelEnv("S-2", max_steps=3)
-    obs, _ = env.reset(seed=0)
-    for _ in range(3):
-        obs, _, terminated, truncated, _ = env.step(greedy(obs))
-    assert all(truncated.values()) and not any(terminated.values()) and env.agents == []
-
-
-def test_masked_action_is_rejected():
-    env = WarehouseParallelEnv("S-1", k_candidates=32)
-    obs, _ = env.reset(seed=0)
-    assert obs["robot"]["action_mask"].tolist() == [1] + [0] * 32  # no move waits for a robot yet
-    with pytest.raises(ValueError, match="robot"):
-        env.step({"order": 1, "tote": 0, "robot": 1})
-    assert obs["order"]["action_mask"][0] == 0  # all ten orders do not fit the later stations' slots
-    with pytest.raises(ValueError, match="order"):
-        env.step(dict.fromkeys(AGENTS, 0))
-
-
-def test_explicit_instance_is_used():
-    instance = generate("S-1", "exotec", 7)
-    env = WarehouseParallelEnv("S-9", "hai", instance=instance)
-    env.reset(seed=1)
-    assert env.sim.instance is instance
-
-
-def test_one_step_applies_order_tote_robot_into_one_decision():
-    env = WarehouseParallelEnv(instance=first_orders(1))
+def test_a_masked_action_is_an_error():
+    env = WarehouseEnv("S-1", "hai")
     env.reset(seed=0)
-    [(order, station)] = env.candidate_keys("order")
-    assert env.candidate_keys("tote") == []  # nothing is open yet, no tote is needed
-    env.step({"order": 1, "tote": 0, "robot": 0})
-    state = env.sim.state
-    assert state.orders[order].status == "open" and state.orders[order].station == station
-    assert state.now == 0.0  # someone acted: still the same epoch
-    tote, dest = env.candidate_keys("tote")[0]
-    assert dest == station and state.totes[tote].where == "storage"
-    env.step({"order": 0, "tote": 1, "robot": 0})
-    assert state.totes[tote].move.dest == dest
-    robot, moved = env.candidate_keys("robot")[0]
-    assert moved == tote and robot == min(state.idle_robots)  # the first idle robot by id
-    env.step({"order": 0, "tote": 1 if env.candidate_keys("tote") else 0, "robot": 1})
-    assert state.totes[tote].robot == robot and robot not in state.idle_robots
+    mask = env.observe(env.agent_selection)["action_mask"]
+    with pytest.raises(ValueError, match="not valid"):
+        env.step(int(np.flatnonzero(mask == 0)[0]))
 
 
-def test_tote_choice_invalidated_by_the_order_choice_is_no_action():
-    """The order opened in the same step puts a new demand first: the tote choice is dropped."""
-    env = WarehouseParallelEnv("S-3")
-    obs, _ = env.reset(seed=0)
-    state = env.sim.state
-    while env.agents:
-        for i, (oid, sid) in enumerate(env.candidate_keys("order")):
-            if not obs["order"]["action_mask"][i + 1]:
-                continue
-            draft = DecisionDraft(state)
-            draft.open(oid, sid)
-            after = tote_view(draft, env.k).valid()
-            for j, (tid, dest) in enumerate(env.candidate_keys("tote")):
-                if (tid, dest) not in after:
-                    env.step({"order": i + 1, "tote": j + 1, "robot": 0})
-                    assert state.orders[oid].status == "open"
-                    assert state.totes[tid].move is None and state.totes[tid].where == "storage"
-                    return
-        obs, *_ = env.step(greedy(obs))
-    pytest.fail("no step where an order choice invalidates a tote choice")
+def test_the_critic_state_is_padded_to_the_set_and_sees_no_order_early():
+    env = WarehouseEnv("L-1", "hai", max_stations=8, max_robots=12)
+    env.reset(seed=0)
+    state = env.state()
+    assert state.shape == env.state_space.shape
+    instance = generate("L-1", "hai", 0)
+    arrived = sum(o.arrival_s <= env.sim.state.now for o in instance.orders)
+    assert state[2] == len(instance.orders) - arrived  # orders still to come: a count only
+
+
+def test_bad_settings_are_refused():
+    with pytest.raises(ValueError, match="unknown instance set"):
+        WarehouseEnv("X-1")
+    with pytest.raises(ValueError, match="at least 1"):
+        WarehouseEnv("S-1", k={"order": 0})

@@ -1,207 +1,132 @@
-"""The multi-agent RL view of the simulator: a PettingZoo ``ParallelEnv``.
+"""The multi-agent RL view of the simulator: a PettingZoo AEC env that is the epoch pipeline.
 
-Candidates, features and masks come from the one feature-and-mask module
-(:mod:`olsf.features`, through the live-draft builders of :mod:`olsf.features.online`); this module
-only chooses which stage subproblem each agent faces, pads its observation to a fixed
-size and applies the chosen row. Agents, one per decision stage of docs/problem.md section 3:
+An episode runs the simulator in external mode. At every decision epoch the env runs the
+same epoch pipeline (:mod:`olsf.policies.pipeline`) that ``bq`` runs online, with the
+learned stages' stepped choosers (:mod:`olsf.policies.learned.rows`) in the order, tote
+and robot places and C-SGH's hold rule; wherever the pipeline asks for a row, the agent of
+that stage acts. So the env steps through exactly the decisions the online policy makes,
+and a policy trained here is the one benchmarked (``tests/test_env.py`` drives the env with
+the shipped heads and gets ``bq``'s trace, byte for byte).
 
-* ``order``: the first station (by id) with a free slot; the order subproblem over the
-  pending orders, first come first served, the later stations' free slots as the later
-  bins (``close_allowed=True``). Row ``i > 0`` opens that order there.
-* ``tote``: the first uncovered (station, SKU) demand (stations by id, with buffer room;
-  SKUs sorted) that a stored tote can serve; the tote subproblem over the stored totes of
-  the SKU, the waiting orders' units as later demand. Row ``i > 0`` sends that tote there.
-  A demand no stored tote serves is skipped: it waits for a return rather than block the
-  demands after it.
-* ``robot``: the moves waiting for a robot as tasks, the idle robots; the robot
-  subproblem with one pickup per route (``trip_limit=1``), whose current robot is the
-  first idle one by id. Row ``i > 0`` gives that robot that tote move.
+* Agents: ``order`` (which pool order fills the next free slot of a station, or no
+  action: the station takes no more now), ``tote`` (which stored tote serves one
+  uncovered demand, or none; a spare tote elsewhere that covers it is C-SGH's rule and
+  needs no agent), ``robot`` (the next stop of the robot with the earliest clock: a pickup
+  up to capacity, a drop, or the end of its trip). Turn-based: ``agent_selection`` is the
+  agent asked; epochs where nobody is asked run by themselves.
+* Observation of the asked agent, for its stage's ``F`` features per row and ``k`` rows
+  (``k`` per stage, by default the feature module's): ``"observation"``, float32 of shape
+  ``((k + 1) * (F + 1),)``, row ``r`` holding ``kind`` then the ``F`` raw features (the
+  model standardises them); ``"action_mask"``, int8 of ``k + 1``. Rows past the
+  subproblem's are zero and masked. ``observe(agent)`` for an agent not asked now returns
+  its last observation. ``ask`` is the current :class:`~olsf.policies.pipeline.Ask`, whose
+  ``sub.observe(k)`` is the unpadded observation.
+* Action: a row index; a masked row is an error (``ValueError``).
+* Reward, shared by the team: at reservation time, minus the tote moves the epoch's
+  decision commits (retrievals, returns, transfers: each becomes exactly one tote
+  journey), given on the step that completes the decision. An episode that finishes has
+  rewards summing to ``-z_final`` exactly.
+* ``state()``: the centralized critic's view, fixed size (:func:`global_state`), padded to
+  ``max_stations`` and ``max_robots``. Actors see only arrived orders (the features
+  module never reads others); the critic also sees how many orders are still to come
+  (not which), the one privileged figure. docs/simulator.md lists the fields.
 
-Returns: after the agents' actions, every step sends home each tote that
-``DecisionDraft.leaving_candidates`` lists (no open order, this step's too, needs it),
-unless it has units of a SKU that orders waiting for a slot need and its station still has
-buffer room (R3's return rule with C-SGH's hold). So tote decisions are deliveries only,
-and every episode can finish.
-
-Row 0 is the stage's "no action", valid where the features module's mask says (the env
-adds no mask rule of its own, so a head trained here learns the module's masks): the order
-agent may pass only where the waiting orders fit the later stations' free slots
-(``close_allowed``), the tote agent never while it has a demand, the robot agent never
-while a move waits for an idle robot (``trip_limit``). An agent with nothing to
-decide sees row 0 alone, valid, with zero features, so no row set is ever fully masked;
-the simulation advances when a step decides nothing.
-
-Observation of an agent whose stage has ``F`` continuous features per row (the stage
-module's ``N_FEATURES``), with ``k = k_candidates``: ``"observation"``, float32 of shape
-``((k + 1) * (F + 1),)``, row ``r`` at ``[r * (F + 1), (r + 1) * (F + 1))`` holding ``kind``
-(0 no action, then the stage's candidate kinds) and the ``F`` raw features (unbounded: the
-model standardises them); ``"action_mask"``, int8 of ``k + 1``. Rows past the subproblem's
-are zero and masked. ``candidate_keys(agent)`` says what rows 1.. mean; ``view(agent).obs``
-is the module's unpadded :class:`~olsf.features.Observation`.
-
-``state()``: :data:`GLOBAL` (raw counts and the time in seconds), then the three padded
-observations in agent order.
-
-Step semantics: one env step is one sub-decision per agent at the current decision epoch.
-The three actions are applied in the order order -> tote -> robot into one draft; each
-choice is first checked against its agent's view recomputed on the draft as the earlier
-agents left it, and a choice no longer among its valid rows (say, the order just opened
-put a new demand first) counts as no action. A masked action is an error
-(``ValueError``). The draft's decision, returns included, is then submitted and the next
-step stays at the same epoch. When the decision is empty, the simulation runs to the next
-epoch. The episode terminates when the warehouse is finished; it is truncated at
-``max_steps``, or when nothing was decided while nothing is scheduled (a stall).
-
-Reward: one shared team reward, minus the tote journeys completed during the step, so the
-undiscounted return of an episode is ``-z_final``.
+The episode terminates when the warehouse is finished; it is truncated after
+``max_steps`` agent steps, or when the simulation stalls. ``trace=True`` records the
+simulator's trace (``env.sim.write_trace``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import ClassVar
 
 import gymnasium
 import numpy as np
-from pettingzoo.utils.env import ParallelEnv
+from pettingzoo import AECEnv
 
-from olsf.features import STAGES, Observation
-from olsf.features import order as order_stage
-from olsf.features import robot as robot_stage
-from olsf.features import tote as tote_stage
-from olsf.features.online import (
-    LiveMove,
-    order_subproblem,
-    robot_subproblem,
-    tote_subproblem,
-    waiting_demand,
-)
+from olsf.features import order as order_features
+from olsf.features import robot as robot_features
+from olsf.features import tote as tote_features
+from olsf.policies.csgh import CSGHHold
+from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.learned.rows import OrderRows, RobotRows, ToteRows
+from olsf.policies.pipeline import Ask, EpochPipeline
 from olsf.simulator import instances
-from olsf.simulator.domain import STORAGE, Instance, System
-from olsf.simulator.draft import DecisionDraft
-from olsf.simulator.routing import plan_route
+from olsf.simulator.domain import Instance, System
 from olsf.simulator.simulation import Simulation, Stall
-from olsf.simulator.state import WarehouseState, fcfs_key
+from olsf.simulator.state import WarehouseState
 
-AGENTS = STAGES
-N_FEATURES = {"order": order_stage.N_FEATURES, "tote": tote_stage.N_FEATURES, "robot": robot_stage.N_FEATURES}
-GLOBAL = ("now_s", "pending", "open", "done", "idle_robots", "totes_away", "moves_waiting", "free_slots", "buffer_room")
-
-
-@dataclass(frozen=True, slots=True)
-class View:
-    """One agent's sub-decision on a draft: the features module's observation, if any, and
-    the env's key of each row after row 0: (order, station), (tote, station) or (robot, tote)."""
-
-    obs: Observation | None  # None: nothing to decide
-    keys: tuple = ()
-
-    def valid(self) -> set:
-        return set() if self.obs is None else {key for key, ok in zip(self.keys, self.obs.mask[1:]) if ok}
+AGENTS = ("order", "tote", "robot")
+N_FEATURES = {"order": order_features.N_FEATURES, "tote": tote_features.N_FEATURES, "robot": robot_features.N_FEATURES}
+K_DEFAULTS = {"order": order_features.K_DEFAULT, "tote": tote_features.K_DEFAULT, "robot": robot_features.K_DEFAULT}
+#: the global part of ``state()``, then per station ``STATION_FIELDS``, per robot ``ROBOT_FIELDS``, the asked agent
+GLOBAL_FIELDS = (
+    "now_h", "all_arrived", "orders_to_come", "pending", "pending_lines", "pending_units", "pending_skus",
+    "open", "done", "moves_waiting", "totes_away", "totes_on_robots",
+)  # fmt: skip
+STATION_FIELDS = ("real", "free_slots", "buffer_room", "present", "inbound", "open_orders", "open_units", "uncovered")
+ROBOT_FIELDS = ("real", "x_m", "y_m", "idle", "onboard", "stops_left")
 
 
-def _stations(draft: DecisionDraft):
-    return sorted(draft.state.stations.values(), key=lambda s: s.id)
+def env_pipeline(params: CSGHParams | None = None) -> EpochPipeline:
+    """The pipeline the env runs: the learned stages' rows for the agents, C-SGH's hold rule."""
+    params = params or CSGHParams()
+    return EpochPipeline(
+        "env", order=OrderRows(), tote=ToteRows(), hold=CSGHHold(params), robot=RobotRows(), params=params
+    )
 
 
-def order_view(draft: DecisionDraft, k: int) -> View:
-    free = [s for s in _stations(draft) if draft.free_slots(s) > 0]
-    if not free:
-        return View(None)
-    station, pool = free[0], sorted(draft.pending_orders(), key=fcfs_key)
-    obs = order_subproblem(draft, station, pool, [draft.free_slots(s) for s in free[1:]], close_allowed=True).observe(k)
-    return View(obs, tuple((oid, station.id) for oid in obs.keys[1:]))
-
-
-def tote_view(draft: DecisionDraft, k: int) -> View:
-    later = waiting_demand(draft)
-    for station in _stations(draft):
-        if draft.buffer_room(station) <= 0:
-            continue
-        for sku, gap in sorted(draft.uncovered(station).items()):
-            stored = draft.available(sku)
-            if stored:
-                obs = tote_subproblem(draft, station, sku, gap, stored, later.get(sku, 0)).observe(k)
-                return View(obs, tuple((tid, station.id) for tid in obs.keys[1:]))
-    return View(None)
-
-
-def robot_view(draft: DecisionDraft, k: int) -> View:
-    state = draft.state
-    tasks = [LiveMove(state, state.totes[tid], move.dest, existing=True) for tid, move in draft.waiting_moves.items()]
-    sub = robot_subproblem(draft, draft.idle_robots(), tasks, trip_limit=1)
-    if sub.done:  # no idle robot or no waiting move
-        return View(None)
-    obs = sub.observe(k)
-    return View(
-        obs, tuple((sub.current.id, tasks[i].tote.id) for _, i in obs.keys[1:])
-    )  # pickups only: nothing on board
-
-
-VIEWS = {"order": order_view, "tote": tote_view, "robot": robot_view}
-
-
-def apply_key(agent: str, draft: DecisionDraft, key: tuple[str, str]) -> None:
-    if agent == "order":
-        draft.open(*key)
-    elif agent == "tote":
-        draft.move(*key)
-    else:
-        plan_route(draft, key[0], [key[1]])
-
-
-def send_home(draft: DecisionDraft) -> None:
-    """The env's return rule (module docstring)."""
-    wanted = waiting_demand(draft)
-    for station in _stations(draft):
-        hold = draft.buffer_room(station) > 0
-        for tote in draft.leaving_candidates(station):
-            if not (hold and tote.qty > 0 and wanted.get(tote.sku, 0) > 0):
-                draft.move(tote.id, STORAGE)
-
-
-def pad(view: View, n_features: int, k: int) -> dict[str, np.ndarray]:
-    """A view as the fixed-size PettingZoo observation of the module docstring."""
+def pad(obs, n_features: int, k: int) -> dict[str, np.ndarray]:
+    """A features observation (or None: nothing asked) as the fixed-size PettingZoo observation."""
     rows = np.zeros((k + 1, n_features + 1), dtype=np.float32)
     mask = np.zeros(k + 1, dtype=np.int8)
-    if view.obs is None:
+    if obs is None:
         mask[0] = 1
     else:
-        n = len(view.obs)
-        rows[:n, 0] = view.obs.kind
-        rows[:n, 1:] = view.obs.cont
-        mask[:n] = view.obs.mask
+        n = len(obs)
+        rows[:n, 0] = obs.kind
+        rows[:n, 1:] = obs.cont
+        mask[:n] = obs.mask
     return {"observation": rows.reshape(-1), "action_mask": mask}
 
 
-def global_counts(state: WarehouseState) -> np.ndarray:
-    """The figures named by :data:`GLOBAL`, raw."""
-    stations = list(state.stations.values())
-    return np.array(
-        [
-            state.now,
-            len(state.pending),
-            sum(len(s.open_orders) for s in stations),
-            state.orders_done,
-            len(state.idle_robots),
-            state.totes_away,
-            len(state.unassigned),
-            sum(s.free_slots for s in stations),
-            sum(max(s.buffer_room, 0) for s in stations),
-        ],
-        dtype=np.float32,
-    )
+def global_state(state: WarehouseState, max_stations: int, max_robots: int) -> np.ndarray:
+    """The critic's view (module docstring): global figures, then stations and robots by id, padded."""
+    pending = list(state.pending.values())
+    skus = {sku for o in pending for sku in o.remaining}
+    stations = sorted(state.stations.values(), key=lambda s: s.id)
+    robots = sorted(state.robots.values(), key=lambda r: r.id)
+    head = [
+        state.now / 3600.0,
+        float(state.all_arrived),
+        len(state.orders) - state.orders_arrived,
+        len(pending),
+        sum(len(o.remaining) for o in pending),
+        sum(sum(o.remaining.values()) for o in pending),
+        len(skus),
+        sum(len(s.open_orders) for s in stations),
+        state.orders_done,
+        len(state.unassigned),
+        state.totes_away,
+        sum(len(r.onboard) for r in robots),
+    ]
+    station_rows = np.zeros((max_stations, len(STATION_FIELDS)), np.float32)
+    for i, s in enumerate(stations[:max_stations]):
+        uncovered = state.uncovered(s)
+        station_rows[i] = [1.0, s.free_slots, s.buffer_room, len(s.present), len(s.inbound), len(s.open_orders),
+                           sum(s.need.values()), len(uncovered)]  # fmt: skip
+    robot_rows = np.zeros((max_robots, len(ROBOT_FIELDS)), np.float32)
+    for i, r in enumerate(robots[:max_robots]):
+        robot_rows[i] = [1.0, r.pos[0], r.pos[1], float(r.idle), len(r.onboard), len(r.plan)]
+    return np.concatenate([np.array(head, np.float32), station_rows.ravel(), robot_rows.ravel()])
 
 
 def _unbounded(size: int) -> gymnasium.spaces.Box:
     return gymnasium.spaces.Box(-np.inf, np.inf, (size,), np.float32)  # raw features: the model standardises
 
 
-# ------------------------------------------------------------------ the env
-
-
-class WarehouseParallelEnv(ParallelEnv):
-    metadata: ClassVar[dict] = {"name": "olsf_warehouse_v1", "render_modes": []}
+class WarehouseEnv(AECEnv):
+    metadata: ClassVar[dict] = {"name": "olsf_warehouse_v2", "render_modes": [], "is_parallelizable": False}
 
     def __init__(
         self,
@@ -209,33 +134,47 @@ class WarehouseParallelEnv(ParallelEnv):
         system: System = "hai",
         *,
         instance: Instance | None = None,
-        k_candidates: int = 16,
-        max_steps: int = 5000,
+        k: dict[str, int] | None = None,
+        params: CSGHParams | None = None,
+        max_stations: int | None = None,
+        max_robots: int | None = None,
+        max_steps: int = 100_000,
+        trace: bool = False,
         render_mode: str | None = None,
     ):
+        super().__init__()
         if render_mode is not None:
-            raise ValueError(
-                f"render_mode {render_mode!r} is not supported; render_modes: {self.metadata['render_modes']}"
-            )
-        if k_candidates < 1 or max_steps < 1:
-            raise ValueError("k_candidates and max_steps must be at least 1")
-        self.instance_name = instance_name
-        self.system = system
-        self.fixed_instance = instance
-        self.k = k_candidates
+            raise ValueError(f"render_mode {render_mode!r} is not supported; render_modes: []")
+        self.k = {**K_DEFAULTS, **(k or {})}
+        if min(self.k.values()) < 1 or max_steps < 1:
+            raise ValueError("every k and max_steps must be at least 1")
+        if instance is None and instance_name not in instances.SIZES:
+            raise ValueError(f"unknown instance set {instance_name!r}; known: S-1..S-9, L-1..L-15")
+        self.instance_name, self.system, self.fixed_instance = instance_name, system, instance
+        size = instances.SIZES[instance_name] if instance is None else None
+        self.max_stations = max_stations or (size.stations if size else len(instance.layout.stations))
+        self.max_robots = max_robots or (size.robots if size else len(instance.robots))
+        self.params = params
         self.max_steps = max_steps
+        self.trace = trace
         self.render_mode = render_mode
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
-        rows = k_candidates + 1
-        width = {a: rows * (N_FEATURES[a] + 1) for a in AGENTS}
-        mask_box = gymnasium.spaces.Box(0, 1, (rows,), np.int8)
+        width = {a: (self.k[a] + 1) * (N_FEATURES[a] + 1) for a in AGENTS}
         self.observation_spaces = {
-            a: gymnasium.spaces.Dict({"observation": _unbounded(width[a]), "action_mask": mask_box}) for a in AGENTS
+            a: gymnasium.spaces.Dict(
+                {
+                    "observation": _unbounded(width[a]),
+                    "action_mask": gymnasium.spaces.Box(0, 1, (self.k[a] + 1,), np.int8),
+                }
+            )
+            for a in AGENTS
         }
-        self.action_spaces = {a: gymnasium.spaces.Discrete(rows) for a in AGENTS}
-        self.state_space = _unbounded(len(GLOBAL) + sum(width.values()))
+        self.action_spaces = {a: gymnasium.spaces.Discrete(self.k[a] + 1) for a in AGENTS}
+        n_state = len(GLOBAL_FIELDS) + self.max_stations * len(STATION_FIELDS) + self.max_robots * len(ROBOT_FIELDS)
+        self.state_space = _unbounded(n_state + len(AGENTS))
         self.sim: Simulation | None = None
+        self.ask: Ask | None = None
 
     def observation_space(self, agent: str) -> gymnasium.spaces.Dict:
         return self.observation_spaces[agent]
@@ -245,97 +184,93 @@ class WarehouseParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------ episode
 
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         seed = 0 if seed is None else seed
-        inst = (
-            self.fixed_instance
-            if self.fixed_instance is not None
-            else instances.generate(self.instance_name, self.system, seed)
-        )
-        self.sim = Simulation(inst, None, seed=seed)
-        self._steps = 0
-        self._stalled = False
+        instance = self.fixed_instance or instances.generate(self.instance_name, self.system, seed)
+        self.pipeline = env_pipeline(self.params)
+        self.pipeline.reset(instance, seed)
+        self.sim = Simulation(instance, None, seed=seed, trace=self.trace)
         self.agents = list(self.possible_agents)
-        if not self.sim.next_epoch():  # nothing to decide at all
-            self.agents = []
-        self._observe()
-        return self._observations(), self._infos()
+        self.rewards = dict.fromkeys(self.agents, 0.0)
+        self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
+        self.terminations = dict.fromkeys(self.agents, False)
+        self.truncations = dict.fromkeys(self.agents, False)
+        self.infos = {a: {} for a in self.agents}
+        self._padded = {a: pad(None, N_FEATURES[a], self.k[a]) for a in self.agents}
+        self._run = None
+        self._steps = 0
+        self.moves_committed = 0
+        self.agent_selection = self.agents[0]
+        self._advance(None)
 
-    def step(self, actions: dict[str, int]):
-        if not self.agents:
-            raise RuntimeError("step() after the episode ended; call reset()")
-        chosen = {agent: self._chosen(agent, actions.get(agent, 0)) for agent in AGENTS}
-        z_before = self.z
-        draft = DecisionDraft(self.sim.state)
-        for agent in AGENTS:
-            key = chosen[agent]
-            if key is not None and key in VIEWS[agent](draft, self.k).valid():
-                apply_key(agent, draft, key)
-        send_home(draft)
-        decision = draft.decision()
-        terminated = truncated = False
-        if not decision.empty:
-            self.sim.submit(decision)
-        elif self.sim.idle_without_events:
-            truncated = self._stalled = True
-        else:
-            try:
-                terminated = not self.sim.next_epoch()
-            except Stall:
-                truncated = self._stalled = True
-        self._steps += 1
-        truncated = truncated or (not terminated and self._steps >= self.max_steps)
-        reward = float(z_before - self.z)
-        self._observe()
-        agents = self.agents
-        obs, infos = self._observations(), self._infos()
-        if terminated or truncated:
-            self.agents = []
-        return (
-            obs,
-            dict.fromkeys(agents, reward),
-            dict.fromkeys(agents, terminated),
-            dict.fromkeys(agents, truncated),
-            infos,
-        )
-
-    def _chosen(self, agent: str, action) -> tuple[str, str] | None:
+    def step(self, action) -> None:
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            self._was_dead_step(action)
+            return
         a = int(action)
-        mask = self._padded[agent]["action_mask"]
-        if not self.action_spaces[agent].contains(a) or mask[a] == 0:
-            raise ValueError(f"agent {agent!r}: action {a} is not valid (mask {mask.tolist()})")
-        return None if a == 0 else self._views[agent].keys[a - 1]
+        obs = self._obs
+        if not 0 <= a < len(obs) or not obs.mask[a]:
+            raise ValueError(
+                f"agent {agent!r}: action {a} is not valid (mask {self._padded[agent]['action_mask'].tolist()})"
+            )
+        self._cumulative_rewards[agent] = 0.0
+        self._steps += 1
+        self._advance(obs.keys[a])
+
+    def _advance(self, key) -> None:
+        """Send ``key`` to the pipeline (None: start), run on to the next ask or the episode's end."""
+        self.rewards = dict.fromkeys(self.agents, 0.0)
+        reward, ended, truncated = 0.0, False, False
+        while True:
+            if self._run is None:
+                try:
+                    if not self.sim.next_epoch():
+                        ended = True
+                        break
+                except Stall:
+                    truncated = True
+                    break
+                self._run = self.pipeline.run(self.sim.state)
+                key = None
+            try:
+                self.ask = self._run.send(key)
+                break
+            except StopIteration as done:
+                self._run = None
+                decision = done.value
+                reward -= len(decision.tote_moves)
+                self.moves_committed += len(decision.tote_moves)
+                self.sim.submit(decision)
+        truncated = truncated or (not ended and self._steps >= self.max_steps)
+        for a in self.agents:
+            self.rewards[a] = reward
+            self.infos[a] = {"sim_time": self.sim.state.now, "moves": self.moves_committed, "steps": self._steps}
+        if ended or truncated:
+            self.ask = None
+            self.terminations = dict.fromkeys(self.agents, ended)
+            self.truncations = dict.fromkeys(self.agents, truncated)
+        else:
+            self.agent_selection = self.ask.stage
+            self._obs = self.ask.sub.observe(self.k[self.ask.stage])
+            self._padded[self.ask.stage] = pad(self._obs, N_FEATURES[self.ask.stage], self.k[self.ask.stage])
+        self._accumulate_rewards()
 
     # ------------------------------------------------------------ views
 
-    def candidate_keys(self, agent: str) -> list[tuple[str, str]]:
-        """What actions 1.. mean now: (order, station), (tote, station) or (robot, tote)."""
-        return list(self._views[agent].keys)
+    def observe(self, agent: str) -> dict[str, np.ndarray]:
+        return {name: value.copy() for name, value in self._padded[agent].items()}
 
-    def view(self, agent: str) -> View:
-        """The agent's current view, with the features module's unpadded observation."""
-        return self._views[agent]
+    def state(self) -> np.ndarray:
+        asked = np.zeros(len(AGENTS), np.float32)
+        if self.ask is not None:
+            asked[AGENTS.index(self.ask.stage)] = 1.0
+        return np.concatenate([global_state(self.sim.state, self.max_stations, self.max_robots), asked])
 
     @property
     def z(self) -> int:
         """Tote journeys completed so far."""
         return self.sim.recorder.z
-
-    def _observe(self) -> None:
-        draft = DecisionDraft(self.sim.state)
-        self._views = {agent: VIEWS[agent](draft, self.k) for agent in AGENTS}
-        self._padded = {agent: pad(self._views[agent], N_FEATURES[agent], self.k) for agent in AGENTS}
-        self._global = global_counts(self.sim.state)
-
-    def _observations(self) -> dict[str, dict[str, np.ndarray]]:
-        return {agent: {k: v.copy() for k, v in self._padded[agent].items()} for agent in self.agents}
-
-    def _infos(self) -> dict[str, dict]:
-        info = {"sim_time": self.sim.state.now, "z": self.z, "steps": self._steps, "stalled": self._stalled}
-        return {agent: dict(info) for agent in self.agents}
-
-    def state(self) -> np.ndarray:
-        return np.concatenate([self._global] + [self._padded[a]["observation"] for a in AGENTS])
 
     def render(self) -> None:
         return None

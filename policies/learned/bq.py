@@ -21,14 +21,14 @@ from pathlib import Path
 
 import numpy as np
 
-from olsf.features import NO_ACTION
-from olsf.features.online import LiveMove, order_subproblem, robot_subproblem, tote_subproblem, waiting_demand
+from olsf.features.actions import drive
 from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import CSGHParams
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.onnx_head import OnnxHead
+from olsf.policies.learned.rows import OrderRows, RobotRows, ToteRows
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
-from olsf.simulator.domain import Instance, Stop
+from olsf.simulator.domain import Instance
 from olsf.simulator.state import ToteState
 
 STAGES = ("order", "tote", "robot")
@@ -67,96 +67,66 @@ class Heads:
 
 
 class _Learned:
-    def __init__(self, heads: Heads):
-        self.heads = heads
+    """A stepped chooser (``rows``) whose rows a head chooses."""
+
+    def __init__(self, rows, heads: Heads):
+        self.rows, self.heads, self.stage = rows, heads, rows.stage
 
     def reset(self, instance: Instance, seed: int) -> None:
+        self.rows.reset(instance, seed)
         self.heads.load(instance.system)
 
     def cancel(self) -> None:
         self.heads.cancel()
 
+    def _answered(self, epoch: Epoch, steps):
+        return drive(steps, lambda sub: self.heads.choose(self.stage, sub, epoch))
+
 
 class HeadOrder(_Learned):
-    stage = "order"
+    def __init__(self, heads: Heads):
+        super().__init__(OrderRows(), heads)
 
     def open_orders(self, epoch: Epoch) -> None:
-        draft, pool = epoch.draft, epoch.pool
-        free = [s for s in sorted(draft.state.stations.values(), key=lambda s: s.id) if draft.free_slots(s) > 0]
-        for k, station in enumerate(free):
-            if not pool:
-                break
-            by_id = {o.id: o for o in pool}
-            sub = order_subproblem(draft, station, pool, [draft.free_slots(s) for s in free[k + 1 :]])
-            while sub.slots_left > 0 and not sub.done:
-                key = self.heads.choose("order", sub, epoch)
-                if key == NO_ACTION:
-                    break
-                sub.apply(key)
-                draft.open(key, station.id)
-                pool.remove(by_id[key])
+        self._answered(epoch, self.rows.steps(epoch))
 
 
 class HeadTote(_Learned):
-    stage = "tote"
+    def __init__(self, heads: Heads):
+        super().__init__(ToteRows(), heads)
 
     def reset(self, instance: Instance, seed: int) -> None:
         super().reset(instance, seed)
-        self._memo: dict[tuple, object] = {}
-        self._epoch: Epoch | None = None
+        self._memo: dict[tuple, ToteState | None] = {}
 
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
         transfer = covering_transfer(demand)
-        if transfer is not None:
+        if transfer is not None or not demand.stored:
             return transfer
-        if not demand.stored:
-            return None
-        state = epoch.state
-        if self._epoch is not epoch:  # the waiting orders' demand, once per epoch
-            self._epoch, self._waiting = epoch, waiting_demand(epoch.draft)
-        later = self._waiting.get(demand.sku, 0)
         # The head is a pure function of this subproblem, and an unserved demand asks the
         # same question epoch after epoch until a robot is free: remember the answers.
-        candidates = list(demand.stored)
+        state = epoch.state
+        later = self.rows.later_units(epoch, demand.sku)
         memo_key = (
             demand.station.id,
             demand.sku,
             demand.gap,
             later,
-            tuple((t, state.totes[t].qty) for t in candidates),
+            tuple((t, state.totes[t].qty) for t in demand.stored),
         )
-        key = self._memo.get(memo_key)
-        if key is None:
-            sub = tote_subproblem(epoch.draft, demand.station, demand.sku, demand.gap, candidates, later)
-            key = self.heads.choose("tote", sub, epoch)
+        if memo_key not in self._memo:
             if len(self._memo) >= TOTE_MEMO_SIZE:
                 self._memo.clear()
-            self._memo[memo_key] = key
-        return None if key == NO_ACTION else state.totes[key]
+            self._memo[memo_key] = self._answered(epoch, self.rows.steps(epoch, demand))
+        return self._memo[memo_key]
 
 
 class HeadRobot(_Learned):
-    stage = "robot"
+    def __init__(self, heads: Heads):
+        super().__init__(RobotRows(), heads)
 
     def assign(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
-        draft = epoch.draft
-        online = [LiveMove(draft.state, t.tote, t.dest, existing=t.existing) for t in tasks]
-        sub = robot_subproblem(draft, robots, online)
-        while not sub.done:
-            sub.apply(self.heads.choose("robot", sub, epoch))
-        for rid, route in sub.routes.items():
-            if not route:
-                continue
-            for action, i in route:
-                if action == "P" and not online[i].existing:
-                    draft.move(online[i].tote.id, online[i].dest)
-            stops = [
-                Stop("load", online[i].tote.id, online[i].origin_place)
-                if a == "P"
-                else Stop("unload", online[i].tote.id, online[i].dest_place)
-                for a, i in route
-            ]
-            draft.plan(rid, stops)
+        self._answered(epoch, self.rows.steps(epoch, robots, tasks))
 
 
 def bq(

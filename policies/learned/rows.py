@@ -1,0 +1,65 @@
+"""The learned stages as stepped choosers of the epoch pipeline: rows to be chosen.
+
+Each yields the features module's subproblems (:mod:`olsf.features.actions`) and takes
+the chosen row's key. The ``bq`` choosers answer them with an ONNX head; the RL env
+(:mod:`olsf.training.env`) hands them to its agents, so a policy trained in the env acts
+on exactly the decisions ``bq`` makes online.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+
+from olsf.features.actions import order_steps, robot_steps, tote_steps
+from olsf.features.online import LiveMove, waiting_demand
+from olsf.policies.pipeline import Demand, Epoch, ScoredMove, covering_transfer
+from olsf.simulator.domain import Instance
+from olsf.simulator.state import ToteState
+
+
+class _Rows:
+    def reset(self, instance: Instance, seed: int) -> None:
+        pass
+
+
+class OrderRows(_Rows):
+    """Which pool order fills the next free slot of each station (by id)."""
+
+    stage = "order"
+
+    def steps(self, epoch: Epoch) -> Generator:
+        yield from order_steps(epoch.draft, epoch.pool)
+
+
+class ToteRows(_Rows):
+    """Which stored tote serves a demand; a spare tote elsewhere that covers it goes first (C-SGH's rule)."""
+
+    stage = "tote"
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self._epoch: Epoch | None = None
+
+    def later_units(self, epoch: Epoch, sku: str) -> int:
+        """Units of ``sku`` the orders still waiting for a slot need (computed once per epoch)."""
+        if self._epoch is not epoch:
+            self._epoch, self._waiting = epoch, waiting_demand(epoch.draft)
+        return self._waiting.get(sku, 0)
+
+    def steps(self, epoch: Epoch, demand: Demand) -> Generator[object, object, ToteState | None]:
+        transfer = covering_transfer(demand)
+        if transfer is not None or not demand.stored:
+            return transfer
+        later = self.later_units(epoch, demand.sku)
+        tid = yield from tote_steps(epoch.draft, demand.station, demand.sku, demand.gap, list(demand.stored), later)
+        return None if tid is None else epoch.state.totes[tid]
+
+
+class RobotRows(_Rows):
+    """The idle robots' next trips over the task list, stop by stop, up to capacity."""
+
+    stage = "robot"
+
+    def steps(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> Generator:
+        state = epoch.state
+        online = [LiveMove(state, t.tote, t.dest, existing=t.existing) for t in tasks]
+        yield from robot_steps(epoch.draft, robots, online)
