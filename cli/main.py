@@ -114,11 +114,14 @@ def cmd_bench(args) -> int:
     seeds = range(args.seed_base, args.seed_base + args.seeds)
     if args.time_limit is not None and args.time_limit <= 0:
         raise UsageError("--time-limit must be > 0 seconds")
+    if args.reference is not None and args.reference not in policies:
+        raise UsageError(f"--reference {args.reference!r} is not among --policies ({', '.join(policies)})")
+    reference = args.reference or ("csgh" if "csgh" in policies else policies[-1])
     jobs = [Job(n, s, p, seed, args.time_limit) for s in systems for n in names for seed in seeds for p in policies]
     workers = args.workers or os.cpu_count() or 1
     rows = run_bench(jobs, workers=workers, progress=not args.quiet)
     command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
-    table = write_outputs(rows, Path(args.out), names, systems, policies, command)
+    table = write_outputs(rows, Path(args.out), names, systems, policies, command, reference)
     print(table.read_text())
     print(f"results in {args.out}/ (results.csv, table.md)")
     return 0
@@ -378,6 +381,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")
     p.add_argument(
         "--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)"
+    )
+    p.add_argument(
+        "--reference",
+        default=None,
+        help="policy the others are compared with, paired (default csgh if run, else the last)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench)

@@ -104,13 +104,62 @@ def markdown_table(rows: list[dict], instances: list[str], systems: list[str], p
     return "\n".join(out)
 
 
-def write_outputs(rows: list[dict], out: Path, instances, systems, policies, command: str) -> Path:
+def paired_ratios(rows: list[dict], system: str, policy: str, reference: str) -> dict | None:
+    """``policy`` against ``reference`` over the runs both made (same instance and seed):
+    total-moves ratio, mean per-run ratio with its 95% t-interval, and wins/ties/losses."""
+    import statistics
+
+    from scipy import stats
+
+    z = {(r["instance"], r["seed"], r["policy"]): r["z_final"] for r in rows if r["system"] == system}
+    pairs = [(z[i, s, policy], z[i, s, reference]) for i, s, p in z if p == reference and (i, s, policy) in z]
+    if not pairs:
+        return None
+    ratios = [a / b for a, b in pairs]
+    n = len(ratios)
+    mean = sum(ratios) / n
+    half = float(stats.t.ppf(0.975, n - 1) * statistics.stdev(ratios) / n**0.5) if n > 1 else float("nan")
+    return {
+        "runs": n,
+        "total_ratio": sum(a for a, _ in pairs) / sum(b for _, b in pairs),
+        "mean_ratio": mean,
+        "ci95": (mean - half, mean + half),
+        "wins": sum(a < b for a, b in pairs),
+        "ties": sum(a == b for a, b in pairs),
+        "losses": sum(a > b for a, b in pairs),
+    }
+
+
+def comparison_table(rows: list[dict], systems: list[str], policies: list[str], reference: str) -> str:
+    out = [
+        f"### Tote moves against {reference}, paired by instance and seed\n",
+        "ratio < 1: fewer moves than the reference; the interval is the 95% t-interval of the mean per-run ratio.\n",
+        "| system | policy | runs | total z ratio | mean ratio [95% CI] | wins / ties / losses |",
+        "|---|---|---|---|---|---|",
+    ]
+    for system in systems:
+        for policy in policies:
+            if policy == reference or (c := paired_ratios(rows, system, policy, reference)) is None:
+                continue
+            low, high = c["ci95"]
+            out.append(
+                f"| {system} | {policy} | {c['runs']} | {c['total_ratio']:.4f} | {c['mean_ratio']:.4f} "
+                f"[{low:.4f}, {high:.4f}] | {c['wins']} / {c['ties']} / {c['losses']} |"
+            )
+    return "\n".join(out) + "\n"
+
+
+def write_outputs(
+    rows: list[dict], out: Path, instances, systems, policies, command: str, reference: str | None = None
+) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "results.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         writer.writeheader()
         writer.writerows(sorted(rows, key=lambda r: (r["system"], r["instance"], r["policy"], r["seed"])))
     table = markdown_table(rows, instances, systems, policies)
+    if reference is not None and len(policies) > 1:
+        table += "\n" + comparison_table(rows, systems, policies, reference)
     (out / "table.md").write_text(f"Command: `{command}`\n\n{table}")
     (out / "meta.json").write_text(json.dumps({"command": command, "runs": len(rows)}, indent=2) + "\n")
     _plot(rows, out / "z_final.png", instances, systems, policies)
