@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
 from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
@@ -43,11 +43,14 @@ from olsf.simulator.state import StationState, ToteState
 
 
 class _Params:
-    def __init__(self, params: CSGHParams):
-        self.params = params
+    """A chooser on C-SGH's parameters: one setting, or one per system (chosen at ``reset``)."""
+
+    def __init__(self, preset: Preset):
+        self.preset = preset
+        self.params = preset if isinstance(preset, CSGHParams) else None
 
     def reset(self, instance: Instance, seed: int) -> None:
-        pass
+        self.params = for_system(self.preset, instance.system)
 
 
 class CSGHOrder(_Params):

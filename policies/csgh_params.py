@@ -7,6 +7,7 @@ training seeds 1000-1001; docs/baselines.md). It stays available as the preset
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 
@@ -27,3 +28,10 @@ class CSGHParams:
 
 #: the first grid search's setting (docs/baselines.md), for both systems
 V1 = CSGHParams()
+
+#: a setting for every system, or one for all
+Preset = CSGHParams | Mapping[str, CSGHParams]
+
+
+def for_system(preset: Preset, system: str) -> CSGHParams:
+    return preset if isinstance(preset, CSGHParams) else preset[system]

@@ -27,7 +27,7 @@ from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
-from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.simulator.domain import STORAGE, Decision, Instance, Point
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -174,11 +174,12 @@ class EpochPipeline:
         tote: ToteChooser,
         hold: HoldChooser,
         robot: RobotChooser,
-        params: CSGHParams | None = None,
+        params: Preset | None = None,
     ):
         self.name = name
         self.order, self.tote, self.hold, self.robot = order, tote, hold, robot
-        self.params = params or CSGHParams()
+        self.preset = params or CSGHParams()
+        self.params = self.preset if isinstance(self.preset, CSGHParams) else None  # per system: set at reset
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
 
@@ -187,6 +188,7 @@ class EpochPipeline:
         return (self.order, self.tote, self.hold, self.robot)
 
     def reset(self, instance: Instance, seed: int) -> None:
+        self.params = for_system(self.preset, instance.system)
         self._popularity = SkuPopularity()
         for chooser in self.choosers:
             chooser.reset(instance, seed)

@@ -1,0 +1,157 @@
+"""A lookahead probe of the headroom below C-SGH, and a candidate expert for DAgger.
+
+At every decision epoch it asks a few variants of C-SGH (``VARIANTS``: other order and
+hold choosers in the same epoch pipeline) for their decision, and where they differ it
+scores each by rolling the simulation forward to the episode's end with C-SGH deciding,
+on resampled future arrivals, and submits the decision with the fewest tote moves (the
+mean over ``samples`` futures, the same futures for every candidate), leaving C-SGH's own
+only for a mean gain of at least ``margin`` moves (the futures are noisy). It is a one-step
+policy-switching rollout over a small candidate set, so its figure is a lower estimate of
+what a lookahead can find, not a bound.
+
+What the lookahead may know: the state (as every policy), how many orders the shift
+still holds (the order book's size, as a WMS plans it), and nothing of those orders: each
+future order is resampled from the orders that have arrived (their lines, with
+replacement), at times from a Poisson stream at the arrival rate seen so far. The
+instance's true future is never read. It needs the simulator's event list to roll
+forward, so it runs beside a simulation (``run_probe``), not behind the policy interface.
+"""
+
+from __future__ import annotations
+
+import copy
+import heapq
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.policies.csgh_params import CSGHParams, Preset, for_system
+from olsf.policies.pipeline import EpochPipeline
+from olsf.simulator.domain import Decision, Instance, Order
+from olsf.simulator.simulation import Simulation, Stall
+from olsf.simulator.state import OrderState, StationState, ToteState
+
+
+class NeverHold(CSGHHold):
+    """Every tote no open order needs goes home."""
+
+    def hold(self, epoch, station: StationState, tote: ToteState) -> bool:
+        return False
+
+
+class HoldIfRoom(CSGHHold):
+    """Every tote with units left stays while its station has room."""
+
+    def hold(self, epoch, station: StationState, tote: ToteState) -> bool:
+        return station.buffer_room >= 1 and tote.qty > 0
+
+
+class FirstComeOrders(CSGHOrder):
+    """Pool orders in line into free slots, stations by id (no affinity)."""
+
+    def open_orders(self, epoch) -> None:
+        draft = epoch.draft
+        for station in sorted(epoch.state.stations.values(), key=lambda s: s.id):
+            while draft.free_slots(station) > 0 and epoch.pool:
+                draft.open(epoch.pool.pop(0).id, station.id)
+
+
+#: candidate name -> (order chooser, hold chooser); tote and robot choosers are C-SGH's
+VARIANTS: dict[str, tuple[type, type]] = {
+    "csgh": (CSGHOrder, CSGHHold),
+    "never-hold": (CSGHOrder, NeverHold),
+    "hold-if-room": (CSGHOrder, HoldIfRoom),
+    "first-come": (FirstComeOrders, CSGHHold),
+}
+
+
+def variant(name: str, params: CSGHParams) -> EpochPipeline:
+    order, hold = VARIANTS[name]
+    return EpochPipeline(
+        name, order=order(params), tote=CSGHTote(params), hold=hold(params), robot=CSGHRobot(params), params=params
+    )
+
+
+def resample_future(sim: Simulation, rng: np.random.Generator) -> None:
+    """Give every order still to come new lines (from an arrived order) and a new arrival time."""
+    state = sim.state
+    arrived = [o.order for o in state.orders.values() if o.status != "future"]
+    future = [o.id for o in state.orders.values() if o.status == "future"]
+    if not future or not arrived:
+        return
+    now = state.now
+    stream = [o for o in arrived if o.arrival_s > 0]
+    rate = len(stream) / now if stream and now > 0 else len(arrived) / max(now, 60.0)  # orders per second
+    times = now + np.cumsum(rng.exponential(1.0 / rate, len(future)))
+    for oid, t in zip(future, times):
+        like = arrived[int(rng.integers(len(arrived)))]
+        state.orders[oid] = OrderState(Order(oid, float(t), like.priority, like.lines))
+    arrival = {oid: float(t) for oid, t in zip(future, times)}
+    heap = sim.engine._heap  # the arrival events of the copy move to the resampled times
+    sim.engine._heap = [
+        (arrival[args[0]], p, seq, cb, args) if getattr(cb, "__name__", "") == "_arrive" and args[0] in arrival
+        else (t, p, seq, cb, args)
+        for t, p, seq, cb, args in heap
+    ]  # fmt: skip
+    heapq.heapify(sim.engine._heap)
+
+
+def rollout(sim: Simulation, decision: Decision, base: EpochPipeline, rng: np.random.Generator) -> int:
+    """Tote moves to the episode's end after ``decision``, C-SGH deciding, on one resampled future."""
+    shared = {id(sim.instance): sim.instance}  # the instance is immutable: share it
+    ahead = copy.deepcopy(sim, shared)
+    policy = copy.deepcopy(base, shared)
+    resample_future(ahead, rng)
+    ahead.submit(decision)
+    try:
+        while ahead.next_epoch():
+            ahead.submit(policy.decide(ahead.state))
+    except Stall:
+        return 10**9
+    return ahead.recorder.z
+
+
+def run_probe(
+    instance: Instance,
+    *,
+    seed: int = 0,
+    samples: int = 4,
+    margin: float = 0.5,
+    params: Preset | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> dict:
+    """One episode of the probe; the simulator's summary plus what the lookahead did."""
+    p = for_system(params or CSGHParams(), instance.system)
+    candidates = {name: variant(name, p) for name in VARIANTS}
+    for policy in candidates.values():
+        policy.reset(instance, seed)
+    base = candidates["csgh"]
+    sim = Simulation(instance, None, seed=seed)
+    chosen = dict.fromkeys(VARIANTS, 0)
+    rollouts = epoch = 0
+    started = time.perf_counter()
+    while sim.next_epoch():
+        epoch += 1
+        decisions = {name: policy.decide(sim.state) for name, policy in candidates.items()}
+        unique = list(dict.fromkeys(decisions.values()))
+        best = unique[0]
+        if len(unique) > 1:
+            score = dict.fromkeys(unique, 0.0)
+            for k in range(samples):
+                for d in unique:  # the same future for every candidate
+                    score[d] += rollout(sim, d, base, np.random.default_rng([seed, epoch, k]))
+            rollouts += samples * len(unique)
+            other = min(unique[1:], key=lambda d: score[d])  # unique[0] is C-SGH's own decision
+            if score[other] / samples <= score[best] / samples - margin:  # leave C-SGH only for a clear gain
+                best = other
+        chosen[next(name for name, d in decisions.items() if d == best)] += 1
+        sim.submit(best)
+        if progress is not None:
+            progress(sim.state.orders_done / max(len(instance.orders), 1))
+    summary = sim.summary()
+    summary.update(
+        policy="rollout-probe", seed=seed, rollouts=rollouts, chosen=chosen, runtime_s=time.perf_counter() - started
+    )
+    return summary
