@@ -1,21 +1,22 @@
 """Tune every C-SGH parameter for one robot system, on training seeds only.
 
-    python bench/tune_csgh.py --system hai [--random 60] [--local 40] [--top 5] [--seed 0] [--workers 2]
+    python bench/tune_csgh.py --system hai [--passes 2] [--seeds 2] [--check-seeds 3] [--workers 2]
 
-The search, in the unit cube of the parameters below (``SPACE``), seeded:
+Coordinate search from the current defaults (``CSGHParams()``, the ``csgh-v1`` preset):
+for each parameter in turn, its candidate values (``CANDIDATES``, some relative to the
+value it has now) are scored with the others fixed, and the best replaces the incumbent
+if it lowers the score by more than ``--min-gain``; ``--passes`` rounds over all the
+parameters. A point's score is the mean of ``z_final / lb_z`` over the instance sets
+L-2..L-14 and ``--seeds`` training seeds from 10000. The winner and the defaults are then
+scored on ``--check-seeds`` further training seeds (10000 + seeds onwards), which the
+search never used. Benchmarks report seeds 0-4; imitation uses 10000+ of the S sets only.
+``alpha`` stays 1: the matching and the fill step depend on ``beta / alpha`` only.
 
-1. the current defaults and ``--random`` uniform samples;
-2. ``--local`` samples around the best so far, in batches of ``--workers``, the step
-   shrinking as the search goes on (a simple (1+lambda) evolution strategy);
-3. the ``--top`` best re-scored on two more training seeds; the winner is the best mean.
+(A random search with local refinement, one seed a point, was tried first: its winner
+was worse than the defaults on unseen seeds, noise chosen as signal; docs/baselines.md.)
 
-A point's score is the mean of ``z_final / lb_z`` over the instance sets L-2..L-14, one
-episode each, on training seed 10000 (stages 1-2) and 10000-10002 (stage 3). Benchmarks
-report seeds 0-4 and imitation uses 10000+ for S sets only, so no reported episode was
-seen here. ``alpha`` stays 1: the matching and the fill step depend on ``beta / alpha`` only.
-
-Writes ``samples.csv`` (every point, its stage and score) and ``best.json`` (the winner,
-the command, the seeds) to ``--out/<system>/``; docs/baselines.md records the run.
+Writes ``search.csv`` (every point scored) and ``best.json`` (the winner, its check
+against the defaults, the command) to ``--out/<system>/``.
 """
 
 from __future__ import annotations
@@ -23,15 +24,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import math
 import shlex
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-import numpy as np
 from tqdm import tqdm
 
 from olsf.policies.csgh import csgh
@@ -42,18 +41,18 @@ from olsf.simulator.simulation import Simulation
 TRAIN_SETS = expand_names("L-2..L-14")
 SEED_BASE = 10_000
 
-#: parameter -> (kind, low, high); kind "lin", "log", "int" (log-spaced integers), "choice"
-SPACE: dict[str, tuple[str, float, float]] = {
-    "beta": ("log", 0.5, 32.0),
-    "window": ("int", 4, 1000),
-    "pool_weight": ("lin", 0.0, 2.0),
-    "transfer_bonus": ("lin", 0.0, 4.0),
-    "return_utility": ("lin", 0.0, 3.0),
-    "age_scale_s": ("log", 60.0, 7200.0),
-    "priority_weight": ("lin", 0.0, 2.0),
-    "prefer_large": ("choice", 0, 1),
-    "hold_reserve": ("choice", 0, 4),
-    "hold_share": ("lin", 0.0, 0.3),
+#: parameter -> candidate values given its current value ``v`` (the current one is skipped)
+CANDIDATES = {
+    "beta": lambda v: [v / 2, v * 2],
+    "window": lambda v: [16, 64, 256, 1000],
+    "pool_weight": lambda v: [0.0, 0.25, 1.0, 2.0],
+    "transfer_bonus": lambda v: [0.0, 2.0, 4.0],
+    "return_utility": lambda v: [0.0, 1.0, 2.0],
+    "age_scale_s": lambda v: [v / 3, v * 3],
+    "priority_weight": lambda v: [0.0, 1.0],
+    "prefer_large": lambda v: [1.0 - v],
+    "hold_reserve": lambda v: [0, 1, 3],
+    "hold_share": lambda v: [0.0, 0.02, 0.15],
 }
 
 
@@ -61,57 +60,27 @@ SPACE: dict[str, tuple[str, float, float]] = {
 class Args:
     system: str = "hai"
     """robot system to tune for: hai or exotec"""
-    random: int = 60
-    """uniform samples in stage 1"""
-    local: int = 40
-    """samples around the best in stage 2"""
-    top: int = 5
-    """points re-scored on more seeds in stage 3"""
-    seed: int = 0
-    """seed of the search itself"""
+    passes: int = 2
+    """rounds over all parameters"""
+    seeds: int = 2
+    """training seeds per point during the search"""
+    check_seeds: int = 3
+    """further training seeds for the final check against the defaults"""
+    min_gain: float = 0.001
+    """score decrease a change must bring to be taken"""
     workers: int = 2
     """parallel processes"""
     out: str = "runs/tune_csgh"
     """output folder"""
 
 
-def decode(u: np.ndarray) -> dict[str, float]:
-    """A point of the unit cube -> C-SGH parameters."""
-    params = {}
-    for x, (name, (kind, low, high)) in zip(np.clip(u, 0.0, 1.0), SPACE.items()):
-        if kind == "lin":
-            value = low + x * (high - low)
-        elif kind == "log":
-            value = math.exp(math.log(low) + x * (math.log(high) - math.log(low)))
-        elif kind == "int":
-            value = float(round(math.exp(math.log(low) + x * (math.log(high) - math.log(low)))))
-        else:
-            value = float(min(int(low + x * (high - low + 1)), int(high)))
-        params[name] = round(value, 4)
-    return params
-
-
-def encode(params: CSGHParams) -> np.ndarray:
-    """C-SGH parameters -> the unit cube (the inverse of ``decode``, up to rounding)."""
-    u = []
-    for name, (kind, low, high) in SPACE.items():
-        v = getattr(params, name)
-        if kind == "lin":
-            u.append((v - low) / (high - low))
-        elif kind in ("log", "int"):
-            u.append((math.log(min(max(v, low), high)) - math.log(low)) / (math.log(high) - math.log(low)))
-        else:
-            u.append((v - low + 0.5) / (high - low + 1))
-    return np.clip(np.array(u), 0.0, 1.0)
-
-
-def episode(job: tuple[dict, str, str, int]) -> float:
+def episode(job: tuple[CSGHParams, str, str, int]) -> float:
     params, name, system, seed = job
-    summary = Simulation(generate(name, system, seed), csgh(CSGHParams(**params)), seed=seed).run()
+    summary = Simulation(generate(name, system, seed), csgh(params), seed=seed).run()
     return summary["z_final"] / summary["lb_z"]
 
 
-def score(pool: ProcessPoolExecutor, points: list[dict], system: str, seeds: list[int], bar: tqdm) -> list[float]:
+def score(pool, points: list[CSGHParams], system: str, seeds: list[int], bar) -> list[float]:
     """Mean z_final / lb_z of each point over TRAIN_SETS x seeds; the largest sets go first."""
     jobs = [(i, (p, n, system, s)) for i, p in enumerate(points) for n in reversed(TRAIN_SETS) for s in seeds]
     totals = [0.0] * len(points)
@@ -128,60 +97,53 @@ def main() -> None:
     args = Args(**vars(parser.parse_args()))
     if args.system not in ("hai", "exotec"):
         parser.error(f"--system must be hai or exotec, not {args.system!r}")
-    rng = np.random.default_rng(args.seed)
     started = time.perf_counter()
-    defaults = asdict(CSGHParams())
-    base = {k: v for k, v in defaults.items() if k in SPACE}
+    search_seeds = list(range(SEED_BASE, SEED_BASE + args.seeds))
+    check_seeds = list(range(SEED_BASE + args.seeds, SEED_BASE + args.seeds + args.check_seeds))
+    defaults = CSGHParams()
     rows: list[dict] = []
-    total = (1 + args.random + args.local) * len(TRAIN_SETS) + (args.top + 1) * 2 * len(TRAIN_SETS)
-    with ProcessPoolExecutor(args.workers) as pool, tqdm(total=total, desc=f"tune {args.system}", unit="ep") as bar:
-        # stage 1: the defaults and uniform samples
-        cube = [encode(CSGHParams())] + [rng.random(len(SPACE)) for _ in range(args.random)]
-        points = [base] + [decode(u) for u in cube[1:]]
-        for p, u, s in zip(points, cube, score(pool, points, args.system, [SEED_BASE], bar)):
-            rows.append({"stage": "default" if p is base else "random", **p, "score": s, "_u": u})
-        # stage 2: around the best so far, the step shrinking from 0.15 to 0.03 of the range
-        done = 0
-        while done < args.local:
-            best = min(rows, key=lambda r: r["score"])
-            step = 0.15 - 0.12 * done / max(args.local, 1)
-            batch = [np.clip(best["_u"] + rng.normal(0.0, step, len(SPACE)), 0, 1) for _ in range(args.workers)]
-            batch = batch[: args.local - done]
-            points = [decode(u) for u in batch]
-            for p, u, s in zip(points, batch, score(pool, points, args.system, [SEED_BASE], bar)):
-                rows.append({"stage": "local", **p, "score": s, "_u": u})
-            done += len(batch)
-        # stage 3: the best few on two more seeds; their score becomes the 3-seed mean
-        ranked = sorted(rows, key=lambda r: r["score"])[: args.top]
-        if rows[0] not in ranked:  # the defaults too, so that the winner is measured against them alike
-            ranked.append(rows[0])
-        points = [{k: r[k] for k in SPACE} for r in ranked]
-        more = score(pool, points, args.system, [SEED_BASE + 1, SEED_BASE + 2], bar)
-        for r, s in zip(ranked, more):
-            r["score_3_seeds"] = (r["score"] + 2 * s) / 3
-    winner = min(ranked, key=lambda r: r["score_3_seeds"])
+    with ProcessPoolExecutor(args.workers) as pool, tqdm(desc=f"tune {args.system}", unit="ep") as bar:
+        [best_score] = score(pool, [defaults], args.system, search_seeds, bar)
+        best = defaults
+        rows.append({"pass": 0, "changed": "", **asdict(best), "score": best_score, "taken": True})
+        for n in range(1, args.passes + 1):
+            for name, values in CANDIDATES.items():
+                current = getattr(best, name)
+                points = [replace(best, **{name: v}) for v in values(current) if v != current]
+                bar.total = (bar.total or 0) + len(points) * len(TRAIN_SETS) * len(search_seeds)
+                scores = score(pool, points, args.system, search_seeds, bar)
+                top = min(range(len(points)), key=lambda i: scores[i]) if points else None
+                for i, (p, s) in enumerate(zip(points, scores)):
+                    taken = i == top and s < best_score - args.min_gain
+                    rows.append({"pass": n, "changed": name, **asdict(p), "score": s, "taken": taken})
+                if top is not None and scores[top] < best_score - args.min_gain:
+                    best, best_score = points[top], scores[top]
+        check = score(pool, [defaults, best], args.system, check_seeds, bar)
     out = Path(args.out) / args.system
     out.mkdir(parents=True, exist_ok=True)
-    columns = ["stage", *SPACE, "score", "score_3_seeds"]
-    with open(out / "samples.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+    with open(out / "search.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
     result = {
         "system": args.system,
-        "params": {**defaults, **{k: winner[k] for k in SPACE}},
-        "score_3_seeds": round(winner["score_3_seeds"], 5),
-        "default_score_3_seeds": round(rows[0]["score_3_seeds"], 5),
+        "params": asdict(best),
+        "search_score": round(best_score, 5),
+        "default_search_score": round(rows[0]["score"], 5),
+        "check_score": round(check[1], 5),
+        "default_check_score": round(check[0], 5),
         "train_sets": TRAIN_SETS,
-        "seeds": [SEED_BASE, SEED_BASE + 1, SEED_BASE + 2],
+        "search_seeds": search_seeds,
+        "check_seeds": check_seeds,
         "command": "python bench/tune_csgh.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),
         "minutes": round((time.perf_counter() - started) / 60, 1),
     }
     (out / "best.json").write_text(json.dumps(result, indent=2) + "\n")
-    print(f"the top {args.top} and the defaults (stage 'default') on 3 seeds:")
-    for r in sorted(ranked, key=lambda r: r["score_3_seeds"]):
-        print(f"  {r['score_3_seeds']:.4f}  {r['stage']:<8} " + ", ".join(f"{k}={r[k]:g}" for k in SPACE))
-    print(f"winner and samples in {out}/ (best.json, samples.csv)")
+    changed = {k: v for k, v in asdict(best).items() if v != getattr(defaults, k)}
+    print(f"changed from the defaults: {changed}")
+    print(f"search seeds {search_seeds}: {rows[0]['score']:.4f} -> {best_score:.4f}")
+    print(f"check seeds {check_seeds}: defaults {check[0]:.4f}, winner {check[1]:.4f}")
+    print(f"written to {out}/ (best.json, search.csv)")
 
 
 if __name__ == "__main__":
