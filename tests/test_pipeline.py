@@ -12,19 +12,27 @@ from olsf.simulator.policy_protocol import Cancellable, Policy, StageTimed
 from olsf.simulator.simulation import Simulation
 
 
-class NeverHold(CSGHHold):
+class NeverHold:
+    def reset(self, instance, seed):
+        pass
+
     def hold(self, epoch, station, tote):
         return False
 
 
-class RecordingTote(CSGHTote):
+class RecordingTote:
+    """C-SGH's tote chooser, composed, with every demand it was asked about."""
+
     def __init__(self, params):
-        super().__init__(params)
+        self.inner = CSGHTote(params)
         self.demands: list[Demand] = []
+
+    def reset(self, instance, seed):
+        self.inner.reset(instance, seed)
 
     def pick(self, epoch, demand):
         self.demands.append(demand)
-        return super().pick(epoch, demand)
+        return self.inner.pick(epoch, demand)
 
 
 def assembled(**parts) -> EpochPipeline:
@@ -54,7 +62,7 @@ def test_csgh_from_its_parts_is_csgh(tmp_path):
 @pytest.mark.parametrize("system", ["hai", "exotec"])
 def test_a_swapped_hold_chooser_takes_effect_and_stays_feasible(system, tmp_path):
     base, _ = run(assembled(), system=system)
-    never, sim = run(assembled(hold=NeverHold(CSGHParams())), system=system)
+    never, sim = run(assembled(hold=NeverHold()), system=system)
     assert never != base  # the chooser was used
     figures = check_trace(trace(sim, tmp_path / "t.jsonl"))
     assert figures["z_final"] == never["z_final"]
@@ -80,11 +88,14 @@ def test_the_pipeline_declares_what_the_service_asks_for():
 
 
 def test_cancel_reaches_a_cancellable_chooser():
-    class Stoppable(CSGHRobot):
+    class Stoppable:
         cancelled = 0
+
+        def reset(self, instance, seed):
+            pass
 
         def cancel(self):
             Stoppable.cancelled += 1
 
-    assembled(robot=Stoppable(CSGHParams())).cancel()
+    assembled(robot=Stoppable()).cancel()
     assert Stoppable.cancelled == 1

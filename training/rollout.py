@@ -34,21 +34,29 @@ from olsf.simulator.simulation import Simulation, Stall
 from olsf.simulator.state import OrderState, StationState, ToteState
 
 
-class NeverHold(CSGHHold):
+class _Rule:
+    def __init__(self, params: CSGHParams):
+        pass
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        pass
+
+
+class NeverHold(_Rule):
     """Every tote no open order needs goes home."""
 
     def hold(self, epoch, station: StationState, tote: ToteState) -> bool:
         return False
 
 
-class HoldIfRoom(CSGHHold):
+class HoldIfRoom(_Rule):
     """Every tote with units left stays while its station has room."""
 
     def hold(self, epoch, station: StationState, tote: ToteState) -> bool:
         return station.buffer_room >= 1 and tote.qty > 0
 
 
-class FirstComeOrders(CSGHOrder):
+class FirstComeOrders(_Rule):
     """Pool orders in line into free slots, stations by id (no affinity)."""
 
     def open_orders(self, epoch) -> None:
