@@ -159,8 +159,10 @@ def _asked(stage: str, epoch: Epoch, steps: Generator) -> Generator[Ask, object,
 
 @runtime_checkable
 class TimedChooser(Protocol):
-    #: the stage whose time this chooser adds to ``Epoch.timing`` (a learned head)
+    """A chooser that runs learned heads and adds their time to ``Epoch.timing[stage]``."""
+
     stage: str
+    heads: object
 
 
 class EpochPipeline:
