@@ -24,21 +24,23 @@ def test_model_missing_falls_back(tmp_path):
 
 
 class SlowPolicy:
-    """Takes 0.5 s unless its deadline passes or it is cancelled first; honours both, as ``bq`` does."""
+    """Takes 5 s unless it is cancelled first, as ``bq``'s heads are (``terminated`` counts the stops)."""
 
     name = "slow"
 
     def __init__(self):
         self.cancelled = threading.Event()
+        self.terminated = 0
 
     def reset(self, instance, seed):
         pass
 
     def decide(self, state, deadline=None):
-        end = time.monotonic() + 0.5
+        end = time.monotonic() + 5.0
         while time.monotonic() < end:
             if self.cancelled.is_set():
                 self.cancelled.clear()
+                self.terminated += 1
                 raise TimeoutError("run terminated")
             time.sleep(0.001)
         raise AssertionError("the watchdog should have cancelled this run")
@@ -51,13 +53,10 @@ def test_deadline_falls_back_and_cancels_the_run():
     slow = SlowPolicy()
     c = client(Settings(policy="slow", deadline_ms=50), policy_factory=lambda inst: slow)
     register(c)
-    t0 = time.perf_counter()
     body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1", "deadline_ms": 20}).json()
-    elapsed = time.perf_counter() - t0
     assert body["fallback_reason"] == "deadline" and body["policy"]["robot"] == "csgh-fallback"
     assert body["decision"]["robot_plans"]
-    assert elapsed < 0.4  # the run was stopped, not waited for
-    assert body["timing_ms"]["policy"] < 200
+    assert slow.terminated == 1  # the watchdog stopped the run; it was not waited for (a time-free check)
     text = c.get("/metrics").text
     assert 'olsf_fallbacks_total{reason="deadline"} 1.0' in text
     assert 'olsf_assign_duration_seconds_count{policy="csgh-fallback",transport="rest"} 1.0' in text
@@ -153,9 +152,7 @@ def test_runaway_onnx_run_is_terminated():
     policy = EndlessOnnxPolicy()
     c = client(Settings(policy="endless", deadline_ms=30), policy_factory=lambda inst: policy)
     register(c)
-    t0 = time.perf_counter()
-    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
-    assert time.perf_counter() - t0 < 1.0
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()  # endless: returns only if stopped
     assert body["fallback_reason"] == "deadline" and body["policy"]["order"] == "csgh-fallback"
     assert policy.terminated == 1 and body["decision"]["robot_plans"]
     assert 'olsf_fallbacks_total{reason="deadline"} 1.0' in c.get("/metrics").text
@@ -182,7 +179,5 @@ def test_runaway_run_of_a_stage_model_is_terminated():
 
     c = client(Settings(policy="heads", deadline_ms=30), policy_factory=lambda inst: Heads())
     register(c)
-    t0 = time.perf_counter()
-    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
-    assert time.perf_counter() - t0 < 1.0
+    body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()  # endless: returns only if stopped
     assert body["fallback_reason"] == "deadline" and body["policy"]["tote"] == "csgh-fallback"
