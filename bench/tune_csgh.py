@@ -1,6 +1,6 @@
 """Tune every C-SGH parameter for one robot system, on training seeds only.
 
-    python bench/tune_csgh.py --system hai [--passes 2] [--seeds 2] [--check-seeds 3] [--workers 2]
+    python bench/tune_csgh.py --system hai [--passes 1] [--seeds 2] [--check-seeds 3] [--workers 1]
 
 Coordinate search from the current defaults (``CSGHParams()``, the ``csgh-v1`` preset):
 for each parameter in turn, its candidate values (``CANDIDATES``, some relative to the
@@ -36,7 +36,7 @@ from tqdm import tqdm
 from olsf.policies.csgh import csgh
 from olsf.policies.csgh_params import CSGHParams
 from olsf.simulator.instances import expand_names, generate
-from olsf.simulator.simulation import Simulation
+from olsf.simulator.simulation import Simulation, Stall
 
 TRAIN_SETS = expand_names("L-2..L-14")
 SEED_BASE = 10_000
@@ -51,7 +51,7 @@ CANDIDATES = {
     "age_scale_s": lambda v: [v / 3, v * 3],
     "priority_weight": lambda v: [0.0, 1.0],
     "prefer_large": lambda v: [1.0 - v],
-    "hold_reserve": lambda v: [0, 1, 3],
+    "hold_reserve": lambda v: [1, 3],  # 0 acts as 1 (a holding station keeps a place free)
     "hold_share": lambda v: [0.0, 0.02, 0.15],
 }
 
@@ -60,7 +60,7 @@ CANDIDATES = {
 class Args:
     system: str = "hai"
     """robot system to tune for: hai or exotec"""
-    passes: int = 2
+    passes: int = 1
     """rounds over all parameters"""
     seeds: int = 2
     """training seeds per point during the search"""
@@ -68,15 +68,22 @@ class Args:
     """further training seeds for the final check against the defaults"""
     min_gain: float = 0.001
     """score decrease a change must bring to be taken"""
-    workers: int = 2
+    workers: int = 1
     """parallel processes"""
     out: str = "runs/tune_csgh"
     """output folder"""
 
 
+#: the score of an episode that stalls: far above any that finishes, so the point is never taken
+STALLED = 100.0
+
+
 def episode(job: tuple[CSGHParams, str, str, int]) -> float:
     params, name, system, seed = job
-    summary = Simulation(generate(name, system, seed), csgh(params), seed=seed).run()
+    try:
+        summary = Simulation(generate(name, system, seed), csgh(params), seed=seed).run()
+    except Stall:
+        return STALLED
     return summary["z_final"] / summary["lb_z"]
 
 

@@ -109,11 +109,13 @@ class CSGHTote(_Params):
 
 class CSGHHold(_Params):
     """Keep an unneeded tote at its station while there is room and a pool order needs its
-    SKU, or (more orders to come) its SKU is popular among the orders seen so far."""
+    SKU, or (more orders to come) its SKU is popular among the orders seen so far. A station
+    holds only while at least one buffer place stays free, so it can always receive what its
+    open orders lack (with none free, held totes could block it for good)."""
 
     def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
         p = self.params
-        if station.buffer_room < p.hold_reserve or tote.qty <= 0:
+        if station.buffer_room < max(p.hold_reserve, 1) or tote.qty <= 0:
             return False
         if epoch.pool_demand.get(tote.sku, 0) > 0:
             return True

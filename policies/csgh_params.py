@@ -22,7 +22,7 @@ class CSGHParams:
     age_scale_s: float = 600.0  # waiting this long is worth one SKU of affinity
     priority_weight: float = 0.5  # affinity of one priority level
     prefer_large: float = 1.0  # 1: fetch the fullest stored tote, 0: the nearest that covers the gap
-    hold_reserve: float = 2  # buffer room a station keeps free while it holds totes
+    hold_reserve: float = 2  # buffer room a station keeps free while it holds totes (at least 1)
     hold_share: float = 0.05  # hold an unneeded tote if this share of orders seen so far needs its SKU
 
 
