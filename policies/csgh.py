@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from olsf.policies.csgh_params import CSGHParams, Preset, for_system
+from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
 from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
@@ -173,9 +173,10 @@ class CSGHRobot(_Params):
         return extra
 
 
-def csgh(params: CSGHParams | None = None, *, name: str = "csgh") -> EpochPipeline:
-    """C-SGH: the pipeline with its four choosers, all on ``params``."""
-    params = params or CSGHParams()
+def csgh(params: Preset | None = None, *, name: str = "csgh") -> EpochPipeline:
+    """C-SGH: the pipeline with its four choosers, all on ``params`` (default: the tuned
+    setting of the instance's system; ``V1`` for the first one)."""
+    params = params or TUNED
     return EpochPipeline(
         name,
         order=CSGHOrder(params),

@@ -1,8 +1,15 @@
 """C-SGH's parameters, and the named settings the registry offers.
 
 ``CSGHParams()`` is the setting chosen by the first grid search (4 of the parameters, on
-training seeds 1000-1001; docs/baselines.md). It stays available as the preset
-``csgh-v1``, so that earlier tables can be rerun.
+training seeds 1000-1001; docs/baselines.md): the preset ``csgh-v1``, so that earlier
+tables can be rerun. ``TUNED``, the default of ``csgh`` (and so the service's fallback),
+is one setting per system from a coordinate search over all the parameters on training
+seeds 10000-10001 over L-2..L-14, checked on seeds 10002-10004:
+
+    python bench/tune_csgh.py --system hai --workers 1 --out runs/tune_csgh
+    python bench/tune_csgh.py --system exotec --workers 1 --out runs/tune_csgh
+
+(commit 2c696b2; ``runs/tune_csgh/<system>/best.json``, copied to docs/results/).
 """
 
 from __future__ import annotations
@@ -28,6 +35,12 @@ class CSGHParams:
 
 #: the first grid search's setting (docs/baselines.md), for both systems
 V1 = CSGHParams()
+
+#: bench/tune_csgh.py's winners (module docstring); the fields not named are V1's
+TUNED: dict[str, CSGHParams] = {
+    "hai": CSGHParams(beta=16.0, window=64, pool_weight=0.0, transfer_bonus=4.0, hold_reserve=1),
+    "exotec": CSGHParams(beta=4.0, return_utility=0.0, priority_weight=0.0, hold_reserve=1, hold_share=0.02),
+}
 
 #: a setting for every system, or one for all
 Preset = CSGHParams | Mapping[str, CSGHParams]

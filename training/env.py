@@ -48,7 +48,7 @@ from olsf.features import order as order_features
 from olsf.features import robot as robot_features
 from olsf.features import tote as tote_features
 from olsf.policies.csgh import CSGHHold
-from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.rows import OrderRows, RobotRows, ToteRows
 from olsf.policies.pipeline import Ask, EpochPipeline
 from olsf.simulator import instances
@@ -68,9 +68,10 @@ STATION_FIELDS = ("real", "free_slots", "buffer_room", "present", "inbound", "op
 ROBOT_FIELDS = ("real", "x_m", "y_m", "idle", "onboard", "stops_left")
 
 
-def env_pipeline(params: CSGHParams | None = None) -> EpochPipeline:
-    """The pipeline the env runs: the learned stages' rows for the agents, C-SGH's hold rule."""
-    params = params or CSGHParams()
+def env_pipeline(params: Preset | None = None) -> EpochPipeline:
+    """The pipeline the env runs: the learned stages' rows for the agents, C-SGH's hold rule
+    (as ``bq``: C-SGH's tuned setting by default)."""
+    params = params or TUNED
     return EpochPipeline(
         "env", order=OrderRows(), tote=ToteRows(), hold=CSGHHold(params), robot=RobotRows(), params=params
     )
@@ -135,7 +136,7 @@ class WarehouseEnv(AECEnv):
         *,
         instance: Instance | None = None,
         k: dict[str, int] | None = None,
-        params: CSGHParams | None = None,
+        params: Preset | None = None,
         max_stations: int | None = None,
         max_robots: int | None = None,
         max_steps: int = 100_000,

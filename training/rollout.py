@@ -27,7 +27,7 @@ from collections.abc import Callable
 import numpy as np
 
 from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
-from olsf.policies.csgh_params import CSGHParams, Preset, for_system
+from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
 from olsf.policies.pipeline import EpochPipeline
 from olsf.simulator.domain import Decision, Instance, Order
 from olsf.simulator.simulation import Simulation, Stall
@@ -131,7 +131,7 @@ def run_probe(
     progress: Callable[[float], None] | None = None,
 ) -> dict:
     """One episode of the probe; the simulator's summary plus what the lookahead did."""
-    p = for_system(params or CSGHParams(), instance.system)
+    p = for_system(params or TUNED, instance.system)
     candidates = {name: variant(name, p) for name in VARIANTS}
     for policy in candidates.values():
         policy.reset(instance, seed)

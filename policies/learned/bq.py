@@ -23,7 +23,7 @@ import numpy as np
 
 from olsf.features.actions import drive
 from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
-from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.policies.learned.rows import OrderRows, RobotRows, ToteRows
@@ -135,14 +135,15 @@ def bq(
     store: str | Path = DEFAULT_STORE,
     intra_op_threads: int = 1,
     stages: tuple[str, ...] = STAGES,
-    params: CSGHParams | None = None,
+    params: Preset | None = None,
     name: str = "bq",
 ) -> EpochPipeline:
-    """The learned heads for ``stages`` (all three by default), C-SGH's choosers for the rest.
+    """The learned heads for ``stages`` (all three by default), C-SGH's choosers for the rest;
+    the pool, task values and hold rule on ``params`` (default: C-SGH's tuned setting).
 
     ``system`` given, the heads load now (a missing model fails here); else at ``reset``.
     """
-    params = params or CSGHParams()
+    params = params or TUNED
     heads = Heads(system, store, intra_op_threads)
     return EpochPipeline(
         name,
