@@ -309,7 +309,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host", default=None, help="address to listen on (default 127.0.0.1; OLSF_HOST)")
     p.add_argument("--port", type=int, default=None, help="REST port (default 8080; OLSF_PORT)")
     p.add_argument("--grpc-port", type=int, default=None, help="gRPC port (default 50051; OLSF_GRPC_PORT)")
-    p.add_argument("--policy", default=None, help="bq (default), or a simulator policy: csgh, g3, r3 (OLSF_POLICY)")
+    p.add_argument(
+        "--policy", default=None, help="csgh (default: the best measured), bq, csgh-v1, g3, r3 (OLSF_POLICY)"
+    )
     p.add_argument(
         "--redis-url", default=None, help="keep warehouses in Redis (OLSF_REDIS_URL); default: in this process only"
     )

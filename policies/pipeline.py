@@ -165,6 +165,9 @@ class TimedChooser(Protocol):
     heads: object
 
 
+_STAGES = ("order", "tote", "hold", "robot")
+
+
 class EpochPipeline:
     """A policy assembled from four stage choosers (module docstring)."""
 
@@ -184,6 +187,9 @@ class EpochPipeline:
         self.params = self.preset if isinstance(self.preset, CSGHParams) else None  # per system: set at reset
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
+        # protocol checks cost microseconds each: made once here, not per demand
+        self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
+        self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
 
     @property
     def choosers(self) -> tuple[Chooser, ...]:
@@ -217,8 +223,8 @@ class EpochPipeline:
         draft = DecisionDraft(state)
         pool = sorted(draft.pending_orders(), key=fcfs_key)[: int(self.params.window)]
         epoch = Epoch(draft, pool, self._popularity, deadline)
-        epoch.timing = {c.stage: 0.0 for c in self.choosers if isinstance(c, TimedChooser)}
-        if isinstance(self.order, SteppedChooser):
+        epoch.timing = dict.fromkeys(self._timed, 0.0)
+        if self._stepped["order"]:
             yield from _asked("order", epoch, self.order.steps(epoch))
         else:
             self.order.open_orders(epoch)
@@ -229,7 +235,7 @@ class EpochPipeline:
         if robots:  # totes are sent only when a robot can start now; later epochs see fresher demand
             tasks = yield from self._tasks(epoch)
             if tasks:
-                if isinstance(self.robot, SteppedChooser):
+                if self._stepped["robot"]:
                     yield from _asked("robot", epoch, self.robot.steps(epoch, robots, tasks))
                 else:
                     self.robot.assign(epoch, robots, tasks)
@@ -262,7 +268,7 @@ class EpochPipeline:
                     tuple(t for t in spare.get(sku, ()) if t.id not in used),
                     tuple(t for t in draft.available(sku) if t not in used),
                 )
-                if isinstance(self.tote, SteppedChooser):
+                if self._stepped["tote"]:
                     tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
                 else:
                     tote = self.tote.pick(epoch, demand)

@@ -20,7 +20,11 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(8080, ge=0, le=65535, description="REST port (0: any free port)")
     grpc_port: int = Field(50051, ge=0, le=65535, description="gRPC port (0: any free port)")
-    policy: str = Field("bq", min_length=1, description="bq, or a simulator policy by name (csgh, g3, r3)")
+    policy: str = Field(
+        "csgh",
+        min_length=1,
+        description="a policy of the registry: csgh (the best measured, the default), bq, csgh-v1, g3, r3",
+    )
     model_store: str = "model_store"
     intra_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads per model run")
     deadline_ms: float = Field(50.0, gt=0, le=60_000, description="default deadline of one decision, all stages")
