@@ -142,9 +142,10 @@ def comparison_table(rows: list[dict], systems: list[str], policies: list[str], 
             if policy == reference or (c := paired_ratios(rows, system, policy, reference)) is None:
                 continue
             low, high = c["ci95"]
+            interval = f"[{low:.4f}, {high:.4f}]" if c["runs"] > 1 else "(one run: no interval)"
             out.append(
                 f"| {system} | {policy} | {c['runs']} | {c['total_ratio']:.4f} | {c['mean_ratio']:.4f} "
-                f"[{low:.4f}, {high:.4f}] | {c['wins']} / {c['ties']} / {c['losses']} |"
+                f"{interval} | {c['wins']} / {c['ties']} / {c['losses']} |"
             )
     return "\n".join(out) + "\n"
 
