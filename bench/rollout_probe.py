@@ -1,7 +1,7 @@
 """How far below C-SGH can an online policy get here? The rollout probe against C-SGH.
 
     python bench/rollout_probe.py [--instances L-1..L-5] [--systems hai,exotec] [--seeds 1]
-                                  [--samples 4] [--workers 2] [--out runs/rollout_probe]
+                                  [--samples 4] [--oracle] [--workers 2] [--out runs/rollout_probe]
 
 Runs the lookahead probe (:mod:`olsf.training.rollout`) and C-SGH with the same parameters
 on the same episodes (seeds from 0: held out from every tuning and training seed), writes
@@ -24,11 +24,11 @@ from olsf.simulator.simulation import Simulation
 from olsf.training.rollout import VARIANTS, run_probe
 
 
-def job(args: tuple[str, str, int, int]) -> dict:
-    name, system, seed, samples = args
+def job(args: tuple[str, str, int, int, bool]) -> dict:
+    name, system, seed, samples, oracle = args
     instance = generate(name, system, seed)
     base = Simulation(instance, csgh(), seed=seed).run()
-    probe = run_probe(instance, seed=seed, samples=samples)
+    probe = run_probe(instance, seed=seed, samples=samples, oracle=oracle)
     row = {"instance": name, "system": system, "seed": seed, "csgh": base["z_final"], "probe": probe["z_final"]}
     row.update(rollouts=probe["rollouts"], runtime_s=round(probe["runtime_s"], 1))
     row.update({f"chose_{k}": v for k, v in probe["chosen"].items()})
@@ -41,10 +41,15 @@ def main() -> int:
     parser.add_argument("--systems", default="hai,exotec")
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--samples", type=int, default=4, help="resampled futures per candidate (default 4)")
+    parser.add_argument(
+        "--oracle",
+        action="store_true",
+        help="roll forward on the true future (a diagnostic, not a policy); --samples 1",
+    )
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="runs/rollout_probe")
     args = parser.parse_args()
-    jobs = [(n, s, seed, args.samples) for s in args.systems.split(",") for n in expand_names(args.instances)
+    jobs = [(n, s, seed, 1 if args.oracle else args.samples, args.oracle) for s in args.systems.split(",") for n in expand_names(args.instances)
             for seed in range(args.seeds)]  # fmt: skip
     jobs.sort(key=lambda j: -int(j[0].split("-")[1]))  # the largest first
     with ProcessPoolExecutor(args.workers) as pool:

@@ -106,12 +106,16 @@ def resample_future(sim: Simulation, rng: np.random.Generator) -> None:
     heapq.heapify(sim.engine._heap)
 
 
-def rollout(sim: Simulation, decision: Decision, base: EpochPipeline, rng: np.random.Generator) -> int:
-    """Tote moves to the episode's end after ``decision``, C-SGH deciding, on one resampled future."""
+def rollout(
+    sim: Simulation, decision: Decision, base: EpochPipeline, rng: np.random.Generator, *, oracle: bool = False
+) -> int:
+    """Tote moves to the episode's end after ``decision``, C-SGH deciding, on one resampled
+    future (``oracle``: on the instance's true future, a diagnostic no online policy can be)."""
     shared = {id(sim.instance): sim.instance}  # the instance is immutable: share it
     ahead = copy.deepcopy(sim, shared)
     policy = copy.deepcopy(base, shared)
-    resample_future(ahead, rng)
+    if not oracle:
+        resample_future(ahead, rng)
     ahead.submit(decision)
     try:
         while ahead.next_epoch():
@@ -128,9 +132,13 @@ def run_probe(
     samples: int = 4,
     margin: float = 0.5,
     params: Preset | None = None,
+    oracle: bool = False,
     progress: Callable[[float], None] | None = None,
 ) -> dict:
-    """One episode of the probe; the simulator's summary plus what the lookahead did."""
+    """One episode of the probe; the simulator's summary plus what the lookahead did.
+
+    ``oracle`` rolls forward on the instance's true future instead: a diagnostic of how much
+    the candidate set could give with perfect foresight, never a policy."""
     p = for_system(params or TUNED, instance.system)
     candidates = {name: variant(name, p) for name in VARIANTS}
     for policy in candidates.values():
@@ -149,7 +157,7 @@ def run_probe(
             score = dict.fromkeys(unique, 0.0)
             for k in range(samples):
                 for d in unique:  # the same future for every candidate
-                    score[d] += rollout(sim, d, base, np.random.default_rng([seed, epoch, k]))
+                    score[d] += rollout(sim, d, base, np.random.default_rng([seed, epoch, k]), oracle=oracle)
             rollouts += samples * len(unique)
             other = min(unique[1:], key=lambda d: score[d])  # unique[0] is C-SGH's own decision
             if score[other] / samples <= score[best] / samples - margin:  # leave C-SGH only for a clear gain
@@ -160,6 +168,10 @@ def run_probe(
             progress(sim.state.orders_done / max(len(instance.orders), 1))
     summary = sim.summary()
     summary.update(
-        policy="rollout-probe", seed=seed, rollouts=rollouts, chosen=chosen, runtime_s=time.perf_counter() - started
+        policy="rollout-oracle" if oracle else "rollout-probe",
+        seed=seed,
+        rollouts=rollouts,
+        chosen=chosen,
+        runtime_s=time.perf_counter() - started,
     )
     return summary
