@@ -49,8 +49,9 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default="runs/rollout_probe")
     args = parser.parse_args()
-    jobs = [(n, s, seed, 1 if args.oracle else args.samples, args.oracle) for s in args.systems.split(",") for n in expand_names(args.instances)
-            for seed in range(args.seeds)]  # fmt: skip
+    samples = 1 if args.oracle else args.samples  # the true future is one future
+    systems, names = args.systems.split(","), expand_names(args.instances)
+    jobs = [(n, s, seed, samples, args.oracle) for s in systems for n in names for seed in range(args.seeds)]
     jobs.sort(key=lambda j: -int(j[0].split("-")[1]))  # the largest first
     with ProcessPoolExecutor(args.workers) as pool:
         rows = list(tqdm(pool.map(job, jobs), total=len(jobs), desc="probe", unit="ep"))
