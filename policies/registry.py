@@ -66,6 +66,13 @@ def _bq(options: PolicyOptions, system: System | None) -> Policy:
     return bq(system, store=options.model_store, intra_op_threads=options.intra_op_threads)
 
 
+def _bq_v1(options: PolicyOptions, system: System | None) -> Policy:
+    from olsf.policies.csgh_params import V1
+    from olsf.policies.learned.bq import bq
+
+    return bq(system, store=options.model_store, intra_op_threads=options.intra_op_threads, params=V1, name="bq-v1")
+
+
 #: name -> factory(options, system); ``system`` given, a policy loads what it needs now (the
 #: learned heads), so that a missing model fails when the policy is built, not mid-episode.
 REGISTRY: dict[str, Callable[[PolicyOptions, System | None], Policy]] = {
@@ -75,6 +82,7 @@ REGISTRY: dict[str, Callable[[PolicyOptions, System | None], Policy]] = {
     "csgh-v1": _csgh_v1,
     "cpsat-rh": _cpsat_rh,
     "bq": _bq,
+    "bq-v1": _bq_v1,  # the heads on csgh-v1's pipeline parts: the tables made before the re-tuning
 }
 HEURISTICS = ("r3", "g3", "csgh")
 
