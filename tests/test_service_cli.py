@@ -41,6 +41,22 @@ def _get(url: str) -> str:
         return r.read().decode()
 
 
+def _wait_ready(server: subprocess.Popen, port: int) -> None:
+    """Until the server answers ready. A server that exits fails at once, with its stderr; the
+    only clock is a hang guard far above any start-up (10 min), so that a broken build
+    cannot hang CI: not a speed check."""
+    guard = time.monotonic() + 600
+    while time.monotonic() < guard:
+        if server.poll() is not None:
+            raise AssertionError(f"olsf serve exited with {server.returncode}: {server.stderr.read()}")
+        try:
+            if json.loads(_get(f"http://127.0.0.1:{port}/readyz"))["status"] == "ready":
+                return
+        except OSError:
+            time.sleep(0.1)
+    raise AssertionError("olsf serve neither answered nor exited in 10 minutes")
+
+
 def test_serve_simulate_metrics_stop(capsys):
     port, grpc_port = free_port(), free_port()
     server = subprocess.Popen(
@@ -63,14 +79,7 @@ def test_serve_simulate_metrics_stop(capsys):
         preexec_fn=_nice,
     )
     try:
-        deadline = time.monotonic() + 60
-        while True:
-            try:
-                if json.loads(_get(f"http://127.0.0.1:{port}/readyz"))["status"] == "ready":
-                    break
-            except OSError:
-                assert time.monotonic() < deadline and server.poll() is None, "olsf serve did not become ready"
-                time.sleep(0.1)
+        _wait_ready(server, port)
         remote = olsf("simulate", "S-1", "--policy", "remote", "--url", f"http://127.0.0.1:{port}", "--json")
         assert remote.returncode == 0, remote.stderr
         assert main(["simulate", "S-1", "--policy", "remote", "--url", f"grpc://127.0.0.1:{grpc_port}", "--json"]) == 0

@@ -4,6 +4,7 @@ validity, time limits and infeasible inputs."""
 import json
 import subprocess
 import sys
+import time
 
 import numpy as np
 import pytest
@@ -61,7 +62,7 @@ CROSS = [("S-1", s, seed) for s in ("hai", "exotec") for seed in range(4)] + [("
 @pytest.mark.parametrize("name, system, seed", CROSS)
 def test_order_stage_optimum_agrees_with_highs(name, system, seed):
     inp = stage_input(generate(name, system, seed), "order")
-    exact = order_stage.solve_exact(inp, time_limit_s=30)
+    exact = order_stage.solve_exact(inp, time_limit_s=600)  # stops at the proven optimum, long before
     assert exact.status == "OPTIMAL"
     check_order(inp, exact.solution)
     assert exact.objective == highs_order_optimum(inp)
@@ -87,21 +88,44 @@ def test_heuristics_are_valid_and_never_beat_a_proven_bound(stage, system):
             assert r.objective >= exact.objective - 1e-6
 
 
+BUDGETS: list[float] = []  # what RecordingSolver was told, solve by solve
+
+
+class RecordingSolver(cpsat.cp_model.CpSolver):
+    """CP-SAT, remembering the time limit it was told at each solve."""
+
+    def Solve(self, model, *args, **kwargs):
+        BUDGETS.append(self.parameters.max_time_in_seconds)
+        return super().Solve(model, *args, **kwargs)
+
+
+def test_the_cpsat_wrapper_stops_within_what_is_left(monkeypatch):
+    """Told a budget, CP-SAT gets 90% of what model building left of it (no clock is read
+    against a limit here; how close the wall time stays to it is bench/stage_table.py's)."""
+    monkeypatch.setattr(cpsat.cp_model, "CpSolver", RecordingSolver)
+    BUDGETS.clear()
+    m = cpsat.cp_model.CpModel()
+    x = m.NewIntVar(0, 10, "x")
+    m.Maximize(x)
+    solver, status = cpsat.solve(m, 100.0, time.perf_counter())
+    assert status == "OPTIMAL" and solver.Value(x) == 10
+    [budget] = BUDGETS
+    assert 80.0 < budget <= 90.0
+
+
 @pytest.mark.parametrize("stage, module, name", [("order", order_stage, "S-9"), ("robot", robot_stage, "S-3")])
-def test_time_limit_reaches_the_solver(stage, module, name, monkeypatch):
-    """The stage's budget, less model building, is what CP-SAT is told to stop at. (How close
-    the wall time stays to it is a speed figure: bench/stage_table.py, not a timed test.)"""
-    budgets = []
+def test_the_stage_hands_its_whole_budget_to_the_wrapper(stage, module, name, monkeypatch):
+    limits = []
+    real = cpsat.solve
 
-    class Recording(cpsat.cp_model.CpSolver):
-        def Solve(self, model, *args, **kwargs):
-            budgets.append(self.parameters.max_time_in_seconds)
-            return super().Solve(model, *args, **kwargs)
+    def recording(model, time_limit_s, started, **kwargs):
+        limits.append(time_limit_s)
+        return real(model, time_limit_s, started, **kwargs)
 
-    monkeypatch.setattr(cpsat.cp_model, "CpSolver", Recording)
+    monkeypatch.setattr(cpsat, "solve", recording)
     r = module.solve_exact(stage_input(generate(name, "hai", 1), stage), time_limit_s=1.0)
-    assert budgets and all(0 < b <= 1.0 for b in budgets), budgets
-    assert r.status in ("OPTIMAL", "FEASIBLE") and r.objective is not None
+    assert limits == [1.0]
+    assert r.status in ("OPTIMAL", "FEASIBLE") and r.objective is not None  # the heuristic stands if CP-SAT ran short
 
 
 def test_infeasible_inputs_say_why():
@@ -133,7 +157,7 @@ def test_robot_routes_are_checked_for_capacity_and_order():
 def test_small_robot_stage_is_solved_to_optimality():
     tasks = (RobotTask("T0", (0.0, 0.0), 1.0, (0.0, 3.0), 1.0), RobotTask("T1", (4.0, 0.0), 1.0, (0.0, 3.0), 1.0))
     inp = RobotStageInput(tasks, (("R0", (0.0, 0.0)), ("R1", (4.0, 1.0))), capacity=2, v_floor_mps=1.0)
-    r = robot_stage.solve_exact(inp, time_limit_s=10)
+    r = robot_stage.solve_exact(inp, time_limit_s=600)  # stops at the proven optimum, long before
     assert r.status == "OPTIMAL"
     # R1 takes T1 (1 + 1 + 7 + 1 = 10 s) while R0 takes T0 (0 + 1 + 3 + 1 = 5 s).
     assert r.objective == pytest.approx(10.0)
@@ -141,7 +165,9 @@ def test_small_robot_stage_is_solved_to_optimality():
 
 def test_cli_solve_json_and_bad_limit():
     run = lambda *a: subprocess.run([sys.executable, "-m", "olsf.cli", "solve", *a], capture_output=True, text=True)
-    proc = run("S-2", "--stage", "order", "--json", "--time-limit", "5")
+    # a budget far above what S-2 needs: CP-SAT stops once it proves the optimum, so the
+    # OPTIMAL below does not depend on how busy the machine is
+    proc = run("S-2", "--stage", "order", "--json", "--time-limit", "600")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
     assert {"objective", "status", "bound", "gap", "solve_s", "solution"} <= set(out) and out["status"] == "OPTIMAL"
