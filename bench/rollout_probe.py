@@ -66,8 +66,10 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         switched = sum(r[f"chose_{k}"] for k in VARIANTS if k != "csgh")
-        print(f"| {r['instance']} | {r['system']} | {r['seed']} | {r['csgh']} | {r['probe']} | "
-              f"{r['probe'] / r['csgh']:.3f} | {switched} | {r['runtime_s']} |")  # fmt: skip
+        print(
+            f"| {r['instance']} | {r['system']} | {r['seed']} | {r['csgh']} | {r['probe']} | "
+            f"{r['probe'] / r['csgh']:.3f} | {switched} | {r['runtime_s']} |"
+        )
     for system in args.systems.split(","):
         part = [r for r in rows if r["system"] == system]
         total = sum(r["probe"] for r in part) / sum(r["csgh"] for r in part)

@@ -13,6 +13,7 @@ so far: BQ-NCO's tail recursion), built either from a static stage input (traini
 (the online policy), an ``observe`` that lists candidates and features, and an ``apply``.
 """
 
+from olsf.features import order, robot, tote
 from olsf.features.observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem
@@ -20,5 +21,8 @@ from olsf.features.tote import ToteSubproblem
 
 #: stage -> its subproblem class (each has ``from_input(static stage input)``)
 SUBPROBLEMS = {"order": OrderSubproblem, "tote": ToteSubproblem, "robot": RobotSubproblem}
+#: stage -> continuous features per row, and the candidate bound k the shipped heads use
+N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "robot": robot.N_FEATURES}
+K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "robot": robot.K_DEFAULT}
 
-__all__ = ["NO_ACTION", "SCHEMA_VERSION", "STAGES", "SUBPROBLEMS", "Observation"]
+__all__ = ["K_DEFAULTS", "NO_ACTION", "N_FEATURES", "SCHEMA_VERSION", "STAGES", "SUBPROBLEMS", "Observation"]

@@ -29,6 +29,18 @@ class Engine:
             raise ValueError(f"cannot schedule in the past: {t} < now {self.now}")
         heapq.heappush(self._heap, (t, priority, next(self._seq), callback, args))
 
+    def retime(self, new_time: Callable[[Callable[..., Any], tuple], float | None]) -> None:
+        """Move scheduled events: ``new_time(callback, args)`` gives an event's new time (not
+        in the past), or None to leave it. Ties keep their scheduling order."""
+        moved = []
+        for t, priority, seq, callback, args in self._heap:
+            when = new_time(callback, args)
+            if when is not None and when < self.now:
+                raise ValueError(f"cannot move an event into the past: {when} < now {self.now}")
+            moved.append((t if when is None else when, priority, seq, callback, args))
+        heapq.heapify(moved)
+        self._heap = moved
+
     def __len__(self) -> int:
         return len(self._heap)
 

@@ -13,13 +13,13 @@ import time
 from collections.abc import Callable
 
 from olsf.simulator import events, physics, transitions
-from olsf.simulator.domain import Decision, Instance
+from olsf.simulator.domain import Decision, Instance, Order
 from olsf.simulator.engine import EPOCH, Engine
 from olsf.simulator.feasibility import check
 from olsf.simulator.metrics import summarize
 from olsf.simulator.policy_protocol import Policy
 from olsf.simulator.recorder import Recorder
-from olsf.simulator.state import RobotState, StationState, ToteState, WarehouseState
+from olsf.simulator.state import OrderState, RobotState, StationState, ToteState, WarehouseState
 
 
 class Stall(RuntimeError):
@@ -96,6 +96,20 @@ class Simulation:
     def idle_without_events(self) -> bool:
         """Nothing is scheduled: without a decision now, the episode would stall."""
         return not len(self.engine) and not self.state.finished
+
+    def replace_future_orders(self, orders: list[Order]) -> None:
+        """What-if futures (a lookahead's resampled demand): each of ``orders`` takes the place
+        of the not yet arrived order with its id, contents and arrival time alike."""
+        new = {o.id: o for o in orders}
+        for oid in new:
+            if oid not in self.state.orders or self.state.orders[oid].status != "future":
+                raise ValueError(f"order {oid!r} is not one still to come")
+            if new[oid].arrival_s < self.engine.now:
+                raise ValueError(f"order {oid!r}: arrival {new[oid].arrival_s} is in the past")
+            self.state.orders[oid] = OrderState(new[oid])
+        self.engine.retime(
+            lambda callback, args: new[args[0]].arrival_s if callback == self._arrive and args[0] in new else None
+        )
 
     def summary(self) -> dict:
         return summarize(self.state, self.recorder)

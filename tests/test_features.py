@@ -13,13 +13,13 @@ import math
 import numpy as np
 import pytest
 
-from olsf.features import NO_ACTION, SUBPROBLEMS
+from olsf.features import N_FEATURES, NO_ACTION, SUBPROBLEMS
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem, expert_in_time_order
 from olsf.features.tote import ToteSubproblem
 from olsf.stages.problems import RobotTask, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
 from olsf.training.expert import input_from_json, read_records
-from olsf.training.imitation.replay import N_FEATURES, Samples, replay_record
+from olsf.training.imitation.replay import Samples, replay_record
 
 SYSTEMS = ("hai", "exotec")
 STAGES = ("order", "tote", "robot")

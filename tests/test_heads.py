@@ -19,7 +19,11 @@ ort = pytest.importorskip("onnxruntime")
 from trace_checker import check_trace  # noqa: E402
 
 from olsf.cli.main import main  # noqa: E402
-from olsf.features import SCHEMA_VERSION, SUBPROBLEMS  # noqa: E402
+from olsf.features import (  # noqa: E402
+    N_FEATURES,
+    SCHEMA_VERSION,
+    SUBPROBLEMS,
+)
 from olsf.policies.learned import decode, model_store  # noqa: E402
 from olsf.policies.learned.bq import bq  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
@@ -30,7 +34,7 @@ from olsf.simulator.simulation import Simulation  # noqa: E402
 from olsf.training.expert import input_from_json, read_records  # noqa: E402
 from olsf.training.imitation.export import onnx_bytes  # noqa: E402
 from olsf.training.imitation.network import PolicyHead  # noqa: E402
-from olsf.training.imitation.replay import N_FEATURES, Samples, replay_record  # noqa: E402
+from olsf.training.imitation.replay import Samples, replay_record  # noqa: E402
 from olsf.training.imitation.train import TrainConfig, train  # noqa: E402
 
 SYSTEMS = ("hai", "exotec")

@@ -42,3 +42,18 @@ def test_the_probe_finishes_an_episode_and_says_what_it_chose():
     out = run_probe(instance, seed=0, samples=1)
     assert out["orders_done"] == 15 and out["z_final"] >= out["lb_z"]
     assert sum(out["chosen"].values()) == out["epochs"]
+
+
+def test_only_orders_still_to_come_can_be_replaced():
+    import pytest
+
+    instance = cut(30)
+    sim = Simulation(instance, None, seed=0)
+    while sim.state.orders_arrived < 5:
+        assert sim.next_epoch()
+    arrived = next(o.order for o in sim.state.orders.values() if o.status != "future")
+    with pytest.raises(ValueError, match="not one still to come"):
+        sim.replace_future_orders([arrived])
+    future = next(o.order for o in sim.state.orders.values() if o.status == "future")
+    with pytest.raises(ValueError, match="in the past"):
+        sim.replace_future_orders([dataclasses.replace(future, arrival_s=-1.0)])

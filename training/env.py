@@ -44,9 +44,7 @@ import gymnasium
 import numpy as np
 from pettingzoo import AECEnv
 
-from olsf.features import order as order_features
-from olsf.features import robot as robot_features
-from olsf.features import tote as tote_features
+from olsf.features import K_DEFAULTS, N_FEATURES
 from olsf.policies.csgh import CSGHHold
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.rows import OrderRows, RobotRows, ToteRows
@@ -57,8 +55,6 @@ from olsf.simulator.simulation import Simulation, Stall
 from olsf.simulator.state import WarehouseState
 
 AGENTS = ("order", "tote", "robot")
-N_FEATURES = {"order": order_features.N_FEATURES, "tote": tote_features.N_FEATURES, "robot": robot_features.N_FEATURES}
-K_DEFAULTS = {"order": order_features.K_DEFAULT, "tote": tote_features.K_DEFAULT, "robot": robot_features.K_DEFAULT}
 #: the global part of ``state()``, then per station ``STATION_FIELDS``, per robot ``ROBOT_FIELDS``, the asked agent
 GLOBAL_FIELDS = (
     "now_h", "all_arrived", "orders_to_come", "pending", "pending_lines", "pending_units", "pending_skus",
@@ -114,8 +110,16 @@ def global_state(state: WarehouseState, max_stations: int, max_robots: int) -> n
     station_rows = np.zeros((max_stations, len(STATION_FIELDS)), np.float32)
     for i, s in enumerate(stations[:max_stations]):
         uncovered = state.uncovered(s)
-        station_rows[i] = [1.0, s.free_slots, s.buffer_room, len(s.present), len(s.inbound), len(s.open_orders),
-                           sum(s.need.values()), len(uncovered)]  # fmt: skip
+        station_rows[i] = [
+            1.0,
+            s.free_slots,
+            s.buffer_room,
+            len(s.present),
+            len(s.inbound),
+            len(s.open_orders),
+            sum(s.need.values()),
+            len(uncovered),
+        ]
     robot_rows = np.zeros((max_robots, len(ROBOT_FIELDS)), np.float32)
     for i, r in enumerate(robots[:max_robots]):
         robot_rows[i] = [1.0, r.pos[0], r.pos[1], float(r.idle), len(r.onboard), len(r.plan)]

@@ -20,7 +20,6 @@ forward, so it runs beside a simulation (``run_probe``), not behind the policy i
 from __future__ import annotations
 
 import copy
-import heapq
 import time
 from collections.abc import Callable
 
@@ -31,7 +30,7 @@ from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
 from olsf.policies.pipeline import EpochPipeline
 from olsf.simulator.domain import Decision, Instance, Order
 from olsf.simulator.simulation import Simulation, Stall
-from olsf.simulator.state import OrderState, StationState, ToteState
+from olsf.simulator.state import StationState, ToteState
 
 
 class _Rule:
@@ -93,17 +92,11 @@ def resample_future(sim: Simulation, rng: np.random.Generator) -> None:
     stream = [o for o in arrived if o.arrival_s > 0]
     rate = len(stream) / now if stream and now > 0 else len(arrived) / max(now, 60.0)  # orders per second
     times = now + np.cumsum(rng.exponential(1.0 / rate, len(future)))
+    resampled = []
     for oid, t in zip(future, times):
         like = arrived[int(rng.integers(len(arrived)))]
-        state.orders[oid] = OrderState(Order(oid, float(t), like.priority, like.lines))
-    arrival = {oid: float(t) for oid, t in zip(future, times)}
-    heap = sim.engine._heap  # the arrival events of the copy move to the resampled times
-    sim.engine._heap = [
-        (arrival[args[0]], p, seq, cb, args) if getattr(cb, "__name__", "") == "_arrive" and args[0] in arrival
-        else (t, p, seq, cb, args)
-        for t, p, seq, cb, args in heap
-    ]  # fmt: skip
-    heapq.heapify(sim.engine._heap)
+        resampled.append(Order(oid, float(t), like.priority, like.lines))
+    sim.replace_future_orders(resampled)
 
 
 def rollout(

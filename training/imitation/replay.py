@@ -14,11 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from olsf.features import SUBPROBLEMS, order, robot, tote
+from olsf.features import K_DEFAULTS, SUBPROBLEMS, order, robot, tote
 from olsf.training.expert import input_from_json, read_records
 
-K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "robot": robot.K_DEFAULT}
-N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "robot": robot.N_FEATURES}
 COUPLING = {"order": order.COUPLING, "tote": tote.COUPLING, "robot": robot.COUPLING}
 
 

@@ -27,11 +27,12 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from olsf.features import K_DEFAULTS, N_FEATURES
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
 from olsf.training.imitation.export import onnx_bytes
 from olsf.training.imitation.network import PolicyHead
-from olsf.training.imitation.replay import COUPLING, K_DEFAULTS, N_FEATURES, Samples, load_samples
+from olsf.training.imitation.replay import COUPLING, Samples, load_samples
 
 
 @dataclass(frozen=True)
