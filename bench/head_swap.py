@@ -3,7 +3,7 @@
     python bench/head_swap.py [--instances L-3,L-5] [--systems hai,exotec] [--seed 0]
 
 Each column is one combination of the epoch pipeline's choosers (``VARIANTS``: the stages
-whose chooser is the ``bq`` head; the others, and the hold chooser, are C-SGH's); it prints
+whose chooser is the ``bq`` head; the others are C-SGH's); it prints
 z_final for each. ``csgh`` and ``bq`` are the two ends.
 """
 
@@ -22,8 +22,9 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "csgh": (),
     "order head": ("order",),
     "tote head": ("tote",),
+    "hold head": ("hold",),
     "robot head": ("robot",),
-    "bq": ("order", "tote", "robot"),
+    "bq": ("order", "tote", "hold", "robot"),
 }
 
 

@@ -205,14 +205,18 @@ def cmd_train_imitate(args) -> int:
             raise UsageError(f"--{name} must be >= 1")
     if args.lr <= 0 or args.coupling < 0 or args.max_minutes <= 0 or (args.k is not None and args.k < 1):
         raise UsageError("--lr and --max-minutes must be > 0, --coupling >= 0, --k >= 1")
-    if not (Path(args.data) / args.system / args.stage / "train.jsonl.gz").is_file():
-        raise UsageError(
-            f"--data: no {args.system}/{args.stage}/train.jsonl.gz under {args.data} (make it with `olsf expert`)"
-        )
+    from olsf.training.imitation.train import DATA, SOURCES
+
+    source = SOURCES[args.stage]
+    data = args.data or DATA[source]
+    first = f"{args.system}/{args.stage}/" + ("train.npz" if source == "online" else "train.jsonl.gz")
+    if not (Path(data) / first).is_file():
+        make = "olsf expert --online" if source == "online" else "olsf expert"
+        raise UsageError(f"--data: no {first} under {data} (the {args.stage} head learns from `{make}`)")
     cfg = TrainConfig(
         args.stage,
         args.system,
-        data=args.data,
+        data=data,
         epochs=args.epochs,
         batch=args.batch,
         lr=args.lr,
@@ -244,14 +248,17 @@ def cmd_train_imitate(args) -> int:
 
 
 def cmd_expert(args) -> int:
-    from olsf.training.expert import generate_experts
+    from olsf.training.expert import TRAIN_SEED_BASE, VAL_SEED_BASE, generate_experts
 
-    names = instances.expand_names(args.instances)
+    if args.online:
+        return cmd_expert_online(args, TRAIN_SEED_BASE, VAL_SEED_BASE)
+    names = instances.expand_names(args.instances or "S-1..S-9")
     bad = [n for n in names if not n.startswith("S-")]
     if bad:
         raise UsageError(f"expert trajectories come from the small sets S-1..S-9, not {', '.join(bad)}")
-    if args.per_instance < 1 or args.time_limit <= 0:
+    if (args.per_instance or 111) < 1 or args.time_limit <= 0:
         raise UsageError("--per-instance must be >= 1 and --time-limit > 0")
+    args.per_instance = args.per_instance or 111
     val = args.per_instance // 3 if args.val_per_instance is None else args.val_per_instance
     manifest = generate_experts(
         names,
@@ -269,6 +276,31 @@ def cmd_expert(args) -> int:
                 f" status {c['status']}"
             )
     print(f"written to {args.out}/{args.system}/ (manifest.json)")
+    return 0
+
+
+def cmd_expert_online(args, train_base: int, val_base: int) -> int:
+    from olsf.training.imitation.online import generate_online
+
+    names = instances.expand_names(args.instances or "L-1..L-8")
+    per, val = args.per_instance or 6, 2 if args.val_per_instance is None else args.val_per_instance
+    if per < 1 or val < 1:
+        raise UsageError("--per-instance and --val-per-instance must be >= 1")
+    out = args.out if args.out != "runs/expert" else "runs/online"
+    manifest = generate_online(
+        args.system,
+        names,
+        range(train_base, train_base + per),
+        range(val_base, val_base + val),
+        out,
+        workers=args.workers or os.cpu_count() or 1,
+        progress=not args.quiet,
+        command="olsf " + " ".join(shlex.quote(a) for a in args.argv),
+    )
+    for stage, splits in manifest["counts"].items():
+        for split, c in splits.items():
+            print(f"{args.system} {stage:5s} {split:5s}: {c['samples']} samples of {c['steps']} choices")
+    print(f"written to {out}/{args.system}/ (manifest.json)")
     return 0
 
 
@@ -339,29 +371,50 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "expert", help="expert construction sequences from exact stage solutions (for imitation learning)"
     )
-    p.add_argument("--instances", default="S-1..S-9", help="small sets (default S-1..S-9)")
+    p.add_argument(
+        "--online",
+        action="store_true",
+        help="record the tuned C-SGH's tote and hold choices in episodes instead (the tote and hold heads' data)",
+    )
+    p.add_argument("--instances", default=None, help="sets (default S-1..S-9; --online: L-1..L-8)")
     p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
     p.add_argument(
-        "--per-instance", type=int, default=111, help="training instances per set (default 111: ~1,000 in all)"
+        "--per-instance",
+        type=int,
+        default=None,
+        help="training instances per set, seeds from 10000 (default 111: ~1,000 in all; --online: 6)",
     )
-    p.add_argument("--val-per-instance", type=int, default=None, help="validation instances per set (default a third)")
+    p.add_argument(
+        "--val-per-instance",
+        type=int,
+        default=None,
+        help="validation instances per set, seeds from 20000 (default a third; --online: 2)",
+    )
     p.add_argument("--time-limit", type=float, default=2.0, help="CP-SAT seconds per stage solve (default 2)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
-    p.add_argument("--out", default="runs/expert", help="output folder (default runs/expert)")
+    p.add_argument("--out", default="runs/expert", help="output folder (default runs/expert; --online: runs/online)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (--online)")
     p.set_defaults(func=cmd_expert)
 
     p = sub.add_parser("train", help="train policies (imitate: a BQ-NCO head from expert data)")
     train_sub = p.add_subparsers(dest="train_command", required=True, metavar="KIND")
     p = train_sub.add_parser("imitate", help="imitation-learn one stage's policy head and export it to the model store")
-    p.add_argument("--stage", choices=("order", "tote", "robot"), required=True, help="decision stage")
+    p.add_argument("--stage", choices=("order", "tote", "hold", "robot"), required=True, help="decision stage")
     p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
-    p.add_argument("--data", default="data/expert", help="expert data folder (default data/expert)")
+    p.add_argument(
+        "--data",
+        default=None,
+        help="expert data folder (default data/expert for order and robot, data/online for tote and hold)",
+    )
     p.add_argument("--epochs", type=int, default=20, help="epochs (default 20)")
     p.add_argument("--batch", type=int, default=256, help="batch size (default 256)")
     p.add_argument("--lr", type=float, default=1e-3, help="peak learning rate, one-cycle schedule (default 1e-3)")
     p.add_argument("--coupling", type=float, default=0.1, help="lambda of the soft coupling term (default 0.1)")
     p.add_argument(
-        "--k", type=int, default=None, help="candidate bound (default: the stage's, order 32, tote 16, robot 24)"
+        "--k",
+        type=int,
+        default=None,
+        help="candidate bound (default: the stage's, order 48, tote 16, robot 24; tote and hold: fixed)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of initialisation and shuffling (default 0)")
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")

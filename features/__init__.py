@@ -5,6 +5,7 @@ service) turns a stage state into an :class:`Observation` here and nowhere else:
 
 * :mod:`olsf.features.order`: fill the current bin (a station's free slots) with orders;
 * :mod:`olsf.features.tote`: choose the totes that cover the current (station, SKU) demand;
+* :mod:`olsf.features.hold`: keep a leaving tote at its station or send it home (online only);
 * :mod:`olsf.features.robot`: build the current robot's route stop by stop.
 
 Each module holds a small mutable *subproblem* (the remaining problem after the actions
@@ -13,16 +14,29 @@ so far: BQ-NCO's tail recursion), built either from a static stage input (traini
 (the online policy), an ``observe`` that lists candidates and features, and an ``apply``.
 """
 
-from olsf.features import order, robot, tote
+from olsf.features import hold, order, robot, tote
+from olsf.features.hold import HoldSubproblem  # noqa: F401  (re-exported beside the others)
 from olsf.features.observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem
 from olsf.features.tote import ToteSubproblem
 
-#: stage -> its subproblem class (each has ``from_input(static stage input)``)
+#: stage -> its subproblem class (each has ``from_input(static stage input)``); the hold
+#: stage has no static input (its heads learn from online data only)
 SUBPROBLEMS = {"order": OrderSubproblem, "tote": ToteSubproblem, "robot": RobotSubproblem}
-#: stage -> continuous features per row, and the candidate bound k the shipped heads use
-N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "robot": robot.N_FEATURES}
-K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "robot": robot.K_DEFAULT}
+#: stage -> continuous features per row, the candidate bound k the shipped heads use, and
+#: the feature columns the coupling term of the imitation loss compares
+N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "hold": hold.N_FEATURES, "robot": robot.N_FEATURES}
+K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "hold": hold.K_DEFAULT, "robot": robot.K_DEFAULT}
+COUPLING = {"order": order.COUPLING, "tote": tote.COUPLING, "hold": hold.COUPLING, "robot": robot.COUPLING}
 
-__all__ = ["K_DEFAULTS", "NO_ACTION", "N_FEATURES", "SCHEMA_VERSION", "STAGES", "SUBPROBLEMS", "Observation"]
+__all__ = [
+    "COUPLING",
+    "K_DEFAULTS",
+    "NO_ACTION",
+    "N_FEATURES",
+    "SCHEMA_VERSION",
+    "STAGES",
+    "SUBPROBLEMS",
+    "Observation",
+]

@@ -6,10 +6,11 @@ chosen row, applies it to the subproblem and the draft, and yields the next, unt
 stage is done. The ``bq`` choosers answer with a head, the env with an agent's action, so
 both make exactly the same decisions for the same choices.
 
-* :func:`order_steps`: stations with free slots by id; for each, pool orders one at a
-  time until its slots are full, the pool is empty or the answer is no action (row 0);
-* :func:`tote_steps`: one row for one uncovered (station, SKU) demand: a stored tote or
-  none; the generator returns the chosen tote id (or None);
+* :func:`order_steps`: (pool order, station with free slots) pairs, one at a time until
+  the slots are full, the pool is empty or the answer is no action (row 0);
+* :func:`tote_steps`: one row for one uncovered (station, SKU) demand: a stored tote, a
+  transfer from another station, or none; the generator returns the chosen tote id (or None);
+* :func:`hold_steps`: one row for one leaving tote: hold it at its station or return it;
 * :func:`robot_steps`: the idle robots' next trips over the task list, stop by stop, the
   robot with the earliest clock first, up to ``capacity`` pickups each; at the end every
   new move a route picks up is committed (``draft.move``) and the routes planned.
@@ -19,39 +20,50 @@ from __future__ import annotations
 
 from collections.abc import Generator
 
+from olsf.features.hold import HOLD
 from olsf.features.observation import NO_ACTION
-from olsf.features.online import LiveMove, order_subproblem, robot_subproblem, tote_subproblem
+from olsf.features.online import LiveMove, hold_subproblem, order_subproblem, robot_subproblem, tote_subproblem
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem
 from olsf.features.tote import ToteSubproblem
 from olsf.simulator.domain import Stop
 from olsf.simulator.draft import DecisionDraft
-from olsf.simulator.state import OrderState, StationState
+from olsf.simulator.state import OrderState, StationState, ToteState
 
 
 def order_steps(draft: DecisionDraft, pool: list[OrderState]) -> Generator[OrderSubproblem, object, None]:
     """Open orders of ``pool`` (removing them from it) at the stations with free slots."""
-    free = [s for s in sorted(draft.state.stations.values(), key=lambda s: s.id) if draft.free_slots(s) > 0]
-    for k, station in enumerate(free):
-        if not pool:
+    if not pool:
+        return
+    by_id = {o.id: o for o in pool}
+    sub = order_subproblem(draft, pool)
+    while sub.slots_left > 0 and not sub.done:
+        key = yield sub
+        if key == NO_ACTION:
             break
-        by_id = {o.id: o for o in pool}
-        sub = order_subproblem(draft, station, pool, [draft.free_slots(s) for s in free[k + 1 :]])
-        while sub.slots_left > 0 and not sub.done:
-            key = yield sub
-            if key == NO_ACTION:
-                break
-            sub.apply(key)
-            draft.open(key, station.id)
-            pool.remove(by_id[key])
+        sub.apply(key)
+        oid, station = key
+        draft.open(oid, station)
+        pool.remove(by_id[oid])
 
 
 def tote_steps(
-    draft: DecisionDraft, station: StationState, sku: str, gap: int, candidates: list[str], later_units: int
+    draft: DecisionDraft,
+    station: StationState,
+    sku: str,
+    gap: int,
+    stored: list[str],
+    transfers: list[ToteState],
+    later_units: int,
 ) -> Generator[ToteSubproblem, object, str | None]:
-    """The stored tote (of ``candidates``) to send to ``station`` for ``sku``, or None."""
-    key = yield tote_subproblem(draft, station, sku, gap, candidates, later_units)
+    """The tote (a ``stored`` id or one of ``transfers``) to send to ``station`` for ``sku``, or None."""
+    key = yield tote_subproblem(draft, station, sku, gap, stored, transfers, later_units)
     return None if key == NO_ACTION else key
+
+
+def hold_steps(draft: DecisionDraft, station: StationState, tote: ToteState, **demand) -> Generator:
+    """True where ``tote`` stays at ``station`` (``demand``: :func:`hold_subproblem`'s keywords)."""
+    return (yield hold_subproblem(draft, station, tote, **demand)) == HOLD
 
 
 def robot_steps(

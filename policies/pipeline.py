@@ -279,7 +279,13 @@ class EpochPipeline:
                 tasks.append(scored_move(state, tote, station.id, f_batch + bonus))
         for station in state.stations.values():
             for tote in draft.leaving_candidates(station):
-                if tote.id in used or self.hold.hold(epoch, station, tote):
+                if tote.id in used:
+                    continue
+                if self._stepped["hold"]:
+                    keep = yield from _asked("hold", epoch, self.hold.steps(epoch, station, tote))
+                else:
+                    keep = self.hold.hold(epoch, station, tote)
+                if keep:
                     continue
                 pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
                 tasks.append(scored_move(state, tote, STORAGE, p.return_utility + pressure))

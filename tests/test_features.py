@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from olsf.features import N_FEATURES, NO_ACTION, SUBPROBLEMS
-from olsf.features.order import OrderSubproblem
+from olsf.features.order import CLOSE, OrderSubproblem, expert_in_pairs
 from olsf.features.robot import RobotSubproblem, expert_in_time_order
 from olsf.features.tote import ToteSubproblem
 from olsf.stages.problems import RobotTask, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
@@ -38,16 +38,18 @@ def test_expert_replay_rebuilds_the_expert_solution(system, stage):
         steps = rec["steps"]
         if stage == "robot":
             steps = [[k, [k]] for k in expert_in_time_order(sub, steps)]
+        elif stage == "order":
+            steps = expert_in_pairs(sub, steps)
         for action, _ in steps:
             obs = sub.observe()
             assert obs.keys[0] == NO_ACTION and obs.mask.any()
             if stage == "tote":
                 sub.apply(action[0], action[1])
             else:
-                sub.apply(action if action in ("CLOSE", "END") else tuple(action) if stage == "robot" else action)
+                sub.apply(action if action == "END" else tuple(action))
         assert sub.done
         if stage == "order":
-            assignment = sub.assignment(inp.bins)
+            assignment = sub.assignment()
             check_order(inp, assignment)
             assert evaluate_order(inp, assignment) == rec["objective"]
         elif stage == "tote":
@@ -70,38 +72,57 @@ def test_observations_are_well_formed(system, stage):
         assert kind[0] == 0 and (kind[1:] > 0).all()
         assert mask.any() and mask.sum() >= 2  # samples are the steps with a real choice
         assert target.any() and not (target & ~mask).any()  # expert actions are always valid
-        if stage != "robot":
-            assert len(kind) <= 8 + 1  # the top-k bound (robot drops come on top of k pickups)
+        if stage != "robot":  # the top-k bound (robot drops and order closes come on top of it)
+            assert (kind == 1).sum() <= 8
 
 
-def test_identical_orders_merge_into_one_candidate_with_a_count():
+def test_identical_orders_and_stations_merge_into_one_candidate_with_a_count():
     orders = [("O1", frozenset("AB")), ("O2", frozenset("AB")), ("O3", frozenset("C")), ("O4", frozenset("AB"))]
-    obs = OrderSubproblem(orders, [2, 2]).observe()
-    assert obs.keys == (NO_ACTION, "O3", "O1") or obs.keys == (NO_ACTION, "O1", "O3")
-    row = obs.index("O1")
-    assert obs.cont[row, 4] == pytest.approx(math.log1p(3))
+    obs = OrderSubproblem(orders, [("W1", [2, 2]), ("W2", [2, 2])]).observe()
+    assert set(obs.keys) == {NO_ACTION, ("O1", "W1"), ("O3", "W1")}  # W2 is in W1's state: one class
+    row = obs.index(("O1", "W1"))
+    assert obs.cont[row, 4] == pytest.approx(math.log1p(3)) and obs.cont[row, 13] == pytest.approx(math.log1p(2))
 
 
-def test_top_k_keeps_the_fewest_new_skus_and_reports_the_cut():
-    orders = [(f"O{i}", frozenset(f"S{j}" for j in range(i + 1))) for i in range(6)]
-    sub = OrderSubproblem(orders, [3, 3, 3], bin_skus={"S0", "S1"})
+def test_pairs_rank_each_station_by_the_new_skus_the_order_brings_there():
+    orders = [("O1", frozenset("AB")), ("O2", frozenset("C"))]
+    sub = OrderSubproblem(orders, [("W1", [2]), ("W2", [2])], bin_skus={"W2": {"A", "B"}}, close_allowed=False)
     obs = sub.observe(k=2)
-    assert obs.keys == (NO_ACTION, "O1", "O0") and obs.cut == 4  # O1 adds nothing and shares more
+    assert obs.keys == (NO_ACTION, ("O1", "W2"), ("O2", "W1")) and obs.cut == 2
+    assert obs.cont[1, 1] == 0 and obs.cont[1, 8] == 0  # O1 adds nothing at W2, its best station
+    sub.apply(("O1", "W2"))
+    assert sub.bin_skus["W2"] == {"A", "B"} and sub.slots_at("W2") == 1 and sub.placed == {"O1": ("W2", 0)}
 
 
-def test_close_is_masked_when_the_rest_would_not_fit():
+def test_close_is_masked_when_the_rest_would_not_fit_and_a_full_bin_moves_on():
     orders = [(f"O{i}", frozenset({f"S{i}"})) for i in range(4)]
-    sub = OrderSubproblem(orders, [2, 2])
-    assert not sub.observe().mask[0]  # 4 orders, 2 slots after this bin
-    sub.apply("O0")
-    sub.apply("O1")
+    sub = OrderSubproblem(orders, [("W1", [2, 2])])
+    sub.apply(("O0", "W1"))
     obs = sub.observe()
-    assert obs.mask.tolist() == [True] + [False] * (len(obs) - 1)  # the bin is full: only close
+    assert not obs.mask[obs.index((CLOSE, "W1"))]  # 3 orders left, 2 slots after this bin
+    sub.apply(("O1", "W1"))
+    assert sub.bin["W1"] == 1 and sub.slots_at("W1") == 2  # the full bin closed itself
+    assert (CLOSE, "W1") not in sub.observe().keys  # an empty bin has nothing to close
 
 
 def test_online_order_stage_never_closes_a_free_slot():
-    sub = OrderSubproblem([("O1", frozenset("A"))], [2, 2], close_allowed=False)
-    assert sub.observe().mask.tolist() == [False, True]
+    sub = OrderSubproblem([("O1", frozenset("A"))], [("W1", [2])], filled={"W1": 1}, close_allowed=False)
+    obs = sub.observe()
+    assert obs.keys == (NO_ACTION, ("O1", "W1")) and obs.mask.tolist() == [False, True]
+
+
+def test_expert_bins_map_onto_any_fresh_station_and_close_when_complete():
+    orders = [("O1", frozenset("A")), ("O2", frozenset("B")), ("O3", frozenset("A"))]
+    sub = OrderSubproblem(orders, [("W1", [2, 2]), ("W2", [2, 2])])
+    plan = expert_in_pairs(sub, [["O1", ["O1", "O3"]], ["O3", ["O3"]], [CLOSE, [CLOSE]], ["O2", ["O2"]]])
+    first_action, first_best = plan[0]
+    assert first_action == ("O1", "W1") and set(first_best) >= {("O1", "W2"), ("O2", "W1"), ("O3", "W2")}
+    for action, _ in plan:
+        sub.apply(action)
+    groups = {}
+    for oid, b in sub.assignment().items():
+        groups.setdefault(b, set()).add(oid)
+    assert sorted(map(sorted, groups.values())) == [["O1", "O3"], ["O2"]]
 
 
 def test_tote_candidates_merge_equal_totes_and_skip_is_valid_only_without_stock():

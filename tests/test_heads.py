@@ -38,7 +38,8 @@ from olsf.training.imitation.replay import Samples, replay_record  # noqa: E402
 from olsf.training.imitation.train import TrainConfig, train  # noqa: E402
 
 SYSTEMS = ("hai", "exotec")
-STAGES = ("order", "tote", "robot")
+STAGES = ("order", "tote", "hold", "robot")
+STATIC_STAGES = ("order", "tote", "robot")  # the stages with a static input (olsf solve --method bq)
 
 
 @pytest.fixture(scope="session")
@@ -60,7 +61,7 @@ def val_inputs(system: str, stage: str, n: int):
         yield rec, input_from_json(stage, rec["input"])
 
 
-@pytest.mark.parametrize("stage", STAGES)
+@pytest.mark.parametrize("stage", STATIC_STAGES)
 def test_onnx_matches_pytorch_on_200_states(stage):
     torch.manual_seed(3)
     model = PolicyHead(N_FEATURES[stage]).eval()
@@ -114,7 +115,7 @@ def test_store_round_trip_and_refusals(tmp_path):
 
 
 @pytest.mark.parametrize("system", SYSTEMS)
-@pytest.mark.parametrize("stage", STAGES)
+@pytest.mark.parametrize("stage", STATIC_STAGES)
 def test_bq_method_gives_feasible_solutions_and_beam_is_never_worse(tiny_store, system, stage):
     model = OnnxHead.load(tiny_store, system, stage)
     for rec, inp in val_inputs(system, stage, 4):
@@ -178,7 +179,7 @@ def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):
     assert "model written to" in capsys.readouterr().out
     data, manifest = model_store.load(store, "exotec", "tote")
     assert manifest["command"].startswith("olsf train imitate") and manifest["samples"]["train"] > 0
-    assert manifest["training_data"]["format"] == "olsf-expert/1"
+    assert manifest["training_data"]["format"] == "olsf-online-expert/1" and manifest["targets"] == "online"
     OnnxHead(data, manifest)  # onnxruntime accepts it
 
 

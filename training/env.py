@@ -2,18 +2,18 @@
 
 An episode runs the simulator in external mode. At every decision epoch the env runs the
 same epoch pipeline (:mod:`olsf.policies.pipeline`) that ``bq`` runs online, with the
-learned stages' stepped choosers (:mod:`olsf.policies.learned.rows`) in the order, tote
-and robot places and C-SGH's hold rule; wherever the pipeline asks for a row, the agent of
-that stage acts. So the env steps through exactly the decisions the online policy makes,
-and a policy trained here is the one benchmarked (``tests/test_env.py`` drives the env with
+learned stages' stepped choosers (:mod:`olsf.policies.learned.rows`) in all four places;
+wherever the pipeline asks for a row, the agent of that stage acts. So the env steps
+through exactly the decisions the online policy makes, and a policy trained here is the
+one benchmarked (``tests/test_env.py`` drives the env with
 the shipped heads and gets ``bq``'s trace, byte for byte).
 
-* Agents: ``order`` (which pool order fills the next free slot of a station, or no
-  action: the station takes no more now), ``tote`` (which stored tote serves one
-  uncovered demand, or none; a spare tote elsewhere that covers it is C-SGH's rule and
-  needs no agent), ``robot`` (the next stop of the robot with the earliest clock: a pickup
-  up to capacity, a drop, or the end of its trip). Turn-based: ``agent_selection`` is the
-  agent asked; epochs where nobody is asked run by themselves.
+* Agents: ``order`` (which (pool order, station with free slots) pair fills the next
+  slot), ``tote`` (which stored tote, or spare tote at another station, serves one
+  uncovered demand, or none), ``hold`` (whether a tote no open order needs stays at its
+  station or goes home), ``robot`` (the next stop of the robot with the earliest clock: a
+  pickup up to capacity, a drop, or the end of its trip). Turn-based: ``agent_selection``
+  is the agent asked; epochs where nobody is asked run by themselves.
 * Observation of the asked agent, for its stage's ``F`` features per row and ``k`` rows
   (``k`` per stage, by default the feature module's): ``"observation"``, float32 of shape
   ``((k + 1) * (F + 1),)``, row ``r`` holding ``kind`` then the ``F`` raw features (the
@@ -45,16 +45,15 @@ import numpy as np
 from pettingzoo import AECEnv
 
 from olsf.features import K_DEFAULTS, N_FEATURES
-from olsf.policies.csgh import CSGHHold
 from olsf.policies.csgh_params import TUNED, Preset
-from olsf.policies.learned.rows import OrderRows, RobotRows, ToteRows
+from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
 from olsf.policies.pipeline import Ask, EpochPipeline
 from olsf.simulator import instances
 from olsf.simulator.domain import Instance, System
 from olsf.simulator.simulation import Simulation, Stall
 from olsf.simulator.state import WarehouseState
 
-AGENTS = ("order", "tote", "robot")
+AGENTS = ("order", "tote", "hold", "robot")
 #: the global part of ``state()``, then per station ``STATION_FIELDS``, per robot ``ROBOT_FIELDS``, the asked agent
 GLOBAL_FIELDS = (
     "now_h", "all_arrived", "orders_to_come", "pending", "pending_lines", "pending_units", "pending_skus",
@@ -65,12 +64,10 @@ ROBOT_FIELDS = ("real", "x_m", "y_m", "idle", "onboard", "stops_left")
 
 
 def env_pipeline(params: Preset | None = None) -> EpochPipeline:
-    """The pipeline the env runs: the learned stages' rows for the agents, C-SGH's hold rule
-    (as ``bq``: C-SGH's tuned setting by default)."""
+    """The pipeline the env runs: the learned stages' rows for the agents; the pool and task
+    values (as ``bq``) on C-SGH's tuned setting by default."""
     params = params or TUNED
-    return EpochPipeline(
-        "env", order=OrderRows(), tote=ToteRows(), hold=CSGHHold(params), robot=RobotRows(), params=params
-    )
+    return EpochPipeline("env", order=OrderRows(), tote=ToteRows(), hold=HoldRows(), robot=RobotRows(), params=params)
 
 
 def pad(obs, n_features: int, k: int) -> dict[str, np.ndarray]:

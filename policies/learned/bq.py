@@ -1,17 +1,20 @@
-"""Policy ``bq``: the order, tote and robot heads as choosers of the epoch pipeline.
+"""Policy ``bq``: the order, tote, hold and robot heads as choosers of the epoch pipeline.
 
 The pipeline (:mod:`olsf.policies.pipeline`: C-SGH's active order pool, task list and
-values) is shared with ``csgh``; three of its four choosers are learned heads here, each
-deciding on the remaining subproblem that the shared feature module builds from the draft,
-and the hold chooser is C-SGH's rule:
+values) is shared with ``csgh``; its four choosers are learned heads here, each deciding on
+the remaining subproblem that the shared feature module builds from the draft:
 
-* order head: for each station with free slots (by id), which pool order fills the next
-  slot (a free slot is never left idle while orders wait);
-* tote head: for each uncovered SKU demand, which stored tote to fetch (a spare tote at
-  another station that covers the demand still goes first, as in C-SGH);
+* order head: which (pool order, station with free slots) pair fills the next slot (a free
+  slot is never left idle while orders wait);
+* tote head: for each uncovered SKU demand, which stored tote to fetch or which spare tote
+  at another station to transfer;
+* hold head: for each tote no open order needs, keep it at its station or send it home;
 * robot head: the idle robots' next trips over the task list, stop by stop, the robot with
   the earliest clock first, up to ``capacity`` pickups each (one trip per epoch, so that
   robots freed soon can take the rest).
+
+A head is a pure function of what it sees, and the tote and hold stages ask the same
+questions epoch after epoch until a robot is free: answers are memoised on the observation.
 """
 
 from __future__ import annotations
@@ -26,29 +29,38 @@ from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.onnx_head import OnnxHead
-from olsf.policies.learned.rows import OrderRows, RobotRows, ToteRows
-from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
+from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
+from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove
 from olsf.simulator.domain import Instance
-from olsf.simulator.state import ToteState
+from olsf.simulator.state import StationState, ToteState
 
-STAGES = ("order", "tote", "robot")
-TOTE_MEMO_SIZE = 65_536
+STAGES = ("order", "tote", "hold", "robot")
+MEMO_SIZE = 65_536
+MEMOISED = ("tote", "hold")
 
 
 class Heads:
-    """The three ONNX heads of one system, shared by the learned choosers of a policy."""
+    """The ONNX heads of one system for ``stages``, shared by the learned choosers of a policy."""
 
-    def __init__(self, system: str | None = None, store: str | Path = DEFAULT_STORE, intra_op_threads: int = 1):
-        self.store, self.threads = store, intra_op_threads
+    def __init__(
+        self,
+        system: str | None = None,
+        store: str | Path = DEFAULT_STORE,
+        intra_op_threads: int = 1,
+        stages: tuple[str, ...] = STAGES,
+    ):
+        self.store, self.threads, self.stages = store, intra_op_threads, stages
         self.models: dict[str, OnnxHead] = {}
         self.system: str | None = None
+        self._memo: dict[tuple, int] = {}
         if system is not None:
             self.load(system)
 
     def load(self, system: str) -> None:
         if system != self.system:
-            self.models = {s: OnnxHead.load(self.store, system, s, intra_op_threads=self.threads) for s in STAGES}
+            self.models = {s: OnnxHead.load(self.store, system, s, intra_op_threads=self.threads) for s in self.stages}
             self.system = system
+        self._memo = {}
 
     def cancel(self) -> None:
         for model in self.models.values():
@@ -60,10 +72,20 @@ class Heads:
         valid = np.flatnonzero(obs.mask)
         if len(valid) == 1:
             return obs.keys[valid[0]]
+        memo_key = None
+        if stage in MEMOISED:
+            memo_key = (stage, obs.cont.tobytes(), obs.kind.tobytes(), obs.mask.tobytes())
+            if memo_key in self._memo:
+                return obs.keys[self._memo[memo_key]]
         started = time.perf_counter()
         logp = self.models[stage].log_probs(obs, epoch.deadline)
         epoch.timing[stage] += time.perf_counter() - started
-        return obs.keys[int(np.argmax(logp))]
+        row = int(np.argmax(logp))
+        if memo_key is not None:
+            if len(self._memo) >= MEMO_SIZE:
+                self._memo.clear()
+            self._memo[memo_key] = row
+        return obs.keys[row]
 
 
 class _Learned:
@@ -95,30 +117,16 @@ class HeadTote(_Learned):
     def __init__(self, heads: Heads):
         super().__init__(ToteRows(), heads)
 
-    def reset(self, instance: Instance, seed: int) -> None:
-        super().reset(instance, seed)
-        self._memo: dict[tuple, ToteState | None] = {}
-
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
-        transfer = covering_transfer(demand)
-        if transfer is not None or not demand.stored:
-            return transfer
-        # The head is a pure function of this subproblem, and an unserved demand asks the
-        # same question epoch after epoch until a robot is free: remember the answers.
-        state = epoch.state
-        later = self.rows.later_units(epoch, demand.sku)
-        memo_key = (
-            demand.station.id,
-            demand.sku,
-            demand.gap,
-            later,
-            tuple((t, state.totes[t].qty) for t in demand.stored),
-        )
-        if memo_key not in self._memo:
-            if len(self._memo) >= TOTE_MEMO_SIZE:
-                self._memo.clear()
-            self._memo[memo_key] = self._answered(epoch, self.rows.steps(epoch, demand))
-        return self._memo[memo_key]
+        return self._answered(epoch, self.rows.steps(epoch, demand))
+
+
+class HeadHold(_Learned):
+    def __init__(self, heads: Heads):
+        super().__init__(HoldRows(), heads)
+
+    def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
+        return self._answered(epoch, self.rows.steps(epoch, station, tote))
 
 
 class HeadRobot(_Learned):
@@ -138,18 +146,21 @@ def bq(
     params: Preset | None = None,
     name: str = "bq",
 ) -> EpochPipeline:
-    """The learned heads for ``stages`` (all three by default), C-SGH's choosers for the rest;
-    the pool, task values and hold rule on ``params`` (default: C-SGH's tuned setting).
+    """The learned heads for ``stages`` (all four by default), C-SGH's choosers for the rest;
+    the pool and task values on ``params`` (default: C-SGH's tuned setting).
 
     ``system`` given, the heads load now (a missing model fails here); else at ``reset``.
     """
+    unknown = set(stages) - set(STAGES)
+    if unknown:
+        raise ValueError(f"unknown stage(s) {', '.join(sorted(unknown))}; known: {', '.join(STAGES)}")
     params = params or TUNED
-    heads = Heads(system, store, intra_op_threads)
+    heads = Heads(system, store, intra_op_threads, tuple(s for s in STAGES if s in stages))
     return EpochPipeline(
         name,
         order=HeadOrder(heads) if "order" in stages else CSGHOrder(params),
         tote=HeadTote(heads) if "tote" in stages else CSGHTote(params),
-        hold=CSGHHold(params),
+        hold=HeadHold(heads) if "hold" in stages else CSGHHold(params),
         robot=HeadRobot(heads) if "robot" in stages else CSGHRobot(params),
         params=params,
     )

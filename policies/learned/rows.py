@@ -10,11 +10,11 @@ from __future__ import annotations
 
 from collections.abc import Generator
 
-from olsf.features.actions import order_steps, robot_steps, tote_steps
-from olsf.features.online import LiveMove, waiting_demand
-from olsf.policies.pipeline import Demand, Epoch, ScoredMove, covering_transfer
+from olsf.features.actions import hold_steps, order_steps, robot_steps, tote_steps
+from olsf.features.online import LiveMove, lacking_units, waiting_demand
+from olsf.policies.pipeline import Demand, Epoch, ScoredMove
 from olsf.simulator.domain import Instance
-from olsf.simulator.state import ToteState
+from olsf.simulator.state import StationState, ToteState
 
 
 class _Rows:
@@ -32,7 +32,7 @@ class OrderRows(_Rows):
 
 
 class ToteRows(_Rows):
-    """Which stored tote serves a demand; a spare tote elsewhere that covers it goes first (C-SGH's rule)."""
+    """Which tote serves a demand: a stored one, or a transfer from another station."""
 
     stage = "tote"
 
@@ -46,12 +46,45 @@ class ToteRows(_Rows):
         return self._waiting.get(sku, 0)
 
     def steps(self, epoch: Epoch, demand: Demand) -> Generator[object, object, ToteState | None]:
-        transfer = covering_transfer(demand)
-        if transfer is not None or not demand.stored:
-            return transfer
+        transfers = transfers_in(demand)
+        if not transfers and not demand.stored:
+            return None
         later = self.later_units(epoch, demand.sku)
-        tid = yield from tote_steps(epoch.draft, demand.station, demand.sku, demand.gap, list(demand.stored), later)
+        tid = yield from tote_steps(
+            epoch.draft, demand.station, demand.sku, demand.gap, list(demand.stored), transfers, later
+        )
         return None if tid is None else epoch.state.totes[tid]
+
+
+def transfers_in(demand: Demand) -> list[ToteState]:
+    """The spare totes at other stations that could serve ``demand``."""
+    return [t for t in demand.transfers if t.station != demand.station.id and t.qty > 0]
+
+
+class HoldRows(_Rows):
+    """Whether a tote no open order needs stays at its station."""
+
+    stage = "hold"
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self._epoch: Epoch | None = None
+
+    def steps(self, epoch: Epoch, station: StationState, tote: ToteState) -> Generator[object, object, bool]:
+        if self._epoch is not epoch:  # once per epoch: the tote stage is over when holds are asked
+            self._epoch = epoch
+            self._waiting, self._lacking = waiting_demand(epoch.draft), lacking_units(epoch.draft)
+        popularity = epoch.popularity
+        return (
+            yield from hold_steps(
+                epoch.draft,
+                station,
+                tote,
+                pool_orders=epoch.pool_demand.get(tote.sku, 0),
+                seen_share=popularity.orders.get(tote.sku, 0) / max(len(popularity.seen), 1),
+                waiting=self._waiting,
+                lacking=self._lacking,
+            )
+        )
 
 
 class RobotRows(_Rows):

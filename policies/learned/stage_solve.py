@@ -23,7 +23,7 @@ def ranking(stage: str, inp, sub):
     """What decoding ranks finished solutions by: tote moves (order stage); moves, then robot
     seconds (tote stage); makespan (robot stage). Lower is better."""
     if stage == "order":
-        return evaluate_order(inp, sub.assignment(inp.bins))
+        return evaluate_order(inp, sub.assignment())
     if stage == "tote":
         return evaluate_tote(inp, sub.uses)
     return evaluate_robot(inp, sub.routes)
@@ -32,7 +32,7 @@ def ranking(stage: str, inp, sub):
 def solution_of(stage: str, inp, sub):
     """(primary objective, solution in the stage solvers' format), checked by the stage's own rules."""
     if stage == "order":
-        assignment = sub.assignment(inp.bins)
+        assignment = sub.assignment()
         check_order(inp, assignment)
         return evaluate_order(inp, assignment), assignment
     if stage == "tote":

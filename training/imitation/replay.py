@@ -14,10 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from olsf.features import K_DEFAULTS, SUBPROBLEMS, order, robot, tote
+from olsf.features import K_DEFAULTS, SUBPROBLEMS, order, robot
 from olsf.training.expert import input_from_json, read_records
-
-COUPLING = {"order": order.COUPLING, "tote": tote.COUPLING, "robot": robot.COUPLING}
 
 
 @dataclass
@@ -28,6 +26,7 @@ class Samples:
     target: list[np.ndarray] = field(default_factory=list)  # bool [n]: the equally good expert actions
     steps: int = 0
     forced: int = 0  # steps with one valid action
+    repeated: int = 0  # online: a sample seen before in the same episode, not kept again
     cut: int = 0  # steps whose expert action the top-k bound removed
 
     def __len__(self) -> int:
@@ -48,6 +47,8 @@ def replay_record(stage: str, record: dict, k: int, out: Samples) -> None:
     steps = record["steps"]
     if stage == "robot":  # per-robot routes, rebuilt in the construction's time order
         steps = [[key, [key]] for key in robot.expert_in_time_order(sub, steps)]
+    elif stage == "order":  # the expert's bins, mapped onto stations as the replay goes
+        steps = order.expert_in_pairs(sub, steps)
     for step in steps:
         action, best = _expert_action(stage, step)
         obs = sub.observe(k)

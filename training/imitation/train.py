@@ -27,19 +27,26 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from olsf.features import K_DEFAULTS, N_FEATURES
+from olsf.features import COUPLING, K_DEFAULTS, N_FEATURES
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
+from olsf.training.imitation import online
 from olsf.training.imitation.export import onnx_bytes
 from olsf.training.imitation.network import PolicyHead
-from olsf.training.imitation.replay import COUPLING, Samples, load_samples
+from olsf.training.imitation.replay import Samples, load_samples
+
+#: where each head's targets come from: exact stage optima replayed (``olsf expert``), or
+#: C-SGH's choices online (``olsf expert --online``; the tote head too, so that it sees
+#: transfers, and because online the fullest tote beats the static optimum's nearest one)
+SOURCES = {"order": "static", "tote": "online", "hold": "online", "robot": "static"}
+DATA = {"static": "data/expert", "online": "data/online"}
 
 
 @dataclass(frozen=True)
 class TrainConfig:
     stage: str
     system: str
-    data: str = "data/expert"
+    data: str | None = None  # default: DATA[SOURCES[stage]]
     epochs: int = 20
     batch: int = 256
     lr: float = 1e-3
@@ -116,9 +123,18 @@ def train(
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng(cfg.seed)
     k = cfg.k or K_DEFAULTS[cfg.stage]
-    data = Path(cfg.data) / cfg.system
-    train_set = load_samples(data / cfg.stage / "train.jsonl.gz", cfg.stage, k, cfg.limit)
-    val_set = load_samples(data / cfg.stage / "val.jsonl.gz", cfg.stage, k, cfg.limit)
+    source = SOURCES[cfg.stage]
+    data = Path(cfg.data or DATA[source]) / cfg.system
+    if source == "online":
+        if k != K_DEFAULTS[cfg.stage]:
+            raise ValueError(f"the {cfg.stage} head's online samples were recorded with k={K_DEFAULTS[cfg.stage]}")
+        split = {s: data / cfg.stage / f"{s}.npz" for s in ("train", "val")}
+        if not all(p.exists() for p in split.values()):
+            raise ValueError(f"no online samples in {data / cfg.stage}: run `olsf expert --online` first")
+        train_set, val_set = (online.load_samples(split[s], cfg.limit) for s in ("train", "val"))
+    else:
+        train_set = load_samples(data / cfg.stage / "train.jsonl.gz", cfg.stage, k, cfg.limit)
+        val_set = load_samples(data / cfg.stage / "val.jsonl.gz", cfg.stage, k, cfg.limit)
     if not len(train_set) or not len(val_set):
         raise ValueError(f"no training samples in {data / cfg.stage}: run `olsf expert` first")
 
@@ -165,6 +181,7 @@ def train(
     manifest = {
         "command": command,
         "config": asdict(cfg),
+        "targets": source,
         "k": k,
         "model": model.config,
         "best_epoch": best[1],

@@ -1,0 +1,57 @@
+"""Online expert data: C-SGH's tote and hold choices labelled on the pipeline's own rows."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from olsf.cli.main import main
+from olsf.policies.registry import make_policy
+from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
+from olsf.training.imitation.online import ONLINE_STAGES, labelling_csgh, load_samples, merge, save_samples
+from olsf.training.imitation.replay import Samples
+
+
+@pytest.mark.parametrize("system", ("hai", "exotec"))
+def test_labelling_records_without_changing_csgh_and_its_labels_are_valid_rows(tmp_path, system):
+    out = {stage: Samples() for stage in ONLINE_STAGES}
+    traces = []
+    for policy in (labelling_csgh(system, out), make_policy("csgh", system=system)):
+        sim = Simulation(generate("L-1", system, 3), policy, seed=3, trace=True)
+        sim.run()
+        sim.write_trace(tmp_path / "t.jsonl")
+        traces.append((tmp_path / "t.jsonl").read_text().splitlines()[1:])
+    assert traces[0] == traces[1]  # the episode is C-SGH's, decision for decision
+    for samples in out.values():
+        assert len(samples) > 0 and samples.cut == 0  # C-SGH's choice is always among the rows
+        for mask, target in zip(samples.mask, samples.target):
+            assert mask.sum() >= 2 and target.sum() >= 1 and not (target & ~mask).any()
+    assert any((k == 2).any() for k in out["tote"].kind)  # transfers are rows of their own kind
+    chosen = np.concatenate([k[t] for k, t in zip(out["hold"].kind, out["hold"].target)])
+    assert set(chosen.tolist()) == {1, 2}  # C-SGH both holds and returns
+
+
+def test_samples_survive_a_round_trip(tmp_path):
+    out = {stage: Samples() for stage in ONLINE_STAGES}
+    Simulation(generate("S-3", "hai", 1), labelling_csgh("hai", out), seed=1).run()
+    samples = merge([out["tote"], out["tote"]])
+    save_samples(samples, tmp_path / "s.npz")
+    back = load_samples(tmp_path / "s.npz")
+    assert len(back) == len(samples) == 2 * len(out["tote"]) and back.steps == samples.steps
+    for name in ("cont", "kind", "mask", "target"):
+        assert all(np.array_equal(a, b) for a, b in zip(getattr(back, name), getattr(samples, name)))
+
+
+def test_expert_online_command(tmp_path, capsys):
+    argv = ["expert", "--online", "--system", "exotec", "--instances", "S-2", "--per-instance", "1"]
+    argv += ["--val-per-instance", "1", "--workers", "1", "--out", str(tmp_path), "--quiet"]
+    assert main(argv) == 0
+    assert "hold  train" in capsys.readouterr().out
+    manifest = json.loads((tmp_path / "exotec" / "manifest.json").read_text())
+    assert manifest["train_seeds"] == [10000, 10000] and manifest["val_seeds"] == [20000, 20000]
+    assert (
+        len(load_samples(tmp_path / "exotec" / "tote" / "train.npz")) == manifest["counts"]["tote"]["train"]["samples"]
+    )

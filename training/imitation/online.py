@@ -1,0 +1,192 @@
+"""Online expert data: C-SGH's own tote and hold choices, labelled on the pipeline's rows.
+
+A transfer and a hold have no exact stage optimum to imitate (the static tote stage has no
+totes at stations, and keeping a tote trades a return now against a retrieval that may not
+come), so these two heads imitate the tuned C-SGH online: episodes of ``csgh`` on training
+instances whose tote and hold choosers build the very subproblem the ``bq`` heads see
+(:mod:`olsf.policies.learned.rows`), label the row holding C-SGH's own choice, and carry on
+with that choice. The same loop with a learned chooser acting and C-SGH labelling would be
+DAgger.
+
+Layout: ``DIR/<system>/<stage>/{train,val}.npz`` (the samples, rows concatenated with
+offsets) and ``DIR/<system>/manifest.json`` (sets, seeds, counts, command).
+"""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from olsf.features import K_DEFAULTS, NO_ACTION
+from olsf.features.actions import drive
+from olsf.features.hold import HOLD, RETURN
+from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.policies.csgh_params import TUNED, for_system
+from olsf.policies.learned.rows import HoldRows, ToteRows
+from olsf.policies.pipeline import Demand, Epoch, EpochPipeline
+from olsf.simulator.domain import Instance
+from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
+from olsf.simulator.state import StationState, ToteState
+from olsf.training.imitation.replay import Samples
+
+ONLINE_STAGES = ("tote", "hold")
+FORMAT = "olsf-online-expert/1"
+
+
+class _Labelling:
+    """A C-SGH chooser that also records its choice as a sample on the features' rows."""
+
+    def __init__(self, rows, expert, out: Samples):
+        self.rows, self.expert, self.out, self.stage = rows, expert, out, rows.stage
+        self.k = K_DEFAULTS[self.stage]
+        self.seen: set[tuple] = set()
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self.rows.reset(instance, seed)
+        self.expert.reset(instance, seed)
+
+    def _label(self, steps, key) -> None:
+        def answer(sub):
+            obs = sub.observe(self.k)
+            self.out.steps += 1
+            rows = [0] if key == NO_ACTION else sub.targets(obs, [key])
+            if obs.mask.sum() <= 1:
+                self.out.forced += 1
+            elif not rows or not obs.mask[rows].all():
+                self.out.cut += 1  # cut by the top-k bound, or (no action) masked here
+            else:
+                target = np.zeros(len(obs), dtype=bool)
+                target[rows] = True
+                seen = (obs.cont.tobytes(), obs.kind.tobytes(), obs.mask.tobytes(), target.tobytes())
+                if seen in self.seen:  # an unserved question asked again next epoch teaches nothing new
+                    self.out.repeated += 1
+                    return key
+                self.seen.add(seen)
+                for name, value in (("cont", obs.cont), ("kind", obs.kind), ("mask", obs.mask), ("target", target)):
+                    getattr(self.out, name).append(value)
+            return key  # the episode goes on with C-SGH's own choice (the rows' answer is dropped)
+
+        drive(steps, answer)
+
+
+class LabellingTote(_Labelling):
+    def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
+        tote = self.expert.pick(epoch, demand)
+        self._label(self.rows.steps(epoch, demand), NO_ACTION if tote is None else tote.id)
+        return tote
+
+
+class LabellingHold(_Labelling):
+    def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
+        keep = self.expert.hold(epoch, station, tote)
+        self._label(self.rows.steps(epoch, station, tote), HOLD if keep else RETURN)
+        return keep
+
+
+def labelling_csgh(system: str, out: dict[str, Samples]) -> EpochPipeline:
+    """The tuned ``csgh`` of ``system``, recording its tote and hold choices into ``out``."""
+    params = for_system(TUNED, system)
+    return EpochPipeline(
+        "csgh",
+        order=CSGHOrder(params),
+        tote=LabellingTote(ToteRows(), CSGHTote(params), out["tote"]),
+        hold=LabellingHold(HoldRows(), CSGHHold(params), out["hold"]),
+        robot=CSGHRobot(params),
+        params=params,
+    )
+
+
+def record_episode(job: tuple[str, str, int]) -> dict[str, Samples]:
+    """One C-SGH episode of (system, instance set, seed); its tote and hold samples."""
+    system, name, seed = job
+    out = {stage: Samples() for stage in ONLINE_STAGES}
+    Simulation(generate(name, system, seed), labelling_csgh(system, out), seed=seed).run()
+    return out
+
+
+def merge(parts: list[Samples]) -> Samples:
+    total = Samples()
+    for part in parts:
+        for name in ("cont", "kind", "mask", "target"):
+            getattr(total, name).extend(getattr(part, name))
+        total.steps, total.forced, total.cut = (
+            total.steps + part.steps,
+            total.forced + part.forced,
+            total.cut + part.cut,
+        )
+    return total
+
+
+def save_samples(samples: Samples, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    offsets = np.cumsum([0] + [len(k) for k in samples.kind])
+    np.savez_compressed(
+        path,
+        cont=np.concatenate(samples.cont),
+        kind=np.concatenate(samples.kind),
+        mask=np.concatenate(samples.mask),
+        target=np.concatenate(samples.target),
+        offsets=offsets,
+        counts=np.array([samples.steps, samples.forced, samples.cut, samples.repeated]),
+    )
+
+
+def load_samples(path: str | Path, limit: int | None = None) -> Samples:
+    """The samples of one ``.npz`` split (``limit``: the first N only)."""
+    with np.load(path) as data:
+        offsets = data["offsets"]
+        n = len(offsets) - 1 if limit is None else min(limit, len(offsets) - 1)
+        out = Samples()
+        for name in ("cont", "kind", "mask", "target"):
+            flat = data[name]
+            getattr(out, name).extend(flat[offsets[i] : offsets[i + 1]] for i in range(n))
+        out.steps, out.forced, out.cut, out.repeated = (int(x) for x in data["counts"])
+    return out
+
+
+def generate_online(
+    system: str,
+    sets: list[str],
+    train_seeds: range,
+    val_seeds: range,
+    out: str | Path,
+    *,
+    workers: int = 1,
+    progress: bool = True,
+    command: str = "",
+) -> dict:
+    """Record C-SGH's tote and hold choices over ``sets`` x seeds; write both splits."""
+    folder = Path(out) / system
+    counts: dict[str, dict] = {stage: {} for stage in ONLINE_STAGES}
+    for split, seeds in (("train", train_seeds), ("val", val_seeds)):
+        jobs = [(system, name, seed) for name in sets for seed in seeds]
+        with ProcessPoolExecutor(max(workers, 1)) as pool:
+            parts = list(
+                tqdm(pool.map(record_episode, jobs), total=len(jobs), desc=f"{system} {split}", disable=not progress)
+            )
+        for stage in ONLINE_STAGES:
+            samples = merge([p[stage] for p in parts])
+            save_samples(samples, folder / stage / f"{split}.npz")
+            counts[stage][split] = {
+                "samples": len(samples),
+                "steps": samples.steps,
+                "forced": samples.forced,
+                "cut": samples.cut,
+            }
+    manifest = {
+        "format": FORMAT,
+        "system": system,
+        "expert": "csgh (tuned)",
+        "instance_sets": sets,
+        "train_seeds": [train_seeds.start, train_seeds.stop - 1],
+        "val_seeds": [val_seeds.start, val_seeds.stop - 1],
+        "counts": counts,
+        "command": command,
+    }
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    return manifest
