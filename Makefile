@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 # The stamp names the pyproject's hash, so a changed dependency list reinstalls.
 STAMP  := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha1(open('pyproject.toml','rb').read()).hexdigest()[:10])")
-EXTRAS ?= env,solve,test,plot,train,serve
+EXTRAS ?= env,solve,test,plot,train,ray,serve
 
 .PHONY: run test lint format bench venv clean
 

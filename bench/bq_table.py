@@ -1,8 +1,9 @@
 """The small-scale table (the paper's Table 2 shape): policy heads against the expert.
 
 On the held-out validation records of ``data/expert`` (instances the heads never saw),
-per stage and system: the mean gap of each method's objective to the expert's (the CP-SAT
-optimum where proven; the manifest says how often), and the p50/p99 time per stage
+per stage and system: the mean gap of each method's objective to the expert's, twice: over
+all references (the CP-SAT optimum where proven, else its best solution) and over the
+proven optima only; and the p50/p99 time per stage
 decision (one whole stage solution) of the ``bq`` head, greedy and with beam search.
 Gaps are on the stage's primary objective: tote moves (order and tote stages), makespan
 (robot stage).
@@ -84,11 +85,18 @@ def gap(rows: list[dict], method: str) -> float:
     return 100 * float(np.mean([r[method] / r["expert"] - 1 if r["expert"] else 0.0 for r in rows]))
 
 
+def gaps(rows: list[dict], method: str) -> str:
+    """The gap on all references, then on proven optima only (CP-SAT's best solution where it
+    proved nothing is a weaker reference: a gap to it understates the true gap)."""
+    proven = [r for r in rows if r["expert_status"] == "OPTIMAL"]
+    return f"{gap(rows, method):.2f} / " + (f"{gap(proven, method):.2f}" if proven else "-")
+
+
 def table(rows: list[dict], beam: int) -> str:
     methods = [*HEURISTICS, "bq", f"bq_beam{beam}"]
     lines = [
         "| system | stage | instances | expert proven | "
-        + " | ".join(f"{m} gap %" for m in methods)
+        + " | ".join(f"{m} gap % all / proven" for m in methods)
         + " | bq p50 / p99 ms | beam p50 / p99 ms | head runs per solution | one run p50 / p99 ms |",
         "|---|---|---|---|" + "---|" * len(methods) + "---|---|---|---|",
     ]
@@ -103,7 +111,7 @@ def table(rows: list[dict], beam: int) -> str:
             runs = np.array([float(t) for r in part for t in r["bq_run_ms"].split(";") if t])
             lines.append(
                 f"| {system} | {stage} | {len(part)} | {100 * proven:.0f}% | "
-                + " | ".join(f"{gap(part, m):.2f}" for m in methods)
+                + " | ".join(gaps(part, m) for m in methods)
                 + f" | {np.percentile(ms, 50):.1f} / {np.percentile(ms, 99):.1f}"
                 f" | {np.percentile(bms, 50):.1f} / {np.percentile(bms, 99):.1f}"
                 + f" | {np.mean([r['bq_model_runs'] for r in part]):.0f}"

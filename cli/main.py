@@ -247,6 +247,47 @@ def cmd_train_imitate(args) -> int:
     return 0
 
 
+def cmd_train_coordination(args) -> int:
+    try:
+        from olsf.training.mappo.train import CoordinationConfig, train
+    except ImportError as exc:
+        raise UsageError(f"olsf train {args.train_command} needs the train and env extras: {exc}") from None
+    try:
+        cfg = CoordinationConfig(
+            args.train_command,
+            args.system,
+            curriculum=tuple(part.strip() for part in args.curriculum.split(";") if part.strip()),
+            iterations=args.iterations,
+            episodes=args.episodes,
+            epochs=args.epochs,
+            lr_actor=args.lr_actor,
+            kl_imitation=args.kl_imitation,
+            val_sets=args.val_sets,
+            val_seeds=args.val_seeds,
+            eval_every=args.eval_every,
+            seed=args.seed,
+            workers=args.workers,
+            ray_address=args.ray_address,
+            max_minutes=args.max_minutes,
+            store=args.store,
+        )
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    if args.max_minutes <= 0 or args.lr_actor <= 0 or args.kl_imitation < 0:
+        raise UsageError("--max-minutes and --lr-actor must be > 0, --kl-imitation >= 0")
+    command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
+    try:
+        out = train(cfg, out=args.out, resume=args.resume, progress=not args.quiet, command=command)
+    except ModelStoreError as exc:
+        raise UsageError(f"the warm start needs the imitation-learned heads: {exc}") from None
+    print(
+        f"{args.train_command} {args.system}: {out['iterations']} iterations in {out['minutes']} min; "
+        f"best at iteration {out['best_iteration']}, validation tote moves {out['val_ratio_to_csgh']:.4f} x C-SGH's"
+    )
+    print(f"curves and checkpoint in {out['folder']}; models under the {args.train_command!r} channel of {args.store}")
+    return 0
+
+
 def cmd_expert(args) -> int:
     from olsf.training.expert import TRAIN_SEED_BASE, VAL_SEED_BASE, generate_experts
 
@@ -425,6 +466,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoints", default="runs/train", help="checkpoint folder (default runs/train)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_imitate)
+
+    for trainer, what in (
+        ("mappo", "fine-tune the four heads together by PPO with a centralized GRU critic (MAPPO)"),
+        ("ippo", "the ablation: the same with one local critic per agent (IPPO)"),
+    ):
+        p = train_sub.add_parser(trainer, help=what)
+        p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
+        p.add_argument(
+            "--curriculum",
+            default="L-1,L-2;L-1..L-4;L-1..L-6",
+            help="instance sets per curriculum step, ';' between steps, each an equal share of the iterations "
+            "(default L-1,L-2;L-1..L-4;L-1..L-6; keep to L-10 and below: L-11..L-15 are scored only)",
+        )
+        p.add_argument("--iterations", type=int, default=30, help="PPO iterations (default 30)")
+        p.add_argument("--episodes", type=int, default=8, help="episodes per iteration (default 8)")
+        p.add_argument("--epochs", type=int, default=4, help="PPO epochs per iteration (default 4)")
+        p.add_argument("--lr-actor", type=float, default=3e-5, help="actors' learning rate (default 3e-5)")
+        p.add_argument(
+            "--kl-imitation", type=float, default=0.1, help="weight of the KL term to the imitation policy at the start"
+        )
+        p.add_argument("--val-sets", default="L-1..L-6", help="validation sets (default L-1..L-6)")
+        p.add_argument("--val-seeds", type=int, default=2, help="validation seeds per set, from 20000 (default 2)")
+        p.add_argument("--eval-every", type=int, default=5, help="validate every N iterations (default 5)")
+        p.add_argument("--seed", type=int, default=0, help="seed: sampling, shuffling, instance draws (default 0)")
+        p.add_argument("--workers", type=int, default=2, help="rollout worker processes (default 2)")
+        p.add_argument("--ray-address", default=None, help="run rollouts on this Ray cluster ('local': start one here)")
+        p.add_argument("--max-minutes", type=float, default=60.0, help="wall-clock budget (default 60)")
+        p.add_argument("--resume", action="store_true", help="go on from the checkpoint in --out")
+        p.add_argument("--store", default=str(DEFAULT_STORE), help="model store to warm-start from and export to")
+        p.add_argument("--out", default="runs/coordination", help="checkpoints and curves (default runs/coordination)")
+        p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.set_defaults(func=cmd_train_coordination)
 
     p = sub.add_parser("bench", help="run policies over instance sets, systems and seeds; write a CSV and a table")
     p.add_argument("--instances", default="L-1..L-15", help="sets, e.g. L-1..L-15 or S-1,S-3 (default L-1..L-15)")

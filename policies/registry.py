@@ -66,11 +66,17 @@ def _bq(options: PolicyOptions, system: System | None) -> Policy:
     return bq(system, store=options.model_store, intra_op_threads=options.intra_op_threads)
 
 
-def _bq_v1(options: PolicyOptions, system: System | None) -> Policy:
-    from olsf.policies.csgh_params import V1
-    from olsf.policies.learned.bq import bq
+def _coordinated(trainer: str) -> Callable[[PolicyOptions, System | None], Policy]:
+    """The heads a coordination trainer (``olsf train mappo|ippo``) fine-tuned, in ``bq``'s pipeline."""
 
-    return bq(system, store=options.model_store, intra_op_threads=options.intra_op_threads, params=V1, name="bq-v1")
+    def factory(options: PolicyOptions, system: System | None) -> Policy:
+        from olsf.policies.learned.bq import bq
+
+        return bq(
+            system, store=options.model_store, intra_op_threads=options.intra_op_threads, name=trainer, channel=trainer
+        )
+
+    return factory
 
 
 #: name -> factory(options, system); ``system`` given, a policy loads what it needs now (the
@@ -82,7 +88,8 @@ REGISTRY: dict[str, Callable[[PolicyOptions, System | None], Policy]] = {
     "csgh-v1": _csgh_v1,
     "cpsat-rh": _cpsat_rh,
     "bq": _bq,
-    "bq-v1": _bq_v1,  # the heads on csgh-v1's pipeline parts: the tables made before the re-tuning
+    "mappo": _coordinated("mappo"),
+    "ippo": _coordinated("ippo"),
 }
 HEURISTICS = ("r3", "g3", "csgh")
 

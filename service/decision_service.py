@@ -268,7 +268,7 @@ class DecisionService:
             finally:
                 self._watchdog.disarm(token)
             stages = policies.primary_timing()
-            for stage in ("order", "tote", "robot"):
+            for stage in ("order", "tote", "hold", "robot"):
                 if stage in stages:
                     timing[stage] = stages[stage]
         timing["policy"] = time.perf_counter() - t

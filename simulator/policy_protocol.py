@@ -49,5 +49,5 @@ class Cancellable(Protocol):
 
 @runtime_checkable
 class StageTimed(Protocol):
-    #: seconds spent per stage ("order", "tote", "robot") in the last ``decide``
+    #: seconds spent per stage ("order", "tote", "hold", "robot") in the last ``decide``
     last_timing: Mapping[str, float]

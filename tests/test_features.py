@@ -161,3 +161,29 @@ def test_clones_do_not_share_state():
         obs = twin.observe()
         twin.apply(obs.keys[int(np.flatnonzero(obs.mask)[-1])])
         assert sub.observe().keys == obs.keys
+
+
+def test_transfers_are_a_second_kind_and_alone_they_may_be_skipped():
+    totes = {"T1": ("A", 5), "X1": ("A", 2)}
+    trip = {"T1": {"W0": 40.0}, "X1": {"W0": 12.0}}
+    sub = ToteSubproblem([("W0", "W0", "A", 4)], totes, trip, transfers=frozenset({"X1"}))
+    obs = sub.observe()
+    assert obs.kind[obs.index("X1")] == 2 and obs.kind[obs.index("T1")] == 1
+    assert not obs.mask[0]  # a stored tote can serve: no skipping
+    only_transfer = ToteSubproblem(
+        [("W0", "W0", "A", 4)], {"X1": ("A", 2)}, {"X1": {"W0": 12.0}}, transfers=frozenset({"X1"})
+    )
+    assert only_transfer.observe().mask.tolist() == [True, True]
+
+
+def test_hold_is_masked_without_a_free_buffer_place():
+    from olsf.features.hold import HOLD, RETURN, HoldSubproblem
+
+    def sub(room: int, units: int = 3) -> HoldSubproblem:
+        return HoldSubproblem(units, 1, 4, 0.2, room, 6, False, 0, 10)
+
+    obs = sub(2).observe()
+    assert obs.keys == ("NO_ACTION", HOLD, RETURN) and obs.mask.tolist() == [False, True, True]
+    assert sub(0).observe().mask.tolist() == [False, False, True]
+    assert sub(2, units=0).observe().mask.tolist() == [False, False, True]  # an empty tote goes home
+    assert obs.kind.tolist() == [0, 1, 2] and (obs.cont[1] == obs.cont[2]).all()

@@ -15,9 +15,10 @@ the shipped heads and gets ``bq``'s trace, byte for byte).
   pickup up to capacity, a drop, or the end of its trip). Turn-based: ``agent_selection``
   is the agent asked; epochs where nobody is asked run by themselves.
 * Observation of the asked agent, for its stage's ``F`` features per row and ``k`` rows
-  (``k`` per stage, by default the feature module's): ``"observation"``, float32 of shape
+  (``k`` per stage, by default the feature module's; the robot agent has ``capacity`` more
+  rows, for the drops the bound never cuts): ``"observation"``, float32 of shape
   ``((k + 1) * (F + 1),)``, row ``r`` holding ``kind`` then the ``F`` raw features (the
-  model standardises them); ``"action_mask"``, int8 of ``k + 1``. Rows past the
+  model standardises them); ``"action_mask"``, int8 of ``k + 1`` (robot: ``k + 1 + capacity``). Rows past the
   subproblem's are zero and masked. ``observe(agent)`` for an agent not asked now returns
   its last observation. ``ask`` is the current :class:`~olsf.policies.pipeline.Ask`, whose
   ``sub.observe(k)`` is the unpadded observation.
@@ -49,6 +50,7 @@ from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
 from olsf.policies.pipeline import Ask, EpochPipeline
 from olsf.simulator import instances
+from olsf.simulator.defaults import ROBOT_SPECS
 from olsf.simulator.domain import Instance, System
 from olsf.simulator.simulation import Simulation, Stall
 from olsf.simulator.state import WarehouseState
@@ -70,10 +72,10 @@ def env_pipeline(params: Preset | None = None) -> EpochPipeline:
     return EpochPipeline("env", order=OrderRows(), tote=ToteRows(), hold=HoldRows(), robot=RobotRows(), params=params)
 
 
-def pad(obs, n_features: int, k: int) -> dict[str, np.ndarray]:
+def pad(obs, n_features: int, n_rows: int) -> dict[str, np.ndarray]:
     """A features observation (or None: nothing asked) as the fixed-size PettingZoo observation."""
-    rows = np.zeros((k + 1, n_features + 1), dtype=np.float32)
-    mask = np.zeros(k + 1, dtype=np.int8)
+    rows = np.zeros((n_rows, n_features + 1), dtype=np.float32)
+    mask = np.zeros(n_rows, dtype=np.int8)
     if obs is None:
         mask[0] = 1
     else:
@@ -162,17 +164,20 @@ class WarehouseEnv(AECEnv):
         self.render_mode = render_mode
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
-        width = {a: (self.k[a] + 1) * (N_FEATURES[a] + 1) for a in AGENTS}
+        # candidates beyond the bound k: a robot's drops (never cut, up to its capacity)
+        capacity = (instance.robot_model if instance is not None else ROBOT_SPECS[system]).capacity
+        self.rows = {a: self.k[a] + 1 + (capacity if a == "robot" else 0) for a in AGENTS}
+        width = {a: self.rows[a] * (N_FEATURES[a] + 1) for a in AGENTS}
         self.observation_spaces = {
             a: gymnasium.spaces.Dict(
                 {
                     "observation": _unbounded(width[a]),
-                    "action_mask": gymnasium.spaces.Box(0, 1, (self.k[a] + 1,), np.int8),
+                    "action_mask": gymnasium.spaces.Box(0, 1, (self.rows[a],), np.int8),
                 }
             )
             for a in AGENTS
         }
-        self.action_spaces = {a: gymnasium.spaces.Discrete(self.k[a] + 1) for a in AGENTS}
+        self.action_spaces = {a: gymnasium.spaces.Discrete(self.rows[a]) for a in AGENTS}
         n_state = len(GLOBAL_FIELDS) + self.max_stations * len(STATION_FIELDS) + self.max_robots * len(ROBOT_FIELDS)
         self.state_space = _unbounded(n_state + len(AGENTS))
         self.sim: Simulation | None = None
@@ -198,7 +203,7 @@ class WarehouseEnv(AECEnv):
         self.terminations = dict.fromkeys(self.agents, False)
         self.truncations = dict.fromkeys(self.agents, False)
         self.infos = {a: {} for a in self.agents}
-        self._padded = {a: pad(None, N_FEATURES[a], self.k[a]) for a in self.agents}
+        self._padded = {a: pad(None, N_FEATURES[a], self.rows[a]) for a in self.agents}
         self._run = None
         self._steps = 0
         self.moves_committed = 0
@@ -255,10 +260,15 @@ class WarehouseEnv(AECEnv):
         else:
             self.agent_selection = self.ask.stage
             self._obs = self.ask.sub.observe(self.k[self.ask.stage])
-            self._padded[self.ask.stage] = pad(self._obs, N_FEATURES[self.ask.stage], self.k[self.ask.stage])
+            self._padded[self.ask.stage] = pad(self._obs, N_FEATURES[self.ask.stage], self.rows[self.ask.stage])
         self._accumulate_rewards()
 
     # ------------------------------------------------------------ views
+
+    @property
+    def asked_observation(self):
+        """The asked agent's unpadded features observation (None once the episode is over)."""
+        return None if self.ask is None else self._obs
 
     def observe(self, agent: str) -> dict[str, np.ndarray]:
         return {name: value.copy() for name, value in self._padded[agent].items()}

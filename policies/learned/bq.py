@@ -48,8 +48,9 @@ class Heads:
         store: str | Path = DEFAULT_STORE,
         intra_op_threads: int = 1,
         stages: tuple[str, ...] = STAGES,
+        channel: str = "current",
     ):
-        self.store, self.threads, self.stages = store, intra_op_threads, stages
+        self.store, self.threads, self.stages, self.channel = store, intra_op_threads, stages, channel
         self.models: dict[str, OnnxHead] = {}
         self.system: str | None = None
         self._memo: dict[tuple, int] = {}
@@ -145,9 +146,12 @@ def bq(
     stages: tuple[str, ...] = STAGES,
     params: Preset | None = None,
     name: str = "bq",
+    channel: str = "current",
 ) -> EpochPipeline:
     """The learned heads for ``stages`` (all four by default), C-SGH's choosers for the rest;
-    the pool and task values on ``params`` (default: C-SGH's tuned setting).
+    the pool and task values on ``params`` (default: C-SGH's tuned setting). ``channel``:
+    which of the store's pointers names the heads (``current``: the imitation-learned ones;
+    ``mappo`` / ``ippo``: the coordination trainers').
 
     ``system`` given, the heads load now (a missing model fails here); else at ``reset``.
     """
@@ -155,7 +159,7 @@ def bq(
     if unknown:
         raise ValueError(f"unknown stage(s) {', '.join(sorted(unknown))}; known: {', '.join(STAGES)}")
     params = params or TUNED
-    heads = Heads(system, store, intra_op_threads, tuple(s for s in STAGES if s in stages))
+    heads = Heads(system, store, intra_op_threads, tuple(s for s in STAGES if s in stages), channel)
     return EpochPipeline(
         name,
         order=HeadOrder(heads) if "order" in stages else CSGHOrder(params),

@@ -1,6 +1,8 @@
 """The model store: ``<store>/<system>/<stage>/<version>/{model.onnx,manifest.json}``.
 
-Each ``<system>/<stage>`` folder has a ``current`` file naming the version to serve. The
+Each ``<system>/<stage>`` folder has a ``current`` file naming the version ``bq`` serves
+(the imitation-learned heads), and one file per coordination trainer (``mappo``,
+``ippo``) naming the version its policy serves: a *channel* is such a pointer file. The
 manifest records the feature schema the model was trained on, the training data's
 manifest, the command, the metrics and the sha256 of ``model.onnx``; a model whose schema
 or checksum does not match refuses to load, with a message that says which.
@@ -34,19 +36,28 @@ def stage_dir(store: str | Path, system: str, stage: str) -> Path:
     return Path(store) / system / stage
 
 
-def current_version(store: str | Path, system: str, stage: str) -> str:
-    pointer = stage_dir(store, system, stage) / "current"
+CHANNELS = ("current", "mappo", "ippo")
+
+
+def current_version(store: str | Path, system: str, stage: str, channel: str = "current") -> str:
+    if channel not in CHANNELS:
+        raise ModelStoreError(f"unknown channel {channel!r}; known: {', '.join(CHANNELS)}")
+    pointer = stage_dir(store, system, stage) / channel
     if not pointer.is_file():
-        raise ModelStoreError(
-            f"no {system}/{stage} model in {store} (missing {pointer}); train one with "
-            f"`olsf train imitate --stage {stage} --system {system}`"
+        make = (
+            f"olsf train imitate --stage {stage} --system {system}"
+            if channel == "current"
+            else f"olsf train {channel} --system {system}"
         )
+        raise ModelStoreError(f"no {system}/{stage} model in {store} (missing {pointer}); train one with `{make}`")
     return pointer.read_text().strip()
 
 
-def load(store: str | Path, system: str, stage: str, version: str | None = None) -> tuple[bytes, dict]:
-    """(model bytes, manifest) of ``version`` (default: the current one), checked."""
-    version = version or current_version(store, system, stage)
+def load(
+    store: str | Path, system: str, stage: str, version: str | None = None, channel: str = "current"
+) -> tuple[bytes, dict]:
+    """(model bytes, manifest) of ``version`` (default: the one ``channel`` names), checked."""
+    version = version or current_version(store, system, stage, channel)
     folder = stage_dir(store, system, stage) / version
     try:
         manifest = json.loads((folder / "manifest.json").read_text())
@@ -65,8 +76,16 @@ def load(store: str | Path, system: str, stage: str, version: str | None = None)
     return data, manifest
 
 
-def save(store: str | Path, system: str, stage: str, data: bytes, manifest: dict, version: str | None = None) -> Path:
-    """Write a new version and point ``current`` at it; the version defaults to the next integer."""
+def save(
+    store: str | Path,
+    system: str,
+    stage: str,
+    data: bytes,
+    manifest: dict,
+    version: str | None = None,
+    channel: str = "current",
+) -> Path:
+    """Write a new version and point ``channel`` at it; the version defaults to the next integer."""
     root = stage_dir(store, system, stage)
     root.mkdir(parents=True, exist_ok=True)
     if version is None:
@@ -85,5 +104,5 @@ def save(store: str | Path, system: str, stage: str, data: bytes, manifest: dict
         **manifest,
     }
     (folder / "manifest.json").write_text(json.dumps(full, indent=2) + "\n")
-    (root / "current").write_text(version + "\n")
+    (root / channel).write_text(version + "\n")
     return folder

@@ -38,9 +38,16 @@ class OnnxHead:
 
     @classmethod
     def load(
-        cls, store: str | Path, system: str, stage: str, *, version: str | None = None, intra_op_threads: int = 1
+        cls,
+        store: str | Path,
+        system: str,
+        stage: str,
+        *,
+        version: str | None = None,
+        channel: str = "current",
+        intra_op_threads: int = 1,
     ) -> OnnxHead:
-        data, manifest = model_store.load(store, system, stage, version)
+        data, manifest = model_store.load(store, system, stage, version, channel)
         return cls(data, manifest, intra_op_threads=intra_op_threads)
 
     def log_probs(self, obs: Observation, deadline: float | None = None) -> np.ndarray:

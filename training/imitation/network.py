@@ -82,5 +82,10 @@ class PolicyHead(nn.Module):
         bias = torch.where(mask, 0.0, NEG)[:, None, None, :]
         for layer in self.layers:
             x = layer(x, bias)
-        logits = torch.where(mask, self.score(x).squeeze(-1), NEG)
-        return torch.log_softmax(logits, dim=-1)
+        return masked_log_probs(self.score(x).squeeze(-1), mask)
+
+
+def masked_log_probs(logits: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Log-softmax over the valid rows of each set; a masked row gets ``NEG`` (finite: its
+    probability is exactly 0, its entropy term 0) and no gradient."""
+    return torch.log_softmax(torch.where(mask, logits, NEG), dim=-1)

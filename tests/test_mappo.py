@@ -1,0 +1,262 @@
+"""Coordination training (MAPPO / IPPO): the PPO arithmetic by hand, the warm start's
+logits, rollouts that sum to -z_final, and one smoke iteration that changes the weights.
+
+The heads here are tiny ones trained by the real imitation code on a few records (as in
+``test_heads.py``); the tests check the machinery, not the quality (BENCHMARKS.md does).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+ort = pytest.importorskip("onnxruntime")
+pytest.importorskip("pettingzoo")
+
+from olsf.cli.main import main  # noqa: E402
+from olsf.features import N_FEATURES, STAGES  # noqa: E402
+from olsf.features.observation import pad_rows  # noqa: E402
+from olsf.policies.learned import model_store  # noqa: E402
+from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
+from olsf.policies.registry import PolicyOptions, make_policy  # noqa: E402
+from olsf.simulator.instances import generate  # noqa: E402
+from olsf.simulator.simulation import Simulation  # noqa: E402
+from olsf.training.imitation.export import onnx_bytes  # noqa: E402
+from olsf.training.imitation.network import PolicyHead, masked_log_probs  # noqa: E402
+from olsf.training.imitation.train import TrainConfig  # noqa: E402
+from olsf.training.imitation.train import train as imitate  # noqa: E402
+from olsf.training.mappo import ppo  # noqa: E402
+from olsf.training.mappo.actors import head_from_onnx, load_actors  # noqa: E402
+from olsf.training.mappo.rollout import Job, actor_weights, collect  # noqa: E402
+from olsf.training.mappo.train import CoordinationConfig, train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny_store(tmp_path_factory):
+    store = tmp_path_factory.mktemp("store")
+    for stage in STAGES:
+        imitate(
+            TrainConfig(stage, "hai", epochs=1, limit=15, threads=1),
+            store=store,
+            checkpoints=tmp_path_factory.mktemp("ckpt"),
+            progress=False,
+        )
+    return store
+
+
+# ---------------------------------------------------------------- the arithmetic
+
+
+def test_masked_rows_get_finite_log_probs_no_gradient_and_no_entropy():
+    logits = torch.tensor([[1.0, 2.0, 3.0, 0.5]], requires_grad=True)
+    mask = torch.tensor([[True, False, True, False]])
+    logp = masked_log_probs(logits, mask)
+    assert torch.isfinite(logp).all() and logp[0, 1] < -1e8
+    p = torch.softmax(torch.tensor([1.0, 3.0]), 0)
+    assert torch.allclose(logp[0, [0, 2]].exp(), p)
+    entropy = ppo.masked_entropy(logp, mask)
+    assert torch.isfinite(entropy).all() and entropy.item() == pytest.approx(float(-(p * p.log()).sum()), abs=1e-6)
+    (logp[0, 0] + entropy.sum()).backward()
+    assert logits.grad[0, 1] == 0 and logits.grad[0, 3] == 0 and logits.grad[0, 0] != 0
+
+
+def test_gae_against_hand_computed_values():
+    rewards, values = np.array([1.0, 0.0, 2.0]), np.array([0.5, 1.0, 1.5])
+    gamma, lam = 0.9, 0.8
+    # deltas: r + gamma V(next) - V; the last step ends the episode (no bootstrap)
+    d2 = 2.0 - 1.5
+    d1 = 0.0 + 0.9 * 1.5 - 1.0
+    d0 = 1.0 + 0.9 * 1.0 - 0.5
+    a2 = d2
+    a1 = d1 + gamma * lam * a2
+    a0 = d0 + gamma * lam * a1
+    adv, ret = ppo.gae(rewards, values, 99.0, np.array([False, False, True]), gamma, lam)
+    assert adv == pytest.approx([a0, a1, a2]) and ret == pytest.approx(np.array([a0, a1, a2]) + values)
+    adv, _ = ppo.gae(rewards, values, 4.0, np.array([False, False, False]), gamma, lam)  # bootstrapped
+    assert adv[2] == pytest.approx(2.0 + 0.9 * 4.0 - 1.5)
+
+
+def test_value_normaliser_matches_numpy_over_batches_and_round_trips():
+    rng = np.random.default_rng(0)
+    batches = [rng.normal(-200, 40, size=n) for n in (5, 50, 17)]
+    norm = ppo.ValueNormaliser(eps=0.0 + 1e-12)
+    for b in batches:
+        norm.update(b)
+    everything = np.concatenate(batches)
+    assert norm.mean == pytest.approx(everything.mean()) and norm.std == pytest.approx(everything.std())
+    x = np.array([-250.0, -100.0])
+    assert norm.denormalise(norm.normalise(x)) == pytest.approx(x)
+    assert norm.normalise(np.array([everything.mean()])) == pytest.approx([0.0], abs=1e-9)
+
+
+def test_advantages_are_normalised_per_agent():
+    adv = np.array([1.0, 2.0, 3.0, 100.0, 300.0])
+    agents = np.array([0, 0, 0, 1, 1])
+    out = ppo.normalise_per_agent(adv, agents)
+    for a in (0, 1):
+        assert out[agents == a].mean() == pytest.approx(0.0, abs=1e-9)
+        assert out[agents == a].std() == pytest.approx(1.0, abs=1e-6)
+
+
+def test_policy_and_value_losses_clip():
+    old = torch.zeros(2)
+    new = torch.log(torch.tensor([1.5, 0.5]))  # ratios 1.5 and 0.5
+    adv = torch.tensor([1.0, -1.0])
+    out = ppo.policy_loss(new, old, adv, clip=0.2)
+    assert out["loss"].tolist() == pytest.approx([-1.2, 0.8])  # both clipped to their bound
+    assert out["clip_fraction"].item() == 1.0
+    v = ppo.value_loss(torch.tensor([2.0]), torch.tensor([0.0]), torch.tensor([1.0]), clip=0.5)
+    assert v.item() == pytest.approx(0.5 * max((2 - 1) ** 2, (0.5 - 1) ** 2))
+
+
+# ---------------------------------------------------------------- warm start, rollouts
+
+
+@pytest.mark.parametrize("stage", ("order", "robot"))
+def test_onnx_initializers_map_back_onto_the_torch_head(stage):
+    torch.manual_seed(1)
+    head = PolicyHead(N_FEATURES[stage]).eval()
+    for layer in head.layers:
+        layer.alpha.data.uniform_(0.3, 1.0)
+    head.mean.uniform_(-1, 1)
+    head.std.uniform_(0.5, 2)
+    data = onnx_bytes(head)
+    back = head_from_onnx(data, head.config)
+    rng = np.random.default_rng(2)
+    cont = rng.normal(size=(3, 7, N_FEATURES[stage])).astype(np.float32)
+    kind = rng.integers(0, 3, size=(3, 7))
+    mask = rng.random((3, 7)) > 0.3
+    mask[:, 0] = True
+    with torch.no_grad():
+        want = head(torch.from_numpy(cont), torch.from_numpy(kind), torch.from_numpy(mask)).numpy()
+        got = back(torch.from_numpy(cont), torch.from_numpy(kind), torch.from_numpy(mask)).numpy()
+    session = ort.InferenceSession(data, providers=["CPUExecutionProvider"])
+    onnx_out = session.run(None, {"cont": cont, "kind": kind, "mask": mask})[0]
+    assert np.abs(got - want)[mask].max() < 1e-5 and np.abs(got - onnx_out)[mask].max() < 1e-4
+
+
+def test_a_rollout_samples_only_real_choices_and_sums_to_minus_z_final(tiny_store):
+    actors = load_actors(tiny_store, "hai")
+    ep = collect(Job(actor_weights(actors), "hai", "S-3", 30_000, 5))
+    assert ep.finished and len(ep) > 0 and ep.forced > 0
+    assert sum(ep.reward) == -ep.z_final
+    assert all(m.sum() >= 2 for m in ep.mask) and all(m[a] for m, a in zip(ep.mask, ep.action))
+    assert all(lp <= 0 for lp in ep.logp) and min(ep.dt) >= 0
+    again = collect(Job(actor_weights(actors), "hai", "S-3", 30_000, 5))
+    assert again.action == ep.action and again.z_final == ep.z_final  # same seeds, same episode
+
+
+def test_greedy_rollout_is_bq_on_the_same_heads(tiny_store):
+    """The greedy actors in the env decide as ``bq`` with the same heads does."""
+    ep = collect(Job(actor_weights(load_actors(tiny_store, "hai")), "hai", "S-4", 2, 0, greedy=True))
+    from olsf.policies.learned.bq import bq
+
+    summary = Simulation(generate("S-4", "hai", 2), bq(store=tiny_store), seed=2).run()
+    assert ep.z_final == summary["z_final"]
+
+
+# ---------------------------------------------------------------- the trainer
+
+
+@pytest.mark.parametrize("trainer", ("mappo", "ippo"))
+def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_path, trainer):
+    import shutil
+
+    store = tmp_path / "store"
+    shutil.copytree(tiny_store, store)
+    cfg = CoordinationConfig(
+        trainer,
+        "hai",
+        curriculum=("S-3",),
+        iterations=1,
+        episodes=2,
+        epochs=1,
+        critic_warmup=0,
+        lr_actor=1e-3,
+        val_sets="S-3",
+        val_seeds=1,
+        workers=1,
+        store=str(store),
+    )
+    out = train(cfg, out=tmp_path / "runs", progress=False, command="test")
+    assert out["iterations"] == 1 and (tmp_path / "runs" / "hai" / f"{trainer}-seed0" / "curves.png").is_file()
+    changed = 0
+    for stage in STAGES:
+        warm, _ = model_store.load(store, "hai", stage)
+        tuned, manifest = model_store.load(store, "hai", stage, channel=trainer)
+        assert manifest["trainer"] == trainer and manifest["iterations"] == 1 and manifest["command"] == "test"
+        changed += warm != tuned
+        head = OnnxHead(tuned, manifest)  # the exported model's parity with its torch actor
+        actor = head_from_onnx(tuned, manifest["model"])
+        ep = collect(Job(actor_weights(load_actors(store, "hai")), "hai", "S-2", 1, 0, greedy=True))
+        obs = [(c, k, m) for g, c, k, m in zip(ep.agent, ep.cont, ep.kind, ep.mask) if STAGES[g] == stage][:5]
+        if obs:
+            c, k, m = pad_rows(*map(list, zip(*obs)))
+            with torch.no_grad():
+                want = actor(torch.from_numpy(c), torch.from_numpy(k), torch.from_numpy(m)).numpy()
+            got = head.run({"cont": c, "kind": k, "mask": m})
+            assert np.abs(got - want)[m].max() < 1e-4
+    assert changed >= 1  # a step of PPO moved at least one head
+    served = make_policy(trainer, PolicyOptions(model_store=str(store)), system="hai")
+    assert Simulation(generate("S-2", "hai", 0), served, seed=0).run()["orders_done"] > 0
+    curves = (tmp_path / "runs" / "hai" / f"{trainer}-seed0" / "curves.csv").read_text().splitlines()
+    assert len(curves) == 2 and "val_ratio_to_csgh" in curves[0]
+
+
+def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):
+    import shutil
+
+    store = tmp_path / "store"
+    shutil.copytree(tiny_store, store)
+    base = {
+        "curriculum": ("S-2",),
+        "episodes": 1,
+        "epochs": 1,
+        "val_sets": "S-2",
+        "val_seeds": 1,
+        "workers": 1,
+        "store": str(store),
+    }
+    train(CoordinationConfig("ippo", "hai", iterations=1, **base), out=tmp_path / "runs", progress=False)
+    out = train(
+        CoordinationConfig("ippo", "hai", iterations=2, **base), out=tmp_path / "runs", resume=True, progress=False
+    )
+    history = (tmp_path / "runs" / "hai" / "ippo-seed0" / "curves.csv").read_text().splitlines()
+    assert out["iterations"] == 2 and [line.split(",")[0] for line in history[1:]] == ["0", "1"]
+
+
+def test_one_iteration_on_a_local_ray_instance_trains_exactly_as_the_local_pool(tiny_store, tmp_path):
+    pytest.importorskip("ray")
+    import shutil
+
+    shas = []
+    for where in (None, "local"):
+        store = tmp_path / f"store-{where}"
+        shutil.copytree(tiny_store, store)
+        cfg = CoordinationConfig(
+            "mappo",
+            "hai",
+            curriculum=("S-1",),
+            iterations=1,
+            episodes=2,
+            epochs=1,
+            critic_warmup=0,
+            val_sets="S-1",
+            val_seeds=1,
+            workers=1,
+            ray_address=where,
+            store=str(store),
+        )
+        train(cfg, out=tmp_path / f"runs-{where}", progress=False)
+        shas.append([model_store.load(store, "hai", s, channel="mappo")[1]["sha256"] for s in STAGES])
+    assert shas[0] == shas[1]  # the same rollouts, the same update, the same models
+
+
+def test_train_command_refuses_bad_settings(tmp_path, capsys):
+    assert main(["train", "mappo", "--system", "hai", "--iterations", "0", "--store", str(tmp_path)]) == 2
+    assert "iterations" in capsys.readouterr().err
+    assert main(["train", "ippo", "--system", "hai", "--curriculum", "L-99", "--store", str(tmp_path)]) == 2
+    assert "L-99" in capsys.readouterr().err
+    assert main(["train", "mappo", "--system", "hai", "--store", str(tmp_path), "--out", str(tmp_path)]) == 2
+    assert "olsf train imitate" in capsys.readouterr().err  # no heads to warm-start from

@@ -1,0 +1,1 @@
+"""Coordination training: the stage heads fine-tuned together by PPO (MAPPO, and IPPO as the ablation)."""

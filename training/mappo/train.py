@@ -1,0 +1,569 @@
+"""``olsf train mappo|ippo``: the stage heads fine-tuned together by PPO on the env.
+
+Reads top to bottom, as CleanRL's ``ppo.py`` does:
+
+1. the actors: the four stage heads, warm-started from the imitation-learned models in the
+   store (:mod:`.actors`); a frozen copy of them is the imitation policy that a decaying KL
+   term keeps the actors near;
+2. the critic: MAPPO, one centralized critic on the env's global state with a GRU across
+   the episode's decisions (:class:`.critics.CentralCritic`); IPPO, one local critic per
+   agent on its own observation (:class:`.critics.LocalCritics`);
+3. every iteration: episodes on training instances (seeds from ``TRAIN_SEED_BASE``, never an
+   evaluation or validation seed; the instance sets of the curriculum's current step),
+   collected in parallel (:mod:`.rollout`, a process pool or Ray);
+4. values, GAE on de-normalised values, per-agent advantage normalisation;
+5. PPO epochs: the clipped surrogate on every sample (decisions with more than one valid
+   row only), its stored mask re-applied; the clipped value loss; entropy; the KL term to
+   the imitation policy; an early stop at ``target_kl``; the first ``critic_warmup``
+   iterations train the critic alone;
+6. now and then, greedy episodes on the validation instances, scored against C-SGH's tote
+   moves on the same instances; the best actors so far are kept;
+7. checkpoint (``--resume`` goes on from it), learning curves (CSV, PNG), and at the end the
+   best actors exported to ONNX into the model store under the trainer's channel.
+
+Reward: the env's, at reservation time: minus the tote moves a decision commits, so an
+episode's rewards sum to ``-z_final``; no shaped terms (``docs/coordination.md``).
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import platform
+import subprocess
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from olsf.features import N_FEATURES, STAGES
+from olsf.features.observation import pad_rows
+from olsf.policies.learned import model_store
+from olsf.policies.registry import make_policy
+from olsf.simulator import instances
+from olsf.simulator.simulation import Simulation
+from olsf.training.imitation.export import onnx_bytes
+from olsf.training.mappo import ppo
+from olsf.training.mappo.actors import load_actors
+from olsf.training.mappo.critics import CentralCritic, LocalCritics, pooled
+from olsf.training.mappo.rollout import Episode, Job, actor_weights, collect
+
+TRAIN_SEED_BASE = 30_000  # imitation used 10000+ (C-SGH's tuning too), validation 20000+, benchmarks 0-4
+VAL_SEED_BASE = 20_000
+TRAINERS = ("mappo", "ippo")
+
+
+@dataclass(frozen=True)
+class CoordinationConfig:
+    trainer: str  # mappo | ippo
+    system: str
+    curriculum: tuple[str, ...] = ("L-1,L-2", "L-1..L-4", "L-1..L-6")  # equal shares of the iterations
+    iterations: int = 30
+    episodes: int = 8  # per iteration
+    epochs: int = 4
+    minibatch: int = 256
+    lr_actor: float = 3e-5  # warm-started actors: small steps
+    lr_critic: float = 1e-3
+    gamma: float = 0.999
+    lam: float = 0.95
+    clip: float = 0.1
+    value_clip: float = 0.2
+    entropy: float = 1e-3
+    kl_imitation: float = 0.1  # the KL term's weight at the start, decaying linearly to 0
+    target_kl: float = 0.02
+    critic_warmup: int = 2  # iterations with frozen actors
+    chunk: int = 64  # truncated BPTT length of the central critic
+    val_sets: str = "L-1..L-6"
+    val_seeds: int = 2
+    eval_every: int = 5
+    seed: int = 0
+    workers: int = 2
+    ray_address: str | None = None
+    max_minutes: float = 60.0
+    store: str = str(model_store.DEFAULT_STORE)
+
+    def __post_init__(self):
+        if self.trainer not in TRAINERS:
+            raise ValueError(f"trainer must be one of {', '.join(TRAINERS)}, not {self.trainer!r}")
+        for name in ("iterations", "episodes", "epochs", "minibatch", "chunk", "val_seeds", "eval_every", "workers"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1")
+        for sets in (*self.curriculum, self.val_sets):
+            instances.expand_names(sets)  # an unknown set fails here, before any work
+
+
+# ---------------------------------------------------------------- rollouts in parallel
+
+
+class Pool:
+    """``map(collect, jobs)`` on local worker processes, or on Ray when an address is given."""
+
+    def __init__(self, workers: int, ray_address: str | None):
+        self.ray = None
+        if ray_address is not None:
+            import ray
+
+            ray.init(
+                address=None if ray_address == "local" else ray_address,
+                num_cpus=workers if ray_address == "local" else None,
+                include_dashboard=False,
+                log_to_driver=False,
+            )
+            self.ray, self.remote = ray, ray.remote(collect)
+        elif workers > 1:
+            from concurrent.futures import ProcessPoolExecutor
+            from multiprocessing import get_context
+
+            self.pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
+        else:
+            self.pool = None
+
+    def map(self, jobs: list[Job]) -> list[Episode]:
+        if self.ray is not None:
+            return self.ray.get([self.remote.remote(job) for job in jobs])
+        if self.pool is None:
+            return [collect(job) for job in jobs]
+        return list(self.pool.map(collect, jobs))
+
+    def close(self) -> None:
+        if self.ray is not None:
+            self.ray.shutdown()
+        elif self.pool is not None:
+            self.pool.shutdown()
+
+
+# ---------------------------------------------------------------- values and advantages
+
+
+def stack_states(ep: Episode) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.from_numpy(np.stack(ep.state)), torch.tensor(ep.dt, dtype=torch.float32) / 60.0
+
+
+def central_values(critic: CentralCritic, ep: Episode) -> tuple[np.ndarray, torch.Tensor]:
+    """Normalised values of every sample, and the GRU's hidden state *before* each one."""
+    state, dt = stack_states(ep)
+    with torch.no_grad():
+        values, hidden = critic(state[None], dt[None], torch.zeros(1, critic.hidden))
+    before = torch.cat([torch.zeros(1, critic.hidden), hidden[0, :-1]])
+    return values[0].numpy(), before
+
+
+def local_norm_update(critics: LocalCritics, ep: Episode) -> None:
+    for a, stage in enumerate(STAGES):
+        idx = [i for i, g in enumerate(ep.agent) if g == a]
+        if idx:
+            cont, _, mask = pad_rows([ep.cont[i] for i in idx], [ep.kind[i] for i in idx], [ep.mask[i] for i in idx])
+            critics.norm[stage].update(pooled(torch.from_numpy(cont), torch.from_numpy(mask)))
+
+
+def local_values(critics: LocalCritics, ep: Episode) -> np.ndarray:
+    out = np.zeros(len(ep))
+    with torch.no_grad():
+        for a, stage in enumerate(STAGES):
+            idx = [i for i, g in enumerate(ep.agent) if g == a]
+            if idx:
+                cont, _, mask = pad_rows(
+                    [ep.cont[i] for i in idx], [ep.kind[i] for i in idx], [ep.mask[i] for i in idx]
+                )
+                out[idx] = critics(stage, torch.from_numpy(cont), torch.from_numpy(mask)).numpy()
+    return out
+
+
+def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
+    var = np.var(target)
+    return float("nan") if var == 0 else float(1 - np.var(target - pred) / var)
+
+
+# ---------------------------------------------------------------- validation
+
+
+def validation_reference(system: str, names: list[str], seeds: range) -> dict[tuple[str, int], int]:
+    """C-SGH's tote moves on each validation instance (the figure the actors are scored against)."""
+    return {
+        (name, seed): Simulation(
+            instances.generate(name, system, seed), make_policy("csgh", system=system), seed=seed
+        ).run()["z_final"]
+        for name in names
+        for seed in seeds
+    }
+
+
+def git_commit() -> str | None:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        return out.stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+
+
+# ---------------------------------------------------------------- the trainer
+
+
+def train(
+    cfg: CoordinationConfig,
+    *,
+    out: str | Path = "runs/coordination",
+    resume: bool = False,
+    progress: bool = True,
+    command: str = "",
+) -> dict:
+    started = time.perf_counter()
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(1)
+    rng = np.random.default_rng(cfg.seed)
+    folder = Path(out) / cfg.system / f"{cfg.trainer}-seed{cfg.seed}"
+    folder.mkdir(parents=True, exist_ok=True)
+
+    # 1. actors, warm-started; the imitation policy, frozen
+    actors = load_actors(cfg.store, cfg.system)
+    imitation = {s: copy.deepcopy(a).eval() for s, a in actors.items()}
+    for head in imitation.values():
+        head.requires_grad_(False)
+    actor_opt = torch.optim.Adam([p for a in actors.values() for p in a.parameters()], lr=cfg.lr_actor, eps=1e-5)
+
+    # 2. the critic: centralized with a GRU (MAPPO) or local per agent (IPPO)
+    sets_all = sorted(
+        {n for sets in cfg.curriculum for n in instances.expand_names(sets)} | set(instances.expand_names(cfg.val_sets))
+    )
+    max_stations = max(instances.SIZES[n].stations for n in sets_all)
+    max_robots = max(instances.SIZES[n].robots for n in sets_all)
+    if cfg.trainer == "mappo":
+        from olsf.training.env import WarehouseEnv
+
+        probe = WarehouseEnv(sets_all[0], cfg.system, max_stations=max_stations, max_robots=max_robots)
+        critic: torch.nn.Module = CentralCritic(probe.state_space.shape[0])
+    else:
+        critic = LocalCritics(dict(N_FEATURES))
+    critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.lr_critic, eps=1e-5)
+    values_norm = ppo.ValueNormaliser()
+
+    history: list[dict] = []
+    best: dict | None = None
+    first_iteration = 0
+    ckpt = folder / "checkpoint.pt"
+    if resume and ckpt.exists():
+        saved = torch.load(ckpt, weights_only=False)
+        for s in STAGES:
+            actors[s].load_state_dict(saved["actors"][s])
+        critic.load_state_dict(saved["critic"])
+        actor_opt.load_state_dict(saved["actor_opt"])
+        critic_opt.load_state_dict(saved["critic_opt"])
+        values_norm.load_state_dict(saved["values_norm"])
+        history, best, first_iteration = saved["history"], saved["best"], saved["iteration"] + 1
+        rng = np.random.default_rng(cfg.seed + first_iteration)
+
+    val_names = instances.expand_names(cfg.val_sets)
+    val_seeds = range(VAL_SEED_BASE, VAL_SEED_BASE + cfg.val_seeds)
+    reference = validation_reference(cfg.system, val_names, val_seeds)
+    pool = Pool(cfg.workers, cfg.ray_address)
+    bar = tqdm(
+        range(first_iteration, cfg.iterations),
+        desc=f"{cfg.trainer} {cfg.system}",
+        disable=not progress,
+        initial=first_iteration,
+        total=cfg.iterations,
+    )
+    try:
+        for it in bar:
+            # 3. rollouts on the curriculum's current sets, training seeds only
+            step = min(it * len(cfg.curriculum) // cfg.iterations, len(cfg.curriculum) - 1)
+            names = instances.expand_names(cfg.curriculum[step])
+            weights = actor_weights(actors)
+            jobs = [
+                Job(
+                    weights,
+                    cfg.system,
+                    names[int(rng.integers(len(names)))],
+                    TRAIN_SEED_BASE + it * cfg.episodes + e,
+                    int(rng.integers(2**31)),
+                    max_stations=max_stations,
+                    max_robots=max_robots,
+                )
+                for e in range(cfg.episodes)
+            ]
+            episodes = [ep for ep in pool.map(jobs) if len(ep)]
+
+            # 4. values, GAE on de-normalised values, per-agent advantage normalisation
+            adv_all, ret_all, old_v_all, hidden_all = [], [], [], []
+            for ep in episodes:
+                if cfg.trainer == "mappo":
+                    critic.norm.update(critic.inputs(*stack_states(ep)))
+                    v_norm, hidden = central_values(critic, ep)
+                    hidden_all.append(hidden)
+                else:
+                    local_norm_update(critic, ep)
+                    v_norm = local_values(critic, ep)
+                v = values_norm.denormalise(v_norm)
+                adv, ret = ppo.gae(np.array(ep.reward), v, 0.0, np.eye(len(ep))[-1].astype(bool), cfg.gamma, cfg.lam)
+                adv_all.append(adv)
+                ret_all.append(ret)
+                old_v_all.append(v)
+            returns = np.concatenate(ret_all)
+            old_values = np.concatenate(old_v_all)
+            values_norm.update(returns)
+            agents = np.concatenate([np.array(ep.agent) for ep in episodes])
+            advantages = ppo.normalise_per_agent(np.concatenate(adv_all), agents)
+            targets_n = values_norm.normalise(returns)
+            old_values_n = values_norm.normalise(old_values)
+
+            # the samples, flat
+            cont = [c for ep in episodes for c in ep.cont]
+            kind = [k for ep in episodes for k in ep.kind]
+            mask = [m for ep in episodes for m in ep.mask]
+            action = torch.tensor([a for ep in episodes for a in ep.action])
+            old_logp = torch.tensor([p for ep in episodes for p in ep.logp], dtype=torch.float32)
+            adv_t = torch.tensor(advantages, dtype=torch.float32)
+            n = len(action)
+
+            # 5. PPO epochs
+            kl_weight = cfg.kl_imitation * max(0.0, 1.0 - it / max(cfg.iterations - 1, 1))
+            train_actors = it >= cfg.critic_warmup
+            stats: dict[str, list[float]] = {
+                k: [] for k in ("approx_kl", "clip_fraction", "value_loss", "kl_imitation")
+            }
+            entropy_by_agent: dict[str, list[float]] = {s: [] for s in STAGES}
+            stopped = False
+            for _epoch in range(cfg.epochs):
+                # critic
+                critic.train()
+                for value_loss in critic_losses(cfg, critic, episodes, hidden_all, targets_n, old_values_n, rng):
+                    critic_opt.zero_grad()
+                    value_loss.backward()
+                    torch.nn.utils.clip_grad_norm_(critic.parameters(), 0.5)
+                    critic_opt.step()
+                    stats["value_loss"].append(float(value_loss.detach()))
+                if not train_actors or stopped:
+                    continue
+                # actors: minibatches within one agent (one head per batch)
+                for a, stage in enumerate(STAGES):
+                    idx = np.flatnonzero(agents == a)
+                    rng.shuffle(idx)
+                    for start in range(0, len(idx), cfg.minibatch):
+                        mb = idx[start : start + cfg.minibatch]
+                        c, k, m = pad_rows([cont[i] for i in mb], [kind[i] for i in mb], [mask[i] for i in mb])
+                        c, k, m = torch.from_numpy(c), torch.from_numpy(k), torch.from_numpy(m)
+                        logp_all = actors[stage](c, k, m)
+                        new_logp = logp_all.gather(1, action[mb][:, None]).squeeze(1)
+                        losses = ppo.policy_loss(new_logp, old_logp[mb], adv_t[mb], cfg.clip)
+                        entropy = ppo.masked_entropy(logp_all, m)
+                        with torch.no_grad():
+                            il_logp = imitation[stage](c, k, m)
+                        kl_il = torch.where(m, logp_all.exp() * (logp_all - il_logp), torch.zeros_like(logp_all)).sum(
+                            -1
+                        )
+                        loss = losses["loss"].mean() - cfg.entropy * entropy.mean() + kl_weight * kl_il.mean()
+                        actor_opt.zero_grad()
+                        loss.backward()
+                        torch.nn.utils.clip_grad_norm_(actors[stage].parameters(), 0.5)
+                        actor_opt.step()
+                        stats["approx_kl"].append(float(losses["approx_kl"]))
+                        stats["clip_fraction"].append(float(losses["clip_fraction"]))
+                        stats["kl_imitation"].append(float(kl_il.mean().detach()))
+                        entropy_by_agent[stage].append(float(entropy.mean().detach()))
+                if stats["approx_kl"] and np.mean(stats["approx_kl"][-4:]) > 1.5 * cfg.target_kl:
+                    stopped = True  # target-KL early stop: no more actor epochs this iteration
+
+            # 6. validation now and then (greedy), the best actors kept
+            row = {
+                "iteration": it,
+                "minutes": round((time.perf_counter() - started) / 60, 2),
+                "sets": cfg.curriculum[step],
+                "episodes": len(episodes),
+                "samples": n,
+                "train_z_mean": float(np.mean([ep.z_final for ep in episodes])),
+                "return_mean": float(np.mean([sum(ep.reward) for ep in episodes])),
+                "value_loss": _mean(stats["value_loss"]),
+                "explained_variance": explained_variance(values_norm.normalise(old_values), targets_n),
+                "approx_kl": _mean(stats["approx_kl"]),
+                "clip_fraction": _mean(stats["clip_fraction"]),
+                "kl_imitation": _mean(stats["kl_imitation"]),
+                **{f"entropy_{s}": _mean(v) for s, v in entropy_by_agent.items()},
+                "val_ratio_to_csgh": float("nan"),
+            }
+            if it % cfg.eval_every == cfg.eval_every - 1 or it == cfg.iterations - 1:
+                row["val_ratio_to_csgh"] = validate(pool, actors, cfg, reference, max_stations, max_robots)
+                if best is None or row["val_ratio_to_csgh"] < best["val_ratio_to_csgh"]:
+                    best = {
+                        "iteration": it,
+                        "val_ratio_to_csgh": row["val_ratio_to_csgh"],
+                        "actors": {s: copy.deepcopy(a.state_dict()) for s, a in actors.items()},
+                    }
+                bar.set_postfix(val_vs_csgh=f"{row['val_ratio_to_csgh']:.4f}")
+            history.append(row)
+
+            # 7. checkpoint and curves
+            torch.save(
+                {
+                    "actors": {s: a.state_dict() for s, a in actors.items()},
+                    "critic": critic.state_dict(),
+                    "actor_opt": actor_opt.state_dict(),
+                    "critic_opt": critic_opt.state_dict(),
+                    "values_norm": values_norm.state_dict(),
+                    "history": history,
+                    "best": best,
+                    "iteration": it,
+                    "config": asdict(cfg),
+                },
+                ckpt,
+            )
+            write_curves(history, folder)
+            if (time.perf_counter() - started) / 60 > cfg.max_minutes:
+                break  # the wall-clock budget: export what is best so far
+    finally:
+        pool.close()
+
+    if best is None:  # no validation ran yet: score the actors as they are
+        best = {
+            "iteration": history[-1]["iteration"],
+            "val_ratio_to_csgh": validate(Pool(1, None), actors, cfg, reference, max_stations, max_robots),
+            "actors": {s: a.state_dict() for s, a in actors.items()},
+        }
+    return export(cfg, best, history, folder, command, started)
+
+
+def critic_losses(cfg, critic, episodes, hidden_all, targets_n, old_values_n, rng):
+    """Minibatch value losses: MAPPO on BPTT chunks from their stored hidden states, IPPO per agent."""
+    offsets = np.cumsum([0] + [len(ep) for ep in episodes])
+    if cfg.trainer == "mappo":
+        chunks = [(e, s) for e, ep in enumerate(episodes) for s in range(0, len(ep), cfg.chunk)]
+        rng.shuffle(chunks)
+        per_batch = max(1, cfg.minibatch // cfg.chunk)
+        for start in range(0, len(chunks), per_batch):
+            loss = 0.0
+            count = 0
+            for e, s in chunks[start : start + per_batch]:
+                ep = episodes[e]
+                state, dt = stack_states(ep)
+                sl = slice(s, min(s + cfg.chunk, len(ep)))
+                values, _ = critic(state[None, sl], dt[None, sl], hidden_all[e][s][None])
+                g = slice(offsets[e] + sl.start, offsets[e] + sl.stop)
+                old, target = (torch.tensor(x[g], dtype=torch.float32) for x in (old_values_n, targets_n))
+                loss = loss + ppo.value_loss(values[0], old, target, cfg.value_clip).sum()
+                count += sl.stop - sl.start
+            yield loss / count
+        return
+    cont = [c for ep in episodes for c in ep.cont]
+    mask = [m for ep in episodes for m in ep.mask]
+    agents = np.concatenate([np.array(ep.agent) for ep in episodes])
+    for a, stage in enumerate(STAGES):
+        idx = np.flatnonzero(agents == a)
+        rng.shuffle(idx)
+        for start in range(0, len(idx), cfg.minibatch):
+            mb = idx[start : start + cfg.minibatch]
+            c, _, m = pad_rows(
+                [cont[i] for i in mb], [np.zeros(len(cont[i]), np.int64) for i in mb], [mask[i] for i in mb]
+            )
+            c, m = torch.from_numpy(c), torch.from_numpy(m)
+            values = critic(stage, c, m)
+            old, target = (torch.tensor(x[mb], dtype=torch.float32) for x in (old_values_n, targets_n))
+            yield ppo.value_loss(values, old, target, cfg.value_clip).mean()
+
+
+def validate(pool: Pool, actors, cfg: CoordinationConfig, reference: dict, max_stations: int, max_robots: int) -> float:
+    """Summed tote moves of greedy episodes on the validation instances over C-SGH's."""
+    weights = actor_weights(actors)
+    jobs = [
+        Job(weights, cfg.system, name, seed, 0, greedy=True, max_stations=max_stations, max_robots=max_robots)
+        for name, seed in reference
+    ]
+    z = sum(ep.z_final for ep in pool.map(jobs))
+    return z / sum(reference.values())
+
+
+def _mean(values: list[float]) -> float:
+    return float(np.mean(values)) if values else float("nan")
+
+
+def write_curves(history: list[dict], folder: Path) -> None:
+    with open(folder / "curves.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(history[0]))
+        writer.writeheader()
+        writer.writerows(history)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    its = [h["iteration"] for h in history]
+    panels = [
+        ("validation tote moves / C-SGH", ["val_ratio_to_csgh"]),
+        ("mean return (= -tote moves)", ["return_mean"]),
+        ("entropy per agent", [f"entropy_{s}" for s in STAGES]),
+        ("approx KL, clip fraction", ["approx_kl", "clip_fraction"]),
+        ("value loss", ["value_loss"]),
+        ("explained variance", ["explained_variance"]),
+    ]
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7))
+    for ax, (title, keys) in zip(axes.ravel(), panels):
+        for key in keys:
+            ys = [h[key] for h in history]
+            pts = [(x, y) for x, y in zip(its, ys) if y == y]  # NaN: not measured that iteration
+            if pts:
+                ax.plot(*zip(*pts), marker="o" if key == "val_ratio_to_csgh" else None, label=key)
+        ax.set_title(title)
+        ax.set_xlabel("iteration")
+        if len(keys) > 1 and ax.lines:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(folder / "curves.png", dpi=90)
+    plt.close(fig)
+
+
+def export(
+    cfg: CoordinationConfig, best: dict, history: list[dict], folder: Path, command: str, started: float
+) -> dict:
+    """The best actors to ONNX, as new versions in the store under the trainer's channel."""
+    actors = load_actors(cfg.store, cfg.system)
+    minutes = round((time.perf_counter() - started) / 60, 2)
+    written = {}
+    for stage, head in actors.items():
+        head.load_state_dict(best["actors"][stage])
+        manifest = {
+            "trainer": cfg.trainer,
+            "command": command,
+            "commit": git_commit(),
+            "config": asdict(cfg),
+            "k": model_store.load(cfg.store, cfg.system, stage)[1]["k"],
+            "model": head.config,
+            "warm_start": model_store.current_version(cfg.store, cfg.system, stage),
+            "seeds": {
+                "training_from": TRAIN_SEED_BASE,
+                "validation": [VAL_SEED_BASE, VAL_SEED_BASE + cfg.val_seeds - 1],
+                "trainer": cfg.seed,
+            },
+            "iterations": len(history),
+            "best_iteration": best["iteration"],
+            "val_ratio_to_csgh": best["val_ratio_to_csgh"],
+            "train_minutes": minutes,
+            "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
+        }
+        version = f"{cfg.trainer}-{cfg.seed}"
+        written[stage] = str(
+            model_store.save(
+                cfg.store, cfg.system, stage, onnx_bytes(head.eval()), manifest, version, channel=cfg.trainer
+            )
+        )
+    (folder / "result.json").write_text(
+        json.dumps(
+            {
+                "best_iteration": best["iteration"],
+                "val_ratio_to_csgh": best["val_ratio_to_csgh"],
+                "minutes": minutes,
+                "models": written,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+    return {
+        "best_iteration": best["iteration"],
+        "val_ratio_to_csgh": best["val_ratio_to_csgh"],
+        "minutes": minutes,
+        "models": written,
+        "iterations": len(history),
+        "folder": str(folder),
+    }
