@@ -19,7 +19,7 @@ venv: $(STAMP)
 
 ## The main job on embedded defaults: generate L-5, run the baselines and the learned policy on both systems, print the table.
 run: $(STAMP)
-	$(BIN)/olsf bench --instances L-5 --systems hai,exotec --policies r3,g3,csgh,bq --seeds 1 --out runs/quickstart
+	$(BIN)/olsf bench --instances L-5 --systems hai,exotec --policies r3,g3,csgh,bq-order,bq --seeds 1 --out runs/quickstart
 
 ## Lint and format check (ruff, configured in pyproject.toml).
 lint: $(STAMP)

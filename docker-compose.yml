@@ -7,7 +7,7 @@ services:
     image: olsf-service:latest
     environment:
       OLSF_REDIS_URL: redis://redis:6379/0
-      OLSF_POLICY: ${OLSF_POLICY:-csgh}
+      OLSF_POLICY: ${OLSF_POLICY:-bq-order}
       OLSF_API_KEY: ${OLSF_API_KEY:-}
     ports:
       - "8080:8080"

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from olsf.features import STAGES as HEAD_STAGES
 from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.policies.learned.stage_solve import solve_bq
 from olsf.stages.solve import STAGES, run_method
@@ -123,16 +124,17 @@ def table(rows: list[dict], beam: int) -> str:
 def training_table(store: str, systems: list[str]) -> str:
     """What trained each shipped head: from the manifests in the store."""
     lines = [
-        "| system | stage | version | samples train / val | forced steps | expert cut by k (train / val)"
+        "| system | stage | version | targets | samples train / val | forced steps | expert cut by k (train / val)"
         " | epochs | minutes | best epoch | val accuracy | val CE |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for system in systems:
-        for stage in STAGES:
+        for stage in HEAD_STAGES:
             m = OnnxHead.load(store, system, stage).manifest
             r, s, v = m["replay"], m["samples"], m["metrics"]["val"]
             lines.append(
-                f"| {system} | {stage} | {m['version']} | {s['train']} / {s['val']} | {r['forced']}"
+                f"| {system} | {stage} | {m['version']} | {m.get('targets', 'static')} | {s['train']} / {s['val']}"
+                f" | {r['forced']}"
                 f" | {r['cut_by_k']} / {r['val_cut_by_k']} | "
                 f"{m['epochs_run']} | {m['train_minutes']} | {m['best_epoch']} | {v['accuracy']:.4f} | {v['ce']:.4f} |"
             )

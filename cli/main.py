@@ -383,7 +383,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=None, help="REST port (default 8080; OLSF_PORT)")
     p.add_argument("--grpc-port", type=int, default=None, help="gRPC port (default 50051; OLSF_GRPC_PORT)")
     p.add_argument(
-        "--policy", default=None, help="csgh (default: the best measured), bq, csgh-v1, g3, r3 (OLSF_POLICY)"
+        "--policy",
+        default=None,
+        help="bq-order (default: the best measured), csgh, bq, mappo, ippo, csgh-v1, g3, r3 (OLSF_POLICY)",
     )
     p.add_argument(
         "--redis-url", default=None, help="keep warehouses in Redis (OLSF_REDIS_URL); default: in this process only"

@@ -66,6 +66,18 @@ def _bq(options: PolicyOptions, system: System | None) -> Policy:
     return bq(system, store=options.model_store, intra_op_threads=options.intra_op_threads)
 
 
+def _bq_order(options: PolicyOptions, system: System | None) -> Policy:
+    from olsf.policies.learned.bq import bq
+
+    return bq(
+        system,
+        store=options.model_store,
+        intra_op_threads=options.intra_op_threads,
+        stages=("order",),
+        name="bq-order",
+    )
+
+
 def _coordinated(trainer: str) -> Callable[[PolicyOptions, System | None], Policy]:
     """The heads a coordination trainer (``olsf train mappo|ippo``) fine-tuned, in ``bq``'s pipeline."""
 
@@ -88,6 +100,7 @@ REGISTRY: dict[str, Callable[[PolicyOptions, System | None], Policy]] = {
     "csgh-v1": _csgh_v1,
     "cpsat-rh": _cpsat_rh,
     "bq": _bq,
+    "bq-order": _bq_order,  # the learned order head alone, C-SGH's tote, hold and robot choosers
     "mappo": _coordinated("mappo"),
     "ippo": _coordinated("ippo"),
 }

@@ -21,9 +21,10 @@ class Settings(BaseSettings):
     port: int = Field(8080, ge=0, le=65535, description="REST port (0: any free port)")
     grpc_port: int = Field(50051, ge=0, le=65535, description="gRPC port (0: any free port)")
     policy: str = Field(
-        "csgh",
+        "bq-order",
         min_length=1,
-        description="a policy of the registry: csgh (the best measured, the default), bq, csgh-v1, g3, r3",
+        description="a policy of the registry: bq-order (the best measured, the default), csgh, bq, mappo, ippo, "
+        "csgh-v1, g3, r3",
     )
     model_store: str = "model_store"
     intra_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads per model run")

@@ -187,3 +187,5 @@ def test_hold_is_masked_without_a_free_buffer_place():
     assert sub(0).observe().mask.tolist() == [False, False, True]
     assert sub(2, units=0).observe().mask.tolist() == [False, False, True]  # an empty tote goes home
     assert obs.kind.tolist() == [0, 1, 2] and (obs.cont[1] == obs.cont[2]).all()
+    done = HoldSubproblem(3, 0, 0, 0.2, 4, 6, True, 0, 0)  # every order arrived, none needs the SKU
+    assert done.observe().mask.tolist() == [False, False, True]  # held, it would wait for good

@@ -30,8 +30,8 @@ def test_labelling_records_without_changing_csgh_and_its_labels_are_valid_rows(t
         for mask, target in zip(samples.mask, samples.target):
             assert mask.sum() >= 2 and target.sum() >= 1 and not (target & ~mask).any()
     assert any((k == 2).any() for k in out["tote"].kind)  # transfers are rows of their own kind
-    chosen = np.concatenate([k[t] for k, t in zip(out["hold"].kind, out["hold"].target)])
-    assert set(chosen.tolist()) == {1, 2}  # C-SGH both holds and returns
+    chosen = set(np.concatenate([k[t] for k, t in zip(out["hold"].kind, out["hold"].target)]).tolist())
+    assert chosen == ({1, 2} if system == "hai" else {1})  # exotec's C-SGH holds nearly every SKU (hold_share 0.02)
 
 
 def test_samples_survive_a_round_trip(tmp_path):

@@ -125,12 +125,16 @@ def merge(parts: list[Samples]) -> Samples:
 def save_samples(samples: Samples, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     offsets = np.cumsum([0] + [len(k) for k in samples.kind])
+
+    def flat(parts: list[np.ndarray], dtype) -> np.ndarray:  # an episode may have no sample of a stage
+        return np.concatenate(parts) if parts else np.zeros(0, dtype)
+
     np.savez_compressed(
         path,
-        cont=np.concatenate(samples.cont),
-        kind=np.concatenate(samples.kind),
-        mask=np.concatenate(samples.mask),
-        target=np.concatenate(samples.target),
+        cont=flat(samples.cont, np.float32),
+        kind=flat(samples.kind, np.int64),
+        mask=flat(samples.mask, bool),
+        target=flat(samples.target, bool),
         offsets=offsets,
         counts=np.array([samples.steps, samples.forced, samples.cut, samples.repeated]),
     )

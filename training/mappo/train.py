@@ -464,14 +464,17 @@ def critic_losses(cfg, critic, episodes, hidden_all, targets_n, old_values_n, rn
 
 
 def validate(pool: Pool, actors, cfg: CoordinationConfig, reference: dict, max_stations: int, max_robots: int) -> float:
-    """Summed tote moves of greedy episodes on the validation instances over C-SGH's."""
+    """Summed tote moves of greedy episodes on the validation instances over C-SGH's; inf
+    if any episode did not finish (a stalled warehouse has made fewer moves, not better ones)."""
     weights = actor_weights(actors)
     jobs = [
         Job(weights, cfg.system, name, seed, 0, greedy=True, max_stations=max_stations, max_robots=max_robots)
         for name, seed in reference
     ]
-    z = sum(ep.z_final for ep in pool.map(jobs))
-    return z / sum(reference.values())
+    episodes = pool.map(jobs)
+    if not all(ep.finished for ep in episodes):
+        return float("inf")
+    return sum(ep.z_final for ep in episodes) / sum(reference.values())
 
 
 def _mean(values: list[float]) -> float:
