@@ -283,6 +283,11 @@ def cmd_train_coordination(args) -> int:
     print(
         f"{args.train_command} {args.system}: {out['iterations']} iterations in {out['minutes']} min; "
         f"best at iteration {out['best_iteration']}, validation tote moves {out['val_ratio_to_csgh']:.4f} x C-SGH's"
+        + (
+            f" (the warm start: {out['val_ratio_to_csgh_warm_start']:.4f})"
+            if out.get("val_ratio_to_csgh_warm_start") is not None
+            else ""
+        )
     )
     print(f"curves and checkpoint in {out['folder']}; models under the {args.train_command!r} channel of {args.store}")
     return 0

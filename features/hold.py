@@ -4,7 +4,8 @@ One decision per leaving tote: row 1 keeps it in the station's buffer (to serve 
 still to come without a return and a retrieval), row 2 sends it home. Keeping is masked
 where the station has no free buffer place left (held totes could then block the totes its
 open orders lack for good), where the tote is empty, and where every order has arrived and
-none still waiting needs its SKU (it would wait for good); no action is never valid.
+no order still waiting or open elsewhere needs its SKU (it would wait for good); no action
+is never valid.
 
 There is no exact target for this choice (it trades a return now against a retrieval that
 may or may not come); the shipped head imitates C-SGH's rule online (``olsf.training.
@@ -63,7 +64,9 @@ class HoldSubproblem:
             math.log1p(self.waiting_orders),
         ]
         # a tote held with every order arrived and none needing its SKU would wait for good
-        needed_later = self.pool_orders > 0 or self.waiting_units > 0 or not self.all_arrived
+        needed_later = (
+            self.pool_orders > 0 or self.waiting_units > 0 or self.lacking_elsewhere > 0 or not self.all_arrived
+        )
         can_hold = self.buffer_room >= 1 and self.units > 0 and needed_later
         return build([(1, row), (2, row)], [HOLD, RETURN], [can_hold, True], row, False)
 

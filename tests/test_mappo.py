@@ -199,6 +199,7 @@ def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_pa
             assert np.abs(got - want)[m].max() < 1e-4
     assert changed >= 1  # a step of PPO moved at least one head
     served = make_policy(trainer, PolicyOptions(model_store=str(store)), system="hai")
+    assert {m.manifest["version"] for m in served.order.heads.models.values()} == {f"{trainer}-0"}
     assert Simulation(generate("S-2", "hai", 0), served, seed=0).run()["orders_done"] > 0
     curves = (tmp_path / "runs" / "hai" / f"{trainer}-seed0" / "curves.csv").read_text().splitlines()
     assert len(curves) == 2 and "val_ratio_to_csgh" in curves[0]

@@ -59,7 +59,10 @@ class Heads:
 
     def load(self, system: str) -> None:
         if system != self.system:
-            self.models = {s: OnnxHead.load(self.store, system, s, intra_op_threads=self.threads) for s in self.stages}
+            self.models = {
+                s: OnnxHead.load(self.store, system, s, channel=self.channel, intra_op_threads=self.threads)
+                for s in self.stages
+            }
             self.system = system
         self._memo = {}
 

@@ -260,6 +260,9 @@ def train(
     val_seeds = range(VAL_SEED_BASE, VAL_SEED_BASE + cfg.val_seeds)
     reference = validation_reference(cfg.system, val_names, val_seeds)
     pool = Pool(cfg.workers, cfg.ray_address)
+    warm_start = validate(pool, actors, cfg, reference, max_stations, max_robots) if first_iteration == 0 else None
+    if warm_start is None and resume and ckpt.exists():
+        warm_start = saved.get("warm_start")
     bar = tqdm(
         range(first_iteration, cfg.iterations),
         desc=f"{cfg.trainer} {cfg.system}",
@@ -407,6 +410,7 @@ def train(
                     "best": best,
                     "iteration": it,
                     "config": asdict(cfg),
+                    "warm_start": warm_start,
                 },
                 ckpt,
             )
@@ -422,7 +426,7 @@ def train(
             "val_ratio_to_csgh": validate(Pool(1, None), actors, cfg, reference, max_stations, max_robots),
             "actors": {s: a.state_dict() for s, a in actors.items()},
         }
-    return export(cfg, best, history, folder, command, started)
+    return export(cfg, best, history, folder, command, started, warm_start)
 
 
 def critic_losses(cfg, critic, episodes, hidden_all, targets_n, old_values_n, rng):
@@ -517,7 +521,13 @@ def write_curves(history: list[dict], folder: Path) -> None:
 
 
 def export(
-    cfg: CoordinationConfig, best: dict, history: list[dict], folder: Path, command: str, started: float
+    cfg: CoordinationConfig,
+    best: dict,
+    history: list[dict],
+    folder: Path,
+    command: str,
+    started: float,
+    warm_start: float | None = None,
 ) -> dict:
     """The best actors to ONNX, as new versions in the store under the trainer's channel."""
     actors = load_actors(cfg.store, cfg.system)
@@ -541,6 +551,7 @@ def export(
             "iterations": len(history),
             "best_iteration": best["iteration"],
             "val_ratio_to_csgh": best["val_ratio_to_csgh"],
+            "val_ratio_to_csgh_warm_start": warm_start,
             "train_minutes": minutes,
             "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
         }
@@ -555,6 +566,7 @@ def export(
             {
                 "best_iteration": best["iteration"],
                 "val_ratio_to_csgh": best["val_ratio_to_csgh"],
+                "val_ratio_to_csgh_warm_start": warm_start,
                 "minutes": minutes,
                 "models": written,
             },
@@ -565,6 +577,7 @@ def export(
     return {
         "best_iteration": best["iteration"],
         "val_ratio_to_csgh": best["val_ratio_to_csgh"],
+        "val_ratio_to_csgh_warm_start": warm_start,
         "minutes": minutes,
         "models": written,
         "iterations": len(history),
