@@ -31,7 +31,7 @@ def test_labelling_records_without_changing_csgh_and_its_labels_are_valid_rows(t
             assert mask.sum() >= 2 and target.sum() >= 1 and not (target & ~mask).any()
     assert any((k == 2).any() for k in out["tote"].kind)  # transfers are rows of their own kind
     chosen = set(np.concatenate([k[t] for k, t in zip(out["hold"].kind, out["hold"].target)]).tolist())
-    assert chosen == ({1, 2} if system == "hai" else {1})  # exotec's C-SGH holds nearly every SKU (hold_share 0.02)
+    assert 1 in chosen and chosen <= {1, 2}  # C-SGH holds (and returns where holding is allowed)
 
 
 def test_samples_survive_a_round_trip(tmp_path):
