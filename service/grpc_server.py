@@ -135,7 +135,13 @@ def start_grpc(service: DecisionService, host: str, port: int, *, api_key: str |
     limit = 64 * 2**20  # as REST: an L-15 instance is about 0.6 MB
     server = grpc.server(
         futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"),
-        options=[("grpc.max_receive_message_length", limit), ("grpc.max_send_message_length", limit)],
+        options=[
+            ("grpc.max_receive_message_length", limit),
+            ("grpc.max_send_message_length", limit),
+            # gRPC sets SO_REUSEPORT by default, so a second server on a taken port would start
+            # and share it (the kernel spreading new connections over both): a port is one service's
+            ("grpc.so_reuseport", 0),
+        ],
     )
     pb_grpc.add_DecisionServiceServicer_to_server(DecisionServicer(service, api_key), server)
     health_servicer = health.HealthServicer()
@@ -143,8 +149,11 @@ def start_grpc(service: DecisionService, host: str, port: int, *, api_key: str |
     health_servicer.set("", health_pb2.HealthCheckResponse.SERVING)
     health_servicer.set(SERVICE_NAME, health_pb2.HealthCheckResponse.SERVING)
     reflection.enable_server_reflection((SERVICE_NAME, health.SERVICE_NAME, reflection.SERVICE_NAME), server)
-    bound = server.add_insecure_port(f"{host}:{port}")
+    try:
+        bound = server.add_insecure_port(f"{host}:{port}")
+    except RuntimeError:  # grpcio raises where older releases returned 0
+        bound = 0
     if bound == 0:
-        raise OSError(f"cannot listen for gRPC on {host}:{port}")
+        raise OSError(f"cannot listen for gRPC on {host}:{port} (in use by another process?)")
     server.start()
     return server, bound

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import signal
+import socket
 
 from olsf.service.decision_service import DecisionService
 from olsf.service.fallback import default_factory
@@ -43,6 +44,21 @@ def api_key(settings: Settings) -> str | None:
     )
 
 
+def bind_socket(host: str, port: int) -> socket.socket:
+    """A listening TCP socket on ``host:port`` (IPv4 or IPv6, as the host resolves)."""
+    family, kind, proto, _, address = socket.getaddrinfo(host, port, type=socket.SOCK_STREAM)[0]
+    sock = socket.socket(family, kind, proto)
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # TIME_WAIT only, not a live listener
+        sock.bind(address)
+        sock.listen(2048)
+    except OSError:
+        sock.close()
+        raise
+    sock.set_inheritable(True)
+    return sock
+
+
 def serve(settings: Settings) -> None:
     """Run until interrupted: REST on ``settings.port``, gRPC on ``settings.grpc_port``."""
     import uvicorn
@@ -55,12 +71,17 @@ def serve(settings: Settings) -> None:
     grpc_server, grpc_port = start_grpc(
         service, settings.host, settings.grpc_port, api_key=api_key(settings), workers=settings.grpc_workers
     )
+    try:  # bound here, so that a taken port is an OSError (exit 1) and not uvicorn's own exit 3
+        rest_socket = bind_socket(settings.host, settings.port)
+    except OSError as exc:
+        grpc_server.stop(grace=0).wait()
+        raise OSError(f"cannot listen for REST on {settings.host}:{settings.port}: {exc.strerror or exc}") from None
     log.info(
         "gRPC on %s:%d, REST on %s:%d, policy %s",
         settings.host,
         grpc_port,
         settings.host,
-        settings.port,
+        rest_socket.getsockname()[1],
         settings.policy,
     )
     config = uvicorn.Config(
@@ -74,7 +95,7 @@ def serve(settings: Settings) -> None:
     # handler it found; make that one a no-op, so that gRPC is stopped too and the exit is clean.
     previous = {sig: signal.signal(sig, lambda signum, frame: None) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        asyncio.run(uvicorn.Server(config).serve())
+        asyncio.run(uvicorn.Server(config).serve(sockets=[rest_socket]))
     finally:
         grpc_server.stop(grace=2).wait()
         for sig, handler in previous.items():

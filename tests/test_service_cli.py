@@ -140,3 +140,29 @@ def test_serve_unreachable_store_or_bad_url(capsys):
     assert "Redis store cannot be reached" in capsys.readouterr().err
     assert main(["serve", "--redis-url", "localhost:6379", *ports]) == 2
     assert "redis_url" in capsys.readouterr().err
+
+
+def test_a_taken_port_exits_1_and_names_it(capsys):
+    """A REST port in use is exit 1 (not uvicorn's 3); a gRPC port another gRPC server
+    holds is refused too (gRPC's default SO_REUSEPORT would have shared it)."""
+    import socket
+
+    from olsf.service.grpc_server import start_grpc
+    from olsf.service.server import build_service
+    from olsf.service.settings import Settings
+
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    try:
+        rest = taken.getsockname()[1]
+        code = main(["serve", "--policy", "csgh", "--port", str(rest), "--grpc-port", str(free_port())])
+        assert code == 1 and f"REST on 127.0.0.1:{rest}" in capsys.readouterr().err
+    finally:
+        taken.close()
+    first, grpc_port = start_grpc(build_service(Settings(policy="csgh")), "127.0.0.1", 0)
+    try:
+        code = main(["serve", "--policy", "csgh", "--port", str(free_port()), "--grpc-port", str(grpc_port)])
+        assert code == 1 and f"gRPC on 127.0.0.1:{grpc_port}" in capsys.readouterr().err
+    finally:
+        first.stop(grace=0).wait()
