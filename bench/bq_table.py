@@ -121,6 +121,30 @@ def table(rows: list[dict], beam: int) -> str:
     return "\n".join(lines)
 
 
+def gap_table(path: str, stages: list[str], beam: int) -> str:
+    """The gap columns of :func:`table`, again, from the per-instance rows a run wrote."""
+    with open(path, newline="") as fh:
+        rows = [
+            {k: v if k in ("system", "stage", "instance", "expert_status") else float(v) for k, v in r.items()}
+            for r in csv.DictReader(fh)
+        ]
+    methods = [*HEURISTICS, "bq", f"bq_beam{beam}"]
+    lines = [
+        "| system | stage | instances | expert proven | "
+        + " | ".join(f"{m} gap % all / proven" for m in methods)
+        + " |",
+        "|---|---|---|---|" + "---|" * len(methods),
+    ]
+    for system in sorted({r["system"] for r in rows}):
+        for stage in stages:
+            part = [r for r in rows if r["system"] == system and r["stage"] == stage]
+            if part:
+                proven = sum(r["expert_status"] == "OPTIMAL" for r in part) / len(part)
+                cells = " | ".join(gaps(part, m) for m in methods)
+                lines.append(f"| {system} | {stage} | {len(part)} | {100 * proven:.0f}% | {cells} |")
+    return "\n".join(lines)
+
+
 def training_table(store: str, systems: list[str]) -> str:
     """What trained each shipped head: from the manifests in the store."""
     lines = [
@@ -152,9 +176,15 @@ def main() -> int:
     parser.add_argument("--k", type=int, default=None, help="candidate bound at decoding (default: the model's)")
     parser.add_argument("--out", default=None, help="write bq_table.md and bq_table_rows.csv here")
     parser.add_argument("--training", action="store_true", help="only print what trained the shipped heads")
+    parser.add_argument(
+        "--from-rows", default=None, help="only re-tabulate the gaps of a bq_table_rows.csv written by --out"
+    )
     args = parser.parse_args()
     if args.training:
         print(training_table(args.store, args.systems.split(",")))
+        return 0
+    if args.from_rows:
+        print(gap_table(args.from_rows, args.stages.split(","), args.beam))
         return 0
     rows = []
     for system in args.systems.split(","):

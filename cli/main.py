@@ -302,16 +302,17 @@ def cmd_expert(args) -> int:
     bad = [n for n in names if not n.startswith("S-")]
     if bad:
         raise UsageError(f"expert trajectories come from the small sets S-1..S-9, not {', '.join(bad)}")
-    if (args.per_instance or 111) < 1 or args.time_limit <= 0:
+    if args.per_instance is None:
+        args.per_instance = 111
+    if args.per_instance < 1 or args.time_limit <= 0:
         raise UsageError("--per-instance must be >= 1 and --time-limit > 0")
-    args.per_instance = args.per_instance or 111
     val = args.per_instance // 3 if args.val_per_instance is None else args.val_per_instance
     manifest = generate_experts(
         names,
         args.system,
         args.per_instance,
         val,
-        Path(args.out),
+        Path(args.out or "runs/expert"),
         workers=args.workers or os.cpu_count() or 1,
         time_limit_s=args.time_limit,
     )
@@ -321,7 +322,7 @@ def cmd_expert(args) -> int:
                 f"{args.system} {stage:5s} {split:5s}: {c['instances']} instances, {c['steps']} steps,"
                 f" status {c['status']}"
             )
-    print(f"written to {args.out}/{args.system}/ (manifest.json)")
+    print(f"written to {args.out or 'runs/expert'}/{args.system}/ (manifest.json)")
     return 0
 
 
@@ -329,10 +330,11 @@ def cmd_expert_online(args, train_base: int, val_base: int) -> int:
     from olsf.training.imitation.online import generate_online
 
     names = instances.expand_names(args.instances or "L-1..L-8")
-    per, val = args.per_instance or 6, 2 if args.val_per_instance is None else args.val_per_instance
+    per = 6 if args.per_instance is None else args.per_instance
+    val = 2 if args.val_per_instance is None else args.val_per_instance
     if per < 1 or val < 1:
         raise UsageError("--per-instance and --val-per-instance must be >= 1")
-    out = args.out if args.out != "runs/expert" else "runs/online"
+    out = args.out or "runs/online"
     manifest = generate_online(
         args.system,
         names,
@@ -440,7 +442,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--time-limit", type=float, default=2.0, help="CP-SAT seconds per stage solve (default 2)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
-    p.add_argument("--out", default="runs/expert", help="output folder (default runs/expert; --online: runs/online)")
+    p.add_argument("--out", default=None, help="output folder (default runs/expert; --online: runs/online)")
     p.add_argument("--quiet", action="store_true", help="no progress bar (--online)")
     p.set_defaults(func=cmd_expert)
 

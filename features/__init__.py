@@ -15,7 +15,7 @@ so far: BQ-NCO's tail recursion), built either from a static stage input (traini
 """
 
 from olsf.features import hold, order, robot, tote
-from olsf.features.hold import HoldSubproblem  # noqa: F401  (re-exported beside the others)
+from olsf.features.hold import HoldSubproblem
 from olsf.features.observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem
@@ -38,5 +38,6 @@ __all__ = [
     "SCHEMA_VERSION",
     "STAGES",
     "SUBPROBLEMS",
+    "HoldSubproblem",
     "Observation",
 ]

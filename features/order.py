@@ -125,13 +125,14 @@ class OrderSubproblem:
                 self.filled[s] / max(cap, 1),
                 math.log1p(len(members)),
             ]
+        rank = {s: i for i, s in enumerate(self.ids)}
         scored = []
         for skus, members in order_classes.items():
             news = {st[0]: len(skus - self.bin_skus[st[0]]) for st in stations}
             best_new = min(news.values(), default=0)
             for st in stations:
                 new = news[st[0]]
-                score = (new, -(len(skus) - new), position[members[0]], self.ids.index(st[0]))
+                score = (new, -(len(skus) - new), position[members[0]], rank[st[0]])
                 scored.append((score, (skus, members, st, new, best_new)))
         kept, cut = top_k(scored, k)
         fewest = min((item[3] for item in kept), default=0)

@@ -7,6 +7,8 @@ The heads here are tiny ones trained by the real imitation code on a few records
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -43,6 +45,12 @@ def tiny_store(tmp_path_factory):
             progress=False,
         )
     return store
+
+
+def copy_of(store, where):
+    """A store of one's own: a trainer run writes its channel into it."""
+    shutil.copytree(store, where)
+    return where
 
 
 # ---------------------------------------------------------------- the arithmetic
@@ -161,10 +169,7 @@ def test_greedy_rollout_is_bq_on_the_same_heads(tiny_store):
 
 @pytest.mark.parametrize("trainer", ("mappo", "ippo"))
 def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_path, trainer):
-    import shutil
-
-    store = tmp_path / "store"
-    shutil.copytree(tiny_store, store)
+    store = copy_of(tiny_store, tmp_path / "store")
     cfg = CoordinationConfig(
         trainer,
         "hai",
@@ -206,10 +211,7 @@ def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_pa
 
 
 def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):
-    import shutil
-
-    store = tmp_path / "store"
-    shutil.copytree(tiny_store, store)
+    store = copy_of(tiny_store, tmp_path / "store")
     base = {
         "curriculum": ("S-2",),
         "episodes": 1,
@@ -229,12 +231,9 @@ def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):
 
 def test_one_iteration_on_a_local_ray_instance_trains_exactly_as_the_local_pool(tiny_store, tmp_path):
     pytest.importorskip("ray")
-    import shutil
-
     shas = []
     for where in (None, "local"):
-        store = tmp_path / f"store-{where}"
-        shutil.copytree(tiny_store, store)
+        store = copy_of(tiny_store, tmp_path / f"store-{where}")
         cfg = CoordinationConfig(
             "mappo",
             "hai",

@@ -55,3 +55,9 @@ def test_expert_online_command(tmp_path, capsys):
     assert (
         len(load_samples(tmp_path / "exotec" / "tote" / "train.npz")) == manifest["counts"]["tote"]["train"]["samples"]
     )
+
+
+def test_expert_counts_below_one_are_refused_not_defaulted(tmp_path, capsys):
+    for online in ([], ["--online"]):
+        assert main(["expert", *online, "--system", "hai", "--per-instance", "0", "--out", str(tmp_path)]) == 2
+        assert "--per-instance" in capsys.readouterr().err

@@ -18,8 +18,6 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from olsf.training.imitation.network import masked_log_probs  # noqa: F401  (one masking for both trainers)
-
 
 def masked_entropy(logp: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     """Entropy over the valid rows (a masked row's ``p log p`` is 0, not ``0 * -inf``)."""

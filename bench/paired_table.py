@@ -1,0 +1,100 @@
+"""Paired comparisons across one or more ``olsf bench`` results files: each policy against a
+reference (and, optionally, a second one), run by run, over all sets and over the paper's
+two halves (L-1..L-9, L-10..L-15), with the worst decision p99 at the largest set.
+
+    python bench/paired_table.py docs/results/bq_v2_online_L.csv [more.csv ...] [--reference csgh] [--against bq]
+
+Rows of the same (system, policy, instance, seed) in several files must agree; they are the
+same run (a reference rerun beside new policies).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+from olsf.cli.sweep import paired_ratios
+
+
+def load(paths: list[Path]) -> list[dict]:
+    runs: dict[tuple, dict] = {}
+    for path in paths:
+        with open(path, newline="") as fh:
+            for r in csv.DictReader(fh):
+                r = {**r, "z_final": float(r["z_final"]), "decision_ms_p99": float(r["decision_ms_p99"])}
+                key = (r["system"], r["policy"], r["instance"], r["seed"])
+                if key in runs and runs[key]["z_final"] != r["z_final"]:
+                    raise SystemExit(f"paired_table: {key} has two different z_final in the inputs")
+                runs[key] = r
+    return list(runs.values())
+
+
+def set_number(name: str) -> int:
+    return int(name.split("-")[1])
+
+
+def table(rows: list[dict], reference: str, against: str | None) -> str:
+    head = "| system | policy | runs | total z ratio | L-1..L-9 | L-10..L-15 | mean ratio [95% CI] |"
+    head += " wins / ties / losses |"
+    if against:
+        head += f" vs {against}: total ratio, wins / losses |"
+    head += " decision p99 at the largest set, worst seed (ms) |"
+    lines = [head, "|" + "---|" * head.count(" |")]
+    largest = max({r["instance"] for r in rows}, key=set_number)
+    for system in sorted({r["system"] for r in rows}, reverse=True):
+        for policy in dict.fromkeys(r["policy"] for r in rows if r["system"] == system):
+            p99 = [
+                r["decision_ms_p99"]
+                for r in rows
+                if (r["system"], r["policy"], r["instance"]) == (system, policy, largest)
+            ]
+            if policy == reference:  # its own row: only the decision time
+                cells = " - |" * (head.count(" |") - 3)
+                lines.append(f"| {system} | {policy} (reference) |{cells} {max(p99):.1f} |")
+                continue
+            all_runs = paired_ratios(rows, system, policy, reference)
+            if all_runs is None:
+                continue
+            halves = []
+            for lo, hi in ((1, 9), (10, 15)):
+                part = paired_ratios(
+                    [r for r in rows if lo <= set_number(r["instance"]) <= hi], system, policy, reference
+                )
+                halves.append(f"{part['total_ratio']:.4f}" if part else "-")
+            lo, hi = all_runs["ci95"]
+            line = (
+                f"| {system} | {policy} | {all_runs['runs']} | {all_runs['total_ratio']:.4f}"
+                f" | {halves[0]} | {halves[1]} | {all_runs['mean_ratio']:.4f} [{lo:.4f}, {hi:.4f}]"
+                f" | {all_runs['wins']} / {all_runs['ties']} / {all_runs['losses']} |"
+            )
+            if against:
+                other = paired_ratios(rows, system, policy, against) if policy != against else None
+                line += f" {other['total_ratio']:.4f}, {other['wins']} / {other['losses']} |" if other else " - |"
+            p99 = [
+                r["decision_ms_p99"]
+                for r in rows
+                if (r["system"], r["policy"], r["instance"]) == (system, policy, largest)
+            ]
+            line += f" {max(p99):.1f} |" if p99 else " - |"
+            lines.append(line)
+    return "\n".join(lines)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("results", type=Path, nargs="+", help="results.csv files of olsf bench")
+    parser.add_argument("--reference", default="csgh")
+    parser.add_argument("--against", default=None, help="a second policy to compare with, run by run")
+    args = parser.parse_args()
+    missing = [p for p in args.results if not p.is_file()]
+    if missing:
+        print(f"paired_table: no such file: {', '.join(map(str, missing))}", file=sys.stderr)
+        return 2
+    print(table(load(args.results), args.reference, args.against))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
