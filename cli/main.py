@@ -256,6 +256,7 @@ def cmd_train_coordination(args) -> int:
         cfg = CoordinationConfig(
             args.train_command,
             args.system,
+            stages=tuple(part.strip() for part in args.stages.split(",") if part.strip()),
             curriculum=tuple(part.strip() for part in args.curriculum.split(";") if part.strip()),
             iterations=args.iterations,
             episodes=args.episodes,
@@ -477,11 +478,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_train_imitate)
 
     for trainer, what in (
-        ("mappo", "fine-tune the four heads together by PPO with a centralized GRU critic (MAPPO)"),
+        ("mappo", "fine-tune the stage heads together by PPO with a centralized GRU critic (MAPPO)"),
         ("ippo", "the ablation: the same with one local critic per agent (IPPO)"),
     ):
         p = train_sub.add_parser(trainer, help=what)
         p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
+        p.add_argument(
+            "--stages",
+            default="order,tote,hold",
+            help="the agents trained, comma list of order,tote,hold,robot; the others decide as C-SGH does "
+            "(default order,tote,hold: the robot head's imitation costs 8-17%% on hai)",
+        )
         p.add_argument(
             "--curriculum",
             default="L-1,L-2;L-1..L-4;L-1..L-6",

@@ -79,13 +79,25 @@ def _bq_order(options: PolicyOptions, system: System | None) -> Policy:
 
 
 def _coordinated(trainer: str) -> Callable[[PolicyOptions, System | None], Policy]:
-    """The heads a coordination trainer (``olsf train mappo|ippo``) fine-tuned, in ``bq``'s pipeline."""
+    """The heads a coordination trainer (``olsf train mappo|ippo``) fine-tuned, in ``bq``'s
+    pipeline; the stages it did not train (``--stages``) decide as C-SGH does."""
 
     def factory(options: PolicyOptions, system: System | None) -> Policy:
+        from olsf.features import STAGES
+        from olsf.policies.learned import model_store
         from olsf.policies.learned.bq import bq
 
+        # without a system the heads load at reset, all of the channel's stages then
+        stages = model_store.channel_stages(options.model_store, system, trainer) if system else STAGES
+        if not stages:
+            model_store.current_version(options.model_store, system, "order", trainer)  # raises: how to train one
         return bq(
-            system, store=options.model_store, intra_op_threads=options.intra_op_threads, name=trainer, channel=trainer
+            system,
+            store=options.model_store,
+            intra_op_threads=options.intra_op_threads,
+            name=trainer,
+            channel=trainer,
+            stages=stages,
         )
 
     return factory

@@ -173,6 +173,7 @@ def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_pa
     cfg = CoordinationConfig(
         trainer,
         "hai",
+        stages=STAGES,
         curriculum=("S-3",),
         iterations=1,
         episodes=2,
@@ -185,16 +186,23 @@ def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_pa
         store=str(store),
     )
     out = train(cfg, out=tmp_path / "runs", progress=False, command="test")
-    assert out["iterations"] == 1 and (tmp_path / "runs" / "hai" / f"{trainer}-seed0" / "curves.png").is_file()
-    changed = 0
+    folder = tmp_path / "runs" / "hai" / f"{trainer}-seed0"
+    assert out["iterations"] == 1 and (folder / "curves.png").is_file()
+    trained = torch.load(folder / "checkpoint.pt", weights_only=False)["actors"]
+    warm_actors = load_actors(store, "hai")
+    moved = [s for s in STAGES if any((trained[s][k] != v).any() for k, v in warm_actors[s].state_dict().items())]
+    assert moved  # a step of PPO moved at least one head
+    # the export is the better of the warm start and the trained actors on validation
+    kept_warm = out["best_iteration"] == -1
+    assert kept_warm == (out["val_ratio_to_csgh"] == out["val_ratio_to_csgh_warm_start"])
     for stage in STAGES:
         warm, _ = model_store.load(store, "hai", stage)
         tuned, manifest = model_store.load(store, "hai", stage, channel=trainer)
         assert manifest["trainer"] == trainer and manifest["iterations"] == 1 and manifest["command"] == "test"
-        changed += warm != tuned
+        assert (warm == tuned) == (kept_warm or stage not in moved)
         head = OnnxHead(tuned, manifest)  # the exported model's parity with its torch actor
         actor = head_from_onnx(tuned, manifest["model"])
-        ep = collect(Job(actor_weights(load_actors(store, "hai")), "hai", "S-2", 1, 0, greedy=True))
+        ep = collect(Job(actor_weights(warm_actors), "hai", "S-2", 1, 0, greedy=True))
         obs = [(c, k, m) for g, c, k, m in zip(ep.agent, ep.cont, ep.kind, ep.mask) if STAGES[g] == stage][:5]
         if obs:
             c, k, m = pad_rows(*map(list, zip(*obs)))
@@ -202,12 +210,34 @@ def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_pa
                 want = actor(torch.from_numpy(c), torch.from_numpy(k), torch.from_numpy(m)).numpy()
             got = head.run({"cont": c, "kind": k, "mask": m})
             assert np.abs(got - want)[m].max() < 1e-4
-    assert changed >= 1  # a step of PPO moved at least one head
     served = make_policy(trainer, PolicyOptions(model_store=str(store)), system="hai")
     assert {m.manifest["version"] for m in served.order.heads.models.values()} == {f"{trainer}-0"}
     assert Simulation(generate("S-2", "hai", 0), served, seed=0).run()["orders_done"] > 0
-    curves = (tmp_path / "runs" / "hai" / f"{trainer}-seed0" / "curves.csv").read_text().splitlines()
+    curves = (folder / "curves.csv").read_text().splitlines()
     assert len(curves) == 2 and "val_ratio_to_csgh" in curves[0]
+
+
+def test_a_subset_of_agents_trains_and_the_rest_serve_as_csgh(tiny_store, tmp_path):
+    """``--stages order``: one agent in the env, one head exported; the policy's other
+    stages are C-SGH's choosers, and an earlier all-stage run's pointers are withdrawn."""
+    store = copy_of(tiny_store, tmp_path / "store")
+    for stage in STAGES:  # as if an all-stage mappo run had exported before
+        data, manifest = model_store.load(store, "hai", stage)
+        model_store.save(store, "hai", stage, data, manifest, "mappo-0", channel="mappo")
+    ep = collect(Job(actor_weights(load_actors(store, "hai", ("order",))), "hai", "S-3", 30_000, 5))
+    assert ep.finished and set(ep.agent) == {STAGES.index("order")} and sum(ep.reward) == -ep.z_final
+    cfg = CoordinationConfig(
+        "mappo", "hai", stages=("order",), curriculum=("S-3",), iterations=1, episodes=2, epochs=1,
+        critic_warmup=0, val_sets="S-3", val_seeds=1, workers=1, store=str(store),
+    )  # fmt: skip
+    out = train(cfg, out=tmp_path / "runs", progress=False)
+    assert (tmp_path / "runs" / "hai" / "mappo-order-seed0" / "curves.csv").is_file()
+    assert model_store.channel_stages(store, "hai", "mappo") == ("order",)
+    assert model_store.current_version(store, "hai", "order", "mappo") == "mappo-order-0"
+    served = make_policy("mappo", PolicyOptions(model_store=str(store)), system="hai")
+    assert type(served.robot).__name__ == "CSGHRobot" and type(served.order).__name__ == "HeadOrder"
+    assert out["iterations"] == 1
+    assert main(["train", "mappo", "--system", "hai", "--stages", "order,drive", "--store", str(store)]) == 2
 
 
 def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):
@@ -225,7 +255,7 @@ def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):
     out = train(
         CoordinationConfig("ippo", "hai", iterations=2, **base), out=tmp_path / "runs", resume=True, progress=False
     )
-    history = (tmp_path / "runs" / "hai" / "ippo-seed0" / "curves.csv").read_text().splitlines()
+    history = (tmp_path / "runs" / "hai" / "ippo-order-tote-hold-seed0" / "curves.csv").read_text().splitlines()
     assert out["iterations"] == 2 and [line.split(",")[0] for line in history[1:]] == ["0", "1"]
 
 
@@ -247,6 +277,7 @@ def test_one_iteration_on_a_local_ray_instance_trains_exactly_as_the_local_pool(
             workers=1,
             ray_address=where,
             store=str(store),
+            stages=STAGES,
         )
         train(cfg, out=tmp_path / f"runs-{where}", progress=False)
         shas.append([model_store.load(store, "hai", s, channel="mappo")[1]["sha256"] for s in STAGES])

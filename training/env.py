@@ -46,6 +46,7 @@ import numpy as np
 from pettingzoo import AECEnv
 
 from olsf.features import K_DEFAULTS, N_FEATURES
+from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
 from olsf.policies.pipeline import Ask, EpochPipeline
@@ -65,11 +66,15 @@ STATION_FIELDS = ("real", "free_slots", "buffer_room", "present", "inbound", "op
 ROBOT_FIELDS = ("real", "x_m", "y_m", "idle", "onboard", "stops_left")
 
 
-def env_pipeline(params: Preset | None = None) -> EpochPipeline:
-    """The pipeline the env runs: the learned stages' rows for the agents; the pool and task
-    values (as ``bq``) on C-SGH's tuned setting by default."""
+def env_pipeline(params: Preset | None = None, agents: tuple[str, ...] = AGENTS) -> EpochPipeline:
+    """The pipeline the env runs: the learned stages' rows for ``agents``, C-SGH's choosers
+    for the other stages (as ``bq(stages=agents)``); the pool and task values on C-SGH's
+    tuned setting by default."""
     params = params or TUNED
-    return EpochPipeline("env", order=OrderRows(), tote=ToteRows(), hold=HoldRows(), robot=RobotRows(), params=params)
+    rows = {"order": OrderRows, "tote": ToteRows, "hold": HoldRows, "robot": RobotRows}
+    heuristic = {"order": CSGHOrder, "tote": CSGHTote, "hold": CSGHHold, "robot": CSGHRobot}
+    choosers = {s: rows[s]() if s in agents else heuristic[s](params) for s in AGENTS}
+    return EpochPipeline("env", **choosers, params=params)
 
 
 def pad(obs, n_features: int, n_rows: int) -> dict[str, np.ndarray]:
@@ -145,8 +150,13 @@ class WarehouseEnv(AECEnv):
         max_steps: int = 100_000,
         trace: bool = False,
         render_mode: str | None = None,
+        agents: tuple[str, ...] = AGENTS,
     ):
         super().__init__()
+        unknown = set(agents) - set(AGENTS)
+        if unknown or not agents:
+            raise ValueError(f"agents must be a non-empty subset of {', '.join(AGENTS)}; got {', '.join(agents)}")
+        self.learned = tuple(a for a in AGENTS if a in agents)
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported; render_modes: []")
         self.k = {**K_DEFAULTS, **(k or {})}
@@ -162,7 +172,7 @@ class WarehouseEnv(AECEnv):
         self.max_steps = max_steps
         self.trace = trace
         self.render_mode = render_mode
-        self.possible_agents = list(AGENTS)
+        self.possible_agents = list(self.learned)
         self.agents: list[str] = []
         # candidates beyond the bound k: a robot's drops (never cut, up to its capacity)
         capacity = (instance.robot_model if instance is not None else ROBOT_SPECS[system]).capacity
@@ -194,7 +204,7 @@ class WarehouseEnv(AECEnv):
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         seed = 0 if seed is None else seed
         instance = self.fixed_instance or instances.generate(self.instance_name, self.system, seed)
-        self.pipeline = env_pipeline(self.params)
+        self.pipeline = env_pipeline(self.params, self.learned)
         self.pipeline.reset(instance, seed)
         self.sim = Simulation(instance, None, seed=seed, trace=self.trace)
         self.agents = list(self.possible_agents)

@@ -53,6 +53,20 @@ def current_version(store: str | Path, system: str, stage: str, channel: str = "
     return pointer.read_text().strip()
 
 
+def channel_stages(store: str | Path, system: str, channel: str) -> tuple[str, ...]:
+    """The stages whose ``channel`` pointer exists (a coordination run may train a subset)."""
+    if channel not in CHANNELS:
+        raise ModelStoreError(f"unknown channel {channel!r}; known: {', '.join(CHANNELS)}")
+    return tuple(s for s in STAGES if (Path(store) / system / s / channel).is_file())
+
+
+def unpoint(store: str | Path, system: str, stage: str, channel: str) -> None:
+    """Remove ``channel``'s pointer for one stage (its versions stay); ``current`` is never removed."""
+    if channel == "current":
+        raise ModelStoreError("the current channel is not removed")
+    (stage_dir(store, system, stage) / channel).unlink(missing_ok=True)
+
+
 def load(
     store: str | Path, system: str, stage: str, version: str | None = None, channel: str = "current"
 ) -> tuple[bytes, dict]:

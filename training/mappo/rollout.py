@@ -50,7 +50,7 @@ class Episode:
 class Job:
     """One episode to run: the actors' weights, where, and how to choose."""
 
-    weights: dict  # stage -> {"config": ..., "state": {name: np.ndarray}}
+    weights: dict  # stage -> {"config": ..., "state": {name: np.ndarray}}; stages without one decide as C-SGH
     system: str
     instance: str
     seed: int  # the instance's seed (and the simulator's)
@@ -79,7 +79,9 @@ def actors_from(weights: dict) -> dict[str, PolicyHead]:
 def collect(job: Job) -> Episode:
     torch.set_num_threads(1)
     actors = actors_from(job.weights)
-    env = WarehouseEnv(job.instance, job.system, max_stations=job.max_stations, max_robots=job.max_robots)
+    env = WarehouseEnv(
+        job.instance, job.system, max_stations=job.max_stations, max_robots=job.max_robots, agents=tuple(actors)
+    )
     env.reset(seed=job.seed)
     gen = torch.Generator().manual_seed(job.sample_seed)
     ep = Episode(job.instance, job.seed)

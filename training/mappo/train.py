@@ -61,6 +61,9 @@ TRAINERS = ("mappo", "ippo")
 class CoordinationConfig:
     trainer: str  # mappo | ippo
     system: str
+    # the agents trained; the other stages decide as C-SGH does. The robot stage's default is
+    # C-SGH's matching: its imitation head costs 8-17% on hai (BENCHMARKS.md, "Which head does what")
+    stages: tuple[str, ...] = ("order", "tote", "hold")
     curriculum: tuple[str, ...] = ("L-1,L-2", "L-1..L-4", "L-1..L-6")  # equal shares of the iterations
     iterations: int = 30
     episodes: int = 8  # per iteration
@@ -92,8 +95,17 @@ class CoordinationConfig:
         for name in ("iterations", "episodes", "epochs", "minibatch", "chunk", "val_seeds", "eval_every", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
+        unknown = set(self.stages) - set(STAGES)
+        if unknown or not self.stages:
+            raise ValueError(f"stages must be a non-empty subset of {', '.join(STAGES)}; got {', '.join(self.stages)}")
+        object.__setattr__(self, "stages", tuple(s for s in STAGES if s in self.stages))  # in pipeline order
         for sets in (*self.curriculum, self.val_sets):
             instances.expand_names(sets)  # an unknown set fails here, before any work
+
+
+def run_name(cfg: CoordinationConfig) -> str:
+    """``mappo`` for all four agents, ``mappo-order-tote-hold`` for a subset: run folders and versions."""
+    return cfg.trainer if cfg.stages == STAGES else "-".join((cfg.trainer, *cfg.stages))
 
 
 # ---------------------------------------------------------------- rollouts in parallel
@@ -215,11 +227,11 @@ def train(
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(1)
     rng = np.random.default_rng(cfg.seed)
-    folder = Path(out) / cfg.system / f"{cfg.trainer}-seed{cfg.seed}"
+    folder = Path(out) / cfg.system / f"{run_name(cfg)}-seed{cfg.seed}"
     folder.mkdir(parents=True, exist_ok=True)
 
     # 1. actors, warm-started; the imitation policy, frozen
-    actors = load_actors(cfg.store, cfg.system)
+    actors = load_actors(cfg.store, cfg.system, cfg.stages)
     imitation = {s: copy.deepcopy(a).eval() for s, a in actors.items()}
     for head in imitation.values():
         head.requires_grad_(False)
@@ -247,7 +259,7 @@ def train(
     ckpt = folder / "checkpoint.pt"
     if resume and ckpt.exists():
         saved = torch.load(ckpt, weights_only=False)
-        for s in STAGES:
+        for s in cfg.stages:
             actors[s].load_state_dict(saved["actors"][s])
         critic.load_state_dict(saved["critic"])
         actor_opt.load_state_dict(saved["actor_opt"])
@@ -263,6 +275,12 @@ def train(
     warm_start = validate(pool, actors, cfg, reference, max_stations, max_robots) if first_iteration == 0 else None
     if warm_start is None and resume and ckpt.exists():
         warm_start = saved.get("warm_start")
+    if best is None and warm_start is not None:  # training must beat the warm start to replace it
+        best = {
+            "iteration": -1,
+            "val_ratio_to_csgh": warm_start,
+            "actors": {s: copy.deepcopy(a.state_dict()) for s, a in actors.items()},
+        }
     bar = tqdm(
         range(first_iteration, cfg.iterations),
         desc=f"{cfg.trainer} {cfg.system}",
@@ -342,8 +360,8 @@ def train(
                 if not train_actors or stopped:
                     continue
                 # actors: minibatches within one agent (one head per batch)
-                for a, stage in enumerate(STAGES):
-                    idx = np.flatnonzero(agents == a)
+                for stage in cfg.stages:
+                    idx = np.flatnonzero(agents == STAGES.index(stage))
                     rng.shuffle(idx)
                     for start in range(0, len(idx), cfg.minibatch):
                         mb = idx[start : start + cfg.minibatch]
@@ -530,7 +548,7 @@ def export(
     warm_start: float | None = None,
 ) -> dict:
     """The best actors to ONNX, as new versions in the store under the trainer's channel."""
-    actors = load_actors(cfg.store, cfg.system)
+    actors = load_actors(cfg.store, cfg.system, cfg.stages)
     minutes = round((time.perf_counter() - started) / 60, 2)
     written = {}
     for stage, head in actors.items():
@@ -555,12 +573,14 @@ def export(
             "train_minutes": minutes,
             "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
         }
-        version = f"{cfg.trainer}-{cfg.seed}"
+        version = f"{run_name(cfg)}-{cfg.seed}"
         written[stage] = str(
             model_store.save(
                 cfg.store, cfg.system, stage, onnx_bytes(head.eval()), manifest, version, channel=cfg.trainer
             )
         )
+    for stage in set(STAGES) - set(cfg.stages):  # the policy serves C-SGH's chooser there
+        model_store.unpoint(cfg.store, cfg.system, stage, cfg.trainer)
     (folder / "result.json").write_text(
         json.dumps(
             {
