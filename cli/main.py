@@ -163,7 +163,7 @@ def cmd_serve(args) -> int:
         from pydantic import ValidationError
 
         from olsf.service.errors import ServiceError
-        from olsf.service.server import serve
+        from olsf.service.server import PolicyUnavailable, serve
         from olsf.service.settings import Settings
     except ImportError as exc:
         raise UsageError(f"olsf serve needs the serve extra (pip install '.[serve]'): {exc}") from None
@@ -189,7 +189,7 @@ def cmd_serve(args) -> int:
     except ServiceError as exc:  # the store cannot be reached, say
         print(f"olsf: the service cannot start: {exc.message}", file=sys.stderr)
         return RUN_FAILED
-    except OSError as exc:  # a port taken
+    except (OSError, PolicyUnavailable) as exc:  # a port taken, models missing
         print(f"olsf: the service cannot start: {exc}", file=sys.stderr)
         return RUN_FAILED
     return 0

@@ -19,7 +19,7 @@ import time
 from typing import Any
 
 from olsf.service import codec, schemas
-from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError
+from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError, Unavailable
 from olsf.service.fallback import (
     DEADLINE_ERRORS,
     FALLBACK,
@@ -28,7 +28,7 @@ from olsf.service.fallback import (
 )
 from olsf.service.live_state import LiveState, apply_decision, apply_event
 from olsf.service.prometheus import Metrics
-from olsf.service.state_store import Store, StoredWarehouse
+from olsf.service.state_store import Lost, Stale, Store, StoredWarehouse
 from olsf.service.warehouse_log import Entry, Warehouse, replay
 from olsf.service.watchdog import Watchdog
 from olsf.simulator import instance_io
@@ -49,8 +49,16 @@ def _keep_out_of_gc() -> None:
     gc.freeze()
 
 
+def _scoped(warehouse: Warehouse, request_id: str) -> str:
+    """A call's request_id within its warehouse's registration: a new registration starts afresh."""
+    return f"{request_id}@{warehouse.generation}"
+
+
 def _digest(request) -> str:
-    body = request.model_dump(mode="json", exclude={"request_id"})
+    """The operation and what the client sent (an absent optional field and its default are
+    different requests; so are an events call and an assign with the same body)."""
+    body = request.model_dump(mode="json", exclude={"request_id"}, exclude_unset=True)
+    body = {"operation": type(request).__name__, "body": body}
     return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
@@ -71,6 +79,7 @@ class DecisionService:
         self.deadline_ms = deadline_ms
         self.metrics = metrics or Metrics()
         self.warehouses: dict[str, Warehouse] = {}
+        self.broken: dict[str, str] = {}  # warehouse -> why its stored log could not be recovered
         self._registry_lock = threading.Lock()
         self._watchdog = Watchdog()
         # Policies run under the GIL: decisions side by side only slow each other down, and a
@@ -87,7 +96,11 @@ class DecisionService:
         """Rebuild every stored warehouse; returns how many."""
         t0 = time.perf_counter()
         for stored in self.store.load_all():
-            self.warehouses[stored.warehouse_id] = self._restore(stored)
+            try:
+                self.warehouses[stored.warehouse_id] = self._restore(stored)
+            except Exception as exc:  # one bad log does not keep the others from being served
+                self.broken[stored.warehouse_id] = f"{type(exc).__name__}: {exc}"
+                log.error("warehouse %s cannot be recovered, not served: %s", stored.warehouse_id, exc)
         _keep_out_of_gc()
         self.ready = True
         if self.warehouses:
@@ -99,11 +112,28 @@ class DecisionService:
         policies = build_policies(self.policy_factory, self.policy_name, instance)
         state = LiveState(instance, order_book_closed=stored.registration["order_book_closed"])
         warehouse = Warehouse(stored.warehouse_id, instance, stored.registration, policies, state)
-        for raw in stored.log:
-            entry = Entry.from_json(raw)
-            replay(state, entry, policies)
+        for i, raw in enumerate(stored.log):
+            try:
+                entry = Entry.from_json(raw)
+                replay(state, entry, policies)
+            except Exception as exc:
+                raise ValueError(f"log entry {i}: {exc}") from None
             warehouse.logged(entry)
         return warehouse
+
+    def _reload(self, warehouse: Warehouse) -> Warehouse | None:
+        """Replace the process's copy of a warehouse by the store's (None: the store lost it)."""
+        stored = self.store.load(warehouse.id)
+        with self._registry_lock:
+            if self.warehouses.get(warehouse.id) is not warehouse:
+                return self.warehouses.get(warehouse.id)  # someone replaced it meanwhile
+            if stored is None:
+                del self.warehouses[warehouse.id]
+                log.error("the store no longer holds warehouse %s: not serving it from memory", warehouse.id)
+                return None
+            fresh = self._restore(stored)
+            self.warehouses[warehouse.id] = fresh
+            return fresh
 
     # ------------------------------------------------------------ operations
 
@@ -118,7 +148,11 @@ class DecisionService:
                 instance = instance_io.from_json(raw)
             except instance_io.InstanceError as exc:
                 raise Invalid(str(exc).split(": ", 1)[-1], f"instance.{exc.field}") from None
-            registration = {"instance": instance_io.to_json(instance), "order_book_closed": request.order_book_closed}
+            registration = {
+                "instance": instance_io.to_json(instance),
+                "order_book_closed": request.order_book_closed,
+                "generation": request.request_id,  # scopes the request_ids of this registration's calls
+            }
             policies = build_policies(self.policy_factory, self.policy_name, instance)
             warehouse = Warehouse(
                 warehouse_id,
@@ -142,6 +176,7 @@ class DecisionService:
             else:
                 self.store.register(warehouse_id, registration, request.request_id, record)
                 self.warehouses[warehouse_id] = warehouse
+            self.broken.pop(warehouse_id, None)
             _keep_out_of_gc()
             return response
 
@@ -149,7 +184,7 @@ class DecisionService:
         digest = _digest(request)
         warehouse = self._locked(warehouse_id)
         try:
-            prior = self._prior(warehouse_id, request.request_id, digest)
+            prior = self._prior(warehouse_id, _scoped(warehouse, request.request_id), digest)
             if prior is not None:
                 return schemas.EventsResponse.model_validate(prior)
             events = tuple(codec.event_from_body(b) for b in request.events)
@@ -172,7 +207,7 @@ class DecisionService:
         warehouse = self._locked(warehouse_id)
         try:
             timing = {"lock_wait": time.perf_counter() - t0}
-            prior = self._prior(warehouse_id, request.request_id, digest)
+            prior = self._prior(warehouse_id, _scoped(warehouse, request.request_id), digest)
             if prior is not None:
                 return schemas.AssignResponse.model_validate(prior)
             t = time.perf_counter()
@@ -201,7 +236,7 @@ class DecisionService:
         t = time.perf_counter()
         with self._deciding:
             timing["queue"] = time.perf_counter() - t
-            decision, source, reason = self._decide(warehouse, budget_ms / 1000.0, timing)
+            decision, source, reason = self._decide(warehouse, t0 + budget_ms / 1000.0, timing)
         t = time.perf_counter()
         try:
             apply_decision(state, decision, checked=source == "primary")  # _decide checked the primary's
@@ -217,10 +252,11 @@ class DecisionService:
             now_s=state.now,
             decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
             policy=schemas.PolicyParts(order=label, tote=label, robot=label),
-            fallback_reason=reason,
+            fallback_reason=reason if source == "fallback" else None,  # "late" is the primary's answer
             timing_ms={k: round(v * 1000.0, 3) for k, v in timing.items()},
         )
-        return response, Entry(events, state.now, decision, source)
+        tried = source == "fallback" and reason != "model-missing"
+        return response, Entry(events, state.now, decision, source, tried)
 
     def summary(self, warehouse_id: str) -> schemas.WarehouseSummary:
         warehouse = self._locked(warehouse_id)
@@ -231,9 +267,12 @@ class DecisionService:
 
     # ------------------------------------------------------------ deciding
 
-    def _decide(
-        self, warehouse: Warehouse, budget_s: float, timing: dict[str, float]
-    ) -> tuple[Decision, str, str | None]:
+    def _decide(self, warehouse: Warehouse, due: float, timing: dict[str, float]) -> tuple[Decision, str, str | None]:
+        """The primary's decision by ``due`` (a ``perf_counter`` time), keeping back what the
+        fallback needs (its last time in this warehouse, at most half the budget); else C-SGH's.
+
+        A primary that finishes late with a valid decision is used as it is (reason ``late``):
+        recomputing it with the fallback could only answer later still."""
         policies = warehouse.policies
         state = warehouse.state
         reason = None
@@ -241,14 +280,16 @@ class DecisionService:
         if policies.primary is None:
             reason = "model-missing"
         else:
-            deadline = time.monotonic() + budget_s
+            budget = max(due - t, 0.0)
+            reserve = min(0.5 * budget, warehouse.fallback_s if warehouse.fallback_s is not None else 0.2 * budget)
+            deadline = time.monotonic() + budget - reserve
             token = self._watchdog.arm(deadline, policies.cancel)
             try:
                 decision = policies.decide_primary(state, deadline)
-                if time.monotonic() > deadline:
-                    reason = "deadline"
-                else:
-                    check(state, decision)
+                late = time.monotonic() > deadline
+                check(state, decision)
+                if late:
+                    reason = "late"
             except DEADLINE_ERRORS:
                 reason = "deadline"
             except InfeasibleDecision as exc:
@@ -274,10 +315,13 @@ class DecisionService:
         timing["policy"] = time.perf_counter() - t
         if reason is None:
             return decision, "primary", None
+        if reason == "late":
+            self.metrics.late.inc()
+            return decision, "primary", reason
         self.metrics.fallbacks.labels(reason).inc()
         t = time.perf_counter()
         decision = policies.fallback.decide(state)
-        timing["fallback"] = time.perf_counter() - t
+        timing["fallback"] = warehouse.fallback_s = time.perf_counter() - t
         return decision, "fallback", reason
 
     # ------------------------------------------------------------ helpers
@@ -287,13 +331,29 @@ class DecisionService:
         while True:
             warehouse = self.warehouses.get(warehouse_id)
             if warehouse is None:
+                if warehouse_id in self.broken:
+                    raise Unavailable(
+                        f"warehouse {warehouse_id!r} could not be recovered from the store "
+                        f"({self.broken[warehouse_id]}); register it again",
+                        "warehouse_id",
+                    )
                 raise NotFound(
                     f"no warehouse {warehouse_id!r}; register it with PUT /v1/warehouses/{warehouse_id}", "warehouse_id"
                 )
             warehouse.lock.acquire()
-            if self.warehouses.get(warehouse_id) is warehouse:
+            if self.warehouses.get(warehouse_id) is not warehouse:
+                warehouse.lock.release()  # replaced while we waited
+                continue
+            if not warehouse.uncertain:
                 return warehouse
-            warehouse.lock.release()  # replaced while we waited
+            try:  # the last commit's outcome is unknown: the store says what happened
+                fresh = self._reload(warehouse)
+            finally:
+                warehouse.lock.release()
+            if fresh is None:
+                raise NotFound(
+                    f"the store no longer holds warehouse {warehouse_id!r}; register it again", "warehouse_id"
+                )
 
     def _prior(self, warehouse_id: str, request_id: str, digest: str) -> dict[str, Any] | None:
         record = self.store.request(warehouse_id, request_id)
@@ -312,12 +372,35 @@ class DecisionService:
             raise
 
     def _commit(self, warehouse: Warehouse, entry: Entry, request_id: str, digest: str, response) -> None:
+        """Append the entry, checked against the store; a reply that never came is settled
+        by reading the request's record back, so that memory and store never disagree."""
         record = {"digest": digest, "response": response.model_dump(mode="json")}
+        key = _scoped(warehouse, request_id)
         try:
-            self.store.append(warehouse.id, entry.to_json(), request_id, record)
-        except ServiceError:
-            warehouse.rebuild()  # not stored: not applied
-            raise
+            self.store.append(
+                warehouse.id, entry.to_json(), key, record, generation=warehouse.generation, length=len(warehouse.log)
+            )
+        except (Lost, Stale) as exc:
+            fresh = self._reload(warehouse)
+            if fresh is None:
+                raise NotFound(
+                    f"the store no longer holds warehouse {warehouse.id!r} (a Redis restarted without persistence "
+                    "loses every warehouse); register it again",
+                    "warehouse_id",
+                ) from None
+            what = "registered again" if isinstance(exc, Lost) else "changed by another service process"
+            raise Conflict(
+                f"warehouse {warehouse.id!r} was {what}; nothing was applied, retry", "warehouse_id"
+            ) from None
+        except Unavailable:
+            try:
+                landed = self.store.request(warehouse.id, key)
+            except Unavailable:
+                warehouse.uncertain = True  # settled by the store on the next request
+                raise
+            if landed is None or landed.get("digest") != digest:
+                warehouse.rebuild()  # not stored: not applied
+                raise
         warehouse.logged(entry)
 
     def _summary(self, warehouse: Warehouse, new_events: int = 0) -> schemas.WarehouseSummary:

@@ -13,6 +13,7 @@ import time
 from concurrent import futures
 
 import grpc
+from google.protobuf.message import DecodeError
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 from pydantic import TypeAdapter, ValidationError
@@ -43,13 +44,15 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
         self.metrics = service.metrics
         self.api_key = api_key
 
-    def _call(self, context, operation: str, fn, *, mutating: bool):
+    def _call(self, context, operation: str, request, fn, *, mutating: bool):
         self.metrics.requests.labels(TRANSPORT, operation).inc()
         try:
             if mutating and self.api_key is not None:
                 given = dict(context.invocation_metadata()).get("x-api-key", "")
                 if not hmac.compare_digest(given.encode(), self.api_key.encode()):
                     raise _Abort("unauthenticated", "this call needs a valid x-api-key metadata entry", None)
+            if isinstance(request, Undecodable):
+                raise _Abort("validation_error", f"the request is not a valid {request.message}: {request.error}", None)
             return fn()
         except ValidationError as exc:
             first = exc.errors()[0]
@@ -91,7 +94,7 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             body = schemas.RegisterRequest.model_validate(protos.register_request(request))
             return protos.register_response(self.service.register(wid, body).model_dump(mode="json"))
 
-        return self._call(context, "register", run, mutating=True)
+        return self._call(context, "register", request, run, mutating=True)
 
     def ReportEvents(self, request, context):
         def run():
@@ -99,7 +102,7 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             body = schemas.EventsRequest.model_validate(protos.events_request(request))
             return protos.events_response(self.service.report(wid, body).model_dump(mode="json"))
 
-        return self._call(context, "events", run, mutating=True)
+        return self._call(context, "events", request, run, mutating=True)
 
     def Assign(self, request, context):
         def run():
@@ -111,14 +114,52 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             self.metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
             return out
 
-        return self._call(context, "assign", run, mutating=True)
+        return self._call(context, "assign", request, run, mutating=True)
 
     def GetWarehouse(self, request, context):
         def run():
             wid = self._warehouse_id(request)
             return protos.summary_response(self.service.summary(wid).model_dump(mode="json"))
 
-        return self._call(context, "summary", run, mutating=False)
+        return self._call(context, "summary", request, run, mutating=False)
+
+
+class Undecodable:
+    """What the deserializer hands on for bytes that are not the message (answered INVALID_ARGUMENT, counted)."""
+
+    def __init__(self, message: str, error: Exception):
+        self.message, self.error = message, error
+
+
+def _tolerant(cls):
+    def parse(raw: bytes):
+        try:
+            return cls.FromString(raw)
+        except DecodeError as exc:
+            return Undecodable(cls.DESCRIPTOR.full_name, exc)
+
+    return parse
+
+
+#: rpc -> (request, response) message classes, as the generated ``add_..._to_server`` has them
+RPCS = {
+    "RegisterWarehouse": (pb.RegisterWarehouseRequest, pb.RegisterWarehouseResponse),
+    "ReportEvents": (pb.ReportEventsRequest, pb.ReportEventsResponse),
+    "Assign": (pb.AssignRequest, pb.AssignResponse),
+    "GetWarehouse": (pb.GetWarehouseRequest, pb.WarehouseSummary),
+}
+
+
+def add_servicer(servicer: DecisionServicer, server) -> None:
+    """The generated registration, with deserializers that let bad bytes reach the servicer."""
+    handlers = {
+        name: grpc.unary_unary_rpc_method_handler(
+            getattr(servicer, name), request_deserializer=_tolerant(req), response_serializer=resp.SerializeToString
+        )
+        for name, (req, resp) in RPCS.items()
+    }
+    server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(SERVICE_NAME, handlers),))
+    server.add_registered_method_handlers(SERVICE_NAME, handlers)
 
 
 class _Abort(Exception):
@@ -143,7 +184,7 @@ def start_grpc(service: DecisionService, host: str, port: int, *, api_key: str |
             ("grpc.so_reuseport", 0),
         ],
     )
-    pb_grpc.add_DecisionServiceServicer_to_server(DecisionServicer(service, api_key), server)
+    add_servicer(DecisionServicer(service, api_key), server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
     health_servicer.set("", health_pb2.HealthCheckResponse.SERVING)

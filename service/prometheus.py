@@ -41,6 +41,9 @@ class Metrics:
         self.fallbacks = Counter(
             "olsf_fallbacks", "Decisions answered by C-SGH instead of the configured policy", ["reason"], registry=r
         )
+        self.late = Counter(
+            "olsf_late_decisions", "Decisions of the configured policy that finished after their deadline", registry=r
+        )
         self.open_orders = Gauge("olsf_open_orders", "Orders open at stations, all warehouses", registry=r)
         self.busy_robots = Gauge("olsf_busy_robots", "Robots carrying out a plan, all warehouses", registry=r)
         self.warehouses = Gauge("olsf_warehouses", "Registered warehouses", registry=r)

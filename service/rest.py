@@ -15,6 +15,7 @@ from anyio import to_thread
 from fastapi import Depends, FastAPI, Header, Path, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException
 
 from olsf.service import schemas
 from olsf.service.decision_service import DecisionService
@@ -59,6 +60,34 @@ def field_path(loc) -> str:
 def _json(model) -> Response:
     """The model as JSON, serialised once (FastAPI would validate it against response_model again)."""
     return Response(model.model_dump_json(), media_type="application/json")
+
+
+def key_matches(given: bytes | str | None, api_key: str) -> bool:
+    if given is None:
+        return False
+    given = given.encode() if isinstance(given, str) else given
+    return hmac.compare_digest(given, api_key.encode())
+
+
+class KeyFirst:
+    """Plain ASGI middleware: with an API key set, a mutating call without it is a 401
+    before a byte of its body is read (nobody unauthenticated makes the service parse)."""
+
+    MUTATING = frozenset({"PUT", "POST", "PATCH", "DELETE"})
+
+    def __init__(self, app, api_key: str, on_reject=lambda: None):
+        self.app, self.api_key, self.on_reject = app, api_key, on_reject
+
+    async def __call__(self, scope, receive, send):
+        if (
+            scope["type"] == "http"
+            and scope["method"] in self.MUTATING
+            and not key_matches(dict(scope["headers"]).get(b"x-api-key"), self.api_key)
+        ):
+            self.on_reject()
+            response = _error(401, "unauthenticated", "this call needs a valid X-API-Key header", None)
+            return await response(scope, receive, send)
+        return await self.app(scope, receive, send)
 
 
 class BodyLimit:
@@ -110,11 +139,15 @@ def create_app(
     app.add_middleware(
         BodyLimit, limit=max_body_bytes, on_reject=lambda: metrics.errors.labels(TRANSPORT, "validation_error").inc()
     )
+    if api_key is not None:  # added last, so outermost: the key is checked before the body is even sized
+        app.add_middleware(
+            KeyFirst, api_key=api_key, on_reject=lambda: metrics.errors.labels(TRANSPORT, "unauthenticated").inc()
+        )
 
     def authorized(
         x_api_key: Annotated[str | None, Header(description="required when the service has an API key")] = None,
     ) -> None:
-        if api_key is not None and not (x_api_key and hmac.compare_digest(x_api_key.encode(), api_key.encode())):
+        if api_key is not None and not key_matches(x_api_key, api_key):
             raise Unauthenticated("this call needs a valid X-API-Key header")
 
     auth = [Depends(authorized)]
@@ -125,6 +158,25 @@ def create_app(
         if exc.http_status >= 500:
             log.error("%s %s: %s", request.method, request.url.path, exc.message)
         return _error(exc.http_status, exc.code, exc.message, exc.field)
+
+    @app.exception_handler(HTTPException)
+    async def _http(request: Request, exc: HTTPException):  # routing's 404/405, Starlette's 400: the same shape
+        codes = {400: "validation_error", 404: "not_found", 405: "method_not_allowed"}
+        code = codes.get(exc.status_code, "http_error")
+        metrics.errors.labels(TRANSPORT, code).inc()
+        message = {404: f"no route {request.url.path}", 405: f"{request.method} is not allowed on {request.url.path}"}
+        response = _error(exc.status_code, code, message.get(exc.status_code, str(exc.detail)), None)
+        for name, value in (exc.headers or {}).items():
+            response.headers[name] = value
+        if exc.status_code == 405:  # every method of the path, not only the first route's
+            allowed = {
+                m
+                for route in app.routes
+                if getattr(route, "methods", None) and route.path_regex.fullmatch(request.url.path)
+                for m in route.methods
+            }
+            response.headers["allow"] = ", ".join(sorted(allowed))
+        return response
 
     @app.exception_handler(RequestValidationError)
     async def _invalid(request: Request, exc: RequestValidationError):

@@ -321,7 +321,10 @@ class EventsResponse(Strict):
 
 
 class ErrorDetail(Strict):
-    code: str = Field(description="validation_error, not_found, conflict, unauthenticated, unavailable or internal")
+    code: str = Field(
+        description="validation_error, not_found, method_not_allowed, conflict, unauthenticated, unavailable "
+        "or internal"
+    )
     message: str
     field: str | None = Field(None, description="the offending field, as a JSON path")
 

@@ -36,6 +36,27 @@ def build_service(settings: Settings, *, store: Store | None = None, policy_fact
     return service
 
 
+def check_policy(settings: Settings) -> None:
+    """The configured policy builds for both systems, or the service does not start: a
+    service whose models are missing would answer every decision with C-SGH, silently."""
+    from olsf.policies.registry import PolicyOptions, check_name, make_policy
+
+    check_name(settings.policy, where="policy (OLSF_POLICY)")
+    options = PolicyOptions(model_store=settings.model_store, intra_op_threads=settings.intra_op_threads)
+    for system in ("hai", "exotec"):
+        try:
+            make_policy(settings.policy, options, system=system)
+        except Exception as exc:
+            raise PolicyUnavailable(
+                f"policy {settings.policy} cannot be built for {system} from the model store {settings.model_store} "
+                f"({exc}); set OLSF_MODEL_STORE to the store, or choose another policy (--policy csgh)"
+            ) from None
+
+
+class PolicyUnavailable(Exception):
+    pass
+
+
 def api_key(settings: Settings) -> str | None:
     return (
         settings.api_key.get_secret_value()
@@ -67,6 +88,7 @@ def serve(settings: Settings) -> None:
     from olsf.service.rest import create_app
 
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    check_policy(settings)
     service = build_service(settings)
     grpc_server, grpc_port = start_grpc(
         service, settings.host, settings.grpc_port, api_key=api_key(settings), workers=settings.grpc_workers

@@ -12,6 +12,8 @@ from typing import Literal
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from olsf.policies.learned.model_store import DEFAULT_STORE
+
 
 class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="OLSF_", extra="ignore")
@@ -26,7 +28,10 @@ class Settings(BaseSettings):
         description="a policy of the registry: bq-order (the best measured, the default), csgh, bq, mappo, ippo, "
         "csgh-v1, g3, r3",
     )
-    model_store: str = "model_store"
+    model_store: str = Field(
+        default_factory=lambda: str(DEFAULT_STORE),
+        description="the model store (default: the one installed with the package, wherever the service starts)",
+    )
     intra_op_threads: int = Field(1, ge=1, le=64, description="onnxruntime threads per model run")
     deadline_ms: float = Field(50.0, gt=0, le=60_000, description="default deadline of one decision, all stages")
     redis_url: str | None = Field(

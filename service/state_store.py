@@ -1,10 +1,16 @@
 """Where the live state is kept: in the process (default, not durable) or in Redis.
 
-A store keeps what rebuilds every warehouse: its registration (instance and order-book
-flag) and the ordered log of what changed it (event batches and applied decisions), plus
-the idempotency records (request_id -> body digest and first response). Each mutating
-request writes its log entry and its record in one transaction, so a retry after a crash
-finds either both or neither.
+A store keeps what rebuilds every warehouse: its registration (instance, order-book flag
+and ``generation``, the request_id that registered it) and the ordered log of what changed
+it (event batches and applied decisions), plus the idempotency records (request_id -> body
+digest and first response). Each mutating request writes its log entry and its record in
+one transaction, so a retry after a crash finds either both or neither.
+
+An append is *checked*: it lands only if the store still holds the registration the
+process decided on (same generation) and a log of the length the process holds. A store
+that lost the warehouse (a Redis restarted without persistence, a flush) answers
+:class:`Lost`; one whose log moved on (another process) :class:`Stale`. Either way the
+process does not go on from its memory (``docs/service.md``, "Persistence").
 """
 
 from __future__ import annotations
@@ -18,11 +24,23 @@ from typing import Any, Protocol
 from olsf.service.errors import Unavailable
 
 
+class Lost(Exception):
+    """The store no longer holds this registration of the warehouse."""
+
+
+class Stale(Exception):
+    """The store's log of the warehouse is not the one this process holds."""
+
+
 @dataclass
 class StoredWarehouse:
     warehouse_id: str
-    registration: dict[str, Any]  # {"instance": <olsf-instance/1 JSON>, "order_book_closed": bool}
+    registration: dict[str, Any]  # {"instance": <olsf-instance/1 JSON>, "order_book_closed": bool, "generation": str}
     log: list[dict[str, Any]] = field(default_factory=list)
+
+    @property
+    def generation(self) -> str:
+        return self.registration.get("generation", "")
 
 
 class Store(Protocol):
@@ -32,25 +50,43 @@ class Store(Protocol):
 
     def load_all(self) -> list[StoredWarehouse]: ...
 
+    def load(self, warehouse_id: str) -> StoredWarehouse | None: ...
+
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None: ...
 
     def register(
         self, warehouse_id: str, registration: dict[str, Any], request_id: str, record: dict[str, Any]
     ) -> None: ...
 
-    def append(self, warehouse_id: str, entry: dict[str, Any], request_id: str, record: dict[str, Any]) -> None: ...
+    def append(
+        self,
+        warehouse_id: str,
+        entry: dict[str, Any],
+        request_id: str,
+        record: dict[str, Any],
+        *,
+        generation: str,
+        length: int,
+    ) -> None:
+        """Append if the registration is ``generation`` and the log ``length`` long; else Lost / Stale."""
+
+
+def _compact(data) -> str:
+    return json.dumps(data, separators=(",", ":"))
 
 
 class MemoryStore:
-    """In this process only: a restart forgets every warehouse."""
+    """In this process only: a restart forgets every warehouse. Idempotency records are
+    bounded by age and by their total size (``max_record_bytes``), oldest first."""
 
     durable = False
 
-    def __init__(self, ttl_s: float = 86_400, max_requests: int = 1_000_000):
+    def __init__(self, ttl_s: float = 86_400, max_record_bytes: int = 256 * 2**20):
         self._warehouses: dict[str, StoredWarehouse] = {}
-        self._requests: OrderedDict[tuple[str, str], tuple[float, dict[str, Any]]] = OrderedDict()
+        self._requests: OrderedDict[tuple[str, str], tuple[float, str]] = OrderedDict()
         self._ttl_s = ttl_s
-        self._max = max_requests
+        self._max_bytes = max_record_bytes
+        self.record_bytes = 0
 
     def ping(self) -> None:
         pass
@@ -58,41 +94,67 @@ class MemoryStore:
     def load_all(self) -> list[StoredWarehouse]:
         return list(self._warehouses.values())
 
+    def load(self, warehouse_id: str) -> StoredWarehouse | None:
+        return self._warehouses.get(warehouse_id)
+
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None:
         hit = self._requests.get((warehouse_id, request_id))
         if hit is None or hit[0] < time.monotonic():
             return None
-        return hit[1]
+        return json.loads(hit[1])
 
     def _remember(self, warehouse_id: str, request_id: str, record: dict[str, Any]) -> None:
-        self._requests[(warehouse_id, request_id)] = (time.monotonic() + self._ttl_s, record)
+        key, raw = (warehouse_id, request_id), _compact(record)
+        if key in self._requests:
+            self.record_bytes -= len(self._requests.pop(key)[1])
+        self._requests[key] = (time.monotonic() + self._ttl_s, raw)
+        self.record_bytes += len(raw)
         now = time.monotonic()
-        while self._requests and (len(self._requests) > self._max or next(iter(self._requests.values()))[0] < now):
-            self._requests.popitem(last=False)
+        while self._requests and (self.record_bytes > self._max_bytes or next(iter(self._requests.values()))[0] < now):
+            self.record_bytes -= len(self._requests.popitem(last=False)[1][1])
 
     def register(self, warehouse_id, registration, request_id, record) -> None:
         self._warehouses[warehouse_id] = StoredWarehouse(warehouse_id, registration)
         self._remember(warehouse_id, request_id, record)
 
-    def append(self, warehouse_id, entry, request_id, record) -> None:
-        self._warehouses[warehouse_id].log.append(entry)
+    def append(self, warehouse_id, entry, request_id, record, *, generation, length) -> None:
+        stored = self._warehouses.get(warehouse_id)
+        if stored is None or stored.generation != generation:
+            raise Lost(warehouse_id)
+        if len(stored.log) != length:
+            raise Stale(warehouse_id)
+        stored.log.append(entry)
         self._remember(warehouse_id, request_id, record)
 
 
+#: the checked append, atomic in Redis: KEYS generation, log, record; ARGV generation, length, entry, record, ttl
+APPEND_SCRIPT = """
+if redis.call('GET', KEYS[1]) ~= ARGV[1] then return -1 end
+if redis.call('LLEN', KEYS[2]) ~= tonumber(ARGV[2]) then return -2 end
+redis.call('RPUSH', KEYS[2], ARGV[3])
+redis.call('SET', KEYS[3], ARGV[4], 'EX', tonumber(ARGV[5]))
+return 1
+"""
+
+
 class RedisStore:
-    """Redis (run it with AOF persistence): ``{prefix}warehouses`` (a set of ids),
-    ``{prefix}wh:{id}:registration``, ``{prefix}wh:{id}:log`` (a list of JSON entries) and
-    ``{prefix}req:{id}:{request_id}`` (expiring records)."""
+    """Redis, with AOF persistence: ``{prefix}warehouses`` (a set of ids),
+    ``{prefix}wh:{id}:registration``, ``{prefix}wh:{id}:generation``, ``{prefix}wh:{id}:log``
+    (a list of JSON entries) and ``{prefix}req:{id}:{request_id}`` (expiring records).
 
-    durable = True
+    ``durable`` is what Redis says of itself (``INFO persistence``: AOF on), read at every
+    ``ping``; without AOF a restart loses the warehouses, and the checked append finds out.
+    """
 
-    def __init__(self, url: str, *, prefix: str = "olsf:", ttl_s: int = 86_400):
+    def __init__(self, url: str, *, prefix: str = "olsf:", ttl_s: int = 86_400, socket_timeout_s: float = 5.0):
         import redis
 
         self._redis_errors = (redis.RedisError, OSError)
-        self._r = redis.Redis.from_url(url, socket_timeout=5, socket_connect_timeout=5)
+        self._r = redis.Redis.from_url(url, socket_timeout=socket_timeout_s, socket_connect_timeout=5)
         self._p = prefix
         self._ttl_s = ttl_s
+        self._append = self._r.register_script(APPEND_SCRIPT)
+        self.durable = False
 
     def _call(self, fn):
         try:
@@ -100,20 +162,27 @@ class RedisStore:
         except self._redis_errors as exc:
             raise Unavailable(f"the Redis store cannot be reached: {exc}") from None
 
+    def _key(self, warehouse_id: str, what: str) -> str:
+        return f"{self._p}wh:{warehouse_id}:{what}"
+
     def ping(self) -> None:
-        self._call(self._r.ping)
+        info = self._call(lambda: self._r.info("persistence"))
+        self.durable = bool(info.get("aof_enabled"))
 
     def load_all(self) -> list[StoredWarehouse]:
+        ids = self._call(lambda: sorted(x.decode() for x in self._r.smembers(self._p + "warehouses")))
+        return [w for w in map(self.load, ids) if w is not None]
+
+    def load(self, warehouse_id: str) -> StoredWarehouse | None:
         def load():
-            out = []
-            for raw_id in sorted(self._r.smembers(self._p + "warehouses")):
-                wid = raw_id.decode()
-                registration = self._r.get(f"{self._p}wh:{wid}:registration")
-                if registration is None:
-                    continue
-                log = [json.loads(x) for x in self._r.lrange(f"{self._p}wh:{wid}:log", 0, -1)]
-                out.append(StoredWarehouse(wid, json.loads(registration), log))
-            return out
+            registration = self._r.get(self._key(warehouse_id, "registration"))
+            if registration is None:
+                return None
+            log = [json.loads(x) for x in self._r.lrange(self._key(warehouse_id, "log"), 0, -1)]
+            stored = StoredWarehouse(warehouse_id, json.loads(registration), log)
+            # written before generations existed: its generation is ""
+            self._r.set(self._key(warehouse_id, "generation"), stored.generation, nx=True)
+            return stored
 
         return self._call(load)
 
@@ -125,22 +194,23 @@ class RedisStore:
         def write():
             pipe = self._r.pipeline(transaction=True)
             pipe.sadd(self._p + "warehouses", warehouse_id)
-            pipe.delete(f"{self._p}wh:{warehouse_id}:log")
-            pipe.set(f"{self._p}wh:{warehouse_id}:registration", json.dumps(registration, separators=(",", ":")))
-            pipe.set(
-                f"{self._p}req:{warehouse_id}:{request_id}", json.dumps(record, separators=(",", ":")), ex=self._ttl_s
-            )
+            pipe.delete(self._key(warehouse_id, "log"))
+            pipe.set(self._key(warehouse_id, "registration"), _compact(registration))
+            pipe.set(self._key(warehouse_id, "generation"), registration.get("generation", ""))
+            pipe.set(f"{self._p}req:{warehouse_id}:{request_id}", _compact(record), ex=self._ttl_s)
             pipe.execute()
 
         self._call(write)
 
-    def append(self, warehouse_id, entry, request_id, record) -> None:
-        def write():
-            pipe = self._r.pipeline(transaction=True)
-            pipe.rpush(f"{self._p}wh:{warehouse_id}:log", json.dumps(entry, separators=(",", ":")))
-            pipe.set(
-                f"{self._p}req:{warehouse_id}:{request_id}", json.dumps(record, separators=(",", ":")), ex=self._ttl_s
-            )
-            pipe.execute()
-
-        self._call(write)
+    def append(self, warehouse_id, entry, request_id, record, *, generation, length) -> None:
+        keys = [
+            self._key(warehouse_id, "generation"),
+            self._key(warehouse_id, "log"),
+            f"{self._p}req:{warehouse_id}:{request_id}",
+        ]
+        args = [generation, length, _compact(entry), _compact(record), self._ttl_s]
+        result = self._call(lambda: self._append(keys=keys, args=args))
+        if result == -1:
+            raise Lost(warehouse_id)
+        if result == -2:
+            raise Stale(warehouse_id)

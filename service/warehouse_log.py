@@ -26,11 +26,14 @@ class Entry:
     now_s: float | None = None
     decision: Decision | None = None
     source: str | None = None  # "primary" or "fallback": which policy to ask again on recovery
+    primary_tried: bool = False  # a fallback after the primary ran (its memory moved): asked again too
 
     def to_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"events": [codec.event_to_json(e) for e in self.events]}
         if self.decision is not None:
             out.update(now_s=self.now_s, decision=codec.decision_to_json(self.decision), source=self.source)
+            if self.primary_tried:
+                out["primary_tried"] = True
         return out
 
     @staticmethod
@@ -39,7 +42,8 @@ class Entry:
         events = tuple(codec.event_from_body(b) for b in bodies)
         if "decision" not in data:
             return Entry(events)
-        return Entry(events, data["now_s"], codec.decision_from_json(data["decision"]), data["source"])
+        decision = codec.decision_from_json(data["decision"])
+        return Entry(events, data["now_s"], decision, data["source"], bool(data.get("primary_tried", False)))
 
 
 @dataclass
@@ -53,6 +57,12 @@ class Warehouse:
     lock: threading.Lock = field(default_factory=threading.Lock)
     events_applied: int = 0
     decisions: int = 0
+    uncertain: bool = False  # a commit whose outcome is unknown: reload from the store before serving
+    fallback_s: float | None = None  # how long this warehouse's last fallback took (its budget's reserve)
+
+    @property
+    def generation(self) -> str:
+        return self.registration.get("generation", "")
 
     def logged(self, entry: Entry) -> None:
         self.log.append(entry)
@@ -72,9 +82,9 @@ def replay(state: LiveState, entry: Entry, policies: Policies | None = None) -> 
         apply_event(state, event, f"events[{i}]")
     if entry.decision is not None:
         state.now = max(state.now, entry.now_s)
-        if policies is not None:  # ask the policy again, so that its memory (C-SGH's SKU counts) is what it was
-            if entry.source == "primary" and policies.primary is not None:
+        if policies is not None:  # ask the policies again, so that their memory (SKU counts) is what it was
+            if policies.primary is not None and (entry.source == "primary" or entry.primary_tried):
                 policies.decide_primary(state, None)
-            else:
+            if entry.source != "primary":
                 policies.fallback.decide(state)
         apply_decision(state, entry.decision)

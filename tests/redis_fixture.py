@@ -16,17 +16,21 @@ import redis
 from service_helpers import free_port
 
 
-@pytest.fixture(scope="session")
-def redis_url(tmp_path_factory):
+def redis_exe() -> str:
     exe = shutil.which("redis-server")
     if exe is None:
         if os.environ.get("CI") == "true":
             pytest.fail("redis-server is missing; .ci/run installs it (apt-get install redis-server)")
         pytest.skip("redis-server is not installed")
-    port = free_port()
-    workdir = tmp_path_factory.mktemp("redis")
+    return exe
+
+
+def start_redis(workdir, port: int | None = None, *, appendonly: bool = False) -> tuple[subprocess.Popen, str]:
+    """A redis-server on loopback (``port``: again on a port used before, as after a restart)."""
+    port = port or free_port()
     proc = subprocess.Popen(
-        [exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no", "--dir", str(workdir)],
+        [redis_exe(), "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--dir", str(workdir)]
+        + ["--appendonly", "yes" if appendonly else "no"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
     )
@@ -42,7 +46,13 @@ def redis_url(tmp_path_factory):
                 proc.kill()
                 pytest.fail("redis-server did not start")
             time.sleep(0.02)
-    yield url
     client.close()
+    return proc, url
+
+
+@pytest.fixture(scope="session")
+def redis_url(tmp_path_factory):
+    proc, url = start_redis(tmp_path_factory.mktemp("redis"))
+    yield url
     proc.terminate()
     proc.wait(timeout=10)

@@ -205,3 +205,39 @@ def test_body_limit():
         headers={"content-type": "application/json"},
     )
     assert r.status_code == 404  # a small chunked body goes through
+
+
+def test_without_the_key_nothing_is_parsed():
+    """With a key set, a keyless mutating call is a 401 before its body is read: bad JSON
+    is a 401 (not a 422), and the ASGI app never receives a byte of the body."""
+    c = client(Settings(policy="csgh", api_key="s3cret"))
+    r = c.post("/v1/warehouses/w1:assign", content=b"{bad", headers={"content-type": "application/json"})
+    assert r.status_code == 401 and r.json()["error"]["code"] == "unauthenticated"
+    assert 'olsf_errors_total{code="unauthenticated",transport="rest"} 1.0' in c.get("/metrics").text
+
+    import asyncio
+
+    app = create_app(build_service(Settings(policy="csgh")), "s3cret")
+    read, sent = [], []
+
+    async def receive():  # a 57 MB body, declared; reading any of it fails the test
+        read.append(1)
+        return {"type": "http.request", "body": b"x" * 10, "more_body": True}
+
+    async def send(message):
+        sent.append(message)
+
+    scope = {
+        "type": "http", "method": "PUT", "path": "/v1/warehouses/w1", "raw_path": b"/v1/warehouses/w1",
+        "query_string": b"", "headers": [(b"content-length", b"57000000"), (b"content-type", b"application/json")],
+        "http_version": "1.1", "scheme": "http", "server": ("t", 80), "client": ("c", 1), "root_path": "",
+    }  # fmt: skip
+    asyncio.run(app(scope, receive, send))
+    assert sent[0]["status"] == 401 and not read
+
+
+def test_routing_errors_use_the_error_shape(c):
+    r = c.get("/v2/nothing")
+    assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
+    r = c.delete("/v1/warehouses/w1")
+    assert r.status_code == 405 and r.json()["error"]["code"] == "method_not_allowed" and "GET" in r.headers["allow"]

@@ -166,3 +166,21 @@ def test_a_taken_port_exits_1_and_names_it(capsys):
         assert code == 1 and f"gRPC on 127.0.0.1:{grpc_port}" in capsys.readouterr().err
     finally:
         first.stop(grace=0).wait()
+
+
+def test_models_are_found_from_any_directory_and_missing_ones_stop_the_start(tmp_path, monkeypatch, capsys):
+    """The default store is the installed package's, not ./model_store; a store without the
+    policy's models is refused at start (exit 1, naming it), not served as all-C-SGH."""
+    from olsf.policies.learned.model_store import DEFAULT_STORE
+    from olsf.service.server import check_policy
+    from olsf.service.settings import Settings
+
+    monkeypatch.chdir(tmp_path)
+    settings = Settings(policy="bq-order")
+    assert settings.model_store == str(DEFAULT_STORE) and Path(settings.model_store).is_absolute()
+    check_policy(settings)  # builds for both systems from here
+    empty = tmp_path / "empty"
+    monkeypatch.setenv("OLSF_MODEL_STORE", str(empty))
+    assert main(["serve", "--policy", "bq", "--port", str(free_port()), "--grpc-port", str(free_port())]) == 1
+    err = capsys.readouterr().err
+    assert "policy bq cannot be built" in err and str(empty) in err and "Traceback" not in err

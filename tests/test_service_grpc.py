@@ -111,6 +111,20 @@ def test_errors_map_to_codes(channel):
     with pytest.raises(grpc.RpcError) as e:
         stub.ReportEvents(pb.ReportEventsRequest(warehouse_id="g2", request_id="e2", events=[pb.Event()]), metadata=KEY)
     assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    no_time = pb.Event(order_book_closed=pb.OrderBookClosed())  # t absent: an error as in REST, not t=0
+    with pytest.raises(grpc.RpcError) as e:
+        stub.ReportEvents(pb.ReportEventsRequest(warehouse_id="g2", request_id="e3", events=[no_time]), metadata=KEY)
+    assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT and dict(e.value.trailing_metadata())["olsf-field"] == (
+        "events[0].t"
+    )
+
+
+def test_bytes_that_are_not_protobuf_are_invalid_and_counted(channel, svc):
+    raw = channel.unary_unary("/olsf.v1.DecisionService/Assign")  # no serializers: the bytes as they are
+    with pytest.raises(grpc.RpcError) as e:
+        raw(b"\xff\xff\xff not protobuf", metadata=KEY)
+    assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT and "olsf.v1.AssignRequest" in e.value.details()
+    assert 'olsf_errors_total{code="validation_error",transport="grpc"}' in svc.service.metrics.exposition().decode()
 
 
 def test_health_and_reflection(channel):
