@@ -80,6 +80,8 @@ class DecisionService:
         self.metrics = metrics or Metrics()
         self.warehouses: dict[str, Warehouse] = {}
         self.broken: dict[str, str] = {}  # warehouse -> why its stored log could not be recovered
+        self._unrecovered: set[str] = set()  # stored, not rebuilt yet (recovery under way)
+        self._recovery_lock = threading.Lock()
         self._registry_lock = threading.Lock()
         self._watchdog = Watchdog()
         # Policies run under the GIL: decisions side by side only slow each other down, and a
@@ -93,19 +95,32 @@ class DecisionService:
     # ------------------------------------------------------------ recovery
 
     def recover(self) -> int:
-        """Rebuild every stored warehouse; returns how many."""
+        """Rebuild every stored warehouse; returns how many. Run in the background by
+        ``olsf serve``: until it ends ``ready`` is False, and a request for a warehouse not
+        yet rebuilt rebuilds that one first (lazily), so no warehouse waits for the others."""
         t0 = time.perf_counter()
-        for stored in self.store.load_all():
-            try:
-                self.warehouses[stored.warehouse_id] = self._restore(stored)
-            except Exception as exc:  # one bad log does not keep the others from being served
-                self.broken[stored.warehouse_id] = f"{type(exc).__name__}: {exc}"
-                log.error("warehouse %s cannot be recovered, not served: %s", stored.warehouse_id, exc)
+        with self._recovery_lock:
+            self._unrecovered = set(self.store.ids()) - set(self.warehouses)
+        for wid in sorted(self._unrecovered):
+            self._recover_one(wid)
         _keep_out_of_gc()
         self.ready = True
         if self.warehouses:
             log.info("recovered %d warehouses in %.2f s", len(self.warehouses), time.perf_counter() - t0)
         return len(self.warehouses)
+
+    def _recover_one(self, warehouse_id: str) -> None:
+        with self._recovery_lock:
+            if warehouse_id not in self._unrecovered:
+                return  # done already, or registered anew meanwhile
+            stored = self.store.load(warehouse_id)
+            try:
+                if stored is not None:
+                    self.warehouses[warehouse_id] = self._restore(stored)
+            except Exception as exc:  # one bad log does not keep the others from being served
+                self.broken[warehouse_id] = f"{type(exc).__name__}: {exc}"
+                log.error("warehouse %s cannot be recovered, not served: %s", warehouse_id, exc)
+            self._unrecovered.discard(warehouse_id)
 
     def _restore(self, stored: StoredWarehouse) -> Warehouse:
         instance = instance_io.from_json(stored.registration["instance"])
@@ -161,6 +176,8 @@ class DecisionService:
                 policies,
                 LiveState(instance, order_book_closed=request.order_book_closed),
             )
+            with self._recovery_lock:  # a registration replaces what recovery would rebuild
+                self._unrecovered.discard(warehouse_id)
             old = self.warehouses.get(warehouse_id)
             response = schemas.RegisterResponse(
                 warehouse_id=warehouse_id,
@@ -330,6 +347,9 @@ class DecisionService:
         """The warehouse, its lock held (the caller releases it)."""
         while True:
             warehouse = self.warehouses.get(warehouse_id)
+            if warehouse is None and warehouse_id in self._unrecovered:
+                self._recover_one(warehouse_id)
+                continue
             if warehouse is None:
                 if warehouse_id in self.broken:
                     raise Unavailable(

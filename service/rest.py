@@ -12,9 +12,11 @@ import time
 from typing import Annotated
 
 from anyio import to_thread
-from fastapi import Depends, FastAPI, Header, Path, Request
+from fastapi import Depends, FastAPI, Path, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, Response
+from fastapi.responses import JSONResponse, PlainTextResponse, Response
+from fastapi.security import APIKeyHeader
+from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
 
 from olsf.service import schemas
@@ -26,14 +28,34 @@ log = logging.getLogger("olsf.service")
 TRANSPORT = "rest"
 MAX_BODY_BYTES = 64 * 2**20  # an L-15 instance is about 0.6 MB
 ERRORS = {
-    422: {"model": schemas.ErrorBody},
-    404: {"model": schemas.ErrorBody},
-    409: {"model": schemas.ErrorBody},
-    401: {"model": schemas.ErrorBody},
-    503: {"model": schemas.ErrorBody},
+    400: {"model": schemas.ErrorBody, "description": "the body cannot be read (say, not UTF-8)"},
+    401: {"model": schemas.ErrorBody, "description": "an API key is set and the call lacks it"},
+    404: {"model": schemas.ErrorBody, "description": "no such warehouse"},
+    409: {"model": schemas.ErrorBody, "description": "contradicts the warehouse's state, or a reused request_id"},
+    413: {"model": schemas.ErrorBody, "description": "the body is larger than the limit"},
+    422: {"model": schemas.ErrorBody, "description": "the body breaks a rule of the schema"},
+    500: {"model": schemas.ErrorBody, "description": "a bug; the request may be retried with the same request_id"},
+    503: {"model": schemas.ErrorBody, "description": "the store cannot be reached; nothing changed"},
 }
+READ_ERRORS = {k: ERRORS[k] for k in (404, 422, 500, 503)}
+
+
+class WarehouseIdConvertor(StringConvertor):
+    """A path segment without ':', so ``/v1/warehouses/w:assign`` is only ever the assign
+    route (a PUT there is a 405, not a registration of warehouse ``w:assign``)."""
+
+    regex = "[^/:]+"
+
+
+register_url_convertor("wid", WarehouseIdConvertor())
+WAREHOUSE = "/v1/warehouses/{warehouse_id:wid}"
 
 WarehouseIdParam = Annotated[schemas.WarehouseId, Path(description="the warehouse's id (letters, digits, . _ -)")]
+
+
+API_KEY = APIKeyHeader(
+    name="X-API-Key", auto_error=False, description="required on every mutating call when the service has a key"
+)
 
 
 def _error(status: int, code: str, message: str, field: str | None) -> JSONResponse:
@@ -133,6 +155,7 @@ def create_app(
         title="OLSF decision service",
         version="1",
         description="Order-fulfillment decisions for tote-handling robot warehouses (docs/service.md).",
+        servers=[{"url": "http://127.0.0.1:8080", "description": "olsf serve on its defaults"}],
     )
     metrics = service.metrics
 
@@ -144,9 +167,7 @@ def create_app(
             KeyFirst, api_key=api_key, on_reject=lambda: metrics.errors.labels(TRANSPORT, "unauthenticated").inc()
         )
 
-    def authorized(
-        x_api_key: Annotated[str | None, Header(description="required when the service has an API key")] = None,
-    ) -> None:
+    def authorized(x_api_key: Annotated[str | None, Depends(API_KEY)] = None) -> None:
         if api_key is not None and not key_matches(x_api_key, api_key):
             raise Unauthenticated("this call needs a valid X-API-Key header")
 
@@ -194,16 +215,14 @@ def create_app(
         log.exception("%s %s failed", request.method, request.url.path)
         return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
 
-    @app.put(
-        "/v1/warehouses/{warehouse_id}", response_model=schemas.RegisterResponse, responses=ERRORS, dependencies=auth
-    )
+    @app.put(WAREHOUSE, response_model=schemas.RegisterResponse, responses=ERRORS, dependencies=auth)
     async def register(warehouse_id: WarehouseIdParam, body: schemas.RegisterRequest):
         """Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far."""
         metrics.requests.labels(TRANSPORT, "register").inc()
         return await to_thread.run_sync(service.register, warehouse_id, body)
 
     @app.post(
-        "/v1/warehouses/{warehouse_id}/events",
+        WAREHOUSE + "/events",
         response_model=schemas.EventsResponse,
         responses=ERRORS,
         dependencies=auth,
@@ -214,7 +233,7 @@ def create_app(
         return _json(await to_thread.run_sync(service.report, warehouse_id, body))
 
     @app.post(
-        "/v1/warehouses/{warehouse_id}:assign",
+        WAREHOUSE + ":assign",
         response_model=schemas.AssignResponse,
         responses=ERRORS,
         dependencies=auth,
@@ -228,7 +247,7 @@ def create_app(
         metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
         return out
 
-    @app.get("/v1/warehouses/{warehouse_id}", response_model=schemas.WarehouseSummary, responses=ERRORS)
+    @app.get(WAREHOUSE, response_model=schemas.WarehouseSummary, responses=READ_ERRORS)
     async def summary(warehouse_id: WarehouseIdParam):
         metrics.requests.labels(TRANSPORT, "summary").inc()
         return await to_thread.run_sync(service.summary, warehouse_id)
@@ -246,8 +265,22 @@ def create_app(
         await to_thread.run_sync(service.store.ping)
         return {"status": "ready", "warehouses": len(service.warehouses), "durable": service.store.durable}
 
-    @app.get("/metrics")
+    @app.get("/metrics", response_class=PlainTextResponse)
     async def prometheus():
+        """Prometheus metrics, in its text exposition format (docs/service.md)."""
         return Response(metrics.exposition(), media_type=CONTENT_TYPE)
 
+    if api_key is None:  # the schema says what this deployment asks: no key set, no key required
+        default_openapi = app.openapi
+
+        def openapi_without_key():
+            if app.openapi_schema is None:
+                schema = default_openapi()
+                for operations in schema["paths"].values():
+                    for operation in operations.values():
+                        operation.pop("security", None)
+                schema.get("components", {}).pop("securitySchemes", None)
+            return app.openapi_schema
+
+        app.openapi = openapi_without_key
     return app

@@ -10,21 +10,30 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
 MAX_ENTITIES = 200_000  # totes, orders, ... in one instance
 MAX_EVENTS = 20_000  # events in one request
 MAX_T_S = 1e9  # about 30 years of seconds
 MAX_M = 1e6
 
+
+def _integral(value):
+    """JSON Schema's integer: 8.0 is one (so a generated client may send it); 8.5 is not."""
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
+
+
+INTEGRAL = BeforeValidator(_integral)
 Id = Annotated[str, Field(min_length=1, max_length=128)]
 WarehouseId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9][A-Za-z0-9._-]*$")]
 RequestId = Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[\x21-\x7e]+$")]
 Seconds = Annotated[float, Field(ge=0, le=MAX_T_S, allow_inf_nan=False)]
 Metres = Annotated[float, Field(ge=-MAX_M, le=MAX_M, allow_inf_nan=False)]
 Point = Annotated[list[Metres], Field(min_length=2, max_length=2)]
-Loc = Annotated[list[Annotated[int, Field(ge=0, le=1_000_000)]], Field(min_length=3, max_length=3)]
-Qty = Annotated[int, Field(ge=0, le=10_000_000)]
+Loc = Annotated[list[Annotated[int, Field(ge=0, le=1_000_000), INTEGRAL]], Field(min_length=3, max_length=3)]
+Qty = Annotated[int, Field(ge=0, le=10_000_000), INTEGRAL]
 
 
 class Strict(BaseModel):
@@ -44,21 +53,21 @@ class StationBody(Lenient):
     id: Id
     x_m: Metres
     y_m: Metres
-    slots: Annotated[int, Field(ge=1, le=1000)]
-    buffer: Annotated[int, Field(ge=1, le=1000)]
+    slots: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
+    buffer: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
 
 
 class LayoutBody(Lenient):
-    bays: Annotated[int, Field(ge=1, le=100_000)]
-    aisles: Annotated[int, Field(ge=1, le=100_000)]
-    levels: Annotated[int, Field(ge=1, le=1000)]
+    bays: Annotated[int, Field(ge=1, le=100_000), INTEGRAL]
+    aisles: Annotated[int, Field(ge=1, le=100_000), INTEGRAL]
+    levels: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
     pitch_m: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)]
     level_height_m: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
     stations: Annotated[list[StationBody], Field(min_length=1, max_length=10_000)]
 
 
 class RobotModelBody(Lenient):
-    capacity: Annotated[int, Field(ge=1, le=1000)]
+    capacity: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
     v_floor_mps: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]
     v_vertical_mps: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]
     t_handle_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)]
@@ -89,13 +98,13 @@ class ToteBody(Lenient):
 
 class LineBody(Strict):
     sku: Id
-    qty: Annotated[int, Field(ge=1, le=1_000_000)]
+    qty: Annotated[int, Field(ge=1, le=1_000_000), INTEGRAL]
 
 
 class OrderBody(Lenient):
     id: Id
     arrival_s: Seconds = 0.0
-    priority: Annotated[int, Field(ge=-1000, le=1000)] = 0
+    priority: Annotated[int, Field(ge=-1000, le=1000), INTEGRAL] = 0
     lines: Annotated[list[LineBody], Field(min_length=1, max_length=1000)]
 
 
@@ -103,7 +112,7 @@ class InstanceBody(Lenient):
     format: Literal["olsf-instance/1"] = "olsf-instance/1"
     name: Annotated[str, Field(min_length=1, max_length=200)]
     system: Literal["hai", "exotec"]
-    seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
+    seed: Annotated[int, Field(ge=0, le=2**31 - 1), INTEGRAL] = 0
     layout: LayoutBody
     robot_model: RobotModelBody
     station_model: StationModelBody
@@ -174,7 +183,7 @@ class ToteStoredBody(_Event):
 
 class PickBody(Strict):
     order: Id
-    qty: Annotated[int, Field(ge=1, le=10_000_000)]
+    qty: Annotated[int, Field(ge=1, le=10_000_000), INTEGRAL]
 
 
 class PickStartedBody(_Event):

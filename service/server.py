@@ -6,6 +6,7 @@ import asyncio
 import logging
 import signal
 import socket
+import threading
 
 from olsf.service.decision_service import DecisionService
 from olsf.service.fallback import default_factory
@@ -23,7 +24,9 @@ def build_store(settings: Settings) -> Store:
     return MemoryStore(ttl_s=settings.idempotency_ttl_s)
 
 
-def build_service(settings: Settings, *, store: Store | None = None, policy_factory=None) -> DecisionService:
+def build_service(
+    settings: Settings, *, store: Store | None = None, policy_factory=None, recover: bool = True
+) -> DecisionService:
     service = DecisionService(
         store or build_store(settings),
         policy_factory or default_factory(settings),
@@ -32,7 +35,8 @@ def build_service(settings: Settings, *, store: Store | None = None, policy_fact
         metrics=Metrics(),
         concurrent_decisions=settings.concurrent_decisions,
     )
-    service.recover()
+    if recover:
+        service.recover()
     return service
 
 
@@ -89,7 +93,11 @@ def serve(settings: Settings) -> None:
 
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     check_policy(settings)
-    service = build_service(settings)
+    service = build_service(settings, recover=False)
+    service.store.ping()  # an unreachable store stops the start here (exit 1), not in the background
+    # recovery in the background: /healthz answers at once, /readyz once it is done, and a
+    # request for a warehouse not yet rebuilt rebuilds that one first
+    threading.Thread(target=service.recover, name="olsf-recovery", daemon=True).start()
     grpc_server, grpc_port = start_grpc(
         service, settings.host, settings.grpc_port, api_key=api_key(settings), workers=settings.grpc_workers
     )

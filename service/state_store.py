@@ -48,6 +48,8 @@ class Store(Protocol):
 
     def ping(self) -> None: ...
 
+    def ids(self) -> list[str]: ...
+
     def load_all(self) -> list[StoredWarehouse]: ...
 
     def load(self, warehouse_id: str) -> StoredWarehouse | None: ...
@@ -90,6 +92,9 @@ class MemoryStore:
 
     def ping(self) -> None:
         pass
+
+    def ids(self) -> list[str]:
+        return list(self._warehouses)
 
     def load_all(self) -> list[StoredWarehouse]:
         return list(self._warehouses.values())
@@ -169,9 +174,11 @@ class RedisStore:
         info = self._call(lambda: self._r.info("persistence"))
         self.durable = bool(info.get("aof_enabled"))
 
+    def ids(self) -> list[str]:
+        return self._call(lambda: sorted(x.decode() for x in self._r.smembers(self._p + "warehouses")))
+
     def load_all(self) -> list[StoredWarehouse]:
-        ids = self._call(lambda: sorted(x.decode() for x in self._r.smembers(self._p + "warehouses")))
-        return [w for w in map(self.load, ids) if w is not None]
+        return [w for w in map(self.load, self.ids()) if w is not None]
 
     def load(self, warehouse_id: str) -> StoredWarehouse | None:
         def load():

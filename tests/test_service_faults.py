@@ -279,3 +279,24 @@ def test_one_request_id_for_events_then_assign_is_a_conflict_not_a_crash():
     assert c.post("/v1/warehouses/w/events", json={"request_id": "x", "events": []}).status_code == 200
     r = c.post("/v1/warehouses/w:assign", json={"request_id": "x", "events": []})
     assert r.status_code == 409 and r.json()["error"]["field"] == "request_id"
+
+
+def test_recovery_is_lazy_per_warehouse_and_health_answers_meanwhile():
+    from fastapi.testclient import TestClient
+
+    from olsf.service.rest import create_app
+    from olsf.service.server import build_service
+
+    store = MemoryStore()
+    c = client(store=store)
+    for wid in ("a", "b"):
+        register(c, wid)
+        c.post(f"/v1/warehouses/{wid}:assign", json={"request_id": "a1"})
+    settings = Settings(policy="csgh", deadline_ms=30_000)
+    service = build_service(settings, store=store, recover=False)
+    service._unrecovered = {"a", "b"}  # as recovery finds them, before it rebuilt any
+    restarted = TestClient(create_app(service))
+    assert restarted.get("/healthz").status_code == 200 and restarted.get("/readyz").status_code == 503
+    assert _summary(restarted, "b")["decisions"] == 1 and set(service.warehouses) == {"b"}  # b alone, on demand
+    assert service.recover() == 2 and restarted.get("/readyz").status_code == 200
+    assert _summary(restarted, "a")["decisions"] == 1
