@@ -163,7 +163,7 @@ def cmd_serve(args) -> int:
         from pydantic import ValidationError
 
         from olsf.service.errors import ServiceError
-        from olsf.service.server import PolicyUnavailable, serve
+        from olsf.service.server import PolicyUnavailable, serve, supervise
         from olsf.service.settings import Settings
     except ImportError as exc:
         raise UsageError(f"olsf serve needs the serve extra (pip install '.[serve]'): {exc}") from None
@@ -175,6 +175,7 @@ def cmd_serve(args) -> int:
             "grpc_port": args.grpc_port,
             "policy": args.policy,
             "redis_url": args.redis_url,
+            "workers": args.workers,
         }.items()
         if v is not None
     }
@@ -185,7 +186,9 @@ def cmd_serve(args) -> int:
         where = ".".join(str(p) for p in first["loc"]) or "settings"
         raise UsageError(f"{where}: {first['msg']}") from None
     try:
-        serve(settings)
+        if settings.workers > 1 and args.worker_index is None:
+            return supervise(settings)
+        serve(settings, worker=args.worker_index, rest_fd=args.rest_fd)
     except ServiceError as exc:  # the store cannot be reached, say
         print(f"olsf: the service cannot start: {exc.message}", file=sys.stderr)
         return RUN_FAILED
@@ -398,6 +401,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--redis-url", default=None, help="keep warehouses in Redis (OLSF_REDIS_URL); default: in this process only"
     )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="service processes over one Redis, sharing the REST port; worker i serves gRPC on grpc-port + i "
+        "(default 1; OLSF_WORKERS)",
+    )
+    p.add_argument("--worker-index", type=int, default=None, help=argparse.SUPPRESS)  # set by the supervisor
+    p.add_argument("--rest-fd", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=cmd_serve)
 
     p = sub.add_parser("solve", help="solve one decision stage of an instance, exactly or with a stage heuristic")

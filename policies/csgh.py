@@ -54,7 +54,13 @@ class _Params:
 
 
 class CSGHOrder(_Params):
-    """A free slot opens the pool order with the highest affinity to its station."""
+    """A free slot opens the pool order with the highest affinity to its station.
+
+    Slot by slot, the (order, station) pair of highest score opens (the first in pool
+    order, then station order, on a tie). The scores live in a matrix: opening an order
+    changes only its row (gone) and its station's column (what the station needs), so one
+    slot costs one column, not the whole pool times every station (the first decision of
+    an L-15 shift fills 64 slots)."""
 
     def open_orders(self, epoch: Epoch) -> None:
         p = self.params
@@ -64,25 +70,30 @@ class CSGHOrder(_Params):
             return
         supplied = {s.id: draft.supplied_skus(s) for s in free}
         needed = {s.id: {k for k, v in s.need.items() if v > 0} for s in free}
+        base = [p.priority_weight * o.order.priority + (state.now - o.order.arrival_s) / p.age_scale_s for o in pool]
+
+        def score(i: int, station: StationState) -> float:
+            value = base[i]  # summed in the same order as ever: the same float, the same ties
+            for sku in pool[i].remaining:
+                if sku in supplied[station.id]:
+                    value += 2.0
+                elif sku in needed[station.id]:
+                    value += 1.0
+            return value
+
+        scores = np.array([[score(i, s) for s in free] for i in range(len(pool))], dtype=np.float64)
         while free and pool:
-            best = None
-            for order in pool:
-                base = p.priority_weight * order.order.priority + (state.now - order.order.arrival_s) / p.age_scale_s
-                for s in free:
-                    score = base
-                    for sku in order.remaining:
-                        if sku in supplied[s.id]:
-                            score += 2.0
-                        elif sku in needed[s.id]:
-                            score += 1.0
-                    if best is None or score > best[0]:
-                        best = (score, order, s)
-            _, order, station = best
+            i, j = divmod(int(np.argmax(scores)), len(free))  # the first maximum, row-major
+            order, station = pool[i], free[j]
             draft.open(order.id, station.id)
-            pool.remove(order)
+            del pool[i], base[i]
+            scores = np.delete(scores, i, axis=0)
             needed[station.id].update(order.remaining)
             if draft.free_slots(station) == 0:
-                free.remove(station)
+                del free[j]
+                scores = np.delete(scores, j, axis=1)
+            else:
+                scores[:, j] = [score(k, station) for k in range(len(pool))]
 
 
 class CSGHTote(_Params):

@@ -10,6 +10,7 @@ a conflict. A rejected request changes nothing: the state is rebuilt from the lo
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import hashlib
 import json
@@ -136,19 +137,48 @@ class DecisionService:
             warehouse.logged(entry)
         return warehouse
 
-    def _reload(self, warehouse: Warehouse) -> Warehouse | None:
-        """Replace the process's copy of a warehouse by the store's (None: the store lost it)."""
+    def _reload(self, warehouse: Warehouse) -> bool:
+        """The process's copy of a warehouse made the store's again, in place (its lock is
+        held); False: the store lost it, and it is dropped from memory rather than served."""
         stored = self.store.load(warehouse.id)
+        if stored is None:
+            with self._registry_lock:
+                if self.warehouses.get(warehouse.id) is warehouse:
+                    del self.warehouses[warehouse.id]
+            log.error("the store no longer holds warehouse %s: not serving it from memory", warehouse.id)
+            return False
+        warehouse.adopt(self._restore(stored))
+        return True
+
+    def _sync(self, warehouse: Warehouse) -> None:
+        """Bring the copy level with the store (another process may have gone on): replay
+        the log's tail, or reload on a new registration; NotFound if the store lost it."""
+        version = self.store.version(warehouse.id)
+        if version is not None and not warehouse.uncertain:
+            generation, length = version
+            if generation == warehouse.generation and length == len(warehouse.log):
+                return
+            if generation == warehouse.generation and length > len(warehouse.log):
+                for raw in self.store.tail(warehouse.id, len(warehouse.log)):
+                    entry = Entry.from_json(raw)
+                    replay(warehouse.state, entry, warehouse.policies)
+                    warehouse.logged(entry)
+                return
+        if version is None or not self._reload(warehouse):
+            with self._registry_lock:
+                if self.warehouses.get(warehouse.id) is warehouse:
+                    del self.warehouses[warehouse.id]
+            raise NotFound(f"the store no longer holds warehouse {warehouse.id!r}; register it again", "warehouse_id")
+
+    def _discover(self, warehouse_id: str) -> bool:
+        """A warehouse another process registered: rebuilt here from the store."""
+        stored = self.store.load(warehouse_id)
+        if stored is None:
+            return False
+        restored = self._restore(stored)
         with self._registry_lock:
-            if self.warehouses.get(warehouse.id) is not warehouse:
-                return self.warehouses.get(warehouse.id)  # someone replaced it meanwhile
-            if stored is None:
-                del self.warehouses[warehouse.id]
-                log.error("the store no longer holds warehouse %s: not serving it from memory", warehouse.id)
-                return None
-            fresh = self._restore(stored)
-            self.warehouses[warehouse.id] = fresh
-            return fresh
+            self.warehouses.setdefault(warehouse_id, restored)
+        return True
 
     # ------------------------------------------------------------ operations
 
@@ -186,12 +216,12 @@ class DecisionService:
                 summary=self._summary(warehouse),
             )
             record = {"digest": digest, "response": response.model_dump(mode="json")}
-            if old is not None:
-                with old.lock:  # let a decision in flight on the old one finish first
+            with old.lock if old is not None else contextlib.nullcontext():  # a decision in flight finishes first
+                lease = self.store.lease(warehouse_id)  # and one in another process
+                try:
                     self.store.register(warehouse_id, registration, request.request_id, record)
-                    self.warehouses[warehouse_id] = warehouse
-            else:
-                self.store.register(warehouse_id, registration, request.request_id, record)
+                finally:
+                    self.store.release(warehouse_id, lease)
                 self.warehouses[warehouse_id] = warehouse
             self.broken.pop(warehouse_id, None)
             _keep_out_of_gc()
@@ -216,7 +246,7 @@ class DecisionService:
             self._commit(warehouse, entry, request.request_id, digest, response)
             return response
         finally:
-            warehouse.lock.release()
+            self._release(warehouse)
 
     def assign(self, warehouse_id: str, request: schemas.AssignRequest) -> schemas.AssignResponse:
         t0 = time.perf_counter()
@@ -238,7 +268,7 @@ class DecisionService:
             self._commit(warehouse, entry, request.request_id, digest, response)
             return response
         finally:
-            warehouse.lock.release()
+            self._release(warehouse)
 
     def _decide_and_apply(
         self, warehouse: Warehouse, request, events, timing, t, t0
@@ -280,7 +310,7 @@ class DecisionService:
         try:
             return self._summary(warehouse)
         finally:
-            warehouse.lock.release()
+            self._release(warehouse)
 
     # ------------------------------------------------------------ deciding
 
@@ -344,7 +374,8 @@ class DecisionService:
     # ------------------------------------------------------------ helpers
 
     def _locked(self, warehouse_id: str) -> Warehouse:
-        """The warehouse, its lock held (the caller releases it)."""
+        """The warehouse, held: its lock in this process and its lease in the store (against
+        other processes), level with the store. The caller calls ``_release``."""
         while True:
             warehouse = self.warehouses.get(warehouse_id)
             if warehouse is None and warehouse_id in self._unrecovered:
@@ -357,6 +388,8 @@ class DecisionService:
                         f"({self.broken[warehouse_id]}); register it again",
                         "warehouse_id",
                     )
+                if self._discover(warehouse_id):
+                    continue
                 raise NotFound(
                     f"no warehouse {warehouse_id!r}; register it with PUT /v1/warehouses/{warehouse_id}", "warehouse_id"
                 )
@@ -364,16 +397,25 @@ class DecisionService:
             if self.warehouses.get(warehouse_id) is not warehouse:
                 warehouse.lock.release()  # replaced while we waited
                 continue
-            if not warehouse.uncertain:
-                return warehouse
-            try:  # the last commit's outcome is unknown: the store says what happened
-                fresh = self._reload(warehouse)
-            finally:
+            try:
+                warehouse.lease = self.store.lease(warehouse_id)
+                try:
+                    self._sync(warehouse)
+                except BaseException:
+                    self.store.release(warehouse_id, warehouse.lease)
+                    raise
+            except BaseException:
                 warehouse.lock.release()
-            if fresh is None:
-                raise NotFound(
-                    f"the store no longer holds warehouse {warehouse_id!r}; register it again", "warehouse_id"
-                )
+                raise
+            return warehouse
+
+    def _release(self, warehouse: Warehouse) -> None:
+        try:
+            self.store.release(warehouse.id, warehouse.lease)
+        except Unavailable:
+            log.warning("the lease of warehouse %s could not be released; it expires by itself", warehouse.id)
+        finally:
+            warehouse.lock.release()
 
     def _prior(self, warehouse_id: str, request_id: str, digest: str) -> dict[str, Any] | None:
         record = self.store.request(warehouse_id, request_id)
@@ -401,8 +443,7 @@ class DecisionService:
                 warehouse.id, entry.to_json(), key, record, generation=warehouse.generation, length=len(warehouse.log)
             )
         except (Lost, Stale) as exc:
-            fresh = self._reload(warehouse)
-            if fresh is None:
+            if not self._reload(warehouse):
                 raise NotFound(
                     f"the store no longer holds warehouse {warehouse.id!r} (a Redis restarted without persistence "
                     "loses every warehouse); register it again",

@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import signal
 import socket
+import subprocess
+import sys
 import threading
+import time
 
 from olsf.service.decision_service import DecisionService
 from olsf.service.fallback import default_factory
@@ -84,8 +88,71 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
-def serve(settings: Settings) -> None:
-    """Run until interrupted: REST on ``settings.port``, gRPC on ``settings.grpc_port``."""
+def _child_env(settings: Settings) -> dict[str, str]:
+    """The settings as the OLSF_* variables a worker process reads them from."""
+    env = dict(os.environ)
+    for name, value in settings.model_dump().items():
+        if hasattr(value, "get_secret_value"):
+            value = value.get_secret_value()
+        key = f"OLSF_{name.upper()}"
+        if value is None:
+            env.pop(key, None)
+        else:
+            env[key] = str(value)
+    return env
+
+
+def supervise(settings: Settings) -> int:
+    """``--workers N``: N service processes over one Redis, sharing the REST socket (the
+    kernel hands each connection to one of them); worker ``i`` serves gRPC on
+    ``grpc_port + i``. Ends when interrupted (passed on to the workers) or when a worker
+    fails (the others are stopped); returns the exit code."""
+    logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    check_policy(settings)
+    build_store(settings).ping()  # fails the start here, once, not in N workers
+    try:
+        rest_socket = bind_socket(settings.host, settings.port)
+    except OSError as exc:
+        raise OSError(f"cannot listen for REST on {settings.host}:{settings.port}: {exc.strerror or exc}") from None
+    fd = rest_socket.fileno()
+    env = _child_env(settings)
+    workers = [
+        subprocess.Popen(
+            [sys.executable, "-m", "olsf.cli", "serve", "--worker-index", str(i), "--rest-fd", str(fd)],
+            pass_fds=[fd],
+            env=env,
+        )
+        for i in range(settings.workers)
+    ]
+    log.info("%d workers, REST on %s:%d", settings.workers, settings.host, rest_socket.getsockname()[1])
+    stopping = threading.Event()
+
+    def stop(signum, frame):
+        stopping.set()
+        for w in workers:
+            if w.poll() is None:
+                w.send_signal(signal.SIGTERM)
+
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        code = 0
+        while any(w.poll() is None for w in workers):
+            failed = [w for w in workers if w.poll() not in (None, 0)]
+            if failed and not stopping.is_set():
+                log.error("a worker exited with %d: stopping the others", failed[0].returncode)
+                code = 1
+                stop(None, None)
+            time.sleep(0.2)
+        return code
+    finally:
+        rest_socket.close()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None = None) -> None:
+    """Run until interrupted: REST on ``settings.port``, gRPC on ``settings.grpc_port``
+    (a worker of ``supervise``: on the socket it was handed, gRPC on ``grpc_port + worker``)."""
     import uvicorn
 
     from olsf.service.grpc_server import start_grpc
@@ -98,11 +165,12 @@ def serve(settings: Settings) -> None:
     # recovery in the background: /healthz answers at once, /readyz once it is done, and a
     # request for a warehouse not yet rebuilt rebuilds that one first
     threading.Thread(target=service.recover, name="olsf-recovery", daemon=True).start()
+    grpc_port = settings.grpc_port + worker if worker and settings.grpc_port else settings.grpc_port
     grpc_server, grpc_port = start_grpc(
-        service, settings.host, settings.grpc_port, api_key=api_key(settings), workers=settings.grpc_workers
+        service, settings.host, grpc_port, api_key=api_key(settings), workers=settings.grpc_workers
     )
     try:  # bound here, so that a taken port is an OSError (exit 1) and not uvicorn's own exit 3
-        rest_socket = bind_socket(settings.host, settings.port)
+        rest_socket = bind_socket(settings.host, settings.port) if rest_fd is None else socket.socket(fileno=rest_fd)
     except OSError as exc:
         grpc_server.stop(grace=0).wait()
         raise OSError(f"cannot listen for REST on {settings.host}:{settings.port}: {exc.strerror or exc}") from None

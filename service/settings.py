@@ -43,10 +43,15 @@ class Settings(BaseSettings):
     idempotency_ttl_s: int = Field(86_400, ge=60, description="how long a request_id is remembered")
     concurrent_decisions: int = Field(1, ge=1, le=64, description="decisions run at once in the process (others queue)")
     grpc_workers: int = Field(32, ge=1, le=1024)
+    workers: int = Field(
+        1, ge=1, le=64, description="service processes over one Redis, sharing the REST port (docs/service.md)"
+    )
     log_level: Literal["debug", "info", "warning", "error"] = "info"
 
     @model_validator(mode="after")
     def _safe_in_production(self) -> Settings:
+        if self.workers > 1 and not self.redis_url:
+            raise ValueError("OLSF_WORKERS > 1 needs OLSF_REDIS_URL: the workers share their warehouses through it")
         if self.env == "production":
             if self.api_key is None or not self.api_key.get_secret_value():
                 raise ValueError("OLSF_ENV=production needs OLSF_API_KEY: mutating calls must be authenticated")

@@ -16,6 +16,7 @@ process does not go on from its memory (``docs/service.md``, "Persistence").
 from __future__ import annotations
 
 import json
+import os
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
@@ -55,6 +56,17 @@ class Store(Protocol):
     def load(self, warehouse_id: str) -> StoredWarehouse | None: ...
 
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None: ...
+
+    def version(self, warehouse_id: str) -> tuple[str, int] | None:
+        """(generation, log length) as the store holds them; None: no such warehouse."""
+
+    def tail(self, warehouse_id: str, start: int) -> list[dict[str, Any]]:
+        """The log entries from ``start`` on."""
+
+    def lease(self, warehouse_id: str) -> object:
+        """Hold the warehouse against other processes until ``release`` (or the lease's expiry)."""
+
+    def release(self, warehouse_id: str, token: object) -> None: ...
 
     def register(
         self, warehouse_id: str, registration: dict[str, Any], request_id: str, record: dict[str, Any]
@@ -118,6 +130,19 @@ class MemoryStore:
         while self._requests and (self.record_bytes > self._max_bytes or next(iter(self._requests.values()))[0] < now):
             self.record_bytes -= len(self._requests.popitem(last=False)[1][1])
 
+    def version(self, warehouse_id: str) -> tuple[str, int] | None:
+        stored = self._warehouses.get(warehouse_id)
+        return None if stored is None else (stored.generation, len(stored.log))
+
+    def tail(self, warehouse_id: str, start: int) -> list[dict[str, Any]]:
+        return self._warehouses[warehouse_id].log[start:]
+
+    def lease(self, warehouse_id: str) -> object:
+        return None  # one process: its own per-warehouse lock is the whole story
+
+    def release(self, warehouse_id: str, token: object) -> None:
+        pass
+
     def register(self, warehouse_id, registration, request_id, record) -> None:
         self._warehouses[warehouse_id] = StoredWarehouse(warehouse_id, registration)
         self._remember(warehouse_id, request_id, record)
@@ -142,6 +167,13 @@ return 1
 """
 
 
+#: release a lease only if it is still ours: KEYS lease; ARGV token
+RELEASE_SCRIPT = """
+if redis.call('GET', KEYS[1]) == ARGV[1] then return redis.call('DEL', KEYS[1]) end
+return 0
+"""
+
+
 class RedisStore:
     """Redis, with AOF persistence: ``{prefix}warehouses`` (a set of ids),
     ``{prefix}wh:{id}:registration``, ``{prefix}wh:{id}:generation``, ``{prefix}wh:{id}:log``
@@ -151,7 +183,16 @@ class RedisStore:
     ``ping``; without AOF a restart loses the warehouses, and the checked append finds out.
     """
 
-    def __init__(self, url: str, *, prefix: str = "olsf:", ttl_s: int = 86_400, socket_timeout_s: float = 5.0):
+    def __init__(
+        self,
+        url: str,
+        *,
+        prefix: str = "olsf:",
+        ttl_s: int = 86_400,
+        socket_timeout_s: float = 5.0,
+        lease_ms: int = 10_000,
+        lease_wait_s: float = 10.0,
+    ):
         import redis
 
         self._redis_errors = (redis.RedisError, OSError)
@@ -159,7 +200,10 @@ class RedisStore:
         self._p = prefix
         self._ttl_s = ttl_s
         self._append = self._r.register_script(APPEND_SCRIPT)
+        self._release = self._r.register_script(RELEASE_SCRIPT)
         self.durable = False
+        self.lease_ms = lease_ms  # a process that dies holding a lease holds it this long at most
+        self.lease_wait_s = lease_wait_s
 
     def _call(self, fn):
         try:
@@ -196,6 +240,36 @@ class RedisStore:
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None:
         raw = self._call(lambda: self._r.get(f"{self._p}req:{warehouse_id}:{request_id}"))
         return None if raw is None else json.loads(raw)
+
+    def version(self, warehouse_id: str) -> tuple[str, int] | None:
+        def read():
+            pipe = self._r.pipeline(transaction=True)
+            pipe.get(self._key(warehouse_id, "generation"))
+            pipe.llen(self._key(warehouse_id, "log"))
+            pipe.exists(self._key(warehouse_id, "registration"))
+            return pipe.execute()
+
+        generation, length, exists = self._call(read)
+        return None if not exists else ((generation or b"").decode(), int(length))
+
+    def tail(self, warehouse_id: str, start: int) -> list[dict[str, Any]]:
+        raw = self._call(lambda: self._r.lrange(self._key(warehouse_id, "log"), start, -1))
+        return [json.loads(x) for x in raw]
+
+    def lease(self, warehouse_id: str) -> object:
+        token = os.urandom(8).hex()
+        key = self._key(warehouse_id, "lease")
+        waited, pause = 0.0, 0.0005
+        while not self._call(lambda: self._r.set(key, token, nx=True, px=self.lease_ms)):
+            if waited > self.lease_wait_s:
+                raise Unavailable(f"warehouse {warehouse_id!r} is held by another service process; retry")
+            time.sleep(pause)
+            waited += pause
+            pause = min(pause * 2, 0.01)
+        return token
+
+    def release(self, warehouse_id: str, token: object) -> None:
+        self._call(lambda: self._release(keys=[self._key(warehouse_id, "lease")], args=[token]))
 
     def register(self, warehouse_id, registration, request_id, record) -> None:
         def write():

@@ -58,11 +58,23 @@ class Warehouse:
     events_applied: int = 0
     decisions: int = 0
     uncertain: bool = False  # a commit whose outcome is unknown: reload from the store before serving
+    lease: object = None  # the store's lease while a request holds the warehouse
     fallback_s: float | None = None  # how long this warehouse's last fallback took (its budget's reserve)
 
     @property
     def generation(self) -> str:
         return self.registration.get("generation", "")
+
+    def adopt(self, other: Warehouse) -> None:
+        """Become ``other`` (the store's copy), keeping this object, its lock and its lease."""
+        self.instance, self.registration, self.policies, self.state = (
+            other.instance,
+            other.registration,
+            other.policies,
+            other.state,
+        )
+        self.log, self.events_applied, self.decisions = other.log, other.events_applied, other.decisions
+        self.uncertain = False
 
     def logged(self, entry: Entry) -> None:
         self.log.append(entry)

@@ -10,6 +10,7 @@ import time
 import urllib.request
 from pathlib import Path
 
+from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import free_port
 
 from olsf.cli.main import main
@@ -184,3 +185,40 @@ def test_models_are_found_from_any_directory_and_missing_ones_stop_the_start(tmp
     assert main(["serve", "--policy", "bq", "--port", str(free_port()), "--grpc-port", str(free_port())]) == 1
     err = capsys.readouterr().err
     assert "policy bq cannot be built" in err and str(empty) in err and "Traceback" not in err
+
+
+def test_serve_with_two_workers_over_redis(redis_url):  # noqa: F811
+    """``--workers 2``: two processes share the REST port, worker i answers gRPC on
+    grpc-port + i; shifts through REST and through each worker's gRPC port give the
+    one-process z_final, and either worker reads the other's warehouse; SIGTERM stops
+    them all; without Redis the flag is refused."""
+    import redis
+
+    redis.Redis.from_url(redis_url).flushdb()
+    refused = olsf("serve", "--workers", "2")
+    assert refused.returncode == 2 and "OLSF_REDIS_URL" in refused.stderr
+    port, grpc_port = free_port(), free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "olsf.cli", "serve", "--workers", "2", "--redis-url", redis_url]
+        + ["--port", str(port), "--grpc-port", str(grpc_port), "--policy", "csgh"],
+        cwd=ROOT,
+        env=ENV,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=_nice,
+    )
+    local = json.loads(olsf("simulate", "S-2", "--policy", "csgh", "--json").stdout)["z_final"]
+    try:
+        _wait_ready(server, port)
+        for i, url in enumerate(
+            (f"http://127.0.0.1:{port}", f"grpc://127.0.0.1:{grpc_port}", f"grpc://127.0.0.1:{grpc_port + 1}")
+        ):
+            remote = olsf("simulate", "S-2", "--policy", "remote", "--url", url, "--warehouse", f"w{i}", "--json")
+            assert remote.returncode == 0, remote.stderr
+            assert json.loads(remote.stdout)["z_final"] == local
+        for i in range(3):  # each shift is readable from whichever worker takes the connection
+            assert json.loads(_get(f"http://127.0.0.1:{port}/v1/warehouses/w{i}"))["decisions"] > 0
+    finally:
+        server.send_signal(signal.SIGTERM)
+        _, err = server.communicate(timeout=60)
+    assert server.returncode == 0 and "Traceback" not in err, err

@@ -4,6 +4,7 @@ missing, the test is skipped on a workstation and fails in CI."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -55,10 +56,8 @@ def _post(url: str, body: dict) -> None:
     request = urllib.request.Request(
         url, data=json.dumps(body).encode(), headers={"content-type": "application/json"}, method="POST"
     )
-    try:
+    with contextlib.suppress(urllib.error.HTTPError):  # the 404s are wanted: the error series
         urllib.request.urlopen(request, timeout=30).read()
-    except urllib.error.HTTPError:
-        pass  # the 404s are wanted: the error series
 
 
 def test_prometheus_scrapes_and_every_dashboard_query_has_data(tmp_path):
