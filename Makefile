@@ -6,7 +6,8 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha1(open('pyproject.toml','rb').read()).hexdigest()[:10])")
 EXTRAS ?= env,solve,test,plot,train,ray,serve
 
-.PHONY: run test lint format bench venv clean
+.PHONY: run test lint contracts api-docs format bench venv clean
+NODE_OK := $(shell node -e 'const [a,b]=process.versions.node.split(".").map(Number);process.exit(a>20||(a==20&&b>=19)?0:1)' 2>/dev/null && command -v npm >/dev/null && echo yes)
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,8 +27,31 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
-## The whole test suite, after the lint.
-test: lint
+## The published contracts checked as API teams check them: Redocly on openapi.json, buf lint
+## and buf breaking (against the committed v1 baseline) on proto/. The tools are pinned in
+## contracts/package.json; without node >= 20.19 and npm the check says it was skipped.
+contracts: $(STAMP)
+ifeq ($(NODE_OK),yes)
+	@[ -x contracts/node_modules/.bin/buf ] || npm ci --prefix contracts --no-audit --no-fund --loglevel=error
+	@mkdir -p build && $(BIN)/python -m olsf.service.contract > build/openapi.json
+	contracts/node_modules/.bin/redocly lint build/openapi.json --config contracts/redocly.yaml --format=stylish
+	cd proto && ../contracts/node_modules/.bin/buf lint && ../contracts/node_modules/.bin/buf breaking --against baseline/olsf-v1.binpb
+else
+	@echo "contracts: SKIPPED, Redocly and buf need node >= 20.19 and npm (apt-get install nodejs npm, or nodesource)"
+endif
+
+## The REST API reference as one HTML page, from the published schema (Redocly): build/api.html.
+api-docs: $(STAMP)
+ifeq ($(NODE_OK),yes)
+	@[ -x contracts/node_modules/.bin/redocly ] || npm ci --prefix contracts --no-audit --no-fund --loglevel=error
+	@mkdir -p build && $(BIN)/python -m olsf.service.contract > build/openapi.json
+	contracts/node_modules/.bin/redocly build-docs build/openapi.json -o build/api.html
+else
+	@echo "api-docs: needs node >= 20.19 and npm"
+endif
+
+## The whole test suite, after the lint and the contract checks.
+test: lint contracts
 	$(BIN)/python -m pytest -n 2 -q
 
 ## The full baseline benchmark recorded in BENCHMARKS.md.

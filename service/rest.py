@@ -156,6 +156,8 @@ def create_app(
         version="1",
         description="Order-fulfillment decisions for tote-handling robot warehouses (docs/service.md).",
         servers=[{"url": "http://127.0.0.1:8080", "description": "olsf serve on its defaults"}],
+        license_info={"name": "Apache-2.0", "identifier": "Apache-2.0"},
+        generate_unique_id_function=lambda route: route.name,  # operationIds a generated client names its calls by
     )
     metrics = service.metrics
 
@@ -270,17 +272,20 @@ def create_app(
         """Prometheus metrics, in its text exposition format (docs/service.md)."""
         return Response(metrics.exposition(), media_type=CONTENT_TYPE)
 
-    if api_key is None:  # the schema says what this deployment asks: no key set, no key required
-        default_openapi = app.openapi
+    default_openapi = app.openapi
 
-        def openapi_without_key():
-            if app.openapi_schema is None:
-                schema = default_openapi()
-                for operations in schema["paths"].values():
-                    for operation in operations.values():
-                        operation.pop("security", None)
+    def openapi():
+        """The schema says what this deployment asks: without a key, no operation needs one;
+        with a key, every mutating one does, and the reads say explicitly that they do not."""
+        if app.openapi_schema is None:
+            schema = default_openapi()
+            for operations in schema["paths"].values():
+                for operation in operations.values():
+                    if api_key is None or "security" not in operation:
+                        operation["security"] = []
+            if api_key is None:
                 schema.get("components", {}).pop("securitySchemes", None)
-            return app.openapi_schema
+        return app.openapi_schema
 
-        app.openapi = openapi_without_key
+    app.openapi = openapi
     return app

@@ -2,6 +2,7 @@
 and stubs that regenerating from the proto reproduces byte for byte."""
 
 import filecmp
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -137,3 +138,19 @@ def test_health_and_reflection(channel):
     answers = list(refl.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")])))
     names = {s.name for s in answers[0].list_services_response.service}
     assert "olsf.v1.DecisionService" in names and "grpc.health.v1.Health" in names
+
+
+def test_buf_breaking_catches_a_removed_field(tmp_path):
+    """The breaking check of ``make contracts`` can fail: a copy of proto/ without a field
+    of olsf.v1 is refused against the committed baseline (needs the npm tools installed)."""
+    buf = ROOT / "contracts" / "node_modules" / ".bin" / "buf"
+    if not buf.exists():
+        pytest.skip("buf is not installed (make contracts installs it from contracts/package.json)")
+    copy = tmp_path / "proto"
+    shutil.copytree(ROOT / "proto", copy, ignore=shutil.ignore_patterns("*.py", "*.pyi", "__pycache__"))
+    against = ["breaking", "--against", "baseline/olsf-v1.binpb"]
+    assert subprocess.run([str(buf), *against], cwd=copy, capture_output=True, check=False).returncode == 0
+    proto = copy / "olsf" / "v1" / "decision.proto"
+    proto.write_text(proto.read_text().replace("  string station = 4;\n", "", 1))
+    r = subprocess.run([str(buf), *against], cwd=copy, capture_output=True, text=True, check=False)
+    assert r.returncode != 0 and "deleted" in r.stdout + r.stderr
