@@ -1,28 +1,42 @@
-"""Schemathesis against the service's own OpenAPI schema, in-process: no input gives a server error."""
+"""Schemathesis against the live service, as an API team runs it: every check, every phase
+(examples, coverage, fuzzing, and the stateful phase, whose links go from a registration to
+its events, assigns and summary), a fixed seed and a bounded number of examples; it finds
+nothing, with and without an API key.
 
-import schemathesis
-from hypothesis import HealthCheck, settings
-from schemathesis.checks import not_a_server_error
+One check is left out, with its reason: ``positive_data_acceptance`` wants every
+schema-valid request accepted, but the instance format has cross-references that JSON
+Schema cannot state (a tote of an SKU the instance does not list, an order for more units
+than stock holds); the service answers those 422, naming the field and the rule
+(docs/problem.md section 7, tests/test_service_api.py).
+"""
 
-from olsf.service.rest import create_app
-from olsf.service.schemas import RegisterRequest
-from olsf.service.server import build_service
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from service_helpers import live_service
+
 from olsf.service.settings import Settings
-from olsf.simulator import instance_io
-from olsf.simulator.instances import generate
 
-service = build_service(Settings(policy="csgh", deadline_ms=30_000))
-app = create_app(service)
-# a registered warehouse, so that generated events and assigns for it reach the decision function, not only the 404
-_body = {"request_id": "seed", "instance": instance_io.to_json(generate("S-1", "hai", 0))}
-service.register("w", RegisterRequest.model_validate(_body))
-
-schema = schemathesis.openapi.from_asgi("/openapi.json", app)
+EXE = shutil.which("schemathesis", path=str(Path(sys.executable).parent))
 
 
-@schema.parametrize()
-@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
-def test_no_server_error(case):
-    if "warehouse_id" in (case.path_parameters or {}) and case.method != "PUT":
-        case.path_parameters["warehouse_id"] = "w"  # most requests then hit the live warehouse
-    case.call_and_validate(checks=[not_a_server_error])
+@pytest.mark.parametrize("api_key", (None, "k3y"))
+def test_schemathesis_every_check_and_phase_finds_nothing(api_key, tmp_path):
+    if EXE is None:
+        pytest.skip("schemathesis is not installed (the test extra has it)")
+    with live_service(Settings(policy="csgh", deadline_ms=30_000, api_key=api_key)) as svc:
+        auth = ["--header", f"X-API-Key: {api_key}"] if api_key else []
+        r = subprocess.run(
+            [EXE, "run", f"{svc.rest_url}/openapi.json", "--checks", "all"]
+            + ["--exclude-checks", "positive_data_acceptance", "--max-examples", "15", "--seed", "1", "--no-color"]
+            + ["--report-dir", str(tmp_path), *auth],
+            capture_output=True,
+            text=True,
+            timeout=600,
+            check=False,
+        )
+    assert r.returncode == 0, r.stdout[-6000:] + r.stderr[-2000:]
+    assert "Stateful" in r.stdout  # the stateful phase ran
