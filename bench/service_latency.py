@@ -66,7 +66,14 @@ def _client(job) -> dict:
     responses = remote.responses[warmup:]
     server = [r["timing_ms"]["total"] / 1000.0 for r in responses]
     fallbacks = sum(1 for r in responses if r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED"))
-    return {"rtt": rtt[warmup:], "server": server, "fallbacks": fallbacks, "first_ms": rtt[0] * 1000 if rtt else 0.0}
+    first_server = remote.responses[0]["timing_ms"]["total"] if remote.responses else 0.0
+    return {
+        "rtt": rtt[warmup:],
+        "server": server,
+        "fallbacks": fallbacks,
+        "first_ms": rtt[0] * 1000 if rtt else 0.0,
+        "first_server_ms": first_server,
+    }
 
 
 def _cpu_s(pid: int) -> float:
@@ -153,10 +160,10 @@ def main() -> None:
             f" load average before the run {load}\n"
         )
         print(
-            "| transport | clients | assigns | round trip p50 ms | p99 ms | in server p50 ms | p99 ms"
-            " | server CPU ms / request | fallbacks | first assign ms (max) |"
+            "| transport | clients | assigns | round trip p50 ms | p99 ms | in server p50 ms | p99 ms | max ms"
+            " | server CPU ms / request | fallbacks | first assign ms (max): round trip / in server |"
         )
-        print("|---|---|---|---|---|---|---|---|---|---|")
+        print("|---|---|---|---|---|---|---|---|---|---|---|")
         ctx = mp.get_context("spawn")
         for transport in args.transports.split(","):
             url = rest_url if transport == "rest" else grpc_url
@@ -188,9 +195,9 @@ def main() -> None:
                 )  # registrations included
                 print(
                     f"| {transport} | {n} | {len(rtt)} | {np.percentile(rtt, 50):.2f} | {np.percentile(rtt, 99):.2f} | "
-                    f"{np.percentile(srv, 50):.2f} | {np.percentile(srv, 99):.2f} | {cpu_ms:.2f} | "
+                    f"{np.percentile(srv, 50):.2f} | {np.percentile(srv, 99):.2f} | {srv.max():.2f} | {cpu_ms:.2f} | "
                     f"{fallbacks} ({100 * fallbacks / max(len(srv), 1):.2f}%) | "
-                    f"{max(r['first_ms'] for r in results):.1f} |",
+                    f"{max(r['first_ms'] for r in results):.1f} / {max(r['first_server_ms'] for r in results):.1f} |",
                     flush=True,
                 )
     finally:
