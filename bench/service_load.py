@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import os
 import shutil
 import socket
@@ -76,10 +77,8 @@ def record(policy_name: str, instance_name: str, system: str, seed: int, limit: 
             pending.clear()
             return policy.decide(state)
 
-    try:
+    with contextlib.suppress(_Enough):  # enough recorded
         Simulation(instance, Recorder(), seed=seed, observer=observe).run()
-    except _Enough:
-        pass
     bare = instance_io.to_json(dataclasses.replace(instance, orders=()))
     return {"request_id": "reg", "instance": bare, "order_book_closed": expected == 0}, bodies
 
@@ -158,7 +157,9 @@ def main() -> None:
         raise SystemExit("redis-server is needed (apt-get install redis-server)")
     os.sched_setaffinity(0, {int(c) for c in args.driver_cpus.split(",")})
 
-    print(f"recording {args.warehouses} x {args.per_warehouse} assigns of {args.policy} on {args.instance} {args.system}")
+    print(
+        f"recording {args.warehouses} x {args.per_warehouse} assigns of {args.policy} on {args.instance} {args.system}"
+    )
     recorded = [record(args.policy, args.instance, args.system, s, args.per_warehouse) for s in range(args.warehouses)]
 
     workdir = tempfile.mkdtemp()
@@ -170,7 +171,9 @@ def main() -> None:
     )
     redis_url = f"redis://127.0.0.1:{redis_port}/0"
     print(f"{os.cpu_count()} cores; service and Redis on CPUs {args.service_cpus}, driver on {args.driver_cpus}\n")
-    print("| processes | offered /s | reached /s | assigns | errors | p50 ms | p99 ms | max ms | server CPU ms / assign |")
+    print(
+        "| processes | offered /s | reached /s | assigns | errors | p50 ms | p99 ms | max ms | server CPU ms / assign |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     best: dict[int, float] = {}
     try:

@@ -10,10 +10,11 @@ from olsf.simulator.domain import Instance, System
 from olsf.simulator.simulation import Simulation
 
 
-def load_instance(spec: str, *, system: System | None = None, seed: int = 0) -> Instance:
-    """``spec`` is a set name (``L-3``; generated for ``system`` and ``seed``) or a JSON path."""
+def load_instance(spec: str, *, system: System | None = None, seed: int = 0, profile: str = "default") -> Instance:
+    """``spec`` is a set name (``L-3``; generated for ``system`` and ``seed`` on the order
+    ``profile``) or a JSON path."""
     if spec in instances.SIZES:
-        return instances.generate(spec, system or "hai", seed)
+        return instances.generate(spec, system or "hai", seed, profile)
     path = Path(spec)
     if not path.exists():
         raise instance_io.InstanceError(

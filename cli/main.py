@@ -38,8 +38,46 @@ def _csv(text: str, known, what: str) -> list[str]:
     return items
 
 
+def _site(args):
+    """``olsf instance --orders ...``: a user's site from its WMS files (simulator/site_import.py)."""
+    from olsf.simulator.site_import import SiteDataError, build_site
+
+    if args.name is not None:
+        raise UsageError(f"give an instance set ({args.name}) or --orders, not both")
+    if args.robots is None or args.stations is None:
+        raise UsageError("--orders needs --robots N and --stations M")
+    try:
+        return build_site(
+            args.orders,
+            system=args.system,
+            robots=args.robots,
+            stations=args.stations,
+            stock_csv=args.stock,
+            layout=args.layout,
+            profile=_profile(args.profile),
+            seed=args.seed,
+            name=args.site_name,
+        )
+    except (SiteDataError, ValueError) as exc:
+        raise UsageError(str(exc)) from None
+
+
+def _profile(name: str) -> str:
+    if name not in instances.PROFILES:
+        raise UsageError(f"--profile {name!r}: unknown order profile; known: {', '.join(instances.PROFILES)}")
+    return name
+
+
 def cmd_instance(args) -> int:
-    inst = instances.generate(args.name, args.system, args.seed)
+    if args.orders is not None:
+        inst = _site(args)
+    else:
+        if args.name is None:
+            raise UsageError("give an instance set (L-3) or --orders orders.csv")
+        for flag in ("stock", "robots", "stations"):
+            if getattr(args, flag) is not None:
+                raise UsageError(f"--{flag} goes with --orders")
+        inst = instances.generate(args.name, args.system, args.seed, _profile(args.profile))
     instance_io.write(inst, args.out)
     print(
         f"wrote {args.out}: {inst.name} {inst.system} seed {inst.seed}: "
@@ -58,7 +96,7 @@ def cmd_simulate(args) -> int:
         raise UsageError("--url goes with --policy remote")
     if args.policy not in REGISTRY:
         raise UnknownPolicy(f"unknown policy {args.policy!r}; known: {', '.join(REGISTRY)}, remote")
-    inst = load_instance(args.instance, system=args.system, seed=args.seed)
+    inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=_profile(args.profile))
     if args.time_limit is not None and args.time_limit <= 0:
         raise UsageError("--time-limit must be > 0 seconds")
     summary = simulate(inst, args.policy, seed=args.seed, trace_path=args.trace, time_limit_s=args.time_limit)
@@ -79,7 +117,7 @@ def _simulate_remote(args) -> int:
         connect(args.url).close()
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    inst = load_instance(args.instance, system=args.system, seed=args.seed)
+    inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=_profile(args.profile))
     api_key = os.environ.get("OLSF_API_KEY") or None
     try:
         summary = simulate_remote(
@@ -117,7 +155,10 @@ def cmd_bench(args) -> int:
     if args.reference is not None and args.reference not in policies:
         raise UsageError(f"--reference {args.reference!r} is not among --policies ({', '.join(policies)})")
     reference = args.reference or ("csgh" if "csgh" in policies else policies[-1])
-    jobs = [Job(n, s, p, seed, args.time_limit) for s in systems for n in names for seed in seeds for p in policies]
+    profile = _profile(args.profile)
+    jobs = [
+        Job(n, s, p, seed, args.time_limit, profile) for s in systems for n in names for seed in seeds for p in policies
+    ]
     workers = args.workers or os.cpu_count() or 1
     rows = run_bench(jobs, workers=workers, progress=not args.quiet)
     command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
@@ -362,10 +403,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("instance", help="generate an instance of the paper's sets and write it as JSON")
-    p.add_argument("name", help="instance set: S-1..S-9 or L-1..L-15")
+    p = sub.add_parser(
+        "instance", help="generate an instance of the paper's sets, or build one from a WMS's order CSV; write JSON"
+    )
+    p.add_argument("name", nargs="?", default=None, help="instance set: S-1..S-9 or L-1..L-15 (or --orders)")
+    p.add_argument(
+        "--orders", default=None, help="a WMS's order lines: order_id,sku,qty[,arrival_s|arrival][,priority]"
+    )
+    p.add_argument("--stock", default=None, help="with --orders: tote_id,sku,qty[,bay,aisle,level] (default: made)")
+    p.add_argument("--robots", type=int, default=None, help="with --orders: the fleet size")
+    p.add_argument("--stations", type=int, default=None, help="with --orders: the workstations")
+    p.add_argument("--layout", default="auto", help="with --orders: auto (sized to the totes) or BAYSxAISLES")
+    p.add_argument("--site-name", default="site", help="with --orders: the instance's name (default site)")
     p.add_argument("--system", choices=SYSTEMS, default="hai", help="robot system (default hai)")
     p.add_argument("--seed", type=int, default=0, help="generator seed (default 0)")
+    p.add_argument(
+        "--profile",
+        default="default",
+        help="order profile of the generated instances: default (every existing table), paper (calibrated to "
+        "the paper's R3 figures; docs/simulator.md)",
+    )
     p.add_argument("--out", required=True, help="output JSON file")
     p.set_defaults(func=cmd_instance)
 
@@ -375,6 +432,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--system", choices=SYSTEMS, default=None, help="robot system for a set name (default hai)")
     p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name, and the policy's seed")
     p.add_argument("--trace", metavar="FILE.jsonl", help="write the event trace (olsf-trace/1)")
+    p.add_argument(
+        "--profile",
+        default="default",
+        help="order profile of the generated instances: default (every existing table), paper (calibrated to "
+        "the paper's R3 figures; docs/simulator.md)",
+    )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.add_argument(
         "--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)"
@@ -532,6 +595,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--systems", default="hai,exotec", help="comma list (default hai,exotec)")
     p.add_argument("--policies", default="r3,g3,csgh", help="comma list (default r3,g3,csgh)")
     p.add_argument("--seeds", type=int, default=5, help="seeds per instance (default 5)")
+    p.add_argument(
+        "--profile",
+        default="default",
+        help="order profile of the generated instances: default (every existing table), paper (calibrated to "
+        "the paper's R3 figures; docs/simulator.md)",
+    )
     p.add_argument("--seed-base", type=int, default=0, help="first seed (default 0; C-SGH was tuned on seeds >= 1000)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")

@@ -34,10 +34,11 @@ class Job:
     policy: str
     seed: int
     time_limit_s: float | None = None
+    profile: str = "default"  # the generator's order profile (simulator/instances.py)
 
 
 def run_job(job: Job) -> dict:
-    instance = generate(job.instance, job.system, job.seed)
+    instance = generate(job.instance, job.system, job.seed, job.profile)
     policy = make_policy(job.policy, PolicyOptions(time_limit_s=job.time_limit_s), system=job.system)
     t0 = time.perf_counter()
     summary = Simulation(instance, policy, seed=job.seed).run()

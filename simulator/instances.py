@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 import re
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -72,18 +73,47 @@ TABLE_1: tuple[InstanceSize, ...] = tuple(
 )
 SIZES: dict[str, InstanceSize] = {s.name: s for s in TABLE_1}
 
-ABC_CLASSES = ((0.2, 0.80), (0.3, 0.15), (0.5, 0.05))  # (share of SKUs, share of lines)
-MAX_LINES = 10
-MEAN_EXTRA_LINES = 2.0
-LINE_QTY = (1, 3)
-TOTE_QTY = (10, 30)
-MIN_TOTES_PER_SKU = 2
-PRIORITY_P = (0.7, 0.2, 0.1)
+
+@dataclass(frozen=True)
+class OrderProfile:
+    """What the orders and the stock look like: a versioned part of the generator.
+
+    ``default`` is the profile every existing table was made on; ``paper`` is calibrated to
+    the paper's R³ tote moves (``bench/calibrate_profile.py``, BENCHMARKS.md)."""
+
+    name: str
+    version: int
+    abc_classes: tuple[tuple[float, float], ...]  # (share of SKUs, share of lines), A then B then C
+    mean_extra_lines: float  # lines per order: 1 + min(max_lines - 1, G), G geometric of this mean
+    max_lines: int
+    line_qty: tuple[int, int]  # units per line, uniform
+    tote_qty: tuple[int, int]  # units per tote, uniform
+    min_totes_per_sku: int = 2
+    priority_p: tuple[float, float, float] = (0.7, 0.2, 0.1)
+    # larger assortments, larger baskets: the mean lines per order times (SKUs / 60) ** this
+    lines_growth: float = 0.0
+    initial_order_share: float = 0.2  # L sets: orders present at t = 0
+    arrival_utilisation: float = 0.85  # L sets: the Poisson rate loads stations to this share of pick capacity
+
+
+DEFAULT_PROFILE = OrderProfile(
+    "default", 1, ((0.2, 0.80), (0.3, 0.15), (0.5, 0.05)), mean_extra_lines=2.0, max_lines=10, line_qty=(1, 3),
+    tote_qty=(10, 30),
+)  # fmt: skip
+PAPER_PROFILE = OrderProfile(
+    "paper", 1, ((0.2, 0.35), (0.3, 0.35), (0.5, 0.30)), mean_extra_lines=10.0, max_lines=40, line_qty=(1, 6),
+    tote_qty=(4, 12), lines_growth=0.22,
+)  # fmt: skip
+PROFILES: dict[str, OrderProfile] = {p.name: p for p in (DEFAULT_PROFILE, PAPER_PROFILE)}
 BAYS_PER_AISLE = 4
 SLOTS = {"S": (2, 4), "L": (4, 8)}
 BUFFER = {"S": (4, 6), "L": (6, 10)}
-INITIAL_ORDER_SHARE = 0.2
-ARRIVAL_UTILISATION = 0.85
+
+
+def profile_named(name: str) -> OrderProfile:
+    if name not in PROFILES:
+        raise ValueError(f"unknown order profile {name!r}; known: {', '.join(PROFILES)}")
+    return PROFILES[name]
 
 
 class UnknownInstanceSet(ValueError):
@@ -108,7 +138,9 @@ def expand_names(spec: str) -> list[str]:
     return names
 
 
-def generate(name: str, system: System, seed: int) -> Instance:
+def generate(name: str, system: System, seed: int, profile: str | OrderProfile = "default") -> Instance:
+    """Set ``name`` of Table 1 for ``system``, drawn from ``seed`` on the order profile."""
+    profile = profile if isinstance(profile, OrderProfile) else profile_named(profile)
     if name not in SIZES:
         raise UnknownInstanceSet(f"unknown instance set {name!r}; known: S-1..S-9, L-1..L-15")
     if system not in SYSTEMS:
@@ -118,10 +150,10 @@ def generate(name: str, system: System, seed: int) -> Instance:
     scale = "S" if size.static else "L"
 
     skus = tuple(f"K{i:04d}" for i in range(size.skus))
-    weights = _abc_weights(size.skus, rng)
-    orders = _orders(size, skus, weights, rng)
+    weights = _abc_weights(size.skus, profile, rng)
+    orders = _orders(size, skus, weights, profile, rng)
     layout = _layout(size, system, scale, rng)
-    totes = _totes(size, skus, weights, orders, layout, rng)
+    totes = _totes(size, skus, weights, orders, layout, profile, rng)
     robots = _robots(size, layout, rng)
     return Instance(
         name=name,
@@ -137,62 +169,80 @@ def generate(name: str, system: System, seed: int) -> Instance:
     )
 
 
-def _abc_weights(n: int, rng: np.random.Generator) -> np.ndarray:
+def _abc_weights(n: int, profile: OrderProfile, rng: np.random.Generator) -> np.ndarray:
     weights = np.empty(n)
     start = 0
-    for k, (sku_share, line_share) in enumerate(ABC_CLASSES):
-        count = n - start if k == len(ABC_CLASSES) - 1 else max(1, round(n * sku_share))
+    classes = profile.abc_classes
+    for k, (sku_share, line_share) in enumerate(classes):
+        count = n - start if k == len(classes) - 1 else max(1, round(n * sku_share))
         weights[start : start + count] = line_share / count
         start += count
     rng.shuffle(weights)
     return weights / weights.sum()
 
 
-def _orders(size: InstanceSize, skus, weights: np.ndarray, rng: np.random.Generator):
+def _orders(size: InstanceSize, skus, weights: np.ndarray, profile: OrderProfile, rng: np.random.Generator):
     n = size.orders
     arrivals = np.zeros(n)
+    mean_extra = profile.mean_extra_lines
+    if profile.lines_growth:
+        mean_extra = (1 + mean_extra) * (size.skus / 60) ** profile.lines_growth - 1
     if not size.static:
-        station_s_per_order = (1 + MEAN_EXTRA_LINES) * (
-            defaults.STATION_SPEC.t_present_s + np.mean(LINE_QTY) * defaults.STATION_SPEC.t_pick_unit_s
+        station_s_per_order = (1 + mean_extra) * (
+            defaults.STATION_SPEC.t_present_s + np.mean(profile.line_qty) * defaults.STATION_SPEC.t_pick_unit_s
         )
-        rate = ARRIVAL_UTILISATION * size.stations / station_s_per_order
-        n0 = round(n * INITIAL_ORDER_SHARE)
+        rate = profile.arrival_utilisation * size.stations / station_s_per_order
+        n0 = round(n * profile.initial_order_share)
         arrivals[n0:] = np.cumsum(rng.exponential(1.0 / rate, size=n - n0))
     orders = []
-    p_extra = 1.0 / (1.0 + MEAN_EXTRA_LINES)
+    p_extra = 1.0 / (1.0 + mean_extra)
     for i in range(n):
-        n_lines = min(1 + min(MAX_LINES - 1, int(rng.geometric(p_extra)) - 1), len(skus))
+        n_lines = min(1 + min(profile.max_lines - 1, int(rng.geometric(p_extra)) - 1), len(skus))
         picked = rng.choice(len(skus), size=n_lines, replace=False, p=weights)
-        qtys = rng.integers(LINE_QTY[0], LINE_QTY[1] + 1, size=n_lines)
+        qtys = rng.integers(profile.line_qty[0], profile.line_qty[1] + 1, size=n_lines)
         lines = tuple(OrderLine(skus[k], int(q)) for k, q in zip(sorted(picked), qtys))
-        priority = int(rng.choice(3, p=PRIORITY_P))
+        priority = int(rng.choice(3, p=profile.priority_p))
         orders.append(Order(f"O{i:04d}", round(float(arrivals[i]), 3), priority, lines))
     return tuple(orders)
 
 
-def _layout(size: InstanceSize, system: System, scale: str, rng: np.random.Generator) -> Layout:
-    levels = defaults.RACK_LEVELS[system]
-    cells = math.ceil(math.ceil(size.totes / defaults.STORAGE_FILL) / levels)
+def storage_shape(n_totes: int, system: System) -> tuple[int, int]:
+    """(bays, aisles) of racks that hold ``n_totes`` at ``STORAGE_FILL``, about 4 bays an aisle."""
+    cells = math.ceil(math.ceil(n_totes / defaults.STORAGE_FILL) / defaults.RACK_LEVELS[system])
     aisles = max(2, round(math.sqrt(cells / BAYS_PER_AISLE)))
-    bays = math.ceil(cells / aisles)
+    return math.ceil(cells / aisles), aisles
+
+
+def station_row(n: int, bays: int, slots: int, buffer: int) -> tuple[Station, ...]:
+    """``n`` stations in a row in front of aisle 0, evenly spread along the racks."""
     width_m = (bays - 1) * defaults.PITCH_M
+    return tuple(
+        Station(f"W{i:02d}", round((i + 0.5) * width_m / n, 3), -defaults.STATION_SETBACK_M, slots, buffer)
+        for i in range(n)
+    )
+
+
+def robots_on_floor(n: int, bays: int, aisles: int, rng: np.random.Generator) -> tuple[Robot, ...]:
+    """``n`` robots on uniformly drawn floor points of the storage grid."""
+    xs = rng.integers(0, bays, size=n)
+    ys = rng.integers(0, aisles, size=n)
+    return tuple(
+        Robot(f"R{i:03d}", float(x) * defaults.PITCH_M, float(y) * defaults.PITCH_M)
+        for i, (x, y) in enumerate(zip(xs, ys))
+    )
+
+
+def _layout(size: InstanceSize, system: System, scale: str, rng: np.random.Generator) -> Layout:
+    bays, aisles = storage_shape(size.totes, system)
     slots = int(rng.integers(SLOTS[scale][0], SLOTS[scale][1] + 1))
     buffer = int(rng.integers(BUFFER[scale][0], BUFFER[scale][1] + 1))
-    stations = tuple(
-        Station(
-            f"W{i:02d}",
-            round((i + 0.5) * width_m / size.stations, 3),
-            -defaults.STATION_SETBACK_M,
-            slots,
-            buffer,
-        )
-        for i in range(size.stations)
-    )
-    return Layout(bays, aisles, levels, defaults.PITCH_M, defaults.LEVEL_HEIGHT_M, stations)
+    stations = station_row(size.stations, bays, slots, buffer)
+    return Layout(bays, aisles, defaults.RACK_LEVELS[system], defaults.PITCH_M, defaults.LEVEL_HEIGHT_M, stations)
 
 
-def _totes(size, skus, weights, orders, layout: Layout, rng: np.random.Generator):
-    counts = MIN_TOTES_PER_SKU + rng.multinomial(size.totes - MIN_TOTES_PER_SKU * len(skus), weights)
+def _totes(size, skus, weights, orders, layout: Layout, profile: OrderProfile, rng: np.random.Generator):
+    low = profile.min_totes_per_sku
+    counts = low + rng.multinomial(size.totes - low * len(skus), weights)
     demand = dict.fromkeys(skus, 0)
     for order in orders:
         for line in order.lines:
@@ -201,7 +251,7 @@ def _totes(size, skus, weights, orders, layout: Layout, rng: np.random.Generator
     flat = rng.choice(n_locs, size=size.totes, replace=False)
     totes = []
     for sku, count in zip(skus, counts):
-        qty = rng.integers(TOTE_QTY[0], TOTE_QTY[1] + 1, size=int(count))
+        qty = rng.integers(profile.tote_qty[0], profile.tote_qty[1] + 1, size=int(count))
         deficit = demand[sku] - int(qty.sum())
         if deficit > 0:
             qty += math.ceil(deficit / count)
@@ -213,8 +263,4 @@ def _totes(size, skus, weights, orders, layout: Layout, rng: np.random.Generator
 
 
 def _robots(size: InstanceSize, layout: Layout, rng: np.random.Generator):
-    xs = rng.integers(0, layout.bays, size=size.robots)
-    ys = rng.integers(0, layout.aisles, size=size.robots)
-    return tuple(
-        Robot(f"R{i:03d}", float(x) * layout.pitch_m, float(y) * layout.pitch_m) for i, (x, y) in enumerate(zip(xs, ys))
-    )
+    return robots_on_floor(size.robots, layout.bays, layout.aisles, rng)
