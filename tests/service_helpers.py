@@ -95,3 +95,22 @@ class Recording:
     def decide(self, state, deadline=None):
         self.decisions.append(self.inner.decide(state, deadline))
         return self.decisions[-1]
+
+
+class Driven:
+    """A simulator policy that asks ``remote`` (a RemotePolicy) for every decision, calling
+    ``before(n)`` first (n: decisions so far): for tests that restart or switch services
+    mid-shift. ``got`` keeps the decisions."""
+
+    name = "remote"
+
+    def __init__(self, remote, before=lambda n: None):
+        self.remote, self.before, self.got = remote, before, []
+
+    def reset(self, instance, seed):
+        self.remote.reset(instance, seed)
+
+    def decide(self, state, deadline=None):
+        self.before(len(self.got))
+        self.got.append(self.remote.decide(state))
+        return self.got[-1]

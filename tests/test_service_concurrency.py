@@ -54,7 +54,7 @@ def test_two_processes_over_one_redis_serve_one_warehouse_as_one(redis_url):  # 
     """Requests alternate between two services over one Redis (as N workers would): each
     brings itself level with the store's log before deciding, so the shift's decisions are
     the single-process ones; concurrent assigns through both never double-book."""
-    from service_helpers import LiveService, Recording
+    from service_helpers import Driven, LiveService, Recording
 
     from olsf.policies.registry import make_policy
     from olsf.service.remote import RemotePolicy
@@ -68,20 +68,11 @@ def test_two_processes_over_one_redis_serve_one_warehouse_as_one(redis_url):  # 
     a, b = LiveService(settings), LiveService(settings)
     try:
         remote = RemotePolicy(a.rest_url, "two")
-        got = []
-
-        class Alternating:
-            name = "remote"
-
-            def reset(self, inst, seed):
-                remote.reset(inst, seed)
-
-            def decide(self, state, deadline=None):
-                remote.switch((a, b)[len(got) % 2].rest_url if len(got) % 3 else b.grpc_url)
-                got.append(remote.decide(state))
-                return got[-1]
-
-        summary = Simulation(instance, Alternating(), observer=remote.observe).run()
+        driven = Driven(
+            remote, lambda n: remote.switch((a, b)[n % 2].rest_url if n % 3 else b.grpc_url)
+        )  # REST on either process, now and then gRPC
+        summary = Simulation(instance, driven, observer=remote.observe).run()
+        got = driven.got
         assert got == local.decisions and summary["z_final"] == reference["z_final"]
 
         inst = generate("L-3", "hai", 0)

@@ -10,7 +10,7 @@ import threading
 import pytest
 import redis
 from redis_fixture import redis_url, start_redis  # noqa: F401  (the fixture)
-from service_helpers import LiveService, client, register
+from service_helpers import Driven, LiveService, client, register
 
 from olsf.policies.registry import make_policy
 from olsf.service.remote import RemotePolicy
@@ -243,26 +243,19 @@ def test_recovery_after_fallbacks_decides_as_the_live_process(restart_at):
         store = MemoryStore()
         services = [LiveService(settings, store=store, policy_factory=lambda inst: TimesOutEveryThird())]
         remote = RemotePolicy(services[0].rest_url, "flaky")
-        got = []
 
-        class Driver:
-            name = "remote"
+        def restart_once(n):
+            if restart and n == restart_at:
+                services[-1].stop()
+                services.append(LiveService(settings, store=store, policy_factory=lambda i: TimesOutEveryThird()))
+                remote.switch(services[-1].rest_url)
 
-            def reset(self, inst, seed):
-                remote.reset(inst, seed)
-
-            def decide(self, state, deadline=None):
-                if restart and len(got) == restart_at:
-                    services[-1].stop()
-                    services.append(LiveService(settings, store=store, policy_factory=lambda i: TimesOutEveryThird()))
-                    remote.switch(services[-1].rest_url)
-                got.append(remote.decide(state))
-                return got[-1]
-
+        driven = Driven(remote, restart_once)
         try:
-            summary = Simulation(instance, Driver(), observer=remote.observe).run()
+            summary = Simulation(instance, driven, observer=remote.observe).run()
         finally:
             services[-1].stop()
+        got = driven.got
         fallbacks = sum(1 for r in remote.responses if r.get("fallback_reason"))
         return got, summary["z_final"], fallbacks
 

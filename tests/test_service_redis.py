@@ -3,7 +3,7 @@
 import pytest
 import redis
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
-from service_helpers import LiveService, Recording, client, register
+from service_helpers import Driven, LiveService, Recording, client, register
 
 from olsf.policies.registry import make_policy
 from olsf.service.remote import RemotePolicy
@@ -26,27 +26,20 @@ def test_restart_recovers_and_decides_the_same(redis_url):  # noqa: F811
     first = LiveService(_settings(redis_url))
     services = [first]
     remote = RemotePolicy(first.rest_url, "restart")
-    got = []
 
-    class Restarting:
-        name = "remote"
+    def restart(n):
+        if n in (25, 60):  # stop the service and go on with a new one on the same Redis
+            services[-1].stop()
+            services.append(LiveService(_settings(redis_url)))
+            assert "restart" in services[-1].service.warehouses
+            remote.switch(services[-1].grpc_url if n == 60 else services[-1].rest_url)
 
-        def reset(self, inst, seed):
-            remote.reset(inst, seed)
-
-        def decide(self, state, deadline=None):
-            if len(got) in (25, 60):  # stop the service and go on with a new one on the same Redis
-                services[-1].stop()
-                services.append(LiveService(_settings(redis_url)))
-                assert "restart" in services[-1].service.warehouses
-                remote.switch(services[-1].grpc_url if len(got) == 60 else services[-1].rest_url)
-            got.append(remote.decide(state))
-            return got[-1]
-
+    driven = Driven(remote, restart)
     try:
-        summary = Simulation(instance, Restarting(), observer=remote.observe).run()
+        summary = Simulation(instance, driven, observer=remote.observe).run()
     finally:
         services[-1].stop()
+    got = driven.got
     assert len(services) == 3
     assert got == local.decisions
     assert summary["z_final"] == reference["z_final"]
