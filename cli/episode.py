@@ -18,7 +18,7 @@ def load_instance(spec: str, *, system: System | None = None, seed: int = 0, pro
     path = Path(spec)
     if not path.exists():
         raise instance_io.InstanceError(
-            "INSTANCE", f"{spec!r} is neither an instance set (S-1..S-9, L-1..L-15) nor a file"
+            "INSTANCE", f"{spec!r} is neither an instance set ({instances.KNOWN}) nor a file"
         )
     instance = instance_io.read(path)
     if system is not None and system != instance.system:
@@ -35,6 +35,7 @@ def simulate(
     seed: int = 0,
     trace_path: str | Path | None = None,
     time_limit_s: float | None = None,
+    progress: bool = False,
 ) -> dict:
     sim = Simulation(
         instance,
@@ -42,7 +43,7 @@ def simulate(
         seed=seed,
         trace=trace_path is not None,
     )
-    summary = sim.run()
+    summary = sim.run(progress=progress)
     if trace_path is not None:
         sim.write_trace(trace_path)
     summary["policy"] = policy_name

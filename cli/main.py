@@ -99,7 +99,9 @@ def cmd_simulate(args) -> int:
     inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=_profile(args.profile))
     if args.time_limit is not None and args.time_limit <= 0:
         raise UsageError("--time-limit must be > 0 seconds")
-    summary = simulate(inst, args.policy, seed=args.seed, trace_path=args.trace, time_limit_s=args.time_limit)
+    summary = simulate(
+        inst, args.policy, seed=args.seed, trace_path=args.trace, time_limit_s=args.time_limit, progress=args.progress
+    )
     return _print_summary(summary, args)
 
 
@@ -432,6 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--system", choices=SYSTEMS, default=None, help="robot system for a set name (default hai)")
     p.add_argument("--seed", type=int, default=0, help="instance generator seed for a set name, and the policy's seed")
     p.add_argument("--trace", metavar="FILE.jsonl", help="write the event trace (olsf-trace/1)")
+    p.add_argument("--progress", action="store_true", help="a bar of orders done (long shifts: XL)")
     p.add_argument(
         "--profile",
         default="default",

@@ -71,7 +71,13 @@ TABLE_1: tuple[InstanceSize, ...] = tuple(
         ("L-15", 600, 350, 70, 25, 5000),
     ]
 )
-SIZES: dict[str, InstanceSize] = {s.name: s for s in TABLE_1}
+#: beyond the paper: a whole shift of a large site (issue 13's scale benchmark, bench/shift_scale.py)
+SHIFT_SIZES: tuple[InstanceSize, ...] = (
+    InstanceSize("L-15x4", 2400, 1400, 280, 100, 20_000, static=False),  # L-15, everything four times
+    InstanceSize("XL", 6000, 20_000, 300, 40, 60_000, static=False),
+)
+KNOWN = "S-1..S-9, L-1..L-15, L-15x4, XL"
+SIZES: dict[str, InstanceSize] = {s.name: s for s in TABLE_1 + SHIFT_SIZES}
 
 
 @dataclass(frozen=True)
@@ -134,7 +140,7 @@ def expand_names(spec: str) -> list[str]:
             names.append(part)
     for name in names:
         if name not in SIZES:
-            raise UnknownInstanceSet(f"unknown instance set {name!r}; known: S-1..S-9, L-1..L-15")
+            raise UnknownInstanceSet(f"unknown instance set {name!r}; known: {KNOWN}")
     return names
 
 
@@ -142,11 +148,11 @@ def generate(name: str, system: System, seed: int, profile: str | OrderProfile =
     """Set ``name`` of Table 1 for ``system``, drawn from ``seed`` on the order profile."""
     profile = profile if isinstance(profile, OrderProfile) else profile_named(profile)
     if name not in SIZES:
-        raise UnknownInstanceSet(f"unknown instance set {name!r}; known: S-1..S-9, L-1..L-15")
+        raise UnknownInstanceSet(f"unknown instance set {name!r}; known: {KNOWN}")
     if system not in SYSTEMS:
         raise ValueError(f"unknown system {system!r}; known: {', '.join(SYSTEMS)}")
     size = SIZES[name]
-    rng = np.random.default_rng([seed, TABLE_1.index(size), SYSTEMS.index(system)])
+    rng = np.random.default_rng([seed, (TABLE_1 + SHIFT_SIZES).index(size), SYSTEMS.index(system)])
     scale = "S" if size.static else "L"
 
     skus = tuple(f"K{i:04d}" for i in range(size.skus))

@@ -63,13 +63,26 @@ class Simulation:
 
     # ------------------------------------------------------------ running
 
-    def run(self) -> dict:
-        """Run the episode to its end; returns the summary of docs/problem.md section 4."""
+    def run(self, *, progress: bool = False) -> dict:
+        """Run the episode to its end; returns the summary of docs/problem.md section 4.
+        ``progress``: a bar of orders done (on stderr), for shift-scale runs."""
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(self.state.orders), desc=f"{self.instance.name} orders done", unit="order")
+        step = 0
         while not self.state.finished:
             if not len(self.engine):
                 raise Stall(self._stall_reason())
             self.engine.step()
+            step += 1
+            if bar is not None and step % 512 == 0:
+                bar.update(self.state.orders_done - bar.n)
         self.state.now = self.engine.now  # the last return ends the episode, after the last epoch
+        if bar is not None:
+            bar.update(self.state.orders_done - bar.n)
+            bar.close()
         return self.summary()
 
     def next_epoch(self) -> bool:

@@ -163,7 +163,7 @@ class WarehouseEnv(AECEnv):
         if min(self.k.values()) < 1 or max_steps < 1:
             raise ValueError("every k and max_steps must be at least 1")
         if instance is None and instance_name not in instances.SIZES:
-            raise ValueError(f"unknown instance set {instance_name!r}; known: S-1..S-9, L-1..L-15")
+            raise ValueError(f"unknown instance set {instance_name!r}; known: {instances.KNOWN}")
         self.instance_name, self.system, self.fixed_instance = instance_name, system, instance
         size = instances.SIZES[instance_name] if instance is None else None
         self.max_stations = max_stations or (size.stations if size else len(instance.layout.stations))
