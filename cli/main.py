@@ -170,6 +170,18 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    """A self-contained HTML replay of one trace, or of two side by side (cli/replay.py)."""
+    from olsf.cli.replay import TraceError, write_replay
+
+    try:
+        out = write_replay(args.traces, args.out)
+    except TraceError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"wrote {out}: open it in a browser (no network needed)")
+    return 0
+
+
 def cmd_solve(args) -> int:
     from olsf.cli.episode import load_instance
     from olsf.stages.solve import solve, stage_input
@@ -477,6 +489,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--worker-index", type=int, default=None, help=argparse.SUPPRESS)  # set by the supervisor
     p.add_argument("--rest-fd", type=int, default=None, help=argparse.SUPPRESS)
     p.set_defaults(func=cmd_serve)
+
+    p = sub.add_parser("view", help="replay a trace (or two side by side) as one self-contained HTML page")
+    p.add_argument("traces", nargs="+", metavar="TRACE.jsonl", help="a trace of olsf simulate --trace; two to compare")
+    p.add_argument("--out", default="replay.html", help="the HTML file to write (default replay.html)")
+    p.set_defaults(func=cmd_view)
 
     p = sub.add_parser("solve", help="solve one decision stage of an instance, exactly or with a stage heuristic")
     p.add_argument("instance", metavar="INSTANCE", help="instance set name (S-3) or instance JSON file")

@@ -1,0 +1,120 @@
+"""``olsf view TRACE.jsonl [TRACE2.jsonl] --out replay.html``: a shift you can watch.
+
+One self-contained HTML file (script and style inline, no network, opens from disk): the
+floor (or the rack face, for ``exotec``) with stations and robots moving, the totes each
+carries, station queues; play/pause, speed and a time slider; beside it, charts over time
+of tote moves so far (with the lower bound), open orders, busy robots and totes at
+stations, and a robot timeline of trips. Two traces of the same instance replay side by
+side on one clock, their charts on one axis.
+
+The page gets compact arrays computed here from the trace (``olsf-trace/1``,
+docs/simulator.md): robot segments, tote journeys, order opens and completions.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+PAGE = Path(__file__).with_name("replay.html")
+
+
+class TraceError(ValueError):
+    pass
+
+
+def read_trace(path: str | Path) -> dict[str, Any]:
+    """The trace's header, events and summary."""
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise TraceError(f"{path}: {exc.strerror or exc}") from None
+    try:
+        records = [json.loads(line) for line in lines if line.strip()]
+    except json.JSONDecodeError as exc:
+        raise TraceError(f"{path}: line {exc.lineno}: not JSON ({exc.msg})") from None
+    if not records or records[0].get("format") != "olsf-trace/1":
+        raise TraceError(f"{path}: not an olsf-trace/1 file (its first line names the format)")
+    summary = records[-1] if records[-1].get("type") == "summary" else {}
+    return {"header": records[0], "events": [r for r in records[1:] if r.get("type") != "summary"], "summary": summary}
+
+
+def replay_data(trace: dict[str, Any], label: str) -> dict[str, Any]:
+    """What the page draws, for one trace."""
+    inst = trace["header"]["instance"]
+    events = trace["events"]
+    robots = [r["id"] for r in inst["robots"]]
+    index = {r: i for i, r in enumerate(robots)}
+    segments = []  # robot, t0, t1, x0, y0, x1, y1
+    busy = []  # robot, t0, t1, kind (0 travel, 1 load, 2 unload)
+    carried = []  # robot, t, +1 / -1
+    moves = []  # t at which a tote journey ends (an unload)
+    at_station = []  # station index, t, +1 / -1
+    stations = [s["id"] for s in inst["layout"]["stations"]]
+    sidx = {s: i for i, s in enumerate(stations)}
+    opened, done = [], []
+    pitch = inst["layout"]["pitch_m"]
+    level_h = inst["layout"]["level_height_m"]
+    for e in events:
+        kind = e["type"]
+        if kind == "travel":
+            r = index[e["robot"]]
+            segments.append([r, e["t_start"], e["t_end"], *e["from"], *e["to"]])
+            busy.append([r, e["t_start"], e["t_end"], 0])
+        elif kind in ("load", "unload"):
+            r = index[e["robot"]]
+            busy.append([r, e["t_start"], e["t_end"], 1 if kind == "load" else 2])
+            carried.append([r, e["t_end"], 1 if kind == "load" else -1])
+            if kind == "unload":
+                moves.append(e["t_end"])
+            if e.get("station") is not None:
+                at_station.append([sidx[e["station"]], e["t_end"], -1 if kind == "load" else 1])
+        elif kind == "order_open":
+            opened.append([e["t"], sidx[e["station"]]])
+        elif kind == "order_done":
+            done.append([e["t"], sidx[e["station"]]])
+    end = max([s[2] for s in segments] + [b[2] for b in busy] + [d[0] for d in done] + [1.0])
+    return {
+        "label": label,
+        "policy": trace["header"].get("policy", "?"),
+        "name": inst["name"],
+        "system": inst["system"],
+        "bays": inst["layout"]["bays"],
+        "aisles": inst["layout"]["aisles"],
+        "levels": inst["layout"]["levels"],
+        "pitch": pitch,
+        "levelHeight": level_h,
+        "stations": [[s["id"], s["x_m"], s["y_m"], s["slots"]] for s in inst["layout"]["stations"]],
+        "robots": robots,
+        "start": [[r["x_m"], r["y_m"]] for r in inst["robots"]],
+        "segments": segments,
+        "busy": busy,
+        "carried": sorted(carried, key=lambda c: c[1]),
+        "moves": sorted(moves),
+        "atStation": sorted(at_station, key=lambda a: a[1]),
+        "opened": sorted(opened),
+        "done": sorted(done),
+        "lb": trace["summary"].get("lb_z"),
+        "z": trace["summary"].get("z_final", len(moves)),
+        "end": end,
+    }
+
+
+def write_replay(traces: list[str | Path], out: str | Path) -> Path:
+    if not 1 <= len(traces) <= 2:
+        raise TraceError("give one trace, or two of the same instance to compare")
+    loaded = [read_trace(t) for t in traces]
+    if len(loaded) == 2:
+        a, b = (t["header"]["instance"] for t in loaded)
+        if (a["name"], a["system"], a["seed"]) != (b["name"], b["system"], b["seed"]):
+            raise TraceError(
+                f"the two traces are of different instances ({a['name']} {a['system']} seed {a['seed']} and "
+                f"{b['name']} {b['system']} seed {b['seed']}); side by side needs the same one"
+            )
+    data = [replay_data(t, Path(p).stem) for t, p in zip(loaded, traces)]
+    html = PAGE.read_text().replace("/*DATA*/null", json.dumps(data, separators=(",", ":")))
+    out = Path(out)
+    out.write_text(html)
+    return out

@@ -1,0 +1,92 @@
+"""``olsf view``: the replay page, opened in a real headless Chromium: it loads without a
+script error, the time slider moves the robots, and its screenshot is not blank. Without
+Chromium the browser test is skipped (``apt-get install chromium``; ``.ci/run`` does)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from olsf.cli.main import main
+from olsf.cli.replay import read_trace, replay_data
+
+CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+
+#: put before the page's own script: every error is kept; after load, the robots at t=0 and mid-shift
+PROBE_HEAD = (
+    "<script>window.__errors = [];"
+    ' window.addEventListener("error", e => window.__errors.push(String(e.message)));</script>'
+)
+PROBE_TAIL = """<script>
+window.addEventListener("load", () => {
+  const r = window.olsfReplay, at = t => { r.seek(t); return [0, 1, 2].map(k => r.position(0, k)); };
+  const out = {errors: window.__errors, start: at(0), middle: at(r.end / 2), end: r.end};
+  const pre = document.createElement("pre"); pre.id = "probe"; pre.textContent = JSON.stringify(out);
+  document.body.appendChild(pre);
+});
+</script>"""
+
+
+@pytest.fixture(scope="module")
+def traces(tmp_path_factory):
+    where = tmp_path_factory.mktemp("traces")
+    for policy in ("csgh", "bq-order"):
+        assert main(["simulate", "L-3", "--policy", policy, "--trace", str(where / f"{policy}.jsonl")]) == 0
+    assert main(["simulate", "L-2", "--system", "exotec", "--trace", str(where / "exotec.jsonl")]) == 0
+    return where
+
+
+def test_view_writes_one_self_contained_page(traces, tmp_path, capsys):
+    out = tmp_path / "replay.html"
+    assert main(["view", str(traces / "csgh.jsonl"), str(traces / "bq-order.jsonl"), "--out", str(out)]) == 0
+    html = out.read_text()
+    assert "http://" not in html.replace("http://www.w3.org", "") and "https://" not in html  # nothing fetched
+    assert "<script src" not in html and "/*DATA*/null" not in html
+    data = replay_data(read_trace(traces / "csgh.jsonl"), "csgh")
+    assert len(data["moves"]) == data["z"]  # every tote journey ends in one unload
+    assert data["lb"] and data["end"] > 0 and len(data["robots"]) == 20
+    # two different instances are refused, as are files that are not traces
+    assert main(["view", str(traces / "csgh.jsonl"), str(traces / "exotec.jsonl"), "--out", str(out)]) == 2
+    assert "different instances" in capsys.readouterr().err
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"not": "a trace"}\n')
+    assert main(["view", str(bad), "--out", str(out)]) == 2
+    assert "olsf-trace/1" in capsys.readouterr().err
+
+
+def _browser(page: Path, *flags: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", *flags, page.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=180,
+        check=False,
+        env=dict(os.environ, HOME=str(page.parent)),
+    )
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Chromium is not installed: apt-get install chromium")
+@pytest.mark.parametrize("which", (("csgh.jsonl", "bq-order.jsonl"), ("exotec.jsonl",)), ids=("hai-pair", "exotec"))
+def test_the_page_runs_in_a_real_browser(traces, tmp_path, which):
+    page = tmp_path / "replay.html"
+    assert main(["view", *(str(traces / w) for w in which), "--out", str(page)]) == 0
+    probed = tmp_path / "probed.html"
+    html = page.read_text()
+    probed.write_text(html.replace("<head>", "<head>" + PROBE_HEAD, 1).replace("</body>", PROBE_TAIL + "</body>", 1))
+    r = _browser(probed, "--virtual-time-budget=5000", "--dump-dom")
+    assert r.returncode == 0, r.stderr[-2000:]
+    probe = json.loads(r.stdout.split('<pre id="probe">', 1)[1].split("</pre>", 1)[0].replace("&quot;", '"'))
+    assert probe["errors"] == []
+    assert probe["start"] != probe["middle"]  # the slider's time moved the robots
+    shot = tmp_path / "shot.png"
+    r = _browser(page, f"--screenshot={shot}", "--window-size=1300,1100")
+    assert r.returncode == 0 and shot.is_file()
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(shot)
+    assert pixels.std() > 0.05  # not one colour: something was drawn
