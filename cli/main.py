@@ -144,7 +144,7 @@ def _print_summary(summary: dict, args) -> int:
 
 
 def cmd_bench(args) -> int:
-    from olsf.cli.sweep import Job, run_bench, write_outputs
+    from olsf.cli.sweep import Job, run_bench, trace_path, write_outputs
 
     names = instances.expand_names(args.instances)
     systems = _csv(args.systems, SYSTEMS, "system")
@@ -158,13 +158,24 @@ def cmd_bench(args) -> int:
         raise UsageError(f"--reference {args.reference!r} is not among --policies ({', '.join(policies)})")
     reference = args.reference or ("csgh" if "csgh" in policies else policies[-1])
     profile = _profile(args.profile)
+    out = Path(args.out)
+    if args.replays:  # the first seed of every set traced, for the replay pages
+        (out / "traces").mkdir(parents=True, exist_ok=True)
+
+    def trace(s, n, p, seed):
+        return str(trace_path(out, s, n, p)) if args.replays and seed == seeds[0] else None
+
     jobs = [
-        Job(n, s, p, seed, args.time_limit, profile) for s in systems for n in names for seed in seeds for p in policies
+        Job(n, s, p, seed, args.time_limit, profile, trace(s, n, p, seed))
+        for s in systems
+        for n in names
+        for seed in seeds
+        for p in policies
     ]
     workers = args.workers or os.cpu_count() or 1
     rows = run_bench(jobs, workers=workers, progress=not args.quiet)
     command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
-    table = write_outputs(rows, Path(args.out), names, systems, policies, command, reference)
+    table = write_outputs(rows, out, names, systems, policies, command, reference)
     print(table.read_text())
     print(f"results in {args.out}/ (results.csv, table.md)")
     return 0
@@ -631,6 +642,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference",
         default=None,
         help="policy the others are compared with, paired (default csgh if run, else the last)",
+    )
+    p.add_argument(
+        "--replays",
+        action="store_true",
+        help="trace the first seed of every set and link a replay page (beside the reference's) in table.md",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_bench)

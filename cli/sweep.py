@@ -35,14 +35,18 @@ class Job:
     seed: int
     time_limit_s: float | None = None
     profile: str = "default"  # the generator's order profile (simulator/instances.py)
+    trace: str | None = None  # write the run's trace here (olsf bench --replays)
 
 
 def run_job(job: Job) -> dict:
     instance = generate(job.instance, job.system, job.seed, job.profile)
     policy = make_policy(job.policy, PolicyOptions(time_limit_s=job.time_limit_s), system=job.system)
     t0 = time.perf_counter()
-    summary = Simulation(instance, policy, seed=job.seed).run()
+    sim = Simulation(instance, policy, seed=job.seed, trace=job.trace is not None)
+    summary = sim.run()
     summary["runtime_s"] = round(time.perf_counter() - t0, 4)
+    if job.trace is not None:
+        sim.write_trace(job.trace)
     summary.update(policy=job.policy, seed=job.seed)
     return {k: summary[k] for k in COLUMNS}
 
@@ -79,7 +83,10 @@ def means(rows: list[dict]) -> dict[tuple[str, str, str], dict[str, float]]:
     }
 
 
-def markdown_table(rows: list[dict], instances: list[str], systems: list[str], policies: list[str]) -> str:
+def markdown_table(
+    rows: list[dict], instances: list[str], systems: list[str], policies: list[str], replays: dict | None = None
+) -> str:
+    replays = replays or {}
     m = means(rows)
     seeds = sorted({r["seed"] for r in rows})
     out = []
@@ -89,6 +96,8 @@ def markdown_table(rows: list[dict], instances: list[str], systems: list[str], p
             f" mean over {len(seeds)} seed{'s' if len(seeds) > 1 else ''}\n"
         )
         head = ["Instance", "lb_z"] + [f"z {p}" for p in policies] + [f"s {p}" for p in policies]
+        if replays:
+            head.append(f"replay (seed {seeds[0]})")
         out.append("| " + " | ".join(head) + " |")
         out.append("|" + "---|" * len(head))
         for name in instances:
@@ -100,7 +109,8 @@ def markdown_table(rows: list[dict], instances: list[str], systems: list[str], p
             best = min(c["z_final"] for c in cells if c)
             z = [f"**{v}**" if c and c["z_final"] == best else v for v, c in zip(z, cells)]
             rt = [f"{c['runtime_s']:.2f}" if c else "" for c in cells]
-            out.append("| " + " | ".join([name, f"{lb:.1f}"] + z + rt) + " |")
+            links = [f"[{p}]({replays[system, name, p]})" for p in policies if (system, name, p) in replays]
+            out.append("| " + " | ".join([name, f"{lb:.1f}"] + z + rt + ([" ".join(links)] if replays else [])) + " |")
         out.append("")
     return "\n".join(out)
 
@@ -151,6 +161,31 @@ def comparison_table(rows: list[dict], systems: list[str], policies: list[str], 
     return "\n".join(out) + "\n"
 
 
+def trace_path(out: Path, system: str, instance: str, policy: str) -> Path:
+    return out / "traces" / f"{system}-{instance}-{policy}.jsonl"
+
+
+def write_replays(out: Path, instances, systems, policies, reference: str | None) -> dict:
+    """Per (system, set, policy) of the traced seed: a replay page beside the reference's
+    run (or alone, for the reference); returns the links, relative to ``out``."""
+    from olsf.cli.replay import write_replay
+
+    links = {}
+    (out / "replays").mkdir(exist_ok=True)
+    for system in systems:
+        for name in instances:
+            for policy in policies:
+                mine = trace_path(out, system, name, policy)
+                if not mine.is_file():
+                    continue
+                other = trace_path(out, system, name, reference) if reference and reference != policy else None
+                pair = [other, mine] if other is not None and other.is_file() else [mine]
+                page = Path("replays") / f"{system}-{name}-{policy}.html"
+                write_replay(pair, out / page)
+                links[system, name, policy] = page.as_posix()
+    return links
+
+
 def write_outputs(
     rows: list[dict], out: Path, instances, systems, policies, command: str, reference: str | None = None
 ) -> Path:
@@ -159,7 +194,8 @@ def write_outputs(
         writer = csv.DictWriter(fh, fieldnames=COLUMNS)
         writer.writeheader()
         writer.writerows(sorted(rows, key=lambda r: (r["system"], r["instance"], r["policy"], r["seed"])))
-    table = markdown_table(rows, instances, systems, policies)
+    replays = write_replays(out, instances, systems, policies, reference) if (out / "traces").is_dir() else {}
+    table = markdown_table(rows, instances, systems, policies, replays)
     if reference is not None and len(policies) > 1:
         table += "\n" + comparison_table(rows, systems, policies, reference)
     (out / "table.md").write_text(f"Command: `{command}`\n\n{table}")

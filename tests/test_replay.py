@@ -90,3 +90,18 @@ def test_the_page_runs_in_a_real_browser(traces, tmp_path, which):
 
     pixels = matplotlib.image.imread(shot)
     assert pixels.std() > 0.05  # not one colour: something was drawn
+
+
+def test_bench_links_each_sets_replay_in_its_table(tmp_path, capsys):
+    out = tmp_path / "bench"
+    args = ["bench", "--instances", "S-1,S-2", "--systems", "hai", "--policies", "csgh,g3", "--seeds", "2"]
+    assert main([*args, "--workers", "1", "--quiet", "--replays", "--out", str(out)]) == 0
+    table = (out / "table.md").read_text()
+    for name in ("S-1", "S-2"):
+        for policy in ("csgh", "g3"):
+            link = f"replays/hai-{name}-{policy}.html"
+            assert f"]({link})" in table and (out / link).is_file()
+    assert "/*DATA*/null" not in (out / "replays/hai-S-1-g3.html").read_text()
+    assert sorted(p.name for p in (out / "traces").iterdir()) == sorted(
+        f"hai-{n}-{p}.jsonl" for n in ("S-1", "S-2") for p in ("csgh", "g3")
+    )  # the first seed only
