@@ -12,6 +12,7 @@ COPY training/ training/
 COPY proto/ proto/
 COPY service/ service/
 COPY cli/ cli/
+COPY viewer/ viewer/
 RUN python -m venv /opt/olsf \
  && /opt/olsf/bin/pip install --no-cache-dir --upgrade pip \
  && /opt/olsf/bin/pip install --no-cache-dir -c constraints.txt '.[serve]' \

@@ -182,8 +182,8 @@ def cmd_bench(args) -> int:
 
 
 def cmd_view(args) -> int:
-    """A self-contained HTML replay of one trace, or of two side by side (cli/replay.py)."""
-    from olsf.cli.replay import TraceError, write_replay
+    """A self-contained HTML replay of one trace, or of two side by side (viewer/replay.py)."""
+    from olsf.viewer.replay import TraceError, write_replay
 
     try:
         out = write_replay(args.traces, args.out)

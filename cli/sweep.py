@@ -168,7 +168,7 @@ def trace_path(out: Path, system: str, instance: str, policy: str) -> Path:
 def write_replays(out: Path, instances, systems, policies, reference: str | None) -> dict:
     """Per (system, set, policy) of the traced seed: a replay page beside the reference's
     run (or alone, for the reference); returns the links, relative to ``out``."""
-    from olsf.cli.replay import write_replay
+    from olsf.viewer.replay import write_replay
 
     links = {}
     (out / "replays").mkdir(exist_ok=True)

@@ -312,6 +312,16 @@ class DecisionService:
         finally:
             self._release(warehouse)
 
+    def view(self, warehouse_id: str) -> str:
+        """The live replay page of a warehouse (service/live_view.py)."""
+        from olsf.service.live_view import page
+
+        warehouse = self._locked(warehouse_id)
+        try:
+            return page(warehouse)
+        finally:
+            self._release(warehouse)
+
     # ------------------------------------------------------------ deciding
 
     def _decide(self, warehouse: Warehouse, due: float, timing: dict[str, float]) -> tuple[Decision, str, str | None]:

@@ -12,9 +12,9 @@ import time
 from typing import Annotated
 
 from anyio import to_thread
-from fastapi import Depends, FastAPI, Path, Request
+from fastapi import Depends, FastAPI, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, PlainTextResponse, Response
+from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.security import APIKeyHeader
 from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
@@ -253,6 +253,23 @@ def create_app(
     async def summary(warehouse_id: WarehouseIdParam):
         metrics.requests.labels(TRANSPORT, "summary").inc()
         return await to_thread.run_sync(service.summary, warehouse_id)
+
+    @app.get(
+        WAREHOUSE + "/view",
+        response_class=HTMLResponse,
+        responses={401: ERRORS[401], **READ_ERRORS},
+        openapi_extra={"security": [{"APIKeyHeader": []}]} if api_key is not None else None,
+    )
+    async def view(
+        warehouse_id: WarehouseIdParam,
+        x_api_key: Annotated[str | None, Depends(API_KEY)] = None,
+        key: Annotated[str | None, Query(description="the API key, for a browser that cannot send the header")] = None,
+    ):
+        """The shift so far as a replay page that reloads itself (viewer/replay.py): robots, totes, charts."""
+        if api_key is not None and not (key_matches(x_api_key, api_key) or key_matches(key, api_key)):
+            raise Unauthenticated("the view needs a valid X-API-Key header or ?key=")
+        metrics.requests.labels(TRANSPORT, "view").inc()
+        return HTMLResponse(await to_thread.run_sync(service.view, warehouse_id))
 
     @app.get("/healthz")
     async def healthz():

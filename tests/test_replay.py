@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from olsf.cli.main import main
-from olsf.cli.replay import read_trace, replay_data
+from olsf.viewer.replay import read_trace, replay_data
 
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
 
@@ -105,3 +105,39 @@ def test_bench_links_each_sets_replay_in_its_table(tmp_path, capsys):
     assert sorted(p.name for p in (out / "traces").iterdir()) == sorted(
         f"hai-{n}-{p}.jsonl" for n in ("S-1", "S-2") for p in ("csgh", "g3")
     )  # the first seed only
+
+
+def test_the_live_view_of_a_served_warehouse_in_a_browser(tmp_path):
+    """GET /v1/warehouses/{id}/view: the replay page of the service's own state, behind the
+    key when one is set (a header, or ?key= for a browser); it loads in Chromium without a
+    script error and shows the shift's tote moves."""
+    import urllib.error
+    import urllib.request
+
+    from service_helpers import live_service
+
+    from olsf.service.remote import simulate_remote
+    from olsf.service.settings import Settings
+    from olsf.simulator.instances import generate
+
+    with live_service(Settings(policy="csgh", deadline_ms=30_000, api_key="k3y")) as svc:
+        summary = simulate_remote(generate("L-2", "hai", 0), svc.rest_url, warehouse_id="live", api_key="k3y")
+        url = f"{svc.rest_url}/v1/warehouses/live/view"
+        with pytest.raises(urllib.error.HTTPError) as e:
+            urllib.request.urlopen(url, timeout=30)
+        assert e.value.code == 401
+        html = urllib.request.urlopen(url + "?key=k3y", timeout=30).read().decode()
+        assert 'http-equiv="refresh"' in html and "live (live)" in html
+        data = json.loads(html.split("const RUNS = ", 1)[1].split(";\n", 1)[0])[0]
+        logged = [e.type for entry in svc.service.warehouses["live"].log for e in entry.events]
+        # every journey the WMS reported (the events after the last assign never reach the service)
+        assert len(data["moves"]) == logged.count("tote_arrived") + logged.count("tote_stored")
+        assert summary["z_final"] - 5 <= len(data["moves"]) <= summary["z_final"]
+        assert summary["orders_done"] - 2 <= len(data["done"]) <= summary["orders_done"]
+        if CHROMIUM is None:
+            pytest.skip("Chromium is not installed: apt-get install chromium (the page itself was checked)")
+        page = tmp_path / "live.html"
+        page.write_text(html.replace("<head>", "<head>" + PROBE_HEAD, 1).replace("</body>", PROBE_TAIL + "</body>", 1))
+        r = _browser(page, "--virtual-time-budget=3000", "--dump-dom")
+        probe = json.loads(r.stdout.split('<pre id="probe">', 1)[1].split("</pre>", 1)[0].replace("&quot;", '"'))
+        assert probe["errors"] == [] and probe["start"] != probe["middle"]

@@ -113,8 +113,12 @@ def write_replay(traces: list[str | Path], out: str | Path) -> Path:
                 f"the two traces are of different instances ({a['name']} {a['system']} seed {a['seed']} and "
                 f"{b['name']} {b['system']} seed {b['seed']}); side by side needs the same one"
             )
-    data = [replay_data(t, Path(p).stem) for t, p in zip(loaded, traces)]
-    html = PAGE.read_text().replace("/*DATA*/null", json.dumps(data, separators=(",", ":")))
     out = Path(out)
-    out.write_text(html)
+    out.write_text(render([(t, Path(p).stem) for t, p in zip(loaded, traces)]))
     return out
+
+
+def render(traces: list[tuple[dict[str, Any], str]]) -> str:
+    """The page for (trace, label) pairs, as ``read_trace`` gives a trace."""
+    data = [replay_data(t, label) for t, label in traces]
+    return PAGE.read_text().replace("/*DATA*/null", json.dumps(data, separators=(",", ":")))
