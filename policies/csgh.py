@@ -104,18 +104,20 @@ class CSGHTote(_Params):
         if transfer is not None:
             return transfer
         state, station, gap = epoch.state, demand.station, demand.gap
-        best, best_key = None, None
-        for tid in demand.stored:
-            tote = state.totes[tid]
-            covers = tote.qty >= gap
-            if self.params.prefer_large:
-                key = (-tote.qty, manhattan_m(station.spec.point, state.point_of(tote.home)), tid)
-            else:
-                d = manhattan_m(station.spec.point, state.point_of(tote.home))
-                key = (not covers, d if covers else -tote.qty, tid)
-            if best_key is None or key < best_key:
-                best, best_key = tote, key
-        return best
+        if not demand.stored:
+            return None
+        totes = [state.totes[tid] for tid in demand.stored]
+        # the same order as the key (-qty, distance, id) or (not covers, distance | -qty, id),
+        # with distances only for the totes that can still win (a shift-scale stage: many totes a SKU)
+        if self.params.prefer_large:
+            top = max(t.qty for t in totes)
+            near = [t for t in totes if t.qty == top]
+        else:
+            near = [t for t in totes if t.qty >= gap]
+            if not near:
+                return min(totes, key=lambda t: (-t.qty, t.id))
+        point = station.spec.point
+        return min(near, key=lambda t: (manhattan_m(point, state.point_of(t.home)), t.id))
 
 
 class CSGHHold(_Params):
