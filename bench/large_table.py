@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from paired_table import set_number, table  # noqa: E402
+from paired_table import set_number, table
 
 
 def main() -> None:
@@ -59,7 +59,9 @@ def main() -> None:
         for name in sorted({r["instance"] for r in rows}, key=set_number):
             cells = []
             for p in policies:
-                zs = [float(r["z_final"]) for r in rows if (r["system"], r["instance"], r["policy"]) == (system, name, p)]
+                zs = [
+                    float(r["z_final"]) for r in rows if (r["system"], r["instance"], r["policy"]) == (system, name, p)
+                ]
                 cells.append(f"{sum(zs) / len(zs):.1f} ({len(zs)})" if zs else "")
             print(f"| {name} | " + " | ".join(cells) + " |")
 
