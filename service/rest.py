@@ -256,8 +256,11 @@ def create_app(
 
     @app.get(
         WAREHOUSE + "/view",
-        response_class=HTMLResponse,
-        responses={401: ERRORS[401], **READ_ERRORS},
+        responses={
+            200: {"content": {"text/html": {"schema": {"type": "string"}}}, "description": "the replay page"},
+            401: ERRORS[401],
+            **READ_ERRORS,
+        },
         openapi_extra={"security": [{"APIKeyHeader": []}]} if api_key is not None else None,
     )
     async def view(

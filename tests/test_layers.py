@@ -26,12 +26,13 @@ LAYERS = (
     "olsf.policies",  # heuristics, cpsat-rh, the learned heads' run time; the registry on top
     "olsf.training",  # RL env, expert trajectories, imitation learning
     "olsf.v1",  # generated gRPC stubs of the published contract
+    "olsf.viewer",  # the replay page (olsf view, and the service's live view)
     "olsf.service",  # the decision service
     "olsf.cli",  # the command line
 )
 REGISTRY = "olsf.policies.registry"
 #: the folders' own names: importing one bare means a second, shadowing top-level package
-BARE = {"simulator", "stages", "features", "policies", "training", "service", "cli", "heads"}
+BARE = {"simulator", "stages", "features", "policies", "training", "service", "cli", "heads", "viewer"}
 
 
 def package_dirs() -> dict[str, Path]:
