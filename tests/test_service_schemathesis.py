@@ -37,6 +37,7 @@ def test_schemathesis_every_check_and_phase_finds_nothing(api_key, tmp_path):
             text=True,
             timeout=600,
             check=False,
+            cwd=tmp_path,  # its cache folder (.schemathesis/) goes there, not into the checkout
         )
     assert r.returncode == 0, r.stdout[-6000:] + r.stderr[-2000:]
     assert "Stateful" in r.stdout  # the stateful phase ran
