@@ -305,6 +305,7 @@ def create_app(
                         operation["security"] = []
             if api_key is None:
                 schema.get("components", {}).pop("securitySchemes", None)
+            schemas.describe(schema.get("components", {}).get("schemas", {}))
         return app.openapi_schema
 
     app.openapi = openapi

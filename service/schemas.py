@@ -340,3 +340,103 @@ class ErrorDetail(Strict):
 
 class ErrorBody(Strict):
     error: ErrorDetail
+
+
+# ------------------------------------------------------------------ field reference
+
+#: the reference text of every wire field without its own ``description`` (``Model.field``
+#: first, then the bare name): what it means, and its unit where it has one. The OpenAPI
+#: document carries them (``describe``); a test checks that no field goes without.
+FIELD_DOCS: dict[str, str] = {
+    "request_id": "the client's id of this request (printable ASCII, at most 128): a retry with the same id and body "
+    "gets the first response and changes nothing",
+    "warehouse_id": "the warehouse's id (letters, digits, . _ -)",
+    "t": "when it happened, seconds since the shift began (s); events come in time order",
+    "type": "the event's type (the discriminator)",
+    "robot": "a robot's id",
+    "tote": "a tote's id",
+    "station": "a workstation's id",
+    "order": "an order's id",
+    "id": "the object's id, unique among its kind in the instance",
+    "sku": "a SKU's id",
+    "qty": "units (pieces)",
+    "x_m": "x position, metres (m)",
+    "y_m": "y position, metres (m)",
+    "to": "the travel's destination [x, y], metres (m)",
+    "at": "where the robot stands [x, y], metres (m)",
+    "loc": "a storage location [bay, aisle, level], indices from 0",
+    "now_s": "the warehouse's time, seconds since the shift began (s)",
+    "summary": "the warehouse's state after the request",
+    "AssignResponse.decision": "what to do now: orders to open, tote moves, robot plans (docs/problem.md section 7)",
+    "AssignResponse.fallback_reason": "why C-SGH answered instead of the configured policy; null when it did not",
+    "DecisionBody.open_orders": "orders to open, each at a station with a free slot",
+    "DecisionBody.tote_moves": "tote journeys to start: a tote to a station or back to storage",
+    "DecisionBody.robot_plans": "new routes for idle robots: loads and unloads in order",
+    "ErrorBody.error": "what went wrong",
+    "ErrorDetail.message": "the error, for a person to read",
+    "EventsRequest.events": "what happened since the last call, in time order; applied all or nothing",
+    "EventsResponse.applied": "events applied (count)",
+    "InstanceBody.format": "the instance format's version: olsf-instance/1",
+    "InstanceBody.name": "the instance's name",
+    "InstanceBody.system": "the robot system: hai (floor robots, several totes a trip) or exotec (climbing robots)",
+    "InstanceBody.seed": "the generator's seed (0 for a site not generated)",
+    "InstanceBody.layout": "storage racks and workstations",
+    "InstanceBody.robot_model": "what every robot can do",
+    "InstanceBody.station_model": "how long picking takes at every station",
+    "InstanceBody.robots": "the fleet, where each robot starts",
+    "InstanceBody.skus": "every SKU of the instance",
+    "InstanceBody.totes": "every tote, its SKU, units and storage location",
+    "InstanceBody.orders": "the orders known so far (they have arrived)",
+    "LayoutBody.bays": "bays along x (count)",
+    "LayoutBody.aisles": "aisles along y (count)",
+    "LayoutBody.levels": "rack levels (count)",
+    "LayoutBody.pitch_m": "distance between neighbouring bays and aisles, metres (m)",
+    "LayoutBody.level_height_m": "height of one rack level, metres (m)",
+    "LayoutBody.stations": "the workstations",
+    "OrderArrivedBody.order": "the order that arrived",
+    "OrderBody.arrival_s": "when the order arrives, seconds since the shift began (s)",
+    "OrderBody.priority": "higher first (an integer)",
+    "OrderBody.lines": "the order's lines, one SKU each",
+    "PickStartedBody.picks": "the units picked from the tote, per order",
+    "PolicyParts.order": "the policy that chose the orders to open",
+    "PolicyParts.tote": "the policy that chose the tote moves",
+    "PolicyParts.robot": "the policy that planned the robots",
+    "RegisterRequest.instance": "the warehouse as an olsf-instance/1 object (docs/problem.md section 7)",
+    "RegisterResponse.replaced": "whether a warehouse of this id was there before (it is replaced, with its log)",
+    "RobotModelBody.capacity": "totes a robot carries at once (count)",
+    "RobotModelBody.v_floor_mps": "travel speed on the floor, metres per second (m/s)",
+    "RobotModelBody.v_vertical_mps": "climbing speed, metres per second (m/s)",
+    "RobotModelBody.t_handle_s": "time to load or unload one tote, seconds (s)",
+    "RobotModelBody.congestion_kappa": "slow-down per other robot in the same aisle (a factor, 0 for none)",
+    "RobotPlanBody.stops": "the route: loads and unloads, in order",
+    "StationBody.slots": "orders open at the station at once (count)",
+    "StationBody.buffer": "totes the station can hold at once (count)",
+    "StationModelBody.t_present_s": "time to present a tote to the picker, seconds (s)",
+    "StationModelBody.t_pick_unit_s": "time to pick one unit, seconds (s)",
+    "StopBody.action": "load or unload",
+    "StopBody.station": "the station of the stop (or loc)",
+    "StopBody.loc": "the storage location of the stop [bay, aisle, level] (or station)",
+    "ToteArrivedBody.station": "the station the tote was unloaded at",
+    "ToteBody.qty": "units in the tote",
+    "WarehouseSummary.name": "the instance's name",
+    "WarehouseSummary.system": "the robot system: hai or exotec",
+    "WarehouseSummary.order_book_closed": "whether the WMS said no more orders will arrive",
+    "WarehouseSummary.events_applied": "events applied since registration (count)",
+    "WarehouseSummary.decisions": "decisions taken since registration (count)",
+    "WarehouseSummary.policy": "the policy deciding for this warehouse",
+}
+
+
+def describe(components: dict) -> list[str]:
+    """Give every property of the OpenAPI ``components.schemas`` without a description its
+    reference text; returns the ``Model.field`` names left without one."""
+    missing = []
+    for model, schema in components.items():
+        for field, prop in schema.get("properties", {}).items():
+            if "description" not in prop:
+                text = FIELD_DOCS.get(f"{model}.{field}") or FIELD_DOCS.get(field)
+                if text is None:
+                    missing.append(f"{model}.{field}")
+                else:
+                    prop["description"] = text
+    return missing

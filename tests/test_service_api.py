@@ -241,3 +241,20 @@ def test_routing_errors_use_the_error_shape(c):
     assert r.status_code == 404 and r.json()["error"]["code"] == "not_found"
     r = c.delete("/v1/warehouses/w1")
     assert r.status_code == 405 and r.json()["error"]["code"] == "method_not_allowed" and "GET" in r.headers["allow"]
+
+
+def test_every_field_of_the_published_schema_is_described():
+    """The reference (make api-docs, generated clients) has a description, with its unit,
+    for every field; a new field without one fails here."""
+    from olsf.service.contract import openapi
+
+    components = openapi()["components"]["schemas"]
+    undescribed = [
+        f"{model}.{field}"
+        for model, schema in components.items()
+        for field, prop in schema.get("properties", {}).items()
+        if not prop.get("description")
+    ]
+    assert undescribed == []
+    assert "(s)" in components["ToteStoredBody"]["properties"]["t"]["description"]
+    assert "(m/s)" in components["RobotModelBody"]["properties"]["v_floor_mps"]["description"]
