@@ -34,9 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from olsf.policies.registry import make_policy
-from olsf.service import codec
-from olsf.simulator import events as ev
-from olsf.simulator import instance_io
+from olsf.service.remote import WmsOutbox
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
@@ -49,20 +47,10 @@ class _Enough(Exception):
 
 def record(policy_name: str, instance_name: str, system: str, seed: int, limit: int) -> tuple[dict, list[dict]]:
     """A warehouse's registration and its first ``limit`` assign bodies, from an in-process run."""
-    import dataclasses
-
     instance = generate(instance_name, system, seed)
     policy = make_policy(policy_name, system=system)
+    outbox = WmsOutbox(instance)
     bodies: list[dict] = []
-    pending: list[dict] = []
-    expected, arrived = len(instance.orders), [0]
-
-    def observe(event):
-        pending.append(codec.event_to_json(event))
-        if isinstance(event, ev.OrderArrived):
-            arrived[0] += 1
-            if arrived[0] == expected:
-                pending.append(codec.event_to_json(ev.OrderBookClosed(event.t)))
 
     class Recorder:
         name = policy.name
@@ -73,14 +61,12 @@ def record(policy_name: str, instance_name: str, system: str, seed: int, limit: 
         def decide(self, state, deadline=None):
             if len(bodies) >= limit:
                 raise _Enough
-            bodies.append({"request_id": f"a{len(bodies)}", "events": list(pending), "now_s": state.now})
-            pending.clear()
+            bodies.append({"request_id": f"a{len(bodies)}", "events": outbox.take(), "now_s": state.now})
             return policy.decide(state)
 
     with contextlib.suppress(_Enough):  # enough recorded
-        Simulation(instance, Recorder(), seed=seed, observer=observe).run()
-    bare = instance_io.to_json(dataclasses.replace(instance, orders=()))
-    return {"request_id": "reg", "instance": bare, "order_book_closed": expected == 0}, bodies
+        Simulation(instance, Recorder(), seed=seed, observer=outbox.observe).run()
+    return outbox.registration("reg"), bodies
 
 
 def _free_port() -> int:

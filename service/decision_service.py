@@ -30,7 +30,7 @@ from olsf.service.fallback import (
 from olsf.service.live_state import LiveState, apply_decision, apply_event
 from olsf.service.prometheus import Metrics
 from olsf.service.state_store import Lost, Stale, Store, StoredWarehouse
-from olsf.service.warehouse_log import Entry, Warehouse, replay
+from olsf.service.warehouse_log import Entry, Warehouse
 from olsf.service.watchdog import Watchdog
 from olsf.simulator import instance_io
 from olsf.simulator.domain import Decision
@@ -128,13 +128,7 @@ class DecisionService:
         policies = build_policies(self.policy_factory, self.policy_name, instance)
         state = LiveState(instance, order_book_closed=stored.registration["order_book_closed"])
         warehouse = Warehouse(stored.warehouse_id, instance, stored.registration, policies, state)
-        for i, raw in enumerate(stored.log):
-            try:
-                entry = Entry.from_json(raw)
-                replay(state, entry, policies)
-            except Exception as exc:
-                raise ValueError(f"log entry {i}: {exc}") from None
-            warehouse.logged(entry)
+        warehouse.replay_log(stored.log)
         return warehouse
 
     def _reload(self, warehouse: Warehouse) -> bool:
@@ -156,18 +150,12 @@ class DecisionService:
         version = self.store.version(warehouse.id)
         if version is not None and not warehouse.uncertain:
             generation, length = version
-            if generation == warehouse.generation and length == len(warehouse.log):
+            if generation == warehouse.generation and length >= len(warehouse.log):
+                held = len(warehouse.log)
+                if length > held:
+                    warehouse.replay_log(self.store.tail(warehouse.id, held), held)
                 return
-            if generation == warehouse.generation and length > len(warehouse.log):
-                for raw in self.store.tail(warehouse.id, len(warehouse.log)):
-                    entry = Entry.from_json(raw)
-                    replay(warehouse.state, entry, warehouse.policies)
-                    warehouse.logged(entry)
-                return
-        if version is None or not self._reload(warehouse):
-            with self._registry_lock:
-                if self.warehouses.get(warehouse.id) is warehouse:
-                    del self.warehouses[warehouse.id]
+        if not self._reload(warehouse):  # the store lost it: dropped from memory
             raise NotFound(f"the store no longer holds warehouse {warehouse.id!r}; register it again", "warehouse_id")
 
     def _discover(self, warehouse_id: str) -> bool:

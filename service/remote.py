@@ -148,6 +148,33 @@ def connect(url: str, api_key: str | None = None, timeout_s: float = 30.0):
     raise ValueError(f"--url {url!r}: give http://HOST:PORT (REST) or grpc://HOST:PORT (gRPC)")
 
 
+class WmsOutbox:
+    """The simulator as a WMS: the instance registered without its orders (they arrive as
+    events), the events since the last call as JSON, the order book closed after the last
+    order arrived."""
+
+    def __init__(self, instance: Instance):
+        self.expected, self.arrived = len(instance.orders), 0
+        self.events: list[dict[str, Any]] = []
+        self.instance = instance
+
+    def registration(self, request_id: str) -> dict[str, Any]:
+        bare = instance_io.to_json(dataclasses.replace(self.instance, orders=()))
+        return {"request_id": request_id, "instance": bare, "order_book_closed": self.expected == 0}
+
+    def observe(self, event: ev.WmsEvent) -> None:
+        self.events.append(codec.event_to_json(event))
+        if isinstance(event, ev.OrderArrived):
+            self.arrived += 1
+            if self.arrived == self.expected:
+                self.events.append(codec.event_to_json(ev.OrderBookClosed(event.t)))
+
+    def take(self) -> list[dict[str, Any]]:
+        """The events since the last take."""
+        events, self.events = self.events, []
+        return events
+
+
 class RemotePolicy:
     name = "remote"
 
@@ -157,7 +184,7 @@ class RemotePolicy:
         self.warehouse_id = warehouse_id
         self._run = uuid.uuid4().hex[:12]
         self._calls = 0
-        self._events: list[dict[str, Any]] = []
+        self._outbox: WmsOutbox | None = None
         self.responses: list[dict[str, Any]] = []  # every assign response, for figures (fallbacks, timing)
 
     def _request_id(self) -> str:
@@ -165,26 +192,17 @@ class RemotePolicy:
         return f"{self._run}-{self._calls}"
 
     def reset(self, instance: Instance, seed: int) -> None:
-        self._expected = len(instance.orders)
-        self._arrived = 0
-        self._events.clear()
-        bare = instance_io.to_json(dataclasses.replace(instance, orders=()))
-        self._client.register(
-            self.warehouse_id,
-            {"request_id": self._request_id(), "instance": bare, "order_book_closed": self._expected == 0},
-        )
+        self._outbox = WmsOutbox(instance)
+        self._client.register(self.warehouse_id, self._outbox.registration(self._request_id()))
 
     def observe(self, event: ev.WmsEvent) -> None:
-        self._events.append(codec.event_to_json(event))
-        if isinstance(event, ev.OrderArrived):
-            self._arrived += 1
-            if self._arrived == self._expected:
-                self._events.append(codec.event_to_json(ev.OrderBookClosed(event.t)))
+        self._outbox.observe(event)
 
     def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
-        body = {"request_id": self._request_id(), "events": self._events, "now_s": state.now}
+        events = self._outbox.events  # taken only once the service has them
+        body = {"request_id": self._request_id(), "events": events, "now_s": state.now}
         decision, response = self._client.assign(self.warehouse_id, body)
-        self._events = []
+        self._outbox.take()
         self.responses.append(response)
         return codec.decision_from_json(decision)
 

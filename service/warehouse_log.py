@@ -76,6 +76,16 @@ class Warehouse:
         self.log, self.events_applied, self.decisions = other.log, other.events_applied, other.decisions
         self.uncertain = False
 
+    def replay_log(self, raw_entries: list[dict[str, Any]], first_index: int = 0) -> None:
+        """Apply stored log entries (JSON) after the ones held, asking the policies again."""
+        for i, raw in enumerate(raw_entries, first_index):
+            try:
+                entry = Entry.from_json(raw)
+                replay(self.state, entry, self.policies)
+            except Exception as exc:
+                raise ValueError(f"log entry {i}: {exc}") from None
+            self.logged(entry)
+
     def logged(self, entry: Entry) -> None:
         self.log.append(entry)
         self.events_applied += len(entry.events)
