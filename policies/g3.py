@@ -29,6 +29,9 @@ class G3Policy:
     def reset(self, instance: Instance, seed: int) -> None:
         self._capacity = instance.robot_model.capacity
 
+    def replay(self, state: WarehouseState, decision: Decision) -> None:
+        pass  # no memory between epochs
+
     def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
         draft = DecisionDraft(state)
         self._open_orders(draft)

@@ -66,6 +66,15 @@ class SkuPopularity:
     def share_at_least(self, sku: str, share: float) -> bool:
         return self.orders.get(sku, 0) >= share * max(len(self.seen), 1)
 
+    def to_json(self) -> dict:
+        return {"seen": sorted(self.seen), "orders": dict(sorted(self.orders.items()))}
+
+    @staticmethod
+    def from_json(data: dict) -> SkuPopularity:
+        popularity = SkuPopularity()
+        popularity.seen, popularity.orders = set(data["seen"]), {k: int(v) for k, v in data["orders"].items()}
+        return popularity
+
 
 @dataclass
 class Epoch:
@@ -206,6 +215,17 @@ class EpochPipeline:
         for chooser in self.choosers:
             if isinstance(chooser, Cancellable):
                 chooser.cancel()
+
+    def replay(self, state: WarehouseState, decision: Decision) -> None:
+        """Remember what ``decide(state)`` did: the SKU popularity. (A head's memoised
+        answers only save time: the same observation gets the same answer without them.)"""
+        self._popularity.observe(state)
+
+    def memory(self) -> dict:
+        return {"popularity": self._popularity.to_json()}
+
+    def restore(self, memory: dict) -> None:
+        self._popularity = SkuPopularity.from_json(memory["popularity"])
 
     def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
         run = self.run(state, deadline)

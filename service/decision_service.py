@@ -5,7 +5,9 @@ assign (events, then one decision under a deadline, applied as reservations), re
 summary. Each warehouse has a lock held around read-decide-apply, so concurrent requests
 never hand out a tote, slot or robot twice. Every mutating request carries a request_id:
 a retry returns the first response and changes nothing; the same id with another body is
-a conflict. A rejected request changes nothing: the state is rebuilt from the log.
+a conflict. A rejected request changes nothing: the state is rebuilt from the newest
+snapshot and the log after it. Snapshots are taken in the background, every
+``snapshot_every`` log entries of a warehouse, and saved to the store for recovery.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ import gc
 import hashlib
 import json
 import logging
+import queue
 import threading
 import time
 from typing import Any
@@ -29,6 +32,7 @@ from olsf.service.fallback import (
 )
 from olsf.service.live_state import LiveState, apply_decision, apply_event
 from olsf.service.prometheus import Metrics
+from olsf.service.snapshot import SnapshotError, parse
 from olsf.service.state_store import Lost, Stale, Store, StoredWarehouse
 from olsf.service.warehouse_log import Entry, Warehouse
 from olsf.service.watchdog import Watchdog
@@ -73,6 +77,7 @@ class DecisionService:
         deadline_ms: float = 50.0,
         metrics: Metrics | None = None,
         concurrent_decisions: int = 1,
+        snapshot_every: int = 500,
     ):
         self.store = store
         self.policy_factory = policy_factory
@@ -90,6 +95,10 @@ class DecisionService:
         # that pushed the learned heads past their deadline). One at a time, each runs as fast as
         # alone and its deadline measures its own work; requests queue for it instead.
         self._deciding = threading.BoundedSemaphore(concurrent_decisions)
+        self.snapshot_every = snapshot_every
+        self._snapshots: queue.Queue[Warehouse] = queue.Queue()
+        if snapshot_every:
+            threading.Thread(target=self._snapshot_worker, name="olsf-snapshots", daemon=True).start()
         self.ready = False
         self.metrics.watch(self._open_orders, self._busy_robots, lambda: len(self.warehouses))
 
@@ -124,11 +133,24 @@ class DecisionService:
             self._unrecovered.discard(warehouse_id)
 
     def _restore(self, stored: StoredWarehouse) -> Warehouse:
+        """The warehouse from its newest snapshot and the log after it (the whole log if
+        the snapshot cannot be used), its policies remembering every logged decision."""
         instance = instance_io.from_json(stored.registration["instance"])
-        policies = build_policies(self.policy_factory, self.policy_name, instance)
-        state = LiveState(instance, order_book_closed=stored.registration["order_book_closed"])
-        warehouse = Warehouse(stored.warehouse_id, instance, stored.registration, policies, state)
-        warehouse.replay_log(stored.log)
+
+        def fresh() -> Warehouse:
+            policies = build_policies(self.policy_factory, self.policy_name, instance)
+            state = LiveState(instance, order_book_closed=stored.registration["order_book_closed"])
+            return Warehouse(stored.warehouse_id, instance, stored.registration, policies, state)
+
+        warehouse = fresh()
+        if stored.snapshot is not None:
+            try:
+                warehouse.start_from(parse(stored.snapshot))
+            except SnapshotError as exc:
+                log.warning("the snapshot of warehouse %s is not used (%s): replaying its whole log", warehouse.id, exc)
+                stored = self.store.load(stored.warehouse_id, snapshot=False)
+                warehouse = fresh()
+        warehouse.replay_log(stored.log, stored.log_start)
         return warehouse
 
     def _reload(self, warehouse: Warehouse) -> bool:
@@ -150,8 +172,8 @@ class DecisionService:
         version = self.store.version(warehouse.id)
         if version is not None and not warehouse.uncertain:
             generation, length = version
-            if generation == warehouse.generation and length >= len(warehouse.log):
-                held = len(warehouse.log)
+            if generation == warehouse.generation and length >= warehouse.length:
+                held = warehouse.length
                 if length > held:
                     warehouse.replay_log(self.store.tail(warehouse.id, held), held)
                 return
@@ -248,8 +270,15 @@ class DecisionService:
             t = time.perf_counter()
             events = tuple(codec.event_from_body(b) for b in request.events)
             self._apply_events(warehouse, events)
+            now = warehouse.state.now
             try:
                 response, entry = self._decide_and_apply(warehouse, request, events, timing, t, t0)
+            except ServiceError:  # rejected before the decision was applied: only the events and the time moved
+                if events:
+                    warehouse.rebuild()
+                else:
+                    warehouse.state.now = now
+                raise
             except Exception:  # nothing of a failed request stays applied
                 warehouse.rebuild()
                 raise
@@ -306,7 +335,8 @@ class DecisionService:
 
         warehouse = self._locked(warehouse_id)
         try:
-            return page(warehouse)
+            entries = [Entry.from_json(raw) for raw in self.store.tail(warehouse_id, 0)]  # memory holds the tail only
+            return page(warehouse, entries)
         finally:
             self._release(warehouse)
 
@@ -314,7 +344,8 @@ class DecisionService:
 
     def _decide(self, warehouse: Warehouse, due: float, timing: dict[str, float]) -> tuple[Decision, str, str | None]:
         """The primary's decision by ``due`` (a ``perf_counter`` time), keeping back what the
-        fallback needs (its last time in this warehouse, at most half the budget); else C-SGH's.
+        fallback needs (its last time in this warehouse, at most half the budget; before it was
+        measured half for the first decision, a fifth after); else C-SGH's.
 
         A primary that finishes late with a valid decision is used as it is (reason ``late``):
         recomputing it with the fallback could only answer later still."""
@@ -326,7 +357,11 @@ class DecisionService:
             reason = "model-missing"
         else:
             budget = max(due - t, 0.0)
-            reserve = min(0.5 * budget, warehouse.fallback_s if warehouse.fallback_s is not None else 0.2 * budget)
+            reserve = 0.5 * budget
+            if warehouse.fallback_s is not None:
+                reserve = min(reserve, warehouse.fallback_s)
+            elif warehouse.decisions:  # not yet measured; the first decision (every slot free) is C-SGH's heaviest
+                reserve = 0.2 * budget
             deadline = time.monotonic() + budget - reserve
             token = self._watchdog.arm(deadline, policies.cancel)
             try:
@@ -424,11 +459,13 @@ class DecisionService:
         return record["response"]
 
     def _apply_events(self, warehouse: Warehouse, events: tuple[WmsEvent, ...]) -> None:
+        i = 0
         try:
             for i, event in enumerate(events):
                 apply_event(warehouse.state, event, f"events[{i}]")
         except ServiceError:
-            warehouse.rebuild()
+            if i > 0:  # an event is checked before it changes anything: a first one rejected changed nothing
+                warehouse.rebuild()
             raise
 
     def _commit(self, warehouse: Warehouse, entry: Entry, request_id: str, digest: str, response) -> None:
@@ -438,7 +475,7 @@ class DecisionService:
         key = _scoped(warehouse, request_id)
         try:
             self.store.append(
-                warehouse.id, entry.to_json(), key, record, generation=warehouse.generation, length=len(warehouse.log)
+                warehouse.id, entry.to_json(), key, record, generation=warehouse.generation, length=warehouse.length
             )
         except (Lost, Stale) as exc:
             if not self._reload(warehouse):
@@ -461,6 +498,35 @@ class DecisionService:
                 warehouse.rebuild()  # not stored: not applied
                 raise
         warehouse.logged(entry)
+        if self.snapshot_every and len(warehouse.tail) == self.snapshot_every:
+            self._snapshots.put(warehouse)
+
+    # ------------------------------------------------------------ snapshots
+
+    def _snapshot_worker(self) -> None:
+        """Takes the snapshots that fell due, off the request path: a request waits for one
+        only if it is for the same warehouse."""
+        while True:
+            warehouse = self._snapshots.get()
+            try:
+                with warehouse.lock:
+                    current = self.warehouses.get(warehouse.id) is warehouse and not warehouse.uncertain
+                    if current and len(warehouse.tail) >= self.snapshot_every:
+                        t = time.perf_counter()
+                        base = warehouse.take_snapshot()
+                        self.store.save_snapshot(
+                            warehouse.id, base.data, generation=warehouse.generation, length=base.length
+                        )
+                        self.metrics.snapshots.inc()
+                        self.metrics.snapshot_seconds.inc(time.perf_counter() - t)
+            except Exception as exc:  # a snapshot saves time; the log stays the truth
+                log.warning("snapshot of warehouse %s not saved: %s", warehouse.id, exc)
+            finally:
+                self._snapshots.task_done()
+
+    def wait_for_snapshots(self) -> None:
+        """Until the snapshots due have been taken (tests, shutdown)."""
+        self._snapshots.join()
 
     def _summary(self, warehouse: Warehouse, new_events: int = 0) -> schemas.WarehouseSummary:
         s = warehouse.state

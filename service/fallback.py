@@ -4,7 +4,8 @@ Built once per warehouse when it is registered, by the policy registry with the 
 model store and thread settings. A ``bq`` whose code or models are missing is not an error:
 every decision is then C-SGH's, marked ``csgh-fallback`` with reason ``model-missing``.
 What the service may ask of the primary beyond ``decide(state, deadline)`` (cancel a run,
-report its per-stage timing) it learns from the declared protocols, once, here.
+report its per-stage timing, remember a logged decision without deciding again, give its
+memory for a snapshot) it learns from the declared protocols, once, here.
 """
 
 from __future__ import annotations
@@ -18,7 +19,14 @@ from olsf.policies.pipeline import EpochPipeline
 from olsf.policies.registry import PolicyOptions, check_name, make_policy
 from olsf.service.settings import Settings
 from olsf.simulator.domain import Decision, Instance
-from olsf.simulator.policy_protocol import Cancellable, DeadlineExceeded, Policy, StageTimed
+from olsf.simulator.policy_protocol import (
+    Cancellable,
+    DeadlineExceeded,
+    Policy,
+    Remembering,
+    Replayable,
+    StageTimed,
+)
 from olsf.simulator.state import WarehouseState
 
 log = logging.getLogger("olsf.service")
@@ -53,6 +61,31 @@ class Policies:
     def primary_timing(self) -> Mapping[str, float]:
         """Seconds per stage of the primary's last decision (empty for a policy that does not say)."""
         return self.primary.last_timing if isinstance(self.primary, StageTimed) else {}
+
+    def replay(self, state: WarehouseState, decision: Decision, *, primary: bool, fallback: bool) -> None:
+        """Move the memory of the policies that decided (``primary``, ``fallback``) in ``state``
+        as deciding did: without deciding where a policy can (:class:`Replayable`)."""
+        for policy, asked in ((self.primary, primary and self.primary is not None), (self.fallback, fallback)):
+            if not asked:
+                continue
+            if isinstance(policy, Replayable):
+                policy.replay(state, decision)
+            else:
+                policy.decide(state, None)
+
+    @property
+    def snapshottable(self) -> bool:
+        """Whether the memory of both policies can be saved (:class:`Remembering`)."""
+        return all(p is None or isinstance(p, Remembering) for p in (self.primary, self.fallback))
+
+    def memory(self) -> dict:
+        primary = self.primary.memory() if self.primary is not None else None
+        return {"primary": primary, "fallback": self.fallback.memory()}
+
+    def restore(self, memory: dict) -> None:
+        if self.primary is not None:
+            self.primary.restore(memory["primary"])
+        self.fallback.restore(memory["fallback"])
 
 
 def default_factory(settings: Settings) -> PolicyFactory:

@@ -18,8 +18,8 @@ from olsf.simulator import instance_io
 REFRESH_S = 5
 
 
-def live_trace(warehouse) -> dict[str, Any]:
-    """The warehouse's log as ``read_trace`` gives a trace: header, events, summary."""
+def live_trace(warehouse, entries) -> dict[str, Any]:
+    """The warehouse's log (``entries``, all of it) as ``read_trace`` gives a trace: header, events, summary."""
     instance = warehouse.instance
     position = {r.id: (r.x_m, r.y_m) for r in instance.robots}
     home = {t.id: t.loc for t in instance.totes}
@@ -44,7 +44,7 @@ def live_trace(warehouse) -> dict[str, Any]:
             )
             position[robot] = to
 
-    for entry in warehouse.log:
+    for entry in entries:
         for e in entry.events:
             match e:
                 case ev.OrderArrived(order=o):
@@ -96,8 +96,8 @@ def live_trace(warehouse) -> dict[str, Any]:
     return {"header": header, "events": out, "summary": {"z_final": moves}}
 
 
-def page(warehouse) -> str:
+def page(warehouse, entries) -> str:
     from olsf.viewer.replay import render
 
-    html = render([(live_trace(warehouse), f"{warehouse.id} (live)")])
+    html = render([(live_trace(warehouse, entries), f"{warehouse.id} (live)")])
     return html.replace("<head>", f'<head>\n<meta http-equiv="refresh" content="{REFRESH_S}">', 1)

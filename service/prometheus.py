@@ -44,6 +44,10 @@ class Metrics:
         self.late = Counter(
             "olsf_late_decisions", "Decisions of the configured policy that finished after their deadline", registry=r
         )
+        self.snapshots = Counter("olsf_snapshots", "Snapshots of a warehouse's state taken", registry=r)
+        self.snapshot_seconds = Counter(
+            "olsf_snapshot_seconds", "Time spent taking and saving snapshots (in the background)", registry=r
+        )
         self.open_orders = Gauge("olsf_open_orders", "Orders open at stations, all warehouses", registry=r)
         self.busy_robots = Gauge("olsf_busy_robots", "Robots carrying out a plan, all warehouses", registry=r)
         self.warehouses = Gauge("olsf_warehouses", "Registered warehouses", registry=r)

@@ -38,6 +38,7 @@ def build_service(
         deadline_ms=settings.deadline_ms,
         metrics=Metrics(),
         concurrent_decisions=settings.concurrent_decisions,
+        snapshot_every=settings.snapshot_every,
     )
     if recover:
         service.recover()

@@ -46,6 +46,12 @@ class Settings(BaseSettings):
     workers: int = Field(
         1, ge=1, le=64, description="service processes over one Redis, sharing the REST port (docs/service.md)"
     )
+    snapshot_every: int = Field(
+        500,
+        ge=0,
+        description="log entries between snapshots of a warehouse's state (recovery replays the tail after the "
+        "newest); 0: none",
+    )
     log_level: Literal["debug", "info", "warning", "error"] = "info"
 
     @model_validator(mode="after")

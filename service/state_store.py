@@ -11,6 +11,10 @@ process decided on (same generation) and a log of the length the process holds. 
 that lost the warehouse (a Redis restarted without persistence, a flush) answers
 :class:`Lost`; one whose log moved on (another process) :class:`Stale`. Either way the
 process does not go on from its memory (``docs/service.md``, "Persistence").
+
+A store also keeps each warehouse's newest snapshot (``service/snapshot.py``): loading a
+warehouse gives the snapshot and the log after it, so recovery replays the tail only. A
+snapshot is saved only under the registration it was taken in and never past the log.
 """
 
 from __future__ import annotations
@@ -37,7 +41,9 @@ class Stale(Exception):
 class StoredWarehouse:
     warehouse_id: str
     registration: dict[str, Any]  # {"instance": <olsf-instance/1 JSON>, "order_book_closed": bool, "generation": str}
-    log: list[dict[str, Any]] = field(default_factory=list)
+    log: list[dict[str, Any]] = field(default_factory=list)  # the entries from ``log_start`` on
+    snapshot: bytes | None = None  # of the first ``log_start`` entries
+    log_start: int = 0
 
     @property
     def generation(self) -> str:
@@ -53,7 +59,12 @@ class Store(Protocol):
 
     def load_all(self) -> list[StoredWarehouse]: ...
 
-    def load(self, warehouse_id: str) -> StoredWarehouse | None: ...
+    def load(self, warehouse_id: str) -> StoredWarehouse | None:
+        """The registration, the newest snapshot and the log after it (the whole log if ``snapshot`` is False)."""
+
+    def save_snapshot(self, warehouse_id: str, data: bytes, *, generation: str, length: int) -> bool:
+        """Keep ``data`` as the snapshot of the first ``length`` entries if the registration is
+        ``generation`` and the log is at least that long; False: it was not kept."""
 
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None: ...
 
@@ -96,7 +107,8 @@ class MemoryStore:
     durable = False
 
     def __init__(self, ttl_s: float = 86_400, max_record_bytes: int = 256 * 2**20):
-        self._warehouses: dict[str, StoredWarehouse] = {}
+        self._warehouses: dict[str, StoredWarehouse] = {}  # the whole log each; the snapshot beside it
+        self._snapshots: dict[str, tuple[int, bytes]] = {}
         self._requests: OrderedDict[tuple[str, str], tuple[float, str]] = OrderedDict()
         self._ttl_s = ttl_s
         self._max_bytes = max_record_bytes
@@ -109,10 +121,22 @@ class MemoryStore:
         return list(self._warehouses)
 
     def load_all(self) -> list[StoredWarehouse]:
-        return list(self._warehouses.values())
+        return [self.load(wid) for wid in self._warehouses]
 
-    def load(self, warehouse_id: str) -> StoredWarehouse | None:
-        return self._warehouses.get(warehouse_id)
+    def load(self, warehouse_id: str, *, snapshot: bool = True) -> StoredWarehouse | None:
+        stored = self._warehouses.get(warehouse_id)
+        if stored is None or not snapshot or warehouse_id not in self._snapshots:
+            return stored
+        length, data = self._snapshots[warehouse_id]
+        return StoredWarehouse(warehouse_id, stored.registration, stored.log[length:], data, length)
+
+    def save_snapshot(self, warehouse_id, data, *, generation, length) -> bool:
+        stored = self._warehouses.get(warehouse_id)
+        if stored is None or stored.generation != generation or len(stored.log) < length:
+            return False
+        if self._snapshots.get(warehouse_id, (-1, b""))[0] < length:
+            self._snapshots[warehouse_id] = (length, data)
+        return True
 
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None:
         hit = self._requests.get((warehouse_id, request_id))
@@ -145,6 +169,7 @@ class MemoryStore:
 
     def register(self, warehouse_id, registration, request_id, record) -> None:
         self._warehouses[warehouse_id] = StoredWarehouse(warehouse_id, registration)
+        self._snapshots.pop(warehouse_id, None)
         self._remember(warehouse_id, request_id, record)
 
     def append(self, warehouse_id, entry, request_id, record, *, generation, length) -> None:
@@ -167,6 +192,19 @@ return 1
 """
 
 
+#: keep a snapshot if it is of this registration, not past the log, and newer than the one kept:
+#: KEYS generation, log, snapshot; ARGV generation, length, data
+SNAPSHOT_SCRIPT = """
+if redis.call('GET', KEYS[1]) ~= ARGV[1] then return 0 end
+if redis.call('LLEN', KEYS[2]) < tonumber(ARGV[2]) then return 0 end
+local kept = tonumber(redis.call('HGET', KEYS[3], 'length') or '-1')
+if kept < tonumber(ARGV[2]) then
+  redis.call('HSET', KEYS[3], 'generation', ARGV[1], 'length', ARGV[2], 'data', ARGV[3])
+end
+return 1
+"""
+
+
 #: release a lease only if it is still ours: KEYS lease; ARGV token
 RELEASE_SCRIPT = """
 if redis.call('GET', KEYS[1]) == ARGV[1] then return redis.call('DEL', KEYS[1]) end
@@ -177,7 +215,8 @@ return 0
 class RedisStore:
     """Redis, with AOF persistence: ``{prefix}warehouses`` (a set of ids),
     ``{prefix}wh:{id}:registration``, ``{prefix}wh:{id}:generation``, ``{prefix}wh:{id}:log``
-    (a list of JSON entries) and ``{prefix}req:{id}:{request_id}`` (expiring records).
+    (a list of JSON entries), ``{prefix}wh:{id}:snapshot`` (a hash: generation, length,
+    data) and ``{prefix}req:{id}:{request_id}`` (expiring records).
 
     ``durable`` is what Redis says of itself (``INFO persistence``: AOF on), read at every
     ``ping``; without AOF a restart loses the warehouses, and the checked append finds out.
@@ -201,6 +240,7 @@ class RedisStore:
         self._ttl_s = ttl_s
         self._append = self._r.register_script(APPEND_SCRIPT)
         self._release = self._r.register_script(RELEASE_SCRIPT)
+        self._snapshot = self._r.register_script(SNAPSHOT_SCRIPT)
         self.durable = False
         self.lease_ms = lease_ms  # a process that dies holding a lease holds it this long at most
         self.lease_wait_s = lease_wait_s
@@ -224,18 +264,33 @@ class RedisStore:
     def load_all(self) -> list[StoredWarehouse]:
         return [w for w in map(self.load, self.ids()) if w is not None]
 
-    def load(self, warehouse_id: str) -> StoredWarehouse | None:
+    def load(self, warehouse_id: str, *, snapshot: bool = True) -> StoredWarehouse | None:
+        def read(start: int):
+            pipe = self._r.pipeline(transaction=True)
+            pipe.get(self._key(warehouse_id, "registration"))
+            pipe.lrange(self._key(warehouse_id, "log"), start, -1)
+            return pipe.execute()
+
         def load():
-            registration = self._r.get(self._key(warehouse_id, "registration"))
+            kept = self._r.hmget(self._key(warehouse_id, "snapshot"), "generation", "length", "data")
+            start = int(kept[1]) if snapshot and kept[1] is not None else 0
+            registration, raw_log = read(start)
             if registration is None:
                 return None
-            log = [json.loads(x) for x in self._r.lrange(self._key(warehouse_id, "log"), 0, -1)]
-            stored = StoredWarehouse(warehouse_id, json.loads(registration), log)
+            registration = json.loads(registration)
+            if start and kept[0].decode() != registration.get("generation", ""):  # of an earlier registration
+                start, (_, raw_log) = 0, read(0)
+            log = [json.loads(x) for x in raw_log]
+            stored = StoredWarehouse(warehouse_id, registration, log, kept[2] if start else None, start)
             # written before generations existed: its generation is ""
             self._r.set(self._key(warehouse_id, "generation"), stored.generation, nx=True)
             return stored
 
         return self._call(load)
+
+    def save_snapshot(self, warehouse_id, data, *, generation, length) -> bool:
+        keys = [self._key(warehouse_id, what) for what in ("generation", "log", "snapshot")]
+        return bool(self._call(lambda: self._snapshot(keys=keys, args=[generation, length, data])))
 
     def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None:
         raw = self._call(lambda: self._r.get(f"{self._p}req:{warehouse_id}:{request_id}"))
@@ -275,7 +330,7 @@ class RedisStore:
         def write():
             pipe = self._r.pipeline(transaction=True)
             pipe.sadd(self._p + "warehouses", warehouse_id)
-            pipe.delete(self._key(warehouse_id, "log"))
+            pipe.delete(self._key(warehouse_id, "log"), self._key(warehouse_id, "snapshot"))
             pipe.set(self._key(warehouse_id, "registration"), _compact(registration))
             pipe.set(self._key(warehouse_id, "generation"), registration.get("generation", ""))
             pipe.set(f"{self._p}req:{warehouse_id}:{request_id}", _compact(record), ex=self._ttl_s)

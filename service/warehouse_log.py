@@ -2,7 +2,9 @@
 
 The log is the truth: every accepted change is one :class:`Entry` (an event batch, and for
 an assign the decision applied after it), so that a rejected request or a restarted process
-rebuilds the state by replaying it, asking the policies again so that their memory matches.
+rebuilds the state by replaying it, the policies remembering each logged decision as they
+did when they made it. A :class:`~olsf.service.snapshot.Snapshot` of the state every so
+many entries keeps that replay to the log's tail.
 """
 
 from __future__ import annotations
@@ -11,9 +13,10 @@ import threading
 from dataclasses import dataclass, field
 from typing import Any
 
-from olsf.service import codec, schemas
+from olsf.service import codec, schemas, snapshot
 from olsf.service.fallback import Policies
 from olsf.service.live_state import LiveState, apply_decision, apply_event
+from olsf.service.snapshot import Snapshot
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.events import WmsEvent
 
@@ -53,7 +56,9 @@ class Warehouse:
     registration: dict[str, Any]
     policies: Policies
     state: LiveState
-    log: list[Entry] = field(default_factory=list)
+    length: int = 0  # the store's log entries this copy holds
+    base: Snapshot | None = None  # the newest snapshot (None: the registration's state)
+    tail: list[Entry] = field(default_factory=list)  # the entries after ``base``
     lock: threading.Lock = field(default_factory=threading.Lock)
     events_applied: int = 0
     decisions: int = 0
@@ -73,11 +78,12 @@ class Warehouse:
             other.policies,
             other.state,
         )
-        self.log, self.events_applied, self.decisions = other.log, other.events_applied, other.decisions
+        self.length, self.base, self.tail = other.length, other.base, other.tail
+        self.events_applied, self.decisions = other.events_applied, other.decisions
         self.uncertain = False
 
     def replay_log(self, raw_entries: list[dict[str, Any]], first_index: int = 0) -> None:
-        """Apply stored log entries (JSON) after the ones held, asking the policies again."""
+        """Apply stored log entries (JSON) after the ones held, the policies remembering each decision."""
         for i, raw in enumerate(raw_entries, first_index):
             try:
                 entry = Entry.from_json(raw)
@@ -87,14 +93,31 @@ class Warehouse:
             self.logged(entry)
 
     def logged(self, entry: Entry) -> None:
-        self.log.append(entry)
+        self.tail.append(entry)
+        self.length += 1
         self.events_applied += len(entry.events)
         self.decisions += entry.decision is not None
 
+    def fresh_state(self) -> LiveState:
+        """The state as registered, before any log entry."""
+        return LiveState(self.instance, order_book_closed=self.registration["order_book_closed"])
+
+    def start_from(self, base: Snapshot) -> None:
+        """Hold ``base``'s state, and the policies (just reset) its memory."""
+        self.state = snapshot.load(base, self.instance, self.policies)
+        self.base, self.tail, self.length = base, [], base.length
+        self.events_applied, self.decisions = base.events_applied, base.decisions
+
+    def take_snapshot(self) -> Snapshot:
+        """The state now as the new base: a later rebuild replays only what comes after it."""
+        self.base = snapshot.take(self.state, self.policies, self.length, self.events_applied, self.decisions)
+        self.tail = []
+        return self.base
+
     def rebuild(self) -> None:
-        """The state again from the registration and the log (after a rejected request)."""
-        state = LiveState(self.instance, order_book_closed=self.registration["order_book_closed"])
-        for entry in self.log:
+        """The state again from the newest snapshot and the log after it (after a rejected request)."""
+        state = self.fresh_state() if self.base is None else snapshot.load(self.base, self.instance)
+        for entry in self.tail:
             replay(state, entry)
         self.state = state
 
@@ -104,9 +127,7 @@ def replay(state: LiveState, entry: Entry, policies: Policies | None = None) -> 
         apply_event(state, event, f"events[{i}]")
     if entry.decision is not None:
         state.now = max(state.now, entry.now_s)
-        if policies is not None:  # ask the policies again, so that their memory (SKU counts) is what it was
-            if policies.primary is not None and (entry.source == "primary" or entry.primary_tried):
-                policies.decide_primary(state, None)
-            if entry.source != "primary":
-                policies.fallback.decide(state)
+        if policies is not None:  # the policies that decided remember it, so that their memory is what it was
+            primary = entry.source == "primary" or entry.primary_tried  # a primary stopped at its deadline ran too
+            policies.replay(state, entry.decision, primary=primary, fallback=entry.source != "primary")
         apply_decision(state, entry.decision)

@@ -10,6 +10,13 @@ by probing attributes:
   stops the run in flight (it then raises :class:`DeadlineExceeded`);
 * :class:`StageTimed`: ``last_timing``, seconds per stage of the last decision, reported in
   the decision's timing breakdown.
+
+And two to rebuild a warehouse from its log without deciding again (recovery, a second
+service process catching up, a snapshot):
+
+* :class:`Replayable`: ``replay(state, decision)`` moves the policy's memory as
+  ``decide(state)`` did when it gave ``decision``; a policy without it is asked again;
+* :class:`Remembering`: ``memory()`` and ``restore(memory)``, its memory as JSON data.
 """
 
 from __future__ import annotations
@@ -51,3 +58,18 @@ class Cancellable(Protocol):
 class StageTimed(Protocol):
     #: seconds spent per stage ("order", "tote", "hold", "robot") in the last ``decide``
     last_timing: Mapping[str, float]
+
+
+@runtime_checkable
+class Replayable(Protocol):
+    def replay(self, state: WarehouseState, decision: Decision) -> None:
+        """Remember what ``decide(state)`` remembered when it answered ``decision``, without deciding."""
+
+
+@runtime_checkable
+class Remembering(Protocol):
+    def memory(self) -> object:
+        """What the policy remembers between epochs, as JSON data."""
+
+    def restore(self, memory: object) -> None:
+        """Remember ``memory`` (from :meth:`memory`, after ``reset`` for the same instance)."""

@@ -129,7 +129,7 @@ def test_the_live_view_of_a_served_warehouse_in_a_browser(tmp_path):
         html = urllib.request.urlopen(url + "?key=k3y", timeout=30).read().decode()
         assert 'http-equiv="refresh"' in html and "live (live)" in html
         data = json.loads(html.split("const RUNS = ", 1)[1].split(";\n", 1)[0])[0]
-        logged = [e.type for entry in svc.service.warehouses["live"].log for e in entry.events]
+        logged = [e["type"] for entry in svc.service.store.tail("live", 0) for e in entry["events"]]
         # every journey the WMS reported (the events after the last assign never reach the service)
         assert len(data["moves"]) == logged.count("tote_arrived") + logged.count("tote_stored")
         assert summary["z_final"] - 5 <= len(data["moves"]) <= summary["z_final"]
