@@ -33,7 +33,7 @@ from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.policy_protocol import Cancellable
 from olsf.simulator.routing import place_time_s
-from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState, fcfs_key
+from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState
 
 
 @dataclass(slots=True)
@@ -50,29 +50,38 @@ class ScoredMove:
 
 
 class SkuPopularity:
-    """How many of the orders seen so far (arrived) needed each SKU."""
+    """How many of the orders seen so far (pending at one of the policy's decisions) needed each SKU.
+
+    Incremental: each call looks at the orders that arrived since the last one (``cursor``
+    into the state's arrivals); one opened before a decision saw it is never pending again,
+    so it is never seen.
+    """
 
     def __init__(self) -> None:
-        self.seen: set[str] = set()
+        self.cursor = 0  # arrivals looked at
+        self.seen = 0  # orders counted
         self.orders: dict[str, int] = {}
 
     def observe(self, state: WarehouseState) -> None:
-        for oid in state.pending:
-            if oid not in self.seen:
-                self.seen.add(oid)
+        arrivals, pending = state.arrivals, state.pending
+        for oid in arrivals[self.cursor :]:
+            if oid in pending:
+                self.seen += 1
                 for line in state.orders[oid].order.lines:
                     self.orders[line.sku] = self.orders.get(line.sku, 0) + 1
+        self.cursor = len(arrivals)
 
     def share_at_least(self, sku: str, share: float) -> bool:
-        return self.orders.get(sku, 0) >= share * max(len(self.seen), 1)
+        return self.orders.get(sku, 0) >= share * max(self.seen, 1)
 
     def to_json(self) -> dict:
-        return {"seen": sorted(self.seen), "orders": dict(sorted(self.orders.items()))}
+        return {"cursor": self.cursor, "seen": self.seen, "orders": dict(sorted(self.orders.items()))}
 
     @staticmethod
     def from_json(data: dict) -> SkuPopularity:
         popularity = SkuPopularity()
-        popularity.seen, popularity.orders = set(data["seen"]), {k: int(v) for k, v in data["orders"].items()}
+        popularity.cursor, popularity.seen = int(data["cursor"]), int(data["seen"])
+        popularity.orders = {k: int(v) for k, v in data["orders"].items()}
         return popularity
 
 
@@ -241,7 +250,7 @@ class EpochPipeline:
         and is sent the row's key; returns the decision."""
         self._popularity.observe(state)
         draft = DecisionDraft(state)
-        pool = sorted(draft.pending_orders(), key=fcfs_key)[: int(self.params.window)]
+        pool = state.first_pending(int(self.params.window))  # the draft is fresh: nothing opened yet
         epoch = Epoch(draft, pool, self._popularity, deadline)
         epoch.timing = dict.fromkeys(self._timed, 0.0)
         if self._stepped["order"]:

@@ -8,6 +8,7 @@ them mean the same thing by "an order's demand is covered".
 
 from __future__ import annotations
 
+import heapq
 from collections import deque
 from typing import Literal
 
@@ -100,6 +101,8 @@ class WarehouseState:
         self.stations: dict[str, StationState] = {s.id: StationState(s) for s in instance.layout.stations}
         self.robots: dict[str, RobotState] = {r.id: RobotState(r.id, r.point) for r in instance.robots}
         self.pending: dict[str, OrderState] = {}  # arrived, not opened; in arrival order
+        self.arrivals: list[str] = []  # every order id, in the order of arrival
+        self.pending_heap: list[tuple] = []  # heap of fcfs_key of pending orders (opened ones dropped when met)
         self.available: dict[str, dict[str, None]] = {sku: {} for sku in instance.skus}  # stored, unreserved
         for tote in instance.totes:
             self.available[tote.sku][tote.id] = None
@@ -119,6 +122,22 @@ class WarehouseState:
     @property
     def finished(self) -> bool:
         return self.orders_done == len(self.orders) and self.totes_away == 0 and not self.unassigned
+
+    def first_pending(self, n: int) -> list[OrderState]:
+        """The first ``n`` pending orders, first come first served: ``sorted(pending,
+        key=fcfs_key)[:n]`` in O(n log pending) rather than a sort of every pending order."""
+        heap, pending = self.pending_heap, self.pending
+        out: list[OrderState] = []
+        kept: list[tuple] = []
+        while heap and len(out) < n:
+            key = heapq.heappop(heap)
+            order = pending.get(key[2])
+            if order is not None:  # else it was opened since it arrived: dropped for good
+                out.append(order)
+                kept.append(key)
+        for key in kept:
+            heapq.heappush(heap, key)
+        return out
 
     def place_of(self, tote: ToteState) -> str | Loc:
         """Where a robot loads this tote: its station, or its storage location."""

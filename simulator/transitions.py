@@ -8,10 +8,11 @@ are the caller's: the simulator meets them by construction, the service checks t
 
 from __future__ import annotations
 
+import heapq
 from collections import deque
 
 from olsf.simulator.domain import STORAGE, OrderOpen, Point, RobotPlan, Stop, ToteMove
-from olsf.simulator.state import OrderState, RobotState, StationState, ToteState, WarehouseState
+from olsf.simulator.state import OrderState, RobotState, StationState, ToteState, WarehouseState, fcfs_key
 
 # ------------------------------------------------------------------ orders
 
@@ -21,6 +22,8 @@ def arrive(state: WarehouseState, order_id: str) -> None:
     order.status = "pending"
     state.orders_arrived += 1
     state.pending[order_id] = order
+    state.arrivals.append(order_id)
+    heapq.heappush(state.pending_heap, fcfs_key(order))
 
 
 def open_order(state: WarehouseState, op: OrderOpen, now: float) -> StationState:

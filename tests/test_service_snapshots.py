@@ -4,6 +4,7 @@ not the shift, and decide as the live process would have (issue 12)."""
 from __future__ import annotations
 
 import pickle
+from collections import deque
 
 import pytest
 import redis
@@ -119,7 +120,21 @@ def test_a_snapshot_round_trip_holds_the_state_and_the_memory():
     assert state.instance is warehouse.instance
     theirs = {k: v for k, v in vars(state).items() if k != "instance"}
     ours = {k: v for k, v in vars(warehouse.state).items() if k != "instance"}
-    assert pickle.dumps(theirs) == pickle.dumps(ours)
+    assert _canon(theirs) == _canon(ours)
+
+
+def _canon(value):
+    """Plain data of a state's fields (objects by their slots or attributes), for comparing two states."""
+    if isinstance(value, dict):
+        return {k: _canon(v) for k, v in value.items()}
+    if isinstance(value, list | tuple | deque):
+        return [_canon(v) for v in value]
+    if isinstance(value, set | frozenset):
+        return sorted(map(repr, value))
+    if hasattr(value, "__slots__") or hasattr(value, "__dict__"):
+        names = getattr(value, "__slots__", None) or vars(value)
+        return (type(value).__name__, {n: _canon(getattr(value, n)) for n in names if hasattr(value, n)})
+    return value
 
 
 def test_a_snapshot_that_would_run_code_is_refused_and_the_whole_log_replayed(caplog):

@@ -80,7 +80,7 @@ class HoldRows(_Rows):
                 station,
                 tote,
                 pool_orders=epoch.pool_demand.get(tote.sku, 0),
-                seen_share=popularity.orders.get(tote.sku, 0) / max(len(popularity.seen), 1),
+                seen_share=popularity.orders.get(tote.sku, 0) / max(popularity.seen, 1),
                 waiting=self._waiting,
                 lacking=self._lacking,
             )
