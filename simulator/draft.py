@@ -78,13 +78,19 @@ class DecisionDraft:
         """SKU -> units that open orders (this draft's too) need and no tote covers."""
         extra_need = self._need[station.id]
         extra_supply = self._supply[station.id]
-        short = {}
+        wanted = {}
         for sku in set(station.need) | set(extra_need):
             units = station.need.get(sku, 0) + extra_need[sku]
             if units > 0:
-                gap = units - self.state.supply(station, sku) - extra_supply[sku]
-                if gap > 0:
-                    short[sku] = gap
+                wanted[sku] = units
+        if not wanted:
+            return {}
+        supply = self.state.supplies(station, wanted)
+        short = {}
+        for sku, units in wanted.items():
+            gap = units - supply.get(sku, 0) - extra_supply[sku]
+            if gap > 0:
+                short[sku] = gap
         return short
 
     def supplied_skus(self, station: StationState) -> set[str]:

@@ -161,15 +161,25 @@ class WarehouseState:
                 units += tote.qty
         return units
 
+    def supplies(self, station: StationState, skus) -> dict[str, int]:
+        """``supply`` of each of ``skus``, in one pass over the station's totes."""
+        totes = self.totes
+        units: dict[str, int] = {}
+        for tid in station.present:
+            tote = totes[tid]
+            if tote.move is None and tote.sku in skus:
+                units[tote.sku] = units.get(tote.sku, 0) + tote.qty
+        for tid in station.inbound:
+            tote = totes[tid]
+            if tote.sku in skus:
+                units[tote.sku] = units.get(tote.sku, 0) + tote.qty
+        return units
+
     def uncovered(self, station: StationState) -> dict[str, int]:
         """SKU -> units that open orders at ``station`` still need and no tote covers yet."""
-        short = {}
-        for sku, units in station.need.items():
-            if units > 0:
-                gap = units - self.supply(station, sku)
-                if gap > 0:
-                    short[sku] = gap
-        return short
+        wanted = {sku: units for sku, units in station.need.items() if units > 0}
+        supply = self.supplies(station, wanted) if wanted else {}
+        return {sku: units - supply.get(sku, 0) for sku, units in wanted.items() if units > supply.get(sku, 0)}
 
     def leaving_candidates(self, station: StationState) -> list[ToteState]:
         """Idle, unreserved totes at ``station`` that no open order there needs."""
