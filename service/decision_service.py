@@ -498,7 +498,9 @@ class DecisionService:
                 warehouse.rebuild()  # not stored: not applied
                 raise
         warehouse.logged(entry)
-        if self.snapshot_every and len(warehouse.tail) == self.snapshot_every:
+        due = self.snapshot_every and len(warehouse.tail) >= self.snapshot_every  # (a synced tail can pass the mark)
+        if due and not warehouse.snapshot_queued and warehouse.policies.snapshottable:
+            warehouse.snapshot_queued = True
             self._snapshots.put(warehouse)
 
     # ------------------------------------------------------------ snapshots
@@ -522,6 +524,7 @@ class DecisionService:
             except Exception as exc:  # a snapshot saves time; the log stays the truth
                 log.warning("snapshot of warehouse %s not saved: %s", warehouse.id, exc)
             finally:
+                warehouse.snapshot_queued = False
                 self._snapshots.task_done()
 
     def wait_for_snapshots(self) -> None:

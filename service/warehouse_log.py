@@ -64,6 +64,7 @@ class Warehouse:
     decisions: int = 0
     uncertain: bool = False  # a commit whose outcome is unknown: reload from the store before serving
     lease: object = None  # the store's lease while a request holds the warehouse
+    snapshot_queued: bool = False  # a snapshot of it waits for the background thread
     fallback_s: float | None = None  # how long this warehouse's last fallback took (its budget's reserve)
 
     @property

@@ -185,3 +185,32 @@ def test_snapshots_in_redis_belong_to_their_registration(redis_url):  # noqa: F8
     c, _ = _client(settings, store)
     register(c, "snap")  # registered again: the old snapshot is not this registration's
     assert store.load("snap").snapshot is None and store.load("snap").log_start == 0
+
+
+def test_a_process_catching_up_replays_the_tail_without_deciding_again():
+    """Two services over one store, taking turns (as two workers behind one socket): each
+    decides only what it answers; before, each also decided again what the other had."""
+    policies = []
+
+    def factory(instance):
+        policies.append(Counted())
+        return policies[-1]
+
+    store = MemoryStore()
+    settings = Settings(policy="counted-csgh", deadline_ms=30_000, snapshot_every=7)
+    services = [build_service(settings, store=store, policy_factory=factory) for _ in range(2)]
+    clients = [TestClient(create_app(s)) for s in services]
+    register(clients[0], "w", name="L-1")
+    answers = [
+        clients[i % 2].post("/v1/warehouses/w:assign", json={"request_id": f"a{i}", "now_s": 2.0 * i}).json()
+        for i in range(30)
+    ]
+    assert [a["epoch"] for a in answers] == list(range(1, 31))
+    by_warehouse = [s.warehouses["w"].policies.primary for s in services]
+    assert [p.decides for p in by_warehouse] == [15, 15]
+    alone, _ = _client(Settings(policy="csgh", deadline_ms=30_000, snapshot_every=0))
+    register(alone, "w", name="L-1")
+    same = [
+        alone.post("/v1/warehouses/w:assign", json={"request_id": f"a{i}", "now_s": 2.0 * i}).json() for i in range(30)
+    ]
+    assert [a["decision"] for a in answers] == [a["decision"] for a in same]
