@@ -344,8 +344,8 @@ class DecisionService:
 
     def _decide(self, warehouse: Warehouse, due: float, timing: dict[str, float]) -> tuple[Decision, str, str | None]:
         """The primary's decision by ``due`` (a ``perf_counter`` time), keeping back what the
-        fallback needs (its last time in this warehouse, at most half the budget; before it was
-        measured half for the first decision, a fifth after); else C-SGH's.
+        fallback needs (1.5 times its last time in this warehouse and 2 ms, at most half the
+        budget; before it was measured, half for the first decision, a fifth after); else C-SGH's.
 
         A primary that finishes late with a valid decision is used as it is (reason ``late``):
         recomputing it with the fallback could only answer later still."""
@@ -358,8 +358,8 @@ class DecisionService:
         else:
             budget = max(due - t, 0.0)
             reserve = 0.5 * budget
-            if warehouse.fallback_s is not None:
-                reserve = min(reserve, warehouse.fallback_s)
+            if warehouse.fallback_s is not None:  # with a margin: C-SGH's time varies from epoch to epoch
+                reserve = min(reserve, 1.5 * warehouse.fallback_s + 0.002)
             elif warehouse.decisions:  # not yet measured; the first decision (every slot free) is C-SGH's heaviest
                 reserve = 0.2 * budget
             deadline = time.monotonic() + budget - reserve

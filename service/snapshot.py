@@ -8,15 +8,23 @@ of the live state and nothing else, so a snapshot read from a shared Redis canno
 
 from __future__ import annotations
 
+import gc
 import io
+import operator
 import pickle
 from dataclasses import dataclass
 
 from olsf.service.fallback import Policies
 from olsf.service.live_state import LiveState
 from olsf.simulator.domain import Instance
+from olsf.simulator.state import ToteState
 
 FORMAT = "olsf-snapshot/1"
+
+#: a tote's fields, in the order of a snapshot's rows (thousands of totes: rows of plain
+#: values pickle about ten times faster than the objects)
+_TOTE_FIELDS = ToteState.__slots__
+_tote_row = operator.attrgetter(*_TOTE_FIELDS)
 
 #: the modules whose classes a snapshot may hold (the live state's), and the builtins it uses
 _ALLOWED_MODULES = ("olsf.simulator.domain", "olsf.simulator.state", "olsf.service.live_state")
@@ -37,10 +45,17 @@ class Snapshot:
 
 def take(state: LiveState, policies: Policies, length: int, events_applied: int, decisions: int) -> Snapshot:
     """The state and the policies' memory after the first ``length`` log entries."""
-    fields = {k: v for k, v in vars(state).items() if k != "instance"}  # the registration has it
-    counts = {"length": length, "events_applied": events_applied, "decisions": decisions}
-    data = {"format": FORMAT, **counts, "state": fields, "memory": policies.memory()}
-    return Snapshot(length, events_applied, decisions, pickle.dumps(data, protocol=5))
+    collecting = gc.isenabled()
+    gc.disable()  # the rows are thousands of new objects: collections would scan the whole live state
+    try:
+        fields = {k: v for k, v in vars(state).items() if k != "instance"}  # the registration has it
+        fields["totes"] = list(map(_tote_row, state.totes.values()))
+        counts = {"length": length, "events_applied": events_applied, "decisions": decisions}
+        data = {"format": FORMAT, **counts, "state": fields, "memory": policies.memory()}
+        return Snapshot(length, events_applied, decisions, pickle.dumps(data, protocol=5))
+    finally:
+        if collecting:
+            gc.enable()
 
 
 class _Unpickler(pickle.Unpickler):
@@ -68,11 +83,21 @@ def parse(data: bytes) -> Snapshot:
     return Snapshot(content["length"], content["events_applied"], content["decisions"], data)
 
 
+def _totes(rows: list[tuple]) -> dict[str, ToteState]:
+    totes = {}
+    for row in rows:
+        tote = ToteState.__new__(ToteState)
+        for name, value in zip(_TOTE_FIELDS, row, strict=True):
+            setattr(tote, name, value)
+        totes[tote.id] = tote
+    return totes
+
+
 def load(snapshot: Snapshot, instance: Instance, policies: Policies | None = None) -> LiveState:
     """The state the snapshot holds; ``policies`` (just reset for ``instance``) get its memory."""
     content = _read(snapshot.data)
     state = LiveState.__new__(LiveState)
-    vars(state).update(content["state"], instance=instance)
+    vars(state).update(content["state"], instance=instance, totes=_totes(content["state"]["totes"]))
     if policies is not None:
         policies.restore(content["memory"])
     return state

@@ -32,6 +32,7 @@ from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove
 from olsf.simulator.domain import Instance
+from olsf.simulator.policy_protocol import DeadlineExceeded
 from olsf.simulator.state import StationState, ToteState
 
 STAGES = ("order", "tote", "hold", "robot")
@@ -71,7 +72,12 @@ class Heads:
             model.cancel()
 
     def choose(self, stage: str, sub, epoch: Epoch) -> object:
-        """One step of a head on ``sub``: the key of the chosen row (timed into ``epoch.timing``)."""
+        """One step of a head on ``sub``: the key of the chosen row (timed into ``epoch.timing``).
+
+        Raises DeadlineExceeded once ``epoch.deadline`` has passed, before the features are
+        built: between questions (memoised or not) as well as during a model run."""
+        if epoch.deadline is not None and time.monotonic() >= epoch.deadline:
+            raise DeadlineExceeded("deadline passed between questions")
         obs = sub.observe(self.models[stage].k)
         valid = np.flatnonzero(obs.mask)
         if len(valid) == 1:
