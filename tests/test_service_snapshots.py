@@ -3,6 +3,7 @@ not the shift, and decide as the live process would have (issue 12)."""
 
 from __future__ import annotations
 
+import logging
 import pickle
 from collections import deque
 
@@ -138,6 +139,8 @@ def _canon(value):
 
 
 def test_a_snapshot_that_would_run_code_is_refused_and_the_whole_log_replayed(caplog):
+    caplog.set_level(logging.WARNING, logger="olsf.service")  # another test may have quietened it
+
     class Evil:
         def __reduce__(self):
             return (print, ("pwned",))
