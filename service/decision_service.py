@@ -32,7 +32,7 @@ from olsf.service.fallback import (
 )
 from olsf.service.live_state import LiveState, apply_decision, apply_event
 from olsf.service.prometheus import Metrics
-from olsf.service.snapshot import SnapshotError, parse
+from olsf.service.snapshot import SnapshotError
 from olsf.service.state_store import Lost, Stale, Store, StoredWarehouse
 from olsf.service.warehouse_log import Entry, Warehouse
 from olsf.service.watchdog import Watchdog
@@ -145,7 +145,7 @@ class DecisionService:
         warehouse = fresh()
         if stored.snapshot is not None:
             try:
-                warehouse.start_from(parse(stored.snapshot))
+                warehouse.start_from(stored.snapshot)
             except SnapshotError as exc:
                 log.warning("the snapshot of warehouse %s is not used (%s): replaying its whole log", warehouse.id, exc)
                 stored = self.store.load(stored.warehouse_id, snapshot=False)

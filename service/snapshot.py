@@ -77,10 +77,25 @@ def _read(data: bytes) -> dict:
     return content
 
 
-def parse(data: bytes) -> Snapshot:
-    """A stored snapshot's counts, checked readable (SnapshotError if not)."""
+def restore(data: bytes, instance: Instance, policies: Policies | None = None) -> tuple[Snapshot, LiveState]:
+    """A stored snapshot (read once): its counts and its state; ``policies`` (just reset
+    for ``instance``) get its memory. SnapshotError if it cannot be read."""
     content = _read(data)
-    return Snapshot(content["length"], content["events_applied"], content["decisions"], data)
+    snapshot = Snapshot(content["length"], content["events_applied"], content["decisions"], data)
+    return snapshot, _state(content, instance, policies)
+
+
+def load(snapshot: Snapshot, instance: Instance, policies: Policies | None = None) -> LiveState:
+    """The state the snapshot holds; ``policies`` (just reset for ``instance``) get its memory."""
+    return _state(_read(snapshot.data), instance, policies)
+
+
+def _state(content: dict, instance: Instance, policies: Policies | None) -> LiveState:
+    state = LiveState.__new__(LiveState)
+    vars(state).update(content["state"], instance=instance, totes=_totes(content["state"]["totes"]))
+    if policies is not None:
+        policies.restore(content["memory"])
+    return state
 
 
 def _totes(rows: list[tuple]) -> dict[str, ToteState]:
@@ -91,13 +106,3 @@ def _totes(rows: list[tuple]) -> dict[str, ToteState]:
             setattr(tote, name, value)
         totes[tote.id] = tote
     return totes
-
-
-def load(snapshot: Snapshot, instance: Instance, policies: Policies | None = None) -> LiveState:
-    """The state the snapshot holds; ``policies`` (just reset for ``instance``) get its memory."""
-    content = _read(snapshot.data)
-    state = LiveState.__new__(LiveState)
-    vars(state).update(content["state"], instance=instance, totes=_totes(content["state"]["totes"]))
-    if policies is not None:
-        policies.restore(content["memory"])
-    return state

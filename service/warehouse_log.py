@@ -103,9 +103,9 @@ class Warehouse:
         """The state as registered, before any log entry."""
         return LiveState(self.instance, order_book_closed=self.registration["order_book_closed"])
 
-    def start_from(self, base: Snapshot) -> None:
-        """Hold ``base``'s state, and the policies (just reset) its memory."""
-        self.state = snapshot.load(base, self.instance, self.policies)
+    def start_from(self, data: bytes) -> None:
+        """Hold the stored snapshot's state, and the policies (just reset) its memory."""
+        base, self.state = snapshot.restore(data, self.instance, self.policies)
         self.base, self.tail, self.length = base, [], base.length
         self.events_applied, self.decisions = base.events_applied, base.decisions
 

@@ -116,7 +116,7 @@ def test_a_snapshot_round_trip_holds_the_state_and_the_memory():
     )  # a restarted process: reset, then given the memory
     for p in (fresh_policies.primary, fresh_policies.fallback):
         p.reset(warehouse.instance, warehouse.instance.seed)
-    state = snapshot.load(snapshot.parse(taken.data), warehouse.instance, fresh_policies)
+    _, state = snapshot.restore(taken.data, warehouse.instance, fresh_policies)
     assert fresh_policies.memory() == warehouse.policies.memory() and fresh_policies.memory()["primary"]["popularity"]
     assert state.instance is warehouse.instance
     theirs = {k: v for k, v in vars(state).items() if k != "instance"}
@@ -146,7 +146,7 @@ def test_a_snapshot_that_would_run_code_is_refused_and_the_whole_log_replayed(ca
             return (print, ("pwned",))
 
     with pytest.raises(snapshot.SnapshotError, match=r"may not hold builtins\.print"):
-        snapshot.parse(pickle.dumps({"format": snapshot.FORMAT, "x": Evil()}))
+        snapshot.restore(pickle.dumps({"format": snapshot.FORMAT, "x": Evil()}), None)
     store = MemoryStore()
     c, _ = _client(Settings(policy="csgh", deadline_ms=30_000, snapshot_every=0), store)
     register(c, "w", name="L-1")
