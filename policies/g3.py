@@ -20,7 +20,7 @@ from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
-from olsf.simulator.state import WarehouseState, fcfs_key
+from olsf.simulator.state import ToteState, WarehouseState, fcfs_key
 
 
 class G3Policy:
@@ -55,23 +55,23 @@ class G3Policy:
 
     def _gather_totes(self, draft: DecisionDraft) -> None:
         state = draft.state
+        # Totes leaving each station, by SKU, in station order: moves in this loop only reserve
+        # totes, so the index stays valid once reserved ones are skipped.
+        spare: dict[str, list[tuple[str, ToteState]]] = defaultdict(list)
+        for other in state.stations.values():
+            for t in draft.leaving_candidates(other):
+                if t.qty > 0:
+                    spare[t.sku].append((other.id, t))
         for station in state.stations.values():
             for sku, gap in sorted(draft.uncovered(station).items()):
-                for tote in self._spare_elsewhere(draft, station, sku) + largest_totes(draft, sku):
+                if draft.buffer_room(station) <= 0:  # only moves to this station use its room
+                    break
+                elsewhere = [t for sid, t in spare.get(sku, ()) if sid != station.id and t.id not in draft.reserved]
+                for tote in elsewhere + largest_totes(draft, sku):
                     if gap <= 0 or draft.buffer_room(station) <= 0:
                         break
                     draft.move(tote.id, station.id)
                     gap -= tote.qty
-
-    @staticmethod
-    def _spare_elsewhere(draft: DecisionDraft, station, sku):
-        return [
-            t
-            for other in draft.state.stations.values()
-            if other is not station
-            for t in draft.leaving_candidates(other)
-            if t.sku == sku and t.qty > 0
-        ]
 
     def _dispatch(self, draft: DecisionDraft) -> None:
         state = draft.state

@@ -49,12 +49,16 @@ class R3Policy:
 
     def _route_robots(self, draft: DecisionDraft) -> None:
         state = draft.state
+        robots = draft.idle_robots()
+        if not robots:
+            return
         needs = [
             [station, sku, gap]
             for station in state.stations.values()
             for sku, gap in sorted(draft.uncovered(station).items())
         ]
-        for rid in draft.idle_robots():
+        room = {station.id: draft.buffer_room(station) for station in state.stations.values()}
+        for rid in robots:
             pos = state.robots[rid].pos
             taken: list[str] = []
             while len(taken) < self._capacity:
@@ -64,10 +68,13 @@ class R3Policy:
                         d = manhattan_m(pos, state.point_of(state.move_endpoints(move)[0]))
                         if best is None or d < best[0]:
                             best = (d, tid, None)
+                # Needs of one SKU share its nearest tote: only the first of them can be strictly nearer.
+                asked: set[str] = set()
                 for need in needs:
                     station, sku, gap = need
-                    if gap <= 0 or draft.buffer_room(station) <= 0:
+                    if gap <= 0 or room[station.id] <= 0 or sku in asked:
                         continue
+                    asked.add(sku)
                     tote = nearest_tote(draft, sku, pos)
                     if tote is not None:
                         d = manhattan_m(pos, state.point_of(tote.home))
@@ -79,6 +86,7 @@ class R3Policy:
                 if need is not None:
                     draft.move(tid, need[0].id)
                     need[2] -= state.totes[tid].qty
+                    room[need[0].id] = draft.buffer_room(need[0])
                 taken.append(tid)
                 pos = state.point_of(state.move_endpoints(draft.waiting_moves[tid])[0])
             if not taken:

@@ -76,13 +76,16 @@ class DecisionDraft:
 
     def uncovered(self, station: StationState) -> dict[str, int]:
         """SKU -> units that open orders (this draft's too) need and no tote covers."""
-        extra_need = self._need[station.id]
+        extra_need = self._need.get(station.id)
         extra_supply = self._supply[station.id]
-        wanted = {}
-        for sku in set(station.need) | set(extra_need):
-            units = station.need.get(sku, 0) + extra_need[sku]
-            if units > 0:
-                wanted[sku] = units
+        if extra_need:
+            wanted = {}
+            for sku in set(station.need) | set(extra_need):
+                units = station.need.get(sku, 0) + extra_need[sku]
+                if units > 0:
+                    wanted[sku] = units
+        else:
+            wanted = {sku: units for sku, units in station.need.items() if units > 0}
         if not wanted:
             return {}
         supply = self.state.supplies(station, wanted)

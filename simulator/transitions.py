@@ -151,7 +151,11 @@ def due_picks(state: WarehouseState, station: StationState, tote: ToteState) -> 
 def pick(station: StationState, tote: ToteState, order: OrderState, qty: int) -> None:
     tote.qty -= qty
     order.remaining[tote.sku] -= qty
-    station.need[tote.sku] -= qty
+    left = station.need[tote.sku] - qty
+    if left:
+        station.need[tote.sku] = left
+    else:  # a long shift touches thousands of SKUs at a station: keep only those still needed
+        del station.need[tote.sku]
 
 
 def finish_picking(
