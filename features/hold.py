@@ -47,6 +47,20 @@ class HoldSubproblem:
     def done(self) -> bool:
         return self.choice is not None
 
+    def inputs(self) -> tuple:
+        """What the observation is a function of (a learned head remembers its answer on it)."""
+        return (
+            self.units,
+            self.pool_orders,
+            self.waiting_units,
+            self.seen_share,
+            self.buffer_room,
+            self.buffer,
+            self.all_arrived,
+            self.lacking_elsewhere,
+            self.waiting_orders,
+        )
+
     def clone(self) -> HoldSubproblem:
         return HoldSubproblem(**{f: getattr(self, f) for f in self.__dataclass_fields__})
 

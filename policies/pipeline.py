@@ -5,8 +5,9 @@ no policy subclasses another. An epoch runs, on a :class:`DecisionDraft` of the 
 
 1. **order**: the active pool (the ``window`` pending orders first in line) and the
    stations' free slots; the order chooser opens pool orders at stations;
-2. **tote**: when a robot is idle, each station with buffer room, its uncovered SKU
-   demands (most-needed first, up to the room): the tote chooser picks a spare tote at
+2. **tote**: when a robot is idle, each station with buffer room (or, bounded by
+   ``tote_stations``, those with the most room), its uncovered SKU demands
+   (most-needed first, up to the room): the tote chooser picks a spare tote at
    another station (a transfer) or a stored one, or none;
 3. **hold**: every tote no open order needs any more: the hold chooser keeps it at its
    station (to batch with orders still to come) or it goes home;
@@ -198,8 +199,10 @@ class EpochPipeline:
         hold: HoldChooser,
         robot: RobotChooser,
         params: Preset | None = None,
+        tote_stations: int | None = None,
     ):
         self.name = name
+        self.tote_stations = tote_stations
         self.order, self.tote, self.hold, self.robot = order, tote, hold, robot
         self.preset = params or CSGHParams()
         self.params = self.preset if isinstance(self.preset, CSGHParams) else None  # per system: set at reset
@@ -282,20 +285,20 @@ class EpochPipeline:
                 spare.setdefault(tote.sku, []).append(tote)
         used: set[str] = set()
         tasks: list[ScoredMove] = []
-        for station in state.stations.values():
-            room = draft.buffer_room(station)
-            if room <= 0:
-                continue
+        stored: dict[str, list[str]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
+        for station, room, uncovered in neediest_stations(draft, self.tote_stations):
             open_counts = _open_counts(draft, station)
-            needs = sorted(draft.uncovered(station).items(), key=lambda kv: (-open_counts.get(kv[0], 0), kv[0]))
+            needs = sorted(uncovered.items(), key=lambda kv: (-open_counts.get(kv[0], 0), kv[0]))
             for sku, gap in needs[:room]:
                 f_batch = open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0)
+                if sku not in stored:
+                    stored[sku] = draft.available(sku)
                 demand = Demand(
                     station,
                     sku,
                     gap,
                     tuple(t for t in spare.get(sku, ()) if t.id not in used),
-                    tuple(t for t in draft.available(sku) if t not in used),
+                    tuple(t for t in stored[sku] if t not in used),
                 )
                 if self._stepped["tote"]:
                     tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
@@ -321,6 +324,24 @@ class EpochPipeline:
         for tid, move in draft.waiting_moves.items():  # moves decided earlier without a robot
             tasks.append(scored_move(state, state.totes[tid], move.dest, 1.0, existing=True))
         return tasks
+
+
+def neediest_stations(draft: DecisionDraft, limit: int | None) -> list[tuple[StationState, int, dict[str, int]]]:
+    """The stations whose tote demands an epoch builds, with their buffer room and uncovered
+    demand: every one with both, or past ``limit`` of them the ``limit`` with the most room
+    (ties in station order), in station order.
+
+    The bound keeps the tote stage's work per epoch flat on a site with many stations, but it
+    costs tote moves (``bench/tote_stage_bound.py``: 9% more at L-15x4), so no policy sets it."""
+    wanting = []
+    for station in draft.state.stations.values():
+        room = draft.buffer_room(station)
+        if room > 0 and (uncovered := draft.uncovered(station)):
+            wanting.append((station, room, uncovered))
+    if limit is None or len(wanting) <= limit:
+        return wanting
+    ranked = sorted(range(len(wanting)), key=lambda i: (-wanting[i][1], i))[:limit]
+    return [wanting[i] for i in sorted(ranked)]
 
 
 def _open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:

@@ -189,3 +189,18 @@ def test_hold_is_masked_without_a_free_buffer_place():
     assert obs.kind.tolist() == [0, 1, 2] and (obs.cont[1] == obs.cont[2]).all()
     done = HoldSubproblem(3, 0, 0, 0.2, 4, 6, True, 0, 0)  # every order arrived, none needs the SKU
     assert done.observe().mask.tolist() == [False, False, True]  # held, it would wait for good
+
+
+def test_hold_inputs_name_every_field_the_observation_reads():
+    """A head remembers hold answers on ``inputs()``: every field but the choice must be in it."""
+    from dataclasses import fields, replace
+
+    from olsf.features.hold import HoldSubproblem
+
+    base = HoldSubproblem(3, 1, 4, 0.2, 2, 6, False, 5, 10)
+    for f in fields(HoldSubproblem):
+        if f.name == "choice":
+            continue
+        value = getattr(base, f.name)
+        other = replace(base, **{f.name: (not value) if isinstance(value, bool) else value + 1})
+        assert other.inputs() != base.inputs(), f.name

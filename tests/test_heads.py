@@ -219,3 +219,32 @@ def test_shipped_heads_load_and_drive_l5(system, capsys):
     assert main(["simulate", "L-5", "--system", system, "--policy", "bq", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["policy"] == "bq" and summary["orders_done"] == len(generate("L-5", system, 0).orders)
+
+
+def test_remembered_answers_are_the_answers_they_save(tiny_store, monkeypatch, tmp_path):
+    """The heads remember tote and hold answers on the questions' inputs: a run that asks
+    every question afresh makes the same decisions, with more model runs."""
+    from olsf.policies.learned.bq import Heads
+
+    runs = {"n": 0}
+    original = OnnxHead.run
+
+    def counted(self, feed, deadline=None):
+        runs["n"] += 1
+        return original(self, feed, deadline)
+
+    monkeypatch.setattr(OnnxHead, "run", counted)
+    traces, counts = [], []
+    for remember in (True, False):
+        if not remember:
+            monkeypatch.setattr(Heads, "remembered", lambda self, inputs, epoch, answer: answer())
+            monkeypatch.setattr(Heads, "_remember", lambda self, key, value: None)
+        runs["n"] = 0
+        sim = Simulation(generate("L-1", "hai", 5), bq(store=tiny_store), seed=5, trace=True)
+        sim.run()
+        path = tmp_path / f"{remember}.jsonl"
+        sim.write_trace(path)
+        traces.append(path.read_text().splitlines()[1:])
+        counts.append(runs["n"])
+    assert traces[0] == traces[1]
+    assert counts[0] < counts[1]

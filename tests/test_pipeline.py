@@ -99,3 +99,25 @@ def test_cancel_reaches_a_cancellable_chooser():
 
     assembled(robot=Stoppable()).cancel()
     assert Stoppable.cancelled == 1
+
+
+def test_a_bounded_tote_stage_serves_the_stations_with_most_room(tmp_path):
+    """``tote_stations``: an epoch builds demands at no more stations than the bound, those
+    with the most buffer room (ties in station order), and the shift still ends feasibly."""
+    from olsf.policies.pipeline import neediest_stations
+
+    class Checking(RecordingTote):
+        def pick(self, epoch, demand):
+            wanting = neediest_stations(epoch.draft, None)
+            ranked = sorted(range(len(wanting)), key=lambda i: (-wanting[i][1], i))[:2]
+            assert demand.station.id in {wanting[i][0].id for i in ranked}
+            return super().pick(epoch, demand)
+
+    tote = Checking(CSGHParams())
+    policy = assembled(tote=tote)
+    policy.tote_stations = 2
+    bounded, sim = run(policy, name="L-2")  # 5 stations
+    assert tote.demands and len({d.station.id for d in tote.demands}) > 2  # every station is served in turn
+    assert check_trace(trace(sim, tmp_path / "t.jsonl"))["z_final"] == bounded["z_final"]
+    unbounded, _ = run(assembled())
+    assert bounded != unbounded  # the bound took effect

@@ -29,7 +29,7 @@ from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.onnx_head import OnnxHead
-from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
+from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows, transfers_in
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove
 from olsf.simulator.domain import Instance
 from olsf.simulator.policy_protocol import DeadlineExceeded
@@ -54,7 +54,7 @@ class Heads:
         self.store, self.threads, self.stages, self.channel = store, intra_op_threads, stages, channel
         self.models: dict[str, OnnxHead] = {}
         self.system: str | None = None
-        self._memo: dict[tuple, int] = {}
+        self._memo: dict[tuple, object] = {}
         if system is not None:
             self.load(system)
 
@@ -71,11 +71,34 @@ class Heads:
         for model in self.models.values():
             model.cancel()
 
+    def remembered(self, inputs: tuple, epoch: Epoch, answer) -> object:
+        """``answer()``, remembered on ``inputs`` that fix the question (the deadline checked first)."""
+        if epoch.deadline is not None and time.monotonic() >= epoch.deadline:
+            raise DeadlineExceeded("deadline passed between questions")
+        if inputs in self._memo:
+            return self._memo[inputs]
+        value = answer()
+        self._remember(inputs, value)
+        return value
+
+    def _remember(self, key: tuple, value: object) -> None:
+        if len(self._memo) >= MEMO_SIZE:
+            self._memo.clear()
+        self._memo[key] = value
+
     def choose(self, stage: str, sub, epoch: Epoch) -> object:
         """One step of a head on ``sub``: the key of the chosen row (timed into ``epoch.timing``).
 
         Raises DeadlineExceeded once ``epoch.deadline`` has passed, before the features are
-        built: between questions (memoised or not) as well as during a model run."""
+        built: between questions (memoised or not) as well as during a model run. A
+        subproblem with ``inputs()`` (the values its observation is a function of) is
+        remembered on them, before any feature is built."""
+        inputs = getattr(sub, "inputs", None)
+        if inputs is not None:
+            return self.remembered((stage, inputs()), epoch, lambda: self._choose(stage, sub, epoch))
+        return self._choose(stage, sub, epoch)
+
+    def _choose(self, stage: str, sub, epoch: Epoch) -> object:
         if epoch.deadline is not None and time.monotonic() >= epoch.deadline:
             raise DeadlineExceeded("deadline passed between questions")
         obs = sub.observe(self.models[stage].k)
@@ -92,9 +115,7 @@ class Heads:
         epoch.timing[stage] += time.perf_counter() - started
         row = int(np.argmax(logp))
         if memo_key is not None:
-            if len(self._memo) >= MEMO_SIZE:
-                self._memo.clear()
-            self._memo[memo_key] = row
+            self._remember(memo_key, row)
         return obs.keys[row]
 
 
@@ -128,7 +149,24 @@ class HeadTote(_Learned):
         super().__init__(ToteRows(), heads)
 
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
-        return self._answered(epoch, self.rows.steps(epoch, demand))
+        # The head's observation is a function of these inputs (tote homes and the layout are
+        # fixed), and the same demand is asked every epoch until a robot is free: remembered
+        # on them, a demand asked again skips its features as well as the model run.
+        state = epoch.state
+        inputs = (
+            demand.station.id,
+            demand.sku,
+            demand.gap,
+            self.rows.later_units(epoch, demand.sku),
+            tuple((tid, state.totes[tid].qty) for tid in demand.stored),
+            tuple((t.id, t.station, t.qty) for t in transfers_in(demand)),
+        )
+        tid = self.heads.remembered(("tote-inputs", inputs), epoch, lambda: self._chosen_id(epoch, demand))
+        return None if tid is None else state.totes[tid]
+
+    def _chosen_id(self, epoch: Epoch, demand: Demand) -> str | None:
+        tote = self._answered(epoch, self.rows.steps(epoch, demand))
+        return None if tote is None else tote.id
 
 
 class HeadHold(_Learned):
