@@ -5,9 +5,11 @@ and instance set, the mean tote moves (z_final) of each policy and its ratio to 
 C-SGH, next to the same ratios of the paper's tables (its figures are claims we compare
 with, kept here as published: OLSF-TRS, C-SGH, IPPO, R³, G³).
 
-    olsf bench --instances L-1..L-8 --systems hai,exotec --policies r3,g3,csgh,bq-order \
-        --seeds 2 --profile paper --out runs/paper_table
-    python bench/paper_profile_table.py runs/paper_table/results.csv
+    olsf bench --instances L-1..L-15 --systems hai,exotec --policies r3,g3,csgh,bq-order \
+        --seeds 5 --profile paper --out runs/paper_table
+    python bench/paper_profile_table.py runs/paper_table/results.csv [more.csv ...]
+
+A run found in two files (C-SGH, the reference of each) counts once, and must agree.
 """
 
 from __future__ import annotations
@@ -15,6 +17,8 @@ from __future__ import annotations
 import argparse
 import csv
 from collections import defaultdict
+
+from olsf.cli.sweep import paired_ratios
 
 #: the paper's tote moves per set: (OLSF-TRS, C-SGH, IPPO, R³, G³); 2D = hai, 3D = exotec
 PAPER = {
@@ -64,11 +68,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("results", nargs="+", help="olsf bench CSVs (paper profile)")
     args = ap.parse_args()
-    z: dict[tuple[str, str, str], list[int]] = defaultdict(list)
+    runs: dict[tuple[str, str, str, int], dict] = {}  # one row a run: a policy run in two files counts once
     for path in args.results:
         with open(path, newline="") as fh:
             for r in csv.DictReader(fh):
-                z[(r["system"], r["instance"], r["policy"])].append(int(r["z_final"]))
+                r["z_final"], r["seed"] = int(r["z_final"]), int(r["seed"])
+                key = (r["system"], r["instance"], r["policy"], r["seed"])
+                if key in runs and runs[key]["z_final"] != r["z_final"]:
+                    raise SystemExit(f"{path}: {key} has z_final {r['z_final']}, another file {runs[key]['z_final']}")
+                runs[key] = r
+    z: dict[tuple[str, str, str], list[int]] = defaultdict(list)
+    for (system, name, policy, _), r in sorted(runs.items()):
+        z[(system, name, policy)].append(r["z_final"])
     baselines = ("r3", "g3", "csgh")
     policies = sorted({p for _, _, p in z}, key=lambda p: (baselines.index(p) if p in baselines else 3, p))
     for system in ("hai", "exotec"):
@@ -111,6 +122,17 @@ def main() -> None:
                 f"| **total** | {' | '.join(cells)} | {csgh / r3:.3f} | {g3 / r3:.3f} | {olsf / csgh:.3f} | "
                 f"{ippo / csgh:.3f} |"
             )
+        print(f"\n{system}, paired with C-SGH by set and seed (95% t-interval of the mean per-run ratio):\n")
+        print("| policy | runs | total ratio | mean ratio [95% CI] | wins / ties / losses |")
+        print("|---|---|---|---|---|")
+        rows = list(runs.values())
+        for policy in policies:
+            if policy != "csgh" and (c := paired_ratios(rows, system, policy, "csgh")) is not None:
+                low, high = c["ci95"]
+                print(
+                    f"| {policy} | {c['runs']} | {c['total_ratio']:.4f} | {c['mean_ratio']:.4f} [{low:.4f}, {high:.4f}]"
+                    f" | {c['wins']} / {c['ties']} / {c['losses']} |"
+                )
 
 
 if __name__ == "__main__":
