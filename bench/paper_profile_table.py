@@ -67,6 +67,9 @@ def _set_number(name: str) -> int:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("results", nargs="+", help="olsf bench CSVs (paper profile)")
+    ap.add_argument(
+        "--plot", metavar="PNG", help="also draw each policy's moves per set over C-SGH's, beside the paper's"
+    )
     args = ap.parse_args()
     runs: dict[tuple[str, str, str, int], dict] = {}  # one row a run: a policy run in two files counts once
     for path in args.results:
@@ -133,6 +136,42 @@ def main() -> None:
                     f"| {policy} | {c['runs']} | {c['total_ratio']:.4f} | {c['mean_ratio']:.4f} [{low:.4f}, {high:.4f}]"
                     f" | {c['wins']} / {c['ties']} / {c['losses']} |"
                 )
+    if args.plot:
+        plot(z, policies, args.plot)
+
+
+#: our policy -> the paper's column it is set against in the figure
+PAPER_COLUMN = {"r3": "R³", "g3": "G³", "mappo": "OLSF-TRS", "ippo": "IPPO"}
+
+
+def plot(z: dict[tuple[str, str, str], list[int]], policies: list[str], path: str) -> None:
+    """Per system: each policy's mean moves per set over C-SGH's (solid), and the paper's
+    figure for the same method over its C-SGH (dashed, same colour)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    systems = [s for s in ("hai", "exotec") if any(k[0] == s for k in z)]
+    fig, axes = plt.subplots(1, len(systems), figsize=(6.5 * len(systems), 4.2), squeeze=False)
+    for ax, system in zip(axes[0], systems):
+        sets = sorted({i for s, i, _ in z if s == system}, key=_set_number)
+        mean = {(i, p): sum(v) / len(v) for (s, i, p), v in z.items() if s == system}
+        for n, policy in enumerate(p for p in policies if p != "csgh"):
+            colour = f"C{n}"
+            ours = [mean[(i, policy)] / mean[(i, "csgh")] if (i, policy) in mean else float("nan") for i in sets]
+            ax.plot(sets, ours, marker="o", color=colour, label=policy)
+            if policy in PAPER_COLUMN:
+                k = PAPER_NAMES.index(PAPER_COLUMN[policy])
+                theirs = [PAPER[system][i][k] / PAPER[system][i][1] for i in sets]
+                ax.plot(sets, theirs, linestyle="--", color=colour, label=f"paper {PAPER_COLUMN[policy]}")
+        ax.axhline(1.0, color="k", linewidth=0.8)
+        ax.set_title(f"{system}, paper profile: tote moves / C-SGH's")
+        ax.tick_params(axis="x", rotation=60)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 if __name__ == "__main__":
