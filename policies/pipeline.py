@@ -284,6 +284,7 @@ class EpochPipeline:
             for tote in draft.leaving_candidates(station):
                 spare.setdefault(tote.sku, []).append(tote)
         used: set[str] = set()
+        used_skus: set[str] = set()
         tasks: list[ScoredMove] = []
         stored: dict[str, list[str]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
         for station, room, uncovered in neediest_stations(draft, self.tote_stations):
@@ -293,13 +294,12 @@ class EpochPipeline:
                 f_batch = open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0)
                 if sku not in stored:
                     stored[sku] = draft.available(sku)
-                demand = Demand(
-                    station,
-                    sku,
-                    gap,
-                    tuple(t for t in spare.get(sku, ()) if t.id not in used),
-                    tuple(t for t in stored[sku] if t not in used),
-                )
+                if sku in used_skus:
+                    transfers = tuple(t for t in spare.get(sku, ()) if t.id not in used)
+                    candidates = tuple(t for t in stored[sku] if t not in used)
+                else:  # no tote of the SKU taken yet this epoch
+                    transfers, candidates = tuple(spare.get(sku, ())), tuple(stored[sku])
+                demand = Demand(station, sku, gap, transfers, candidates)
                 if self._stepped["tote"]:
                     tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
                 else:
@@ -307,6 +307,7 @@ class EpochPipeline:
                 if tote is None:
                     continue
                 used.add(tote.id)
+                used_skus.add(sku)
                 bonus = p.transfer_bonus if tote.where == "station" else 0.0
                 tasks.append(scored_move(state, tote, station.id, f_batch + bonus))
         for station in state.stations.values():

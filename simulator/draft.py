@@ -129,8 +129,8 @@ class DecisionDraft:
 
     def available(self, sku: str):
         """Stored totes of ``sku`` with units left that no move holds yet."""
-        totes = self.state.totes
-        return [tid for tid in self.state.available[sku] if tid not in self.reserved and totes[tid].qty > 0]
+        reserved = self.reserved  # (the state lists only totes with units left)
+        return [tid for tid in self.state.available[sku] if tid not in reserved]
 
     def idle_robots(self) -> list[str]:
         return [rid for rid in self.state.idle_robots if rid not in self.busy]

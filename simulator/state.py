@@ -103,9 +103,11 @@ class WarehouseState:
         self.pending: dict[str, OrderState] = {}  # arrived, not opened; in arrival order
         self.arrivals: list[str] = []  # every order id, in the order of arrival
         self.pending_heap: list[tuple] = []  # heap of fcfs_key of pending orders (opened ones dropped when met)
-        self.available: dict[str, dict[str, None]] = {sku: {} for sku in instance.skus}  # stored, unreserved
+        # stored, unreserved totes with units left, by SKU
+        self.available: dict[str, dict[str, None]] = {sku: {} for sku in instance.skus}
         for tote in instance.totes:
-            self.available[tote.sku][tote.id] = None
+            if tote.qty > 0:
+                self.available[tote.sku][tote.id] = None
         self.unassigned: dict[str, ToteMove] = {}  # decided moves no robot carries out yet
         self.idle_robots: dict[str, None] = dict.fromkeys(self.robots)
         self.orders_done = 0

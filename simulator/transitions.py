@@ -46,7 +46,7 @@ def reserve(state: WarehouseState, move: ToteMove) -> None:
     tote = state.totes[move.tote]
     tote.move = move
     if tote.where == "storage":
-        del state.available[tote.sku][tote.id]
+        state.available[tote.sku].pop(tote.id, None)  # an empty tote is never listed
     if move.dest != STORAGE:
         state.stations[move.dest].inbound.add(tote.id)
     state.unassigned[tote.id] = move
@@ -105,7 +105,8 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
         journey = "retrieval" if tote.loaded_from == STORAGE else "transfer"
     else:
         tote.where, tote.status = "storage", "stored"
-        state.available[tote.sku][tote.id] = None
+        if tote.qty > 0:  # empty totes would pile up in the lists over a shift
+            state.available[tote.sku][tote.id] = None
         state.totes_away -= 1
         journey = "return"
     tote.loaded_from = None
