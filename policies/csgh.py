@@ -106,13 +106,18 @@ class CSGHTote(_Params):
         state, station, gap = epoch.state, demand.station, demand.gap
         if not demand.stored:
             return None
-        totes = [state.totes[tid] for tid in demand.stored]
         # the same order as the key (-qty, distance, id) or (not covers, distance | -qty, id),
         # with distances only for the totes that can still win (a shift-scale stage: many totes a SKU)
         if self.params.prefer_large:
-            top = max(t.qty for t in totes)
-            near = [t for t in totes if t.qty == top]
+            top, near = -1, []
+            for tid in demand.stored:  # the fullest, in one pass
+                tote = state.totes[tid]
+                if tote.qty > top:
+                    top, near = tote.qty, [tote]
+                elif tote.qty == top:
+                    near.append(tote)
         else:
+            totes = [state.totes[tid] for tid in demand.stored]
             near = [t for t in totes if t.qty >= gap]
             if not near:
                 return min(totes, key=lambda t: (-t.qty, t.id))

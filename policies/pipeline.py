@@ -185,6 +185,7 @@ class TimedChooser(Protocol):
 
 
 _STAGES = ("order", "tote", "hold", "robot")
+GEOMETRY_CACHE = 1 << 17  # moves remembered (a few MB); cleared when full
 
 
 class EpochPipeline:
@@ -208,6 +209,7 @@ class EpochPipeline:
         self.params = self.preset if isinstance(self.preset, CSGHParams) else None  # per system: set at reset
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
+        self._geometry: dict[tuple, tuple[Point, Point, float]] = {}  # scored_move's cache, per instance
         # protocol checks cost microseconds each: made once here, not per demand
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
@@ -219,6 +221,7 @@ class EpochPipeline:
     def reset(self, instance: Instance, seed: int) -> None:
         self.params = for_system(self.preset, instance.system)
         self._popularity = SkuPopularity()
+        self._geometry = {}
         for chooser in self.choosers:
             chooser.reset(instance, seed)
 
@@ -309,7 +312,7 @@ class EpochPipeline:
                 used.add(tote.id)
                 used_skus.add(sku)
                 bonus = p.transfer_bonus if tote.where == "station" else 0.0
-                tasks.append(scored_move(state, tote, station.id, f_batch + bonus))
+                tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
         for station in state.stations.values():
             for tote in draft.leaving_candidates(station):
                 if tote.id in used:
@@ -321,9 +324,9 @@ class EpochPipeline:
                 if keep:
                     continue
                 pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
-                tasks.append(scored_move(state, tote, STORAGE, p.return_utility + pressure))
+                tasks.append(scored_move(state, tote, STORAGE, p.return_utility + pressure, geometry=self._geometry))
         for tid, move in draft.waiting_moves.items():  # moves decided earlier without a robot
-            tasks.append(scored_move(state, state.totes[tid], move.dest, 1.0, existing=True))
+            tasks.append(scored_move(state, state.totes[tid], move.dest, 1.0, True, self._geometry))
         return tasks
 
 
@@ -357,10 +360,28 @@ def _open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:
     return counts
 
 
-def scored_move(state: WarehouseState, tote: ToteState, dest: str, value: float, existing: bool = False) -> ScoredMove:
+def scored_move(
+    state: WarehouseState,
+    tote: ToteState,
+    dest: str,
+    value: float,
+    existing: bool = False,
+    geometry: dict | None = None,
+) -> ScoredMove:
+    """The task of moving ``tote`` to ``dest``. ``geometry``: a cache of the moves' ends and
+    work, by tote, place and destination (fixed by the instance; the same moves are tasks
+    epoch after epoch)."""
     origin_place = state.place_of(tote)
-    dest_place = tote.home if dest == STORAGE else dest
-    origin, dest_point = state.point_of(origin_place), state.point_of(dest_place)
-    v = state.instance.robot_model.v_floor_mps
-    work = place_time_s(state, origin_place) + manhattan_m(origin, dest_point) / v + place_time_s(state, dest_place)
-    return ScoredMove(tote, dest, value, origin, dest_point, work, existing)
+    key = (tote.id, origin_place, dest)
+    known = geometry.get(key) if geometry is not None else None
+    if known is None:
+        dest_place = tote.home if dest == STORAGE else dest
+        origin, dest_point = state.point_of(origin_place), state.point_of(dest_place)
+        v = state.instance.robot_model.v_floor_mps
+        work = place_time_s(state, origin_place) + manhattan_m(origin, dest_point) / v + place_time_s(state, dest_place)
+        known = (origin, dest_point, work)
+        if geometry is not None:
+            if len(geometry) >= GEOMETRY_CACHE:
+                geometry.clear()
+            geometry[key] = known
+    return ScoredMove(tote, dest, value, *known, existing)
