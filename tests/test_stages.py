@@ -170,7 +170,9 @@ def test_cli_solve_json_and_bad_limit():
     proc = run("S-2", "--stage", "order", "--json", "--time-limit", "600")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
-    assert {"objective", "status", "bound", "gap", "solve_s", "solution"} <= set(out) and out["status"] == "OPTIMAL"
+    assert {"objective", "status", "bound", "gap", "solution"} <= set(out)
+    assert isinstance(out["solve_s"], float)  # reported, never compared with a clock
+    assert out["status"] == "OPTIMAL"
     proc = run("S-2", "--stage", "robot", "--method", "g3")
     assert proc.returncode == 0 and "HEURISTIC" in proc.stdout
     proc = run("S-2", "--stage", "order", "--time-limit", "0")
