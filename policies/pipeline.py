@@ -177,6 +177,16 @@ def _asked(stage: str, epoch: Epoch, steps: Generator) -> Generator[Ask, object,
 
 
 @runtime_checkable
+class AsksAhead(Protocol):
+    """A tote or hold chooser that answers a batch of the stage's questions at once, before
+    they are asked one by one (a head: one model run instead of many). The pipeline passes
+    only questions that no other answer of the epoch changes: each SKU's first demand, and
+    the leaving totes."""
+
+    def ask_ahead(self, epoch: Epoch, questions: list) -> None: ...
+
+
+@runtime_checkable
 class TimedChooser(Protocol):
     """A chooser that runs learned heads and adds their time to ``Epoch.timing[stage]``."""
 
@@ -213,6 +223,9 @@ class EpochPipeline:
         # protocol checks cost microseconds each: made once here, not per demand
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
+        self._ahead = {
+            stage: isinstance(c, AsksAhead) and not self._stepped[stage] for stage, c in zip(_STAGES, self.choosers)
+        }
 
     @property
     def choosers(self) -> tuple[Chooser, ...]:
@@ -286,45 +299,60 @@ class EpochPipeline:
         for station in state.stations.values():
             for tote in draft.leaving_candidates(station):
                 spare.setdefault(tote.sku, []).append(tote)
-        used: set[str] = set()
-        used_skus: set[str] = set()
-        tasks: list[ScoredMove] = []
         stored: dict[str, list[str]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
+        asked: list[tuple[StationState, str, int, float]] = []  # (station, SKU, gap, f_batch), in turn
         for station, room, uncovered in neediest_stations(draft, self.tote_stations):
             open_counts = _open_counts(draft, station)
             needs = sorted(uncovered.items(), key=lambda kv: (-open_counts.get(kv[0], 0), kv[0]))
             for sku, gap in needs[:room]:
-                f_batch = open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0)
+                asked.append(
+                    (station, sku, gap, open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0))
+                )
                 if sku not in stored:
                     stored[sku] = draft.available(sku)
-                if sku in used_skus:
-                    transfers = tuple(t for t in spare.get(sku, ()) if t.id not in used)
-                    candidates = tuple(t for t in stored[sku] if t not in used)
-                else:  # no tote of the SKU taken yet this epoch
-                    transfers, candidates = tuple(spare.get(sku, ())), tuple(stored[sku])
-                demand = Demand(station, sku, gap, transfers, candidates)
-                if self._stepped["tote"]:
-                    tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
-                else:
-                    tote = self.tote.pick(epoch, demand)
-                if tote is None:
-                    continue
-                used.add(tote.id)
-                used_skus.add(sku)
-                bonus = p.transfer_bonus if tote.where == "station" else 0.0
-                tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
-        for station in state.stations.values():
-            for tote in draft.leaving_candidates(station):
-                if tote.id in used:
-                    continue
-                if self._stepped["hold"]:
-                    keep = yield from _asked("hold", epoch, self.hold.steps(epoch, station, tote))
-                else:
-                    keep = self.hold.hold(epoch, station, tote)
-                if keep:
-                    continue
-                pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
-                tasks.append(scored_move(state, tote, STORAGE, p.return_utility + pressure, geometry=self._geometry))
+        if self._ahead["tote"]:  # each SKU's first demand sees every tote of it, whatever came before
+            firsts: dict[str, tuple[StationState, int]] = {}
+            for station, sku, gap, _ in asked:
+                firsts.setdefault(sku, (station, gap))
+            self.tote.ask_ahead(
+                epoch,
+                [
+                    Demand(st, sku, gap, tuple(spare.get(sku, ())), tuple(stored[sku]))
+                    for sku, (st, gap) in firsts.items()
+                ],
+            )
+        used: set[str] = set()
+        used_skus: set[str] = set()
+        tasks: list[ScoredMove] = []
+        for station, sku, gap, f_batch in asked:
+            if sku in used_skus:
+                transfers = tuple(t for t in spare.get(sku, ()) if t.id not in used)
+                candidates = tuple(t for t in stored[sku] if t not in used)
+            else:  # no tote of the SKU taken yet this epoch
+                transfers, candidates = tuple(spare.get(sku, ())), tuple(stored[sku])
+            demand = Demand(station, sku, gap, transfers, candidates)
+            if self._stepped["tote"]:
+                tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
+            else:
+                tote = self.tote.pick(epoch, demand)
+            if tote is None:
+                continue
+            used.add(tote.id)
+            used_skus.add(sku)
+            bonus = p.transfer_bonus if tote.where == "station" else 0.0
+            tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
+        leaving = [(st, t) for st in state.stations.values() for t in draft.leaving_candidates(st) if t.id not in used]
+        if self._ahead["hold"]:
+            self.hold.ask_ahead(epoch, leaving)
+        for station, tote in leaving:
+            if self._stepped["hold"]:
+                keep = yield from _asked("hold", epoch, self.hold.steps(epoch, station, tote))
+            else:
+                keep = self.hold.hold(epoch, station, tote)
+            if keep:
+                continue
+            pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
+            tasks.append(scored_move(state, tote, STORAGE, p.return_utility + pressure, geometry=self._geometry))
         for tid, move in draft.waiting_moves.items():  # moves decided earlier without a robot
             tasks.append(scored_move(state, state.totes[tid], move.dest, 1.0, True, self._geometry))
         return tasks

@@ -127,6 +127,30 @@ def test_bq_method_gives_feasible_solutions_and_beam_is_never_worse(tiny_store, 
         )  # nothing beats a proven optimum
 
 
+@pytest.mark.parametrize("stage", STATIC_STAGES)
+def test_a_batch_of_valid_rows_scores_as_the_whole_observations_do(tiny_store, stage):
+    """``log_probs_many`` feeds only the valid rows, several observations in one run: their
+    scores are those of each whole observation run alone, and invalid rows get ``MASKED``."""
+    from olsf.policies.learned.onnx_head import MASKED
+
+    model = OnnxHead.load(tiny_store, "hai", stage)
+    observations = []
+    for _rec, inp in val_inputs("hai", stage, 3):
+        sub = SUBPROBLEMS[stage].from_input(inp)
+        for _ in range(4):  # a few steps into each, so masks and row counts differ
+            if sub.done:
+                break
+            obs = sub.observe(model.k)
+            observations.append(obs)
+            sub.apply(obs.keys[int(np.flatnonzero(obs.mask)[-1])])
+    assert any(not o.mask.all() for o in observations) and len({len(o) for o in observations}) > 1
+    batched = model.log_probs_many(observations)
+    for obs, logp in zip(observations, batched):
+        alone = model.run({"cont": obs.cont[None], "kind": obs.kind[None], "mask": obs.mask[None]})[0]
+        np.testing.assert_allclose(logp[obs.mask], alone[obs.mask], atol=1e-5)
+        assert (logp[~obs.mask] == np.float32(MASKED)).all()
+
+
 def test_decoding_is_deterministic(tiny_store):
     model = OnnxHead.load(tiny_store, "hai", "order")
     _rec, inp = next(val_inputs("hai", "order", 1))
@@ -248,3 +272,34 @@ def test_remembered_answers_are_the_answers_they_save(tiny_store, monkeypatch, t
         counts.append(runs["n"])
     assert traces[0] == traces[1]
     assert counts[0] < counts[1]
+
+
+def test_questions_asked_ahead_in_one_batch_get_the_answers_asked_one_by_one(tiny_store, monkeypatch, tmp_path):
+    """The tote and hold heads answer an epoch's independent questions (each SKU's first
+    demand, the leaving totes) in one batched model run of their valid rows: the same
+    decisions as asking each question alone, in fewer model runs, some of several questions."""
+    from olsf.policies.learned.bq import HeadHold, HeadTote
+
+    batches = []
+    original = OnnxHead.run
+
+    def counted(self, feed, deadline=None):
+        batches.append(len(feed["cont"]))
+        return original(self, feed, deadline)
+
+    monkeypatch.setattr(OnnxHead, "run", counted)
+    traces, sizes = [], []
+    for ahead in (True, False):
+        if not ahead:
+            monkeypatch.setattr(HeadTote, "ask_ahead", lambda self, epoch, demands: None)
+            monkeypatch.setattr(HeadHold, "ask_ahead", lambda self, epoch, leaving: None)
+        batches.clear()
+        sim = Simulation(generate("L-1", "hai", 5), bq(store=tiny_store), seed=5, trace=True)
+        sim.run()
+        path = tmp_path / f"{ahead}.jsonl"
+        sim.write_trace(path)
+        traces.append(path.read_text().splitlines()[1:])
+        sizes.append(list(batches))
+    assert traces[0] == traces[1]
+    assert len(sizes[0]) < len(sizes[1])
+    assert max(sizes[0]) > 1 and max(sizes[1]) == 1

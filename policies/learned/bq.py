@@ -20,11 +20,15 @@ questions epoch after epoch until a robot is free: answers are memoised on the o
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from olsf.features.actions import drive
+from olsf.features.hold import HOLD
+from olsf.features.observation import NO_ACTION, Observation
 from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.model_store import DEFAULT_STORE
@@ -85,6 +89,41 @@ class Heads:
         if len(self._memo) >= MEMO_SIZE:
             self._memo.clear()
         self._memo[key] = value
+
+    def ask_ahead(self, stage: str, questions: list[tuple[tuple, Callable]], epoch: Epoch, value: Callable) -> list:
+        """The answers to the ``(inputs, subproblem())`` questions, those not remembered yet
+        in one batched model run: ``value(chosen key)``, or None where ``subproblem()`` is
+        None (it asks nothing). Each is remembered on its inputs. The questions must not
+        depend on each other's answers."""
+        if epoch.deadline is not None and time.monotonic() >= epoch.deadline:
+            raise DeadlineExceeded("deadline passed between questions")
+        answers: list = [None] * len(questions)
+        asked: dict[tuple, tuple[Observation, list[int]]] = {}  # inputs -> observation, the questions asking it
+        for i, (inputs, subproblem) in enumerate(questions):
+            if inputs in self._memo:
+                answers[i] = self._memo[inputs]
+            elif inputs in asked:
+                asked[inputs][1].append(i)
+            elif (sub := subproblem()) is None:
+                self._remember(inputs, None)
+            else:
+                obs = sub.observe(self.models[stage].k)
+                valid = np.flatnonzero(obs.mask)
+                if len(valid) == 1:
+                    answers[i] = value(obs.keys[valid[0]])
+                    self._remember(inputs, answers[i])
+                else:
+                    asked[inputs] = (obs, [i])
+        if asked:
+            started = time.perf_counter()
+            logps = self.models[stage].log_probs_many([obs for obs, _ in asked.values()], epoch.deadline)
+            epoch.timing[stage] += time.perf_counter() - started
+            for (inputs, (obs, asking)), logp in zip(asked.items(), logps):
+                answer = value(obs.keys[int(np.argmax(logp))])
+                self._remember(inputs, answer)
+                for i in asking:
+                    answers[i] = answer
+        return answers
 
     def choose(self, stage: str, sub, epoch: Epoch) -> object:
         """One step of a head on ``sub``: the key of the chosen row (timed into ``epoch.timing``).
@@ -148,12 +187,33 @@ class HeadTote(_Learned):
     def __init__(self, heads: Heads):
         super().__init__(ToteRows(), heads)
 
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        self._ahead: tuple[Epoch | None, dict] = (None, {})
+
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
+        ahead_epoch, answers = self._ahead
+        key = (demand.station.id, demand.sku)
+        if ahead_epoch is epoch and key in answers:  # a SKU's first demand: asked ahead
+            tid = answers[key]
+        else:
+            tid = self.heads.remembered(self._inputs(epoch, demand), epoch, lambda: self._chosen_id(epoch, demand))
+        return None if tid is None else epoch.state.totes[tid]
+
+    def ask_ahead(self, epoch: Epoch, demands: list[Demand]) -> None:
+        """Answer ``demands`` (each SKU's first of the epoch: they share no tote) in one model
+        run; :meth:`pick` then finds the answers."""
+        questions = [(self._inputs(epoch, d), partial(self.rows.subproblem, epoch, d)) for d in demands]
+        answers = self.heads.ask_ahead(self.stage, questions, epoch, lambda key: None if key == NO_ACTION else key)
+        self._ahead = (epoch, {(d.station.id, d.sku): tid for d, tid in zip(demands, answers)})
+
+    def _inputs(self, epoch: Epoch, demand: Demand) -> tuple:
         # The head's observation is a function of these inputs (tote homes and the layout are
         # fixed), and the same demand is asked every epoch until a robot is free: remembered
         # on them, a demand asked again skips its features as well as the model run.
         state = epoch.state
-        inputs = (
+        return (
+            "tote-inputs",
             demand.station.id,
             demand.sku,
             demand.gap,
@@ -161,8 +221,6 @@ class HeadTote(_Learned):
             tuple((tid, state.totes[tid].qty) for tid in demand.stored),
             tuple((t.id, t.station, t.qty) for t in transfers_in(demand)),
         )
-        tid = self.heads.remembered(("tote-inputs", inputs), epoch, lambda: self._chosen_id(epoch, demand))
-        return None if tid is None else state.totes[tid]
 
     def _chosen_id(self, epoch: Epoch, demand: Demand) -> str | None:
         tote = self._answered(epoch, self.rows.steps(epoch, demand))
@@ -173,8 +231,23 @@ class HeadHold(_Learned):
     def __init__(self, heads: Heads):
         super().__init__(HoldRows(), heads)
 
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        self._ahead: tuple[Epoch | None, dict] = (None, {})
+
     def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
+        ahead_epoch, answers = self._ahead
+        if ahead_epoch is epoch and tote.id in answers:
+            return answers[tote.id]
         return self._answered(epoch, self.rows.steps(epoch, station, tote))
+
+    def ask_ahead(self, epoch: Epoch, leaving: list[tuple[StationState, ToteState]]) -> None:
+        """Answer every leaving tote's question in one model run (no answer changes another's
+        question: the hold stage moves nothing in the draft); :meth:`hold` then finds them."""
+        subs = [self.rows.subproblem(epoch, station, tote) for station, tote in leaving]
+        questions = [((self.stage, sub.inputs()), lambda sub=sub: sub) for sub in subs]
+        answers = self.heads.ask_ahead(self.stage, questions, epoch, lambda key: key)  # as choose() remembers
+        self._ahead = (epoch, {tote.id: key == HOLD for (_, tote), key in zip(leaving, answers)})
 
 
 class HeadRobot(_Learned):

@@ -13,7 +13,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-from olsf.features.observation import pad_rows
 from olsf.policies.learned.onnx_head import OnnxHead
 
 
@@ -24,13 +23,6 @@ def greedy(sub, model: OnnxHead, deadline: float | None = None):
         choice = valid[0] if len(valid) == 1 else int(np.argmax(model.log_probs(obs, deadline)))
         sub.apply(obs.keys[choice])
     return sub
-
-
-def batch_feed(observations: list) -> dict[str, np.ndarray]:
-    cont, kind, mask = pad_rows(
-        [o.cont for o in observations], [o.kind for o in observations], [o.mask for o in observations]
-    )
-    return {"cont": cont, "kind": kind, "mask": mask}
 
 
 def beam(sub, model: OnnxHead, width: int, score: Callable, deadline: float | None = None):
@@ -51,7 +43,7 @@ def beam(sub, model: OnnxHead, width: int, score: Callable, deadline: float | No
             else:
                 asked.append((logp, s, obs, valid))
         if asked:
-            out = model.run(batch_feed([a[2] for a in asked]), deadline)
+            out = model.log_probs_many([a[2] for a in asked], deadline)
             for (logp, s, obs, valid), lp in zip(asked, out):
                 for a in valid[np.argsort(-lp[valid], kind="stable")][:width]:
                     expansions.append((logp + float(lp[a]), s, obs.keys[a]))

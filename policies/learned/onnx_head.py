@@ -19,6 +19,8 @@ from olsf.features import Observation
 from olsf.policies.learned import model_store
 from olsf.simulator.policy_protocol import DeadlineExceeded
 
+MASKED = -1e9  # an invalid row's log-probability (the exported model's own value for it)
+
 
 class OnnxHead:
     """A trained policy head (one stage, one system) in an onnxruntime session."""
@@ -51,9 +53,28 @@ class OnnxHead:
         return cls(data, manifest, intra_op_threads=intra_op_threads)
 
     def log_probs(self, obs: Observation, deadline: float | None = None) -> np.ndarray:
-        """Log-probabilities over the observation's rows (invalid rows about -1e9)."""
-        feed = {"cont": obs.cont[None], "kind": obs.kind[None], "mask": obs.mask[None]}
-        return self.run(feed, deadline)[0]
+        """Log-probabilities over the observation's rows (invalid rows ``MASKED``)."""
+        return self.log_probs_many([obs], deadline)[0]
+
+    def log_probs_many(self, observations: list[Observation], deadline: float | None = None) -> list[np.ndarray]:
+        """:meth:`log_probs` of each observation, in one batched run of their valid rows only:
+        no row attends to an invalid one and the softmax gives it nothing, so an invalid row
+        changes no valid row's score and only costs time (a hold question's row 0, a tote
+        demand's skip row while stored totes are left)."""
+        valid = [np.flatnonzero(o.mask) for o in observations]
+        n = max(len(v) for v in valid)
+        cont = np.zeros((len(observations), n, observations[0].cont.shape[1]), np.float32)
+        kind = np.zeros((len(observations), n), np.int64)
+        mask = np.zeros((len(observations), n), bool)
+        for b, (o, v) in enumerate(zip(observations, valid)):
+            cont[b, : len(v)], kind[b, : len(v)], mask[b, : len(v)] = o.cont[v], o.kind[v], True
+        out = self.run({"cont": cont, "kind": kind, "mask": mask}, deadline)
+        logps = []
+        for o, v, row in zip(observations, valid, out):
+            logp = np.full(len(o), MASKED, np.float32)
+            logp[v] = row[: len(v)]
+            logps.append(logp)
+        return logps
 
     def run(self, feed: dict[str, np.ndarray], deadline: float | None = None) -> np.ndarray:
         if deadline is not None and time.monotonic() >= deadline:

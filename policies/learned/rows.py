@@ -11,7 +11,9 @@ from __future__ import annotations
 from collections.abc import Generator
 
 from olsf.features.actions import hold_steps, order_steps, robot_steps, tote_steps
+from olsf.features.hold import HoldSubproblem
 from olsf.features.online import LiveMove, lacking_units, waiting_demand
+from olsf.features.tote import ToteSubproblem
 from olsf.policies.pipeline import Demand, Epoch, ScoredMove
 from olsf.simulator.domain import Instance
 from olsf.simulator.state import StationState, ToteState
@@ -55,6 +57,10 @@ class ToteRows(_Rows):
         )
         return None if tid is None else epoch.state.totes[tid]
 
+    def subproblem(self, epoch: Epoch, demand: Demand) -> ToteSubproblem | None:
+        """The subproblem :meth:`steps` yields for ``demand`` (None where it asks nothing)."""
+        return next(self.steps(epoch, demand), None)
+
 
 def transfers_in(demand: Demand) -> list[ToteState]:
     """The spare totes at other stations that could serve ``demand``."""
@@ -85,6 +91,10 @@ class HoldRows(_Rows):
                 lacking=self._lacking,
             )
         )
+
+    def subproblem(self, epoch: Epoch, station: StationState, tote: ToteState) -> HoldSubproblem:
+        """The subproblem :meth:`steps` yields for ``tote``."""
+        return next(self.steps(epoch, station, tote))
 
 
 class RobotRows(_Rows):
