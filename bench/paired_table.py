@@ -39,7 +39,7 @@ def table(rows: list[dict], reference: str, against: str | None) -> str:
     head = "| system | policy | runs | total z ratio | L-1..L-9 | L-10..L-15 | mean ratio [95% CI] |"
     head += " wins / ties / losses |"
     if against:
-        head += f" vs {against}: total ratio, wins / losses |"
+        head += f" vs {against}: total ratio, mean ratio [95% CI], wins / losses |"
     head += " decision p99 at the largest set, worst seed (ms) |"
     lines = [head, "|" + "---|" * head.count(" |")]
     largest = max({r["instance"] for r in rows}, key=set_number)
@@ -71,7 +71,12 @@ def table(rows: list[dict], reference: str, against: str | None) -> str:
             )
             if against:
                 other = paired_ratios(rows, system, policy, against) if policy != against else None
-                line += f" {other['total_ratio']:.4f}, {other['wins']} / {other['losses']} |" if other else " - |"
+                if other:
+                    o_lo, o_hi = other["ci95"]
+                    line += f" {other['total_ratio']:.4f}, {other['mean_ratio']:.4f} [{o_lo:.4f}, {o_hi:.4f}],"
+                    line += f" {other['wins']} / {other['losses']} |"
+                else:
+                    line += " - |"
             p99 = [
                 r["decision_ms_p99"]
                 for r in rows
