@@ -4,8 +4,9 @@ paired comparison of ``bench/paired_table.py`` against C-SGH (and, with ``--agai
 second policy) and the mean tote moves per set.
 
 Each source is ``PATH:POLICY[,POLICY...]``: only those policies' rows are taken from it
-(a file may hold an older version of another policy under the same name). Rows of the same
-run in two sources must agree (the same code gives the same trace).
+(a file may hold an older version of another policy under the same name); ``POLICY=NAME``
+takes them under another name (an earlier training run beside the served one). Rows of the
+same run in two sources must agree (the same code gives the same trace).
 
     python bench/large_table.py --out docs/results/large_L.csv \\
         docs/results/bq_v2_online_L.csv:csgh,bq-order,bq runs/large_s5-9/results.csv:csgh,bq-order,bq,r3,g3 ...
@@ -33,13 +34,14 @@ def main() -> None:
     fields = None
     for source in args.sources:
         path, _, names = source.rpartition(":")
-        wanted = set(names.split(","))
+        wanted = dict(n.split("=", 1) if "=" in n else (n, n) for n in names.split(","))
         with open(path, newline="") as fh:
             reader = csv.DictReader(fh)
             fields = fields or reader.fieldnames
             for r in reader:
                 if r["policy"] not in wanted:
                     continue
+                r = {**r, "policy": wanted[r["policy"]]}
                 key = (r["system"], r["policy"], r["instance"], r["seed"])
                 if key in runs and runs[key]["z_final"] != r["z_final"]:
                     raise SystemExit(f"large_table: {key} has z_final {runs[key]['z_final']} and {r['z_final']}")
