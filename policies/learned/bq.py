@@ -15,6 +15,8 @@ the remaining subproblem that the shared feature module builds from the draft:
 
 A head is a pure function of what it sees, and the tote and hold stages ask the same
 questions epoch after epoch until a robot is free: answers are memoised on the observation.
+The questions of an epoch that no other answer changes are asked ahead, in one model run
+(:class:`~olsf.policies.pipeline.AsksAhead`).
 """
 
 from __future__ import annotations
@@ -186,10 +188,7 @@ class HeadOrder(_Learned):
 class HeadTote(_Learned):
     def __init__(self, heads: Heads):
         super().__init__(ToteRows(), heads)
-
-    def reset(self, instance: Instance, seed: int) -> None:
-        super().reset(instance, seed)
-        self._ahead: tuple[Epoch | None, dict] = (None, {})
+        self._ahead: tuple[Epoch | None, dict] = (None, {})  # the epoch whose answers ask_ahead holds
 
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
         ahead_epoch, answers = self._ahead
@@ -230,10 +229,7 @@ class HeadTote(_Learned):
 class HeadHold(_Learned):
     def __init__(self, heads: Heads):
         super().__init__(HoldRows(), heads)
-
-    def reset(self, instance: Instance, seed: int) -> None:
-        super().reset(instance, seed)
-        self._ahead: tuple[Epoch | None, dict] = (None, {})
+        self._ahead: tuple[Epoch | None, dict] = (None, {})  # the epoch whose answers ask_ahead holds
 
     def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
         ahead_epoch, answers = self._ahead

@@ -16,6 +16,7 @@ import numpy as np
 import onnxruntime as ort
 
 from olsf.features import Observation
+from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
 from olsf.simulator.policy_protocol import DeadlineExceeded
 
@@ -62,12 +63,11 @@ class OnnxHead:
         changes no valid row's score and only costs time (a hold question's row 0, a tote
         demand's skip row while stored totes are left)."""
         valid = [np.flatnonzero(o.mask) for o in observations]
-        n = max(len(v) for v in valid)
-        cont = np.zeros((len(observations), n, observations[0].cont.shape[1]), np.float32)
-        kind = np.zeros((len(observations), n), np.int64)
-        mask = np.zeros((len(observations), n), bool)
-        for b, (o, v) in enumerate(zip(observations, valid)):
-            cont[b, : len(v)], kind[b, : len(v)], mask[b, : len(v)] = o.cont[v], o.kind[v], True
+        cont, kind, mask = pad_rows(
+            [o.cont[v] for o, v in zip(observations, valid)],
+            [o.kind[v] for o, v in zip(observations, valid)],
+            [np.ones(len(v), bool) for v in valid],
+        )
         out = self.run({"cont": cont, "kind": kind, "mask": mask}, deadline)
         logps = []
         for o, v, row in zip(observations, valid, out):
