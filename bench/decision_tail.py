@@ -43,6 +43,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--seeds", type=int, default=1, help="shifts, from --seed on (default 1)")
     args = ap.parse_args()
+    if args.seeds < 1:
+        ap.error("--seeds must be at least 1")
     timed, pooled = Timed(make_policy(args.policy, system=args.system)), []
     for seed in range(args.seed, args.seed + args.seeds):
         timed.epochs = []
