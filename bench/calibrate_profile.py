@@ -16,7 +16,8 @@ import time
 from dataclasses import replace
 
 from olsf.policies.registry import make_policy
-from olsf.simulator.instances import generate, profile_named
+from olsf.simulator.instances import generate
+from olsf.simulator.profiles import profile_named
 from olsf.simulator.simulation import Simulation
 
 #: the paper's R³ tote moves (Tables 3-6)

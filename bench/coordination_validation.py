@@ -13,7 +13,7 @@ import sys
 from olsf.features import STAGES
 from olsf.policies.learned import model_store
 from olsf.simulator import instances
-from olsf.training.mappo.actors import head_from_onnx
+from olsf.training.imitation.export import head_from_onnx
 from olsf.training.mappo.train import VAL_SEED_BASE, CoordinationConfig, Pool, validate, validation_reference
 
 

@@ -3,6 +3,7 @@ reference (and, optionally, a second one), run by run, over all sets and over th
 two halves (L-1..L-9, L-10..L-15), with the worst decision p99 at the largest set.
 
     python bench/paired_table.py docs/results/bq_v2_online_L.csv [more.csv ...] [--reference csgh] [--against bq]
+    python bench/paired_table.py new.csv "docs/results/large_L.csv#bq-order=bq-order@default-profile"
 
 Rows of the same (system, policy, instance, seed) in several files must agree; they are the
 same run (a reference rerun beside new policies).
@@ -18,12 +19,18 @@ from pathlib import Path
 from olsf.cli.sweep import paired_ratios
 
 
-def load(paths: list[Path]) -> list[dict]:
+def load(specs: list[str]) -> list[dict]:
+    """Rows of ``FILE`` or ``FILE#OLD=NEW`` (that file's policy OLD read as NEW: a committed
+    run of a model that the store now serves under another name)."""
     runs: dict[tuple, dict] = {}
-    for path in paths:
+    for spec in specs:
+        path, _, rename = spec.partition("#")
+        old, _, new = rename.partition("=")
         with open(path, newline="") as fh:
             for r in csv.DictReader(fh):
                 r = {**r, "z_final": float(r["z_final"]), "decision_ms_p99": float(r["decision_ms_p99"])}
+                if rename and r["policy"] == old:
+                    r["policy"] = new
                 key = (r["system"], r["policy"], r["instance"], r["seed"])
                 if key in runs and runs[key]["z_final"] != r["z_final"]:
                     raise SystemExit(f"paired_table: {key} has two different z_final in the inputs")
@@ -89,11 +96,13 @@ def table(rows: list[dict], reference: str, against: str | None) -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("results", type=Path, nargs="+", help="results.csv files of olsf bench")
+    parser.add_argument(
+        "results", nargs="+", help="results.csv files of olsf bench; FILE#OLD=NEW reads that file's policy OLD as NEW"
+    )
     parser.add_argument("--reference", default="csgh")
     parser.add_argument("--against", default=None, help="a second policy to compare with, run by run")
     args = parser.parse_args()
-    missing = [p for p in args.results if not p.is_file()]
+    missing = [p for p in args.results if not Path(p.partition("#")[0]).is_file()]
     if missing:
         print(f"paired_table: no such file: {', '.join(map(str, missing))}", file=sys.stderr)
         return 2

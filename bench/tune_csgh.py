@@ -34,26 +34,13 @@ from pathlib import Path
 from tqdm import tqdm
 
 from olsf.policies.csgh import csgh
-from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.csgh_params import CANDIDATES, TUNED, CSGHParams
 from olsf.simulator.instances import expand_names, generate
+from olsf.simulator.profiles import member_for
 from olsf.simulator.simulation import Simulation, Stall
 
 TRAIN_SETS = expand_names("L-2..L-14")
 SEED_BASE = 10_000
-
-#: parameter -> candidate values given its current value ``v`` (the current one is skipped)
-CANDIDATES = {
-    "beta": lambda v: [v / 2, v * 2],
-    "window": lambda v: [16, 64, 256, 1000],
-    "pool_weight": lambda v: [0.0, 0.25, 1.0, 2.0],
-    "transfer_bonus": lambda v: [0.0, 2.0, 4.0],
-    "return_utility": lambda v: [0.0, 1.0, 2.0],
-    "age_scale_s": lambda v: [v / 3, v * 3],
-    "priority_weight": lambda v: [0.0, 1.0],
-    "prefer_large": lambda v: [1.0 - v],
-    "hold_reserve": lambda v: [1, 3],  # 0 acts as 1 (a holding station keeps a place free)
-    "hold_share": lambda v: [0.0, 0.02, 0.15],
-}
 
 
 @dataclass(frozen=True)
@@ -72,24 +59,28 @@ class Args:
     """parallel processes"""
     out: str = "runs/tune_csgh"
     """output folder"""
+    profile: str = "default"
+    """order profile of the instances; family: one member of the profile family per seed"""
+    start: str = "v1"
+    """the search's starting point: v1 (CSGHParams(), as the shipped tuning ran) or tuned (the system's TUNED)"""
 
 
 #: the score of an episode that stalls: far above any that finishes, so the point is never taken
 STALLED = 100.0
 
 
-def episode(job: tuple[CSGHParams, str, str, int]) -> float:
-    params, name, system, seed = job
+def episode(job: tuple[CSGHParams, str, str, int, str]) -> float:
+    params, name, system, seed, profile = job
     try:
-        summary = Simulation(generate(name, system, seed), csgh(params), seed=seed).run()
+        summary = Simulation(generate(name, system, seed, member_for(profile, seed)), csgh(params), seed=seed).run()
     except Stall:
         return STALLED
     return summary["z_final"] / summary["lb_z"]
 
 
-def score(pool, points: list[CSGHParams], system: str, seeds: list[int], bar) -> list[float]:
+def score(pool, points: list[CSGHParams], system: str, seeds: list[int], bar, profile: str) -> list[float]:
     """Mean z_final / lb_z of each point over TRAIN_SETS x seeds; the largest sets go first."""
-    jobs = [(i, (p, n, system, s)) for i, p in enumerate(points) for n in reversed(TRAIN_SETS) for s in seeds]
+    jobs = [(i, (p, n, system, s, profile)) for i, p in enumerate(points) for n in reversed(TRAIN_SETS) for s in seeds]
     totals = [0.0] * len(points)
     for (i, _), ratio in zip(jobs, pool.map(episode, [job for _, job in jobs], chunksize=1)):
         totals[i] += ratio
@@ -104,13 +95,15 @@ def main() -> None:
     args = Args(**vars(parser.parse_args()))
     if args.system not in ("hai", "exotec"):
         parser.error(f"--system must be hai or exotec, not {args.system!r}")
+    if args.start not in ("v1", "tuned"):
+        parser.error(f"--start must be v1 or tuned, not {args.start!r}")
     started = time.perf_counter()
     search_seeds = list(range(SEED_BASE, SEED_BASE + args.seeds))
     check_seeds = list(range(SEED_BASE + args.seeds, SEED_BASE + args.seeds + args.check_seeds))
-    defaults = CSGHParams()
+    defaults = TUNED[args.system] if args.start == "tuned" else CSGHParams()
     rows: list[dict] = []
     with ProcessPoolExecutor(args.workers) as pool, tqdm(desc=f"tune {args.system}", unit="ep") as bar:
-        [best_score] = score(pool, [defaults], args.system, search_seeds, bar)
+        [best_score] = score(pool, [defaults], args.system, search_seeds, bar, args.profile)
         best = defaults
         rows.append({"pass": 0, "changed": "", **asdict(best), "score": best_score, "taken": True})
         for n in range(1, args.passes + 1):
@@ -118,14 +111,14 @@ def main() -> None:
                 current = getattr(best, name)
                 points = [replace(best, **{name: v}) for v in values(current) if v != current]
                 bar.total = (bar.total or 0) + len(points) * len(TRAIN_SETS) * len(search_seeds)
-                scores = score(pool, points, args.system, search_seeds, bar)
+                scores = score(pool, points, args.system, search_seeds, bar, args.profile)
                 top = min(range(len(points)), key=lambda i: scores[i]) if points else None
                 for i, (p, s) in enumerate(zip(points, scores)):
                     taken = i == top and s < best_score - args.min_gain
                     rows.append({"pass": n, "changed": name, **asdict(p), "score": s, "taken": taken})
                 if top is not None and scores[top] < best_score - args.min_gain:
                     best, best_score = points[top], scores[top]
-        check = score(pool, [defaults, best], args.system, check_seeds, bar)
+        check = score(pool, [defaults, best], args.system, check_seeds, bar, args.profile)
     out = Path(args.out) / args.system
     out.mkdir(parents=True, exist_ok=True)
     with open(out / "search.csv", "w", newline="") as fh:
@@ -140,6 +133,7 @@ def main() -> None:
         "check_score": round(check[1], 5),
         "default_check_score": round(check[0], 5),
         "train_sets": TRAIN_SETS,
+        "profile": args.profile,
         "search_seeds": search_seeds,
         "check_seeds": check_seeds,
         "command": "python bench/tune_csgh.py " + " ".join(shlex.quote(a) for a in sys.argv[1:]),

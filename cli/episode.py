@@ -36,10 +36,11 @@ def simulate(
     trace_path: str | Path | None = None,
     time_limit_s: float | None = None,
     progress: bool = False,
+    channel: str | None = None,
 ) -> dict:
     sim = Simulation(
         instance,
-        make_policy(policy_name, PolicyOptions(time_limit_s=time_limit_s), system=instance.system),
+        make_policy(policy_name, PolicyOptions(time_limit_s=time_limit_s, channel=channel), system=instance.system),
         seed=seed,
         trace=trace_path is not None,
     )

@@ -13,9 +13,12 @@ import shlex
 import sys
 from pathlib import Path
 
+from olsf.cli import train_site
+from olsf.cli.options import UsageError
+from olsf.policies.learned import model_store
 from olsf.policies.learned.model_store import DEFAULT_STORE, ModelStoreError
-from olsf.policies.registry import REGISTRY, UnknownPolicy
-from olsf.simulator import instance_io, instances
+from olsf.policies.registry import ON_CHANNELS, REGISTRY, UnknownPolicy, check_name, make_policy
+from olsf.simulator import instance_io, instances, profiles
 from olsf.simulator.domain import SYSTEMS
 from olsf.simulator.feasibility import InfeasibleDecision
 from olsf.simulator.simulation import Stall
@@ -24,14 +27,12 @@ BAD_INPUT = 2
 RUN_FAILED = 1
 
 
-class UsageError(ValueError):
-    pass
-
-
 def _csv(text: str, known, what: str) -> list[str]:
     items = [x.strip() for x in text.split(",") if x.strip()]
     for item in items:
-        if item not in known:
+        if known is None:
+            check_name(item)  # a policy: the registry's rule, channels (bq-order@site) included
+        elif item not in known:
             raise UsageError(f"unknown {what} {item!r}; known: {', '.join(known)}")
     if not items:
         raise UsageError(f"no {what} given")
@@ -54,7 +55,7 @@ def _site(args):
             stations=args.stations,
             stock_csv=args.stock,
             layout=args.layout,
-            profile=_profile(args.profile),
+            profile=_member(args),
             seed=args.seed,
             name=args.site_name,
         )
@@ -62,10 +63,23 @@ def _site(args):
         raise UsageError(str(exc)) from None
 
 
+PROFILE_HELP = (
+    "order profile of the generated instances: default (every existing table), paper (calibrated to the paper's "
+    "R3 figures), family:SEED (one member of the profile family), holdout:SEED (the held-out corner: never "
+    "trained or tuned on); docs/simulator.md"
+)
+
+
+def _member(args) -> str:
+    """``--profile`` for one instance of ``--seed``: family / holdout alone draw the seed's member."""
+    return profiles.member_for(_profile(args.profile), args.seed)
+
+
 def _profile(name: str) -> str:
-    if name not in instances.PROFILES:
-        raise UsageError(f"--profile {name!r}: unknown order profile; known: {', '.join(instances.PROFILES)}")
-    return name
+    try:
+        return profiles.check_spec(name)
+    except ValueError as exc:
+        raise UsageError(f"--profile: {exc}") from None
 
 
 def cmd_instance(args) -> int:
@@ -77,14 +91,45 @@ def cmd_instance(args) -> int:
         for flag in ("stock", "robots", "stations"):
             if getattr(args, flag) is not None:
                 raise UsageError(f"--{flag} goes with --orders")
-        inst = instances.generate(args.name, args.system, args.seed, _profile(args.profile))
+        inst = instances.generate(args.name, args.system, args.seed, _member(args))
     instance_io.write(inst, args.out)
     print(
         f"wrote {args.out}: {inst.name} {inst.system} seed {inst.seed}: "
         f"{len(inst.skus)} SKUs, {len(inst.orders)} orders, "
         f"{len(inst.robots)} robots, {len(inst.layout.stations)} stations, {len(inst.totes)} totes"
     )
+    if args.describe:
+        _describe(inst, None if args.orders is not None else profiles.profile_named(_member(args)))
     return 0
+
+
+def _describe(inst, profile) -> None:
+    """The drawn profile's parameters, the instance's measured figures and R³'s tote moves per order."""
+    from olsf.simulator.instance_stats import measure
+    from olsf.simulator.simulation import Simulation
+
+    if profile is not None:
+        print(f"profile {profile.name} (version {profile.version}):")
+        for key, value in profile.describe().items():
+            if key not in ("name", "version"):
+                print(f"  {key:22s} {value}")
+    print("measured:")
+    for key, value in measure(inst).items():
+        print(f"  {key:22s} {value}")
+    summary = Simulation(inst, make_policy("r3"), seed=inst.seed).run()
+    print(f"  {'r3_tote_moves_per_order':22s} {summary['z_final'] / max(len(inst.orders), 1):.3f}")
+
+
+def _channel(args) -> str | None:
+    """``--channel``: a model-store channel for the learned policies (a site's own model)."""
+    if args.channel is None:
+        return None
+    if args.policy not in ON_CHANNELS:
+        raise UsageError(f"--channel goes with --policy {' or '.join(ON_CHANNELS)}, not {args.policy!r}")
+    try:
+        return model_store.check_channel(args.channel)
+    except model_store.ModelStoreError as exc:
+        raise UsageError(f"--channel: {exc}") from None
 
 
 def cmd_simulate(args) -> int:
@@ -94,13 +139,18 @@ def cmd_simulate(args) -> int:
         return _simulate_remote(args)
     if args.url is not None:
         raise UsageError("--url goes with --policy remote")
-    if args.policy not in REGISTRY:
-        raise UnknownPolicy(f"unknown policy {args.policy!r}; known: {', '.join(REGISTRY)}, remote")
-    inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=_profile(args.profile))
+    check_name(args.policy)
+    inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=_member(args))
     if args.time_limit is not None and args.time_limit <= 0:
         raise UsageError("--time-limit must be > 0 seconds")
     summary = simulate(
-        inst, args.policy, seed=args.seed, trace_path=args.trace, time_limit_s=args.time_limit, progress=args.progress
+        inst,
+        args.policy,
+        seed=args.seed,
+        trace_path=args.trace,
+        time_limit_s=args.time_limit,
+        progress=args.progress,
+        channel=_channel(args),
     )
     return _print_summary(summary, args)
 
@@ -119,7 +169,7 @@ def _simulate_remote(args) -> int:
         connect(args.url).close()
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=_profile(args.profile))
+    inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=_member(args))
     api_key = os.environ.get("OLSF_API_KEY") or None
     try:
         summary = simulate_remote(
@@ -148,7 +198,7 @@ def cmd_bench(args) -> int:
 
     names = instances.expand_names(args.instances)
     systems = _csv(args.systems, SYSTEMS, "system")
-    policies = _csv(args.policies, REGISTRY, "policy")
+    policies = _csv(args.policies, None, "policy")
     if args.seeds < 1:
         raise UsageError("--seeds must be >= 1")
     seeds = range(args.seed_base, args.seed_base + args.seeds)
@@ -364,6 +414,7 @@ def cmd_train_coordination(args) -> int:
 
 
 def cmd_expert(args) -> int:
+    from olsf.stages.solve import STAGES as STATIC_STAGES
     from olsf.training.expert import TRAIN_SEED_BASE, VAL_SEED_BASE, generate_experts
 
     if args.online:
@@ -377,6 +428,11 @@ def cmd_expert(args) -> int:
     if args.per_instance < 1 or args.time_limit <= 0:
         raise UsageError("--per-instance must be >= 1 and --time-limit > 0")
     val = args.per_instance // 3 if args.val_per_instance is None else args.val_per_instance
+    stages = tuple(filter(None, (s.strip() for s in args.stages.split(","))))
+    unknown = [s for s in stages if s not in STATIC_STAGES]
+    if unknown or not stages:
+        raise UsageError(f"--stages {args.stages!r}: known stages {', '.join(STATIC_STAGES)}")
+    _profile(args.profile)
     manifest = generate_experts(
         names,
         args.system,
@@ -385,6 +441,8 @@ def cmd_expert(args) -> int:
         Path(args.out or "runs/expert"),
         workers=args.workers or os.cpu_count() or 1,
         time_limit_s=args.time_limit,
+        profile=args.profile,
+        stages=stages,
     )
     for stage, splits in manifest["counts"].items():
         for split, c in splits.items():
@@ -445,10 +503,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--profile",
         default="default",
-        help="order profile of the generated instances: default (every existing table), paper (calibrated to "
-        "the paper's R3 figures; docs/simulator.md)",
+        help=PROFILE_HELP,
     )
     p.add_argument("--out", required=True, help="output JSON file")
+    p.add_argument(
+        "--describe",
+        action="store_true",
+        help="also print the profile's parameters, the instance's measured figures (mean lines, SKU "
+        "concentration, ...) and R3's tote moves per order (runs one R3 episode)",
+    )
     p.set_defaults(func=cmd_instance)
 
     p = sub.add_parser("simulate", help="run one episode and print its summary")
@@ -461,10 +524,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--profile",
         default="default",
-        help="order profile of the generated instances: default (every existing table), paper (calibrated to "
-        "the paper's R3 figures; docs/simulator.md)",
+        help=PROFILE_HELP,
     )
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.add_argument(
+        "--channel",
+        default=None,
+        help="with --policy bq or bq-order: the model-store channel (default current; a site's own "
+        "model: olsf train site --name NAME)",
+    )
     p.add_argument(
         "--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)"
     )
@@ -548,6 +616,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="validation instances per set, seeds from 20000 (default a third; --online: 2)",
     )
     p.add_argument("--time-limit", type=float, default=2.0, help="CP-SAT seconds per stage solve (default 2)")
+    p.add_argument(
+        "--stages", default="order,tote,robot", help="static stages to solve, comma list (default order,tote,robot)"
+    )
+    p.add_argument(
+        "--profile",
+        default="default",
+        help="order profile of the instances: a name (default, paper, family:SEED, ...), or family: one member "
+        "of the profile family per instance seed (docs/simulator.md)",
+    )
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     p.add_argument("--out", default=None, help="output folder (default runs/expert; --online: runs/online)")
     p.add_argument("--quiet", action="store_true", help="no progress bar (--online)")
@@ -582,6 +659,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoints", default="runs/train", help="checkpoint folder (default runs/train)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_imitate)
+    train_site.add_parser(train_sub)
 
     for trainer, what in (
         ("mappo", "fine-tune the stage heads together by PPO with a centralized GRU critic (MAPPO)"),
@@ -629,8 +707,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--profile",
         default="default",
-        help="order profile of the generated instances: default (every existing table), paper (calibrated to "
-        "the paper's R3 figures; docs/simulator.md)",
+        help=PROFILE_HELP,
     )
     p.add_argument("--seed-base", type=int, default=0, help="first seed (default 0; C-SGH was tuned on seeds >= 1000)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.instances import generate
+from olsf.simulator.profiles import member_for
 from olsf.simulator.simulation import Simulation
 
 COLUMNS = (
@@ -34,12 +35,14 @@ class Job:
     policy: str
     seed: int
     time_limit_s: float | None = None
-    profile: str = "default"  # the generator's order profile (simulator/instances.py)
+    profile: str = (
+        "default"  # the generator's order profile; family / holdout: a member per seed (simulator/profiles.py)
+    )
     trace: str | None = None  # write the run's trace here (olsf bench --replays)
 
 
 def run_job(job: Job) -> dict:
-    instance = generate(job.instance, job.system, job.seed, job.profile)
+    instance = generate(job.instance, job.system, job.seed, member_for(job.profile, job.seed))
     policy = make_policy(job.policy, PolicyOptions(time_limit_s=job.time_limit_s), system=job.system)
     t0 = time.perf_counter()
     sim = Simulation(instance, policy, seed=job.seed, trace=job.trace is not None)

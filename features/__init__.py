@@ -29,12 +29,17 @@ SUBPROBLEMS = {"order": OrderSubproblem, "tote": ToteSubproblem, "robot": RobotS
 N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "hold": hold.N_FEATURES, "robot": robot.N_FEATURES}
 K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "hold": hold.K_DEFAULT, "robot": robot.K_DEFAULT}
 COUPLING = {"order": order.COUPLING, "tote": tote.COUPLING, "hold": hold.COUPLING, "robot": robot.COUPLING}
+#: feature schema a head was trained on -> stage -> how many of today's columns it reads:
+#: each schema's rows are a prefix of the next one's (olsf-features/3 added the order
+#: stage's scale-free and profile columns), so a head of an older schema is still served
+READ_WIDTH = {SCHEMA_VERSION: N_FEATURES, "olsf-features/2": {**N_FEATURES, "order": order.V2_FEATURES}}
 
 __all__ = [
     "COUPLING",
     "K_DEFAULTS",
     "NO_ACTION",
     "N_FEATURES",
+    "READ_WIDTH",
     "SCHEMA_VERSION",
     "STAGES",
     "SUBPROBLEMS",

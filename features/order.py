@@ -28,9 +28,19 @@ CLOSE = "CLOSE"
 #: f4 log1p(orders in class), f5 popularity, f6 line position, f7 new - fewest new (all rows),
 #: f8 new - the order's fewest new over stations; station: f9 slots left, f10 bin size,
 #: f11 SKUs in the bin, f12 fill share, f13 log1p(stations in class); context c0 free slots
-#: now, c1 pressure (orders / capacity left), c2 log1p(orders left), c3 log1p(station classes)
-N_FEATURES = 18
+#: now, c1 pressure (orders / capacity left), c2 log1p(orders left), c3 log1p(station classes).
+#: Since olsf-features/3, scale-free columns after them (counts over the mean SKUs per order
+#: ``m`` of the orders in line, so that a head trained on small baskets reads large ones on
+#: the same scale): f18 skus / m, f19 new / m, f20 (new - fewest new) / m, f21 new / (SKUs in
+#: the bin + skus), f22 SKUs in the bin / (m x bin size); and the profile's context, what a
+#: policy can see of the orders in line and of the stock: c4 log(m), c5 the share of the
+#: lines on the fifth of their SKUs asked most, c6 repeat rate (1 - distinct SKUs / lines),
+#: c7 log1p(lines a tote covers: mean units per tote / mean units per line; 0 unknown).
+N_FEATURES = 27
 N_ORDER, N_STATION = 9, 5
+#: the olsf-features/2 columns, a prefix of these: a head trained on them still reads them
+V2_FEATURES = 18
+N_SCALE_FREE, N_PROFILE = 5, 4
 COUPLING = (1,)  # new SKUs: the tote demand this choice hands the next stage
 
 
@@ -43,10 +53,12 @@ class OrderSubproblem:
         bin_skus: dict[str, set[str]] | None = None,
         filled: dict[str, int] | None = None,
         close_allowed: bool = True,
+        lines_per_tote: float = 0.0,
     ):
         """``stations``: (id, capacities of its bins, current first), in id order;
         ``bin_skus`` / ``filled``: what the current bins already hold (online: the SKUs at
-        or bound for the station and its open orders' needs; the orders open there)."""
+        or bound for the station and its open orders' needs; the orders open there);
+        ``lines_per_tote``: mean units per tote over mean units per line (0: unknown)."""
         self.orders = list(orders)  # remaining, in line order
         self.skus = dict(orders)
         self.ids = [s for s, _ in stations]
@@ -55,13 +67,18 @@ class OrderSubproblem:
         self.bin_skus = {s: set((bin_skus or {}).get(s, ())) for s in self.ids}
         self.filled = {s: (filled or {}).get(s, 0) for s in self.ids}
         self.close_allowed = close_allowed
+        self.lines_per_tote = lines_per_tote
         self.placed: dict[str, tuple[str, int]] = {}  # order -> (station, bin index)
         self._class_of: dict[tuple, tuple] = {}
 
     @classmethod
     def from_input(cls, inp) -> OrderSubproblem:
         """From a static :class:`~olsf.stages.problems.OrderStageInput`: each station's waves as its bins."""
-        return cls(list(inp.orders), [(s, [slots] * inp.waves) for s, slots in inp.stations])
+        return cls(
+            list(inp.orders),
+            [(s, [slots] * inp.waves) for s, slots in inp.stations],
+            lines_per_tote=inp.lines_per_tote,
+        )
 
     def clone(self) -> OrderSubproblem:
         twin = copy.copy(self)
@@ -113,7 +130,16 @@ class OrderSubproblem:
         n = len(self.orders)
         stations = self.station_classes()
         capacity_left = self.capacity_left()
+        lines = sum(sku_orders.values())
+        m = lines / max(n, 1) or 1.0
+        top = sorted(sku_orders.values(), reverse=True)[: max(1, math.ceil(len(sku_orders) / 5))]
         context = [self.slots_left, min(1.0, n / max(capacity_left, 1)), math.log1p(n), math.log1p(len(stations))]
+        profile = [
+            math.log(m),
+            sum(top) / max(lines, 1),
+            1 - len(sku_orders) / max(lines, 1),
+            math.log1p(self.lines_per_tote),
+        ]
         station_rows = {}
         for members in stations:
             s = members[0]
@@ -152,8 +178,16 @@ class OrderSubproblem:
                 new - fewest,
                 new - best_new,
             ]
+            in_bin = len(self.bin_skus[st[0]])
+            scale_free = [
+                len(skus) / m,
+                new / m,
+                (new - fewest) / m,
+                new / max(in_bin + len(skus), 1),
+                in_bin / (m * station_rows[st[0]][1] or 1.0),
+            ]
             key = (members[0], st[0])
-            rows.append((1, order_part + station_rows[st[0]] + context))
+            rows.append((1, order_part + station_rows[st[0]] + context + scale_free + profile))
             keys.append(key)
             valid.append(True)
             for oid in members:
@@ -165,12 +199,15 @@ class OrderSubproblem:
                 if self.filled[s] == 0 or not self.has_later_bin(s):
                     continue
                 key = (CLOSE, s)
-                rows.append((2, [0.0] * N_ORDER + station_rows[s] + context))
+                in_bin = len(self.bin_skus[s])
+                scale_free = [0.0] * (N_SCALE_FREE - 1) + [in_bin / (m * station_rows[s][1] or 1.0)]
+                rows.append((2, [0.0] * N_ORDER + station_rows[s] + context + scale_free + profile))
                 keys.append(key)
                 valid.append(n <= capacity_left - self.slots_at(s))
                 for other in st:
                     self._class_of[(CLOSE, other)] = key
-        return build(rows, keys, valid, [0.0] * (N_ORDER + N_STATION) + context, False, cut)
+        no_action = [0.0] * (N_ORDER + N_STATION) + context + [0.0] * N_SCALE_FREE + profile
+        return build(rows, keys, valid, no_action, False, cut)
 
     def targets(self, obs: Observation, keys: list[tuple]) -> list[int]:
         """Rows holding any of the expert's equally good actions ((order, station) or (CLOSE, station))."""

@@ -48,3 +48,19 @@ Preset = CSGHParams | Mapping[str, CSGHParams]
 
 def for_system(preset: Preset, system: str) -> CSGHParams:
     return preset if isinstance(preset, CSGHParams) else preset[system]
+
+
+#: the coordinate searches' moves (bench/tune_csgh.py, olsf train site): parameter -> candidate
+#: values given its current value ``v`` (the current one is skipped)
+CANDIDATES = {
+    "beta": lambda v: [v / 2, v * 2],
+    "window": lambda v: [16, 64, 256, 1000],
+    "pool_weight": lambda v: [0.0, 0.25, 1.0, 2.0],
+    "transfer_bonus": lambda v: [0.0, 2.0, 4.0],
+    "return_utility": lambda v: [0.0, 1.0, 2.0],
+    "age_scale_s": lambda v: [v / 3, v * 3],
+    "priority_weight": lambda v: [0.0, 1.0],
+    "prefer_large": lambda v: [1.0 - v],
+    "hold_reserve": lambda v: [1, 3],  # 0 acts as 1 (a holding station keeps a place free)
+    "hold_share": lambda v: [0.0, 0.02, 0.15],
+}

@@ -9,10 +9,10 @@ heavy dependencies are imported only when asked for: ``cpsat-rh`` needs OR-Tools
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from olsf.policies.learned.model_store import DEFAULT_STORE
+from olsf.policies.learned.model_store import DEFAULT_STORE, ModelStoreError
 from olsf.simulator.domain import System
 from olsf.simulator.policy_protocol import Policy
 
@@ -25,6 +25,9 @@ class PolicyOptions:
     model_store: str | Path = DEFAULT_STORE
     #: onnxruntime intra-op threads per head session
     intra_op_threads: int = 1
+    #: the model-store channel ``bq`` and ``bq-order`` serve (None: ``current``, the shipped
+    #: generalist); a site's own model is a channel (``olsf train site --name NAME``)
+    channel: str | None = None
 
 
 def _r3(options: PolicyOptions, system: System | None) -> Policy:
@@ -42,7 +45,24 @@ def _g3(options: PolicyOptions, system: System | None) -> Policy:
 def _csgh(options: PolicyOptions, system: System | None) -> Policy:
     from olsf.policies.csgh import csgh
 
-    return csgh()
+    if options.channel in (None, "current"):
+        return csgh()
+    params = _site_params(options, system)
+    if params is None:
+        raise ModelStoreError(f"csgh@{options.channel}: no site C-SGH setting in that channel (olsf train site)")
+    return csgh(params, name=f"csgh@{options.channel}")
+
+
+def _site_params(options: PolicyOptions, system: System | None):
+    """The C-SGH setting a site channel was tuned to (``olsf train site``), None for a channel without one."""
+    from olsf.policies.csgh_params import CSGHParams
+    from olsf.policies.learned import model_store
+
+    if system is None:
+        raise ValueError(f"a policy on the channel {options.channel!r} needs the instance's system to load")
+    _, manifest = model_store.load(options.model_store, system, "order", channel=options.channel)
+    site = manifest.get("site")
+    return None if site is None else CSGHParams(**site["csgh_params"])
 
 
 def _csgh_v1(options: PolicyOptions, system: System | None) -> Policy:
@@ -63,7 +83,17 @@ def _cpsat_rh(options: PolicyOptions, system: System | None) -> Policy:
 def _bq(options: PolicyOptions, system: System | None) -> Policy:
     from olsf.policies.learned.bq import bq
 
-    return bq(system, store=options.model_store, intra_op_threads=options.intra_op_threads)
+    threads = options.intra_op_threads
+    return bq(system, store=options.model_store, intra_op_threads=threads, **_channel(options, "bq", system))
+
+
+def _channel(options: PolicyOptions, name: str, system: System | None) -> dict:
+    """The channel, the policy's name (``bq-order`` on ``current``, ``bq-order@site`` on a
+    channel) and, on a site's channel, the C-SGH setting it was tuned to."""
+    if options.channel in (None, "current"):
+        return {"channel": "current", "name": name}
+    site = _site_params(options, system) if system is not None else None
+    return {"channel": options.channel, "name": f"{name}@{options.channel}", "params": site}
 
 
 def _bq_order(options: PolicyOptions, system: System | None) -> Policy:
@@ -74,7 +104,7 @@ def _bq_order(options: PolicyOptions, system: System | None) -> Policy:
         store=options.model_store,
         intra_op_threads=options.intra_op_threads,
         stages=("order",),
-        name="bq-order",
+        **_channel(options, "bq-order", system),
     )
 
 
@@ -123,11 +153,29 @@ class UnknownPolicy(ValueError):
     pass
 
 
+#: the learned policies a model-store channel applies to (``bq-order@site``)
+ON_CHANNELS = ("bq", "bq-order", "csgh")
+
+
+def split_name(name: str) -> tuple[str, str | None]:
+    """``bq-order@site`` -> (``bq-order``, ``site``): a learned policy on a channel; a plain name has none."""
+    base, _, channel = name.partition("@")
+    return base, channel or None
+
+
 def check_name(name: str, *, where: str = "policy") -> None:
-    if name not in REGISTRY:
+    base, channel = split_name(name)
+    if base not in REGISTRY:
         raise UnknownPolicy(f"unknown {where} {name!r}; known: {', '.join(REGISTRY)}")
+    if channel is not None and base not in ON_CHANNELS:
+        raise UnknownPolicy(f"{where} {name!r}: only {', '.join(ON_CHANNELS)} take a model-store channel (@NAME)")
 
 
 def make_policy(name: str, options: PolicyOptions | None = None, *, system: System | None = None) -> Policy:
+    """The policy ``name`` (``bq-order@site``: on the model-store channel ``site``)."""
     check_name(name)
-    return REGISTRY[name](options or PolicyOptions(), system)
+    base, channel = split_name(name)
+    options = options or PolicyOptions()
+    if channel is not None:
+        options = replace(options, channel=channel)
+    return REGISTRY[base](options, system)

@@ -2,7 +2,8 @@
 
 Sizes (SKUs, orders, robots, stations, totes) are exactly those of Table 1. Everything
 else is drawn from ``np.random.default_rng([seed, set index, system index])`` within the
-ranges below, documented in docs/simulator.md:
+ranges below, documented in docs/simulator.md. What the orders and the stock look like is
+an order profile (``simulator/profiles.py``); the ranges below are the ``default`` one:
 
 * SKU popularity, ABC: 20% of SKUs (class A) carry 80% of the line weight, 30% (B) 15%,
   50% (C) 5%; uniform within a class; ranks shuffled.
@@ -24,7 +25,6 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,6 +41,7 @@ from olsf.simulator.domain import (
     System,
     Tote,
 )
+from olsf.simulator.profiles import OrderProfile, profile_named
 
 TABLE_1: tuple[InstanceSize, ...] = tuple(
     InstanceSize(name, skus, orders, robots, stations, totes, static=name.startswith("S"))
@@ -80,46 +81,9 @@ KNOWN = "S-1..S-9, L-1..L-15, L-15x4, XL"
 SIZES: dict[str, InstanceSize] = {s.name: s for s in TABLE_1 + SHIFT_SIZES}
 
 
-@dataclass(frozen=True)
-class OrderProfile:
-    """What the orders and the stock look like: a versioned part of the generator.
-
-    ``default`` is the profile every existing table was made on; ``paper`` is calibrated to
-    the paper's R³ tote moves (``bench/calibrate_profile.py``, BENCHMARKS.md)."""
-
-    name: str
-    version: int
-    abc_classes: tuple[tuple[float, float], ...]  # (share of SKUs, share of lines), A then B then C
-    mean_extra_lines: float  # lines per order: 1 + min(max_lines - 1, G), G geometric of this mean
-    max_lines: int
-    line_qty: tuple[int, int]  # units per line, uniform
-    tote_qty: tuple[int, int]  # units per tote, uniform
-    min_totes_per_sku: int = 2
-    priority_p: tuple[float, float, float] = (0.7, 0.2, 0.1)
-    # larger assortments, larger baskets: the mean lines per order times (SKUs / 60) ** this
-    lines_growth: float = 0.0
-    initial_order_share: float = 0.2  # L sets: orders present at t = 0
-    arrival_utilisation: float = 0.85  # L sets: the Poisson rate loads stations to this share of pick capacity
-
-
-DEFAULT_PROFILE = OrderProfile(
-    "default", 1, ((0.2, 0.80), (0.3, 0.15), (0.5, 0.05)), mean_extra_lines=2.0, max_lines=10, line_qty=(1, 3),
-    tote_qty=(10, 30),
-)  # fmt: skip
-PAPER_PROFILE = OrderProfile(
-    "paper", 1, ((0.2, 0.35), (0.3, 0.35), (0.5, 0.30)), mean_extra_lines=10.0, max_lines=40, line_qty=(1, 6),
-    tote_qty=(4, 12), lines_growth=0.22,
-)  # fmt: skip
-PROFILES: dict[str, OrderProfile] = {p.name: p for p in (DEFAULT_PROFILE, PAPER_PROFILE)}
 BAYS_PER_AISLE = 4
 SLOTS = {"S": (2, 4), "L": (4, 8)}
 BUFFER = {"S": (4, 6), "L": (6, 10)}
-
-
-def profile_named(name: str) -> OrderProfile:
-    if name not in PROFILES:
-        raise ValueError(f"unknown order profile {name!r}; known: {', '.join(PROFILES)}")
-    return PROFILES[name]
 
 
 class UnknownInstanceSet(ValueError):
@@ -155,8 +119,9 @@ def generate(name: str, system: System, seed: int, profile: str | OrderProfile =
     rng = np.random.default_rng([seed, (TABLE_1 + SHIFT_SIZES).index(size), SYSTEMS.index(system)])
     scale = "S" if size.static else "L"
 
-    skus = tuple(f"K{i:04d}" for i in range(size.skus))
-    weights = _abc_weights(size.skus, profile, rng)
+    n_skus = size.skus if profile.sku_scale == 1.0 else max(1, min(size.totes, round(size.skus * profile.sku_scale)))
+    skus = tuple(f"K{i:04d}" for i in range(n_skus))
+    weights = _popularity(n_skus, profile, rng)
     orders = _orders(size, skus, weights, profile, rng)
     layout = _layout(size, system, scale, rng)
     totes = _totes(size, skus, weights, orders, layout, profile, rng)
@@ -175,7 +140,11 @@ def generate(name: str, system: System, seed: int, profile: str | OrderProfile =
     )
 
 
-def _abc_weights(n: int, profile: OrderProfile, rng: np.random.Generator) -> np.ndarray:
+def _popularity(n: int, profile: OrderProfile, rng: np.random.Generator) -> np.ndarray:
+    if profile.popularity == "zipf":
+        weights = 1.0 / np.arange(1, n + 1) ** profile.zipf_s
+        rng.shuffle(weights)
+        return weights / weights.sum()
     weights = np.empty(n)
     start = 0
     classes = profile.abc_classes
@@ -192,7 +161,7 @@ def _orders(size: InstanceSize, skus, weights: np.ndarray, profile: OrderProfile
     arrivals = np.zeros(n)
     mean_extra = profile.mean_extra_lines
     if profile.lines_growth:
-        mean_extra = (1 + mean_extra) * (size.skus / 60) ** profile.lines_growth - 1
+        mean_extra = (1 + mean_extra) * (len(skus) / 60) ** profile.lines_growth - 1
     if not size.static:
         station_s_per_order = (1 + mean_extra) * (
             defaults.STATION_SPEC.t_present_s + np.mean(profile.line_qty) * defaults.STATION_SPEC.t_pick_unit_s
@@ -247,7 +216,7 @@ def _layout(size: InstanceSize, system: System, scale: str, rng: np.random.Gener
 
 
 def _totes(size, skus, weights, orders, layout: Layout, profile: OrderProfile, rng: np.random.Generator):
-    low = profile.min_totes_per_sku
+    low = min(profile.min_totes_per_sku, size.totes // len(skus))
     counts = low + rng.multinomial(size.totes - low * len(skus), weights)
     demand = dict.fromkeys(skus, 0)
     for order in orders:

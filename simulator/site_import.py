@@ -27,7 +27,8 @@ import numpy as np
 
 from olsf.simulator import defaults
 from olsf.simulator.domain import SYSTEMS, Instance, Layout, Order, OrderLine, System, Tote
-from olsf.simulator.instances import BUFFER, SLOTS, profile_named, robots_on_floor, station_row, storage_shape
+from olsf.simulator.instances import BUFFER, SLOTS, robots_on_floor, station_row, storage_shape
+from olsf.simulator.profiles import profile_named
 
 
 class SiteDataError(ValueError):

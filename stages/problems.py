@@ -89,6 +89,7 @@ class OrderStageInput:
     orders: tuple[tuple[str, frozenset[str]], ...]  # (order id, SKUs it needs), first in line first
     stations: tuple[tuple[str, int], ...]  # (station id, slots)
     waves: int
+    lines_per_tote: float = 0.0  # mean units per tote / mean units per line: context for a head, 0 unknown
 
     @property
     def bins(self) -> list[Bin]:
@@ -103,7 +104,23 @@ def order_stage_input(instance: Instance) -> OrderStageInput:
     stations = tuple((s.id, s.slots) for s in instance.layout.stations)
     per_round = sum(slots for _, slots in stations)
     waves = max(1, math.ceil(len(orders) / per_round))
-    return OrderStageInput(tuple((o.id, frozenset(line.sku for line in o.lines)) for o in orders), stations, waves)
+    return OrderStageInput(
+        tuple((o.id, frozenset(line.sku for line in o.lines)) for o in orders),
+        stations,
+        waves,
+        lines_per_tote(mean_tote_units(instance), [line for o in orders for line in o.lines]),
+    )
+
+
+def mean_tote_units(instance: Instance) -> float:
+    return sum(t.qty for t in instance.totes) / len(instance.totes) if instance.totes else 0.0
+
+
+def lines_per_tote(tote_units: float, lines) -> float:
+    """Mean units per tote over mean units per line: how many lines one tote serves (0 unknown)."""
+    if not lines or not tote_units:
+        return 0.0
+    return round(tote_units / (sum(line.qty for line in lines) / len(lines)), 4)
 
 
 def check_order(inp: OrderStageInput, assignment: dict[str, Bin]) -> None:

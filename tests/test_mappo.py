@@ -24,12 +24,12 @@ from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
 from olsf.policies.registry import PolicyOptions, make_policy  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
 from olsf.simulator.simulation import Simulation  # noqa: E402
-from olsf.training.imitation.export import onnx_bytes  # noqa: E402
+from olsf.training.imitation.export import head_from_onnx, onnx_bytes  # noqa: E402
 from olsf.training.imitation.network import PolicyHead, masked_log_probs  # noqa: E402
 from olsf.training.imitation.train import TrainConfig  # noqa: E402
 from olsf.training.imitation.train import train as imitate  # noqa: E402
 from olsf.training.mappo import ppo  # noqa: E402
-from olsf.training.mappo.actors import head_from_onnx, load_actors  # noqa: E402
+from olsf.training.mappo.actors import load_actors  # noqa: E402
 from olsf.training.mappo.rollout import Job, actor_weights, collect  # noqa: E402
 from olsf.training.mappo.train import CoordinationConfig, train  # noqa: E402
 

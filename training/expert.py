@@ -31,6 +31,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from olsf.simulator.instances import generate
+from olsf.simulator.profiles import member_for
 from olsf.stages.problems import OrderStageInput, RobotStageInput, RobotTask, StageTote, ToteStageInput
 from olsf.stages.solve import STAGES, run_method, stage_input
 
@@ -45,6 +46,7 @@ def input_json(inp) -> dict:
             "orders": [[o, sorted(k)] for o, k in inp.orders],
             "stations": [list(s) for s in inp.stations],
             "waves": inp.waves,
+            "lines_per_tote": inp.lines_per_tote,
         }
     if isinstance(inp, ToteStageInput):
         return {
@@ -65,7 +67,8 @@ def input_from_json(stage: str, data: dict):
     """The inverse of :func:`input_json`: a record's stage input as the solvers take it."""
     if stage == "order":
         orders = tuple((o, frozenset(k)) for o, k in data["orders"])
-        return OrderStageInput(orders, tuple((s, n) for s, n in data["stations"]), data["waves"])
+        stations = tuple((s, n) for s, n in data["stations"])
+        return OrderStageInput(orders, stations, data["waves"], data.get("lines_per_tote", 0.0))
     if stage == "tote":
         bins = tuple(((b[0], b[1]), tuple((sku, units) for sku, units in lines)) for b, lines in data["bins"])
         return ToteStageInput(bins, tuple(StageTote(t["id"], t["sku"], t["qty"], t["trip_s"]) for t in data["totes"]))
@@ -125,21 +128,27 @@ STEPS = {
 }
 
 
-def expert_job(job: tuple[str, str, int, str, float]) -> list[dict]:
-    name, system, seed, split, time_limit_s = job
-    instance = generate(name, system, seed)
+def expert_job(job: tuple[str, str, int, str, float, str, tuple[str, ...]]) -> list[dict]:
+    name, system, seed, split, time_limit_s, profile, stages = job
+    instance = generate(name, system, seed, member_for(profile, seed))
+    return expert_records(instance, stages, time_limit_s, profile=member_for(profile, seed), split=split)
+
+
+def expert_records(instance, stages: tuple[str, ...], time_limit_s: float, **meta) -> list[dict]:
+    """One record per stage of ``stages`` that the exact solver solved on ``instance``;
+    ``meta`` (profile, split) goes into each record."""
     records = []
-    for stage in STAGES:
+    for stage in stages:
         inp = stage_input(instance, stage)
         result = run_method(stage, "exact", inp, time_limit_s)
         if result.objective is None:
             continue
         records.append(
             {
-                "instance": name,
-                "system": system,
-                "seed": seed,
-                "split": split,
+                "instance": instance.name,
+                "system": instance.system,
+                "seed": instance.seed,
+                **meta,
                 "stage": stage,
                 "status": result.status,
                 "objective": result.objective,
@@ -162,13 +171,26 @@ def generate_experts(
     workers: int = 1,
     time_limit_s: float = 2.0,
     progress: bool = True,
+    profile: str = "default",
+    stages: tuple[str, ...] = STAGES,
 ) -> dict:
-    jobs = [(n, system, TRAIN_SEED_BASE + i, "train", time_limit_s) for n in names for i in range(per_instance)]
-    jobs += [(n, system, VAL_SEED_BASE + i, "val", time_limit_s) for n in names for i in range(val_per_instance)]
+    """Solve every stage of ``stages`` exactly on ``per_instance`` training and
+    ``val_per_instance`` validation instances of each set (disjoint seed ranges), drawn on
+    ``profile`` (``family``: one member of the profile family per seed)."""
+    jobs = [
+        (n, system, TRAIN_SEED_BASE + i, "train", time_limit_s, profile, stages)
+        for n in names
+        for i in range(per_instance)
+    ]
+    jobs += [
+        (n, system, VAL_SEED_BASE + i, "val", time_limit_s, profile, stages)
+        for n in names
+        for i in range(val_per_instance)
+    ]
     root = out / system
     files = {}
     with contextlib.ExitStack() as stack:
-        for stage in STAGES:
+        for stage in stages:
             (root / stage).mkdir(parents=True, exist_ok=True)
             for split in ("train", "val"):
                 files[stage, split] = stack.enter_context(gzip.open(root / stage / f"{split}.jsonl.gz", "wt"))
@@ -190,6 +212,8 @@ def generate_experts(
         "format": "olsf-expert/1",
         "system": system,
         "instance_sets": names,
+        "profile": profile if profile not in ("family", "holdout") else f"{profile}:SEED (one member per seed)",
+        "stages": list(stages),
         "train_seeds": [TRAIN_SEED_BASE, TRAIN_SEED_BASE + per_instance - 1] if per_instance else [],
         "val_seeds": [VAL_SEED_BASE, VAL_SEED_BASE + val_per_instance - 1] if val_per_instance else [],
         "time_limit_s": time_limit_s,

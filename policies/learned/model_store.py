@@ -3,7 +3,8 @@
 Each ``<system>/<stage>`` folder has a ``current`` file naming the version ``bq`` serves
 (the imitation-learned heads), and one file per coordination trainer (``mappo``,
 ``ippo``) naming the version its policy serves: a *channel* is such a pointer file. The
-manifest records the feature schema the model was trained on, the training data's
+manifest records the feature schema the model was trained on (an older schema whose rows
+are a prefix of today's is still served: ``olsf.features.READ_WIDTH``), the training data's
 manifest, the command, the metrics and the sha256 of ``model.onnx``; a model whose schema
 or checksum does not match refuses to load, with a message that says which.
 """
@@ -13,9 +14,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 from pathlib import Path
 
-from olsf.features import SCHEMA_VERSION, STAGES
+from olsf.features import READ_WIDTH, SCHEMA_VERSION, STAGES
 
 MANIFEST_FORMAT = "olsf-model/1"
 #: ``OLSF_MODEL_STORE`` moves it (a deployment's own models); by default the repository's.
@@ -36,18 +38,32 @@ def stage_dir(store: str | Path, system: str, stage: str) -> Path:
     return Path(store) / system / stage
 
 
+#: the channels of the shipped policies; a site's own model is a channel named by its user
 CHANNELS = ("current", "mappo", "ippo")
+CHANNEL_NAME = re.compile(r"[a-z][a-z0-9_-]{0,47}")
+
+
+def check_channel(channel: str) -> str:
+    """A channel is a pointer file beside the version folders: a lower-case name that no
+    version can take (versions are integers or ``<channel>-<n>``)."""
+    if not CHANNEL_NAME.fullmatch(channel) or re.search(r"-\d+$", channel):
+        raise ModelStoreError(
+            f"channel {channel!r}: a lower-case name of letters, digits, '-' and '_' (at most 48), "
+            "starting with a letter and not ending in -<digits>"
+        )
+    return channel
 
 
 def current_version(store: str | Path, system: str, stage: str, channel: str = "current") -> str:
-    if channel not in CHANNELS:
-        raise ModelStoreError(f"unknown channel {channel!r}; known: {', '.join(CHANNELS)}")
+    check_channel(channel)
     pointer = stage_dir(store, system, stage) / channel
     if not pointer.is_file():
         make = (
             f"olsf train imitate --stage {stage} --system {system}"
             if channel == "current"
             else f"olsf train {channel} --system {system}"
+            if channel in CHANNELS
+            else f"olsf train site --name {channel} --system {system} ..."
         )
         raise ModelStoreError(f"no {system}/{stage} model in {store} (missing {pointer}); train one with `{make}`")
     return pointer.read_text().strip()
@@ -55,8 +71,7 @@ def current_version(store: str | Path, system: str, stage: str, channel: str = "
 
 def channel_stages(store: str | Path, system: str, channel: str) -> tuple[str, ...]:
     """The stages whose ``channel`` pointer exists (a coordination run may train a subset)."""
-    if channel not in CHANNELS:
-        raise ModelStoreError(f"unknown channel {channel!r}; known: {', '.join(CHANNELS)}")
+    check_channel(channel)
     return tuple(s for s in STAGES if (Path(store) / system / s / channel).is_file())
 
 
@@ -80,10 +95,10 @@ def load(
         raise ModelStoreError(f"{system}/{stage} version {version!r}: {exc.filename} is missing") from None
     except json.JSONDecodeError as exc:
         raise ModelStoreError(f"{folder / 'manifest.json'}: not valid JSON ({exc})") from None
-    if manifest.get("feature_schema") != SCHEMA_VERSION:
+    if manifest.get("feature_schema") not in READ_WIDTH:
         raise ModelStoreError(
             f"{system}/{stage} version {version!r} was trained on feature schema "
-            f"{manifest.get('feature_schema')!r}, this code speaks {SCHEMA_VERSION!r}: retrain it"
+            f"{manifest.get('feature_schema')!r}, this code speaks {', '.join(READ_WIDTH)}: retrain it"
         )
     if manifest.get("sha256") != sha256(data):
         raise ModelStoreError(f"{folder / 'model.onnx'}: sha256 does not match its manifest (corrupted or replaced)")
@@ -100,6 +115,7 @@ def save(
     channel: str = "current",
 ) -> Path:
     """Write a new version and point ``channel`` at it; the version defaults to the next integer."""
+    check_channel(channel)
     root = stage_dir(store, system, stage)
     root.mkdir(parents=True, exist_ok=True)
     if version is None:

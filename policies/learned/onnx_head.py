@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import onnxruntime as ort
 
-from olsf.features import Observation
+from olsf.features import READ_WIDTH, Observation
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
 from olsf.simulator.policy_protocol import DeadlineExceeded
@@ -36,6 +36,8 @@ class OnnxHead:
         self.session = ort.InferenceSession(data, options, providers=["CPUExecutionProvider"])
         self.manifest = manifest
         self.k: int = manifest["k"]
+        # a head of an older feature schema reads the prefix of today's columns it was trained on
+        self.width: int = READ_WIDTH[manifest["feature_schema"]][manifest["stage"]]
         self._active: ort.RunOptions | None = None
         self._lock = threading.Lock()
 
@@ -64,7 +66,7 @@ class OnnxHead:
         demand's skip row while stored totes are left)."""
         valid = [np.flatnonzero(o.mask) for o in observations]
         cont, kind, mask = pad_rows(
-            [o.cont[v] for o, v in zip(observations, valid)],
+            [o.cont[v, : self.width] for o, v in zip(observations, valid)],
             [o.kind[v] for o, v in zip(observations, valid)],
             [np.ones(len(v), bool) for v in valid],
         )

@@ -27,11 +27,11 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from olsf.features import COUPLING, K_DEFAULTS, N_FEATURES
+from olsf.features import COUPLING, K_DEFAULTS, N_FEATURES, SCHEMA_VERSION
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
 from olsf.training.imitation import online
-from olsf.training.imitation.export import onnx_bytes
+from olsf.training.imitation.export import head_from_onnx, onnx_bytes
 from olsf.training.imitation.network import PolicyHead
 from olsf.training.imitation.replay import Samples, load_samples
 
@@ -56,6 +56,7 @@ class TrainConfig:
     threads: int = 2
     max_minutes: float = 30.0
     limit: int | None = None  # records per split (tests, quick looks)
+    init_channel: str | None = None  # warm start from this channel's head (its standardisation kept); None: fresh
 
 
 def batches(samples: Samples, size: int, rng: np.random.Generator | None):
@@ -117,7 +118,11 @@ def train(
     version: str | None = None,
     progress: bool = True,
     command: str = "",
+    channel: str = "current",
+    extra: dict | None = None,
 ) -> dict:
+    """Train ``cfg``'s head, export it and write it to ``store`` as ``version`` under
+    ``channel``; ``extra`` goes into its manifest (a site model's provenance)."""
     started = time.perf_counter()
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
@@ -138,10 +143,17 @@ def train(
     if not len(train_set) or not len(val_set):
         raise ValueError(f"no training samples in {data / cfg.stage}: run `olsf expert` first")
 
-    model = PolicyHead(N_FEATURES[cfg.stage])
-    mean, std = standardisation(train_set)
-    model.mean.copy_(torch.from_numpy(mean))
-    model.std.copy_(torch.from_numpy(std))
+    if cfg.init_channel is None:
+        model = PolicyHead(N_FEATURES[cfg.stage])
+        mean, std = standardisation(train_set)
+        model.mean.copy_(torch.from_numpy(mean))
+        model.std.copy_(torch.from_numpy(std))
+    else:  # adapt a trained head (a site's own model from the generalist): same features, same scale
+        data_bytes, init_manifest = model_store.load(store, cfg.system, cfg.stage, channel=cfg.init_channel)
+        if init_manifest["feature_schema"] != SCHEMA_VERSION:
+            schema = init_manifest["feature_schema"]
+            raise ValueError(f"the {cfg.init_channel!r} head speaks {schema}: retrain it on {SCHEMA_VERSION} first")
+        model = head_from_onnx(data_bytes, init_manifest["model"]).train()
     optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     steps_per_epoch = -(-len(train_set) // cfg.batch)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
@@ -197,8 +209,9 @@ def train(
         "metrics": {split: {key: round(v, 5) for key, v in m.items()} for split, m in final.items()},
         "history": history,
         "training_data": json.loads(data_manifest_path.read_text()) if data_manifest_path.exists() else None,
+        **(extra or {}),
     }
-    folder = model_store.save(store, cfg.system, cfg.stage, onnx_bytes(model), manifest, version)
+    folder = model_store.save(store, cfg.system, cfg.stage, onnx_bytes(model), manifest, version, channel)
     return {
         "folder": str(folder),
         **{key: manifest[key] for key in ("best_epoch", "epochs_run", "train_minutes", "samples", "replay", "metrics")},

@@ -1,0 +1,101 @@
+"""``olsf train site``: the split, the site generator, and the whole workflow on a tiny budget."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+pytest.importorskip("ortools")
+
+from olsf.cli.main import main
+from olsf.policies.learned import model_store
+from olsf.policies.registry import PolicyOptions, make_policy
+from olsf.simulator.instances import generate
+from olsf.simulator.site_import import build_site
+from olsf.training.site import SiteConfig, SiteGenerator, SiteHistoryError, split_history, train_site
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def example_site():
+    return build_site(
+        EXAMPLES / "orders.csv", system="hai", robots=6, stations=3, stock_csv=EXAMPLES / "stock.csv", name="ex"
+    )
+
+
+def test_the_split_keeps_the_last_fifth_out():
+    site = example_site()
+    fit, held = split_history(site, 0.2)
+    assert len(fit.orders) + len(held.orders) == len(site.orders) and len(held.orders) == round(0.2 * len(site.orders))
+    last_fit = max(o.arrival_s for o in fit.orders)
+    held_ids = {o.id for o in held.orders}
+    assert all(o.arrival_s >= last_fit for o in site.orders if o.id in held_ids)
+    assert min(o.arrival_s for o in held.orders) == 0.0  # its clock starts at its first order
+
+
+def test_a_history_too_short_to_split_says_so():
+    site = example_site()
+    short = replace(site, orders=site.orders[:12])
+    with pytest.raises(SiteHistoryError, match="12 orders"):
+        split_history(short, 0.2)
+
+
+def test_the_cli_refuses_a_short_history_with_exit_2(tmp_path, capsys):
+    rows = (EXAMPLES / "orders.csv").read_text().splitlines()
+    ids = []
+    kept = [rows[0]]
+    for row in rows[1:]:
+        oid = row.split(",")[0]
+        if oid not in ids:
+            ids.append(oid)
+        if len(ids) <= 10:
+            kept.append(row)
+    (tmp_path / "orders.csv").write_text("\n".join(kept) + "\n")
+    store = tmp_path / "store"
+    code = main(
+        ["train", "site", "--orders", str(tmp_path / "orders.csv"), "--system", "hai", "--robots", "4",
+         "--stations", "2", "--name", "tiny", "--store", str(store), "--out", str(tmp_path / "runs")]
+    )  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "olsf: error: the history has 10 orders" in err and "Traceback" not in err
+    assert not store.exists()
+
+
+def test_the_generator_resamples_the_fit_part_only():
+    fit, _ = split_history(example_site(), 0.2)
+    gen = SiteGenerator(fit)
+    baskets = {o.lines for o in fit.orders}
+    a = gen.shift(np.random.default_rng(3), 40, "a")
+    assert a == gen.shift(np.random.default_rng(3), 40, "a")
+    assert all(o.lines in baskets for o in a.orders)
+    arrivals = [o.arrival_s for o in a.orders]
+    assert arrivals == sorted(arrivals) and max(arrivals) < 3 * max(o.arrival_s for o in fit.orders)
+    static = gen.static(np.random.default_rng(4), "s")
+    assert all(o.arrival_s == 0 for o in static.orders) and 2 <= len(static.layout.stations) <= 3
+
+
+def test_the_workflow_writes_a_channel_that_serves(tmp_path):
+    store = tmp_path / "store"
+    shutil.copytree(model_store.DEFAULT_STORE, store)
+    site = generate("L-1", "hai", 4, "family:4")
+    cfg = SiteConfig(name="famsite", expert_instances=4, epochs=1, tune_shifts=1, replicates=2)
+    verdict = train_site(site, cfg, store=store, out=tmp_path / "runs")
+    assert set(verdict["rows"]) == {"csgh", "csgh@famsite", "bq-order", "bq-order@famsite"}
+    assert verdict["rows"]["csgh@famsite"]["ratio"] == 1.0
+    _, manifest = model_store.load(store, "hai", "order", channel="famsite")
+    assert manifest["site"]["orders"]["held_out"] == 10 and manifest["site"]["csgh_params"]
+    assert json.loads((tmp_path / "runs" / "famsite" / "verdict.json").read_text())["version"] == "famsite-1"
+    options = PolicyOptions(model_store=store)
+    assert make_policy("bq-order@famsite", options, system="hai").name == "bq-order@famsite"
+    assert make_policy("csgh@famsite", options, system="hai").name == "csgh@famsite"
+    # a second run of the same name is a new version of the channel, the first one kept
+    again = train_site(site, cfg, store=store, out=tmp_path / "runs")
+    assert again["version"] == "famsite-2"
+    assert again["rows"]["bq-order@famsite"]["tote_moves"] == verdict["rows"]["bq-order@famsite"]["tote_moves"]
