@@ -26,7 +26,7 @@ from olsf.features import STAGES as HEAD_STAGES
 from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.policies.learned.stage_solve import solve_bq
 from olsf.stages.solve import STAGES, run_method
-from olsf.training.expert import input_from_json, read_records
+from olsf.training.expert import read_records, record_input
 
 HEURISTICS = ("r3", "g3", "csgh")
 
@@ -57,7 +57,7 @@ def rows_for(
     rows = []
     records = list(read_records(data / system / stage / "val.jsonl.gz"))[:limit]
     for rec in tqdm(records, desc=f"{system}/{stage}", leave=False):
-        inp = input_from_json(stage, rec["input"])
+        inp = record_input(stage, rec)
         expert = primary(stage, rec["objective"])
         row = {
             "system": system,

@@ -101,12 +101,17 @@ def main() -> int:
     )
     parser.add_argument("--reference", default="csgh")
     parser.add_argument("--against", default=None, help="a second policy to compare with, run by run")
+    parser.add_argument("--policies", default=None, help="only these policies (comma list; default all)")
     args = parser.parse_args()
     missing = [p for p in args.results if not Path(p.partition("#")[0]).is_file()]
     if missing:
         print(f"paired_table: no such file: {', '.join(map(str, missing))}", file=sys.stderr)
         return 2
-    print(table(load(args.results), args.reference, args.against))
+    rows = load(args.results)
+    if args.policies:
+        keep = set(args.policies.split(",")) | {args.reference} | ({args.against} if args.against else set())
+        rows = [r for r in rows if r["policy"] in keep]
+    print(table(rows, args.reference, args.against))
     return 0
 
 

@@ -25,14 +25,21 @@ import gzip
 import json
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 from tqdm import tqdm
 
 from olsf.simulator.instances import generate
 from olsf.simulator.profiles import member_for
-from olsf.stages.problems import OrderStageInput, RobotStageInput, RobotTask, StageTote, ToteStageInput
+from olsf.stages.problems import (
+    OrderStageInput,
+    RobotStageInput,
+    RobotTask,
+    StageTote,
+    ToteStageInput,
+    order_stage_input,
+)
 from olsf.stages.solve import STAGES, run_method, stage_input
 
 TRAIN_SEED_BASE = 10_000
@@ -81,6 +88,16 @@ def input_from_json(stage: str, data: dict):
             tasks, tuple((r, tuple(p)) for r, p in data["robots"]), data["capacity"], data["v_floor_mps"]
         )
     raise ValueError(f"unknown stage {stage!r}")
+
+
+def record_input(stage: str, record: dict):
+    """A record's stage input; an order record made before olsf-features/3 (no
+    ``lines_per_tote``) gets it from its instance, regenerated from the record's set, seed and profile."""
+    inp = input_from_json(stage, record["input"])
+    if stage == "order" and "lines_per_tote" not in record["input"]:
+        instance = generate(record["instance"], record["system"], record["seed"], record.get("profile", "default"))
+        inp = replace(inp, lines_per_tote=order_stage_input(instance).lines_per_tote)
+    return inp
 
 
 def order_steps(inp: OrderStageInput, assignment: dict) -> list:

@@ -77,7 +77,7 @@ class SiteConfig:
     tune_shifts: int = 3
     """generated shifts that score each C-SGH setting"""
     replicates: int = 5
-    """copies of the held-out part (robots' start points drawn anew) that the evaluation pairs over"""
+    """copies of the held-out part (robots' start points drawn anew) that the evaluation pairs over (2 or more)"""
     seed: int = 0
     """seed of every draw and of the training"""
     threads: int = 1
@@ -244,11 +244,7 @@ def paired(z: dict[str, list[int]], against: str) -> dict[str, dict]:
     for policy, moves in z.items():
         ratios = [a / b for a, b in zip(moves, z[against])]
         mean = statistics.fmean(ratios)
-        half = (
-            float(stats.t.ppf(0.975, len(ratios) - 1)) * statistics.stdev(ratios) / math.sqrt(len(ratios))
-            if len(ratios) > 1
-            else float("nan")
-        )
+        half = float(stats.t.ppf(0.975, len(ratios) - 1)) * statistics.stdev(ratios) / math.sqrt(len(ratios))
         out[policy] = {
             "tote_moves": sum(moves),
             "ratio": round(mean, 4),
@@ -357,6 +353,10 @@ def train_site(
         "training": {k: trained[k] for k in ("best_epoch", "epochs_run", "samples", "metrics")},
         "command": command,
     }
+    manifest_path = Path(trained["folder"]) / "manifest.json"  # the channel's manifest holds the verdict too
+    manifest = json.loads(manifest_path.read_text())
+    manifest["site"]["verdict"] = {k: verdict[k] for k in ("held_out_orders", "against", "rows")}
+    manifest_path.write_text(json.dumps(manifest, indent=2) + "\n")
     (folder / "verdict.json").write_text(json.dumps(verdict, indent=2) + "\n")
     (folder / "verdict.md").write_text(verdict_table(rows, against) + "\n")
     return verdict

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from olsf.features import K_DEFAULTS, SUBPROBLEMS, order, robot
-from olsf.training.expert import input_from_json, read_records
+from olsf.training.expert import read_records, record_input
 
 
 @dataclass
@@ -43,7 +43,7 @@ def _expert_action(stage: str, step):
 
 
 def replay_record(stage: str, record: dict, k: int, out: Samples) -> None:
-    sub = SUBPROBLEMS[stage].from_input(input_from_json(stage, record["input"]))
+    sub = SUBPROBLEMS[stage].from_input(record_input(stage, record))
     steps = record["steps"]
     if stage == "robot":  # per-robot routes, rebuilt in the construction's time order
         steps = [[key, [key]] for key in robot.expert_in_time_order(sub, steps)]
