@@ -6,6 +6,11 @@ make a travel segment, a load start and the tote loaded a load, a tote arriving 
 station or stored an unload (one tote journey), opened orders from the decisions, an order
 done when its last unit is picked. The page reloads itself every few seconds, so it
 follows the shift as the WMS reports it.
+
+Every id and name on the page came from a client, so the page is served as
+``viewer/replay.py`` renders it (data as escaped JSON, text never markup) and with headers
+that keep it so: its Content-Security-Policy (nothing loads, only its own script runs, no
+framing), ``nosniff``, and no caching or referrer (the URL may carry the API key).
 """
 
 from __future__ import annotations
@@ -94,6 +99,18 @@ def live_trace(warehouse, entries) -> dict[str, Any]:
         "policy": warehouse.policies.primary_name,
     }
     return {"header": header, "events": out, "summary": {"z_final": moves}}
+
+
+def headers() -> dict[str, str]:
+    """The HTTP headers the page is served with."""
+    from olsf.viewer.replay import content_security_policy
+
+    return {
+        "Content-Security-Policy": content_security_policy() + "; frame-ancestors 'none'",
+        "X-Content-Type-Options": "nosniff",
+        "Cache-Control": "no-store",
+        "Referrer-Policy": "no-referrer",
+    }
 
 
 def page(warehouse, entries) -> str:

@@ -19,7 +19,7 @@ from fastapi.security import APIKeyHeader
 from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
 
-from olsf.service import schemas
+from olsf.service import live_view, schemas
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import ServiceError, Unauthenticated
 from olsf.service.prometheus import CONTENT_TYPE
@@ -272,7 +272,7 @@ def create_app(
         if api_key is not None and not (key_matches(x_api_key, api_key) or key_matches(key, api_key)):
             raise Unauthenticated("the view needs a valid X-API-Key header or ?key=")
         metrics.requests.labels(TRANSPORT, "view").inc()
-        return HTMLResponse(await to_thread.run_sync(service.view, warehouse_id))
+        return HTMLResponse(await to_thread.run_sync(service.view, warehouse_id), headers=live_view.headers())
 
     @app.get("/healthz")
     async def healthz():

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -30,6 +31,17 @@ window.addEventListener("load", () => {
   document.body.appendChild(pre);
 });
 </script>"""
+
+
+def _probed(html: str) -> str:
+    """The page with the probe around its script, and without its Content-Security-Policy
+    meta tag (the policy allows the page's own script only, so it would refuse the probe)."""
+    html = re.sub(r'<meta http-equiv="Content-Security-Policy"[^>]*>', "", html, count=1)
+    return html.replace("<head>", "<head>" + PROBE_HEAD, 1).replace("</body>", PROBE_TAIL + "</body>", 1)
+
+
+def _data(html: str) -> list:
+    return json.loads(html.split('<script type="application/json" id="replay-data">', 1)[1].split("</script>", 1)[0])
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +89,7 @@ def test_the_page_runs_in_a_real_browser(traces, tmp_path, which):
     assert main(["view", *(str(traces / w) for w in which), "--out", str(page)]) == 0
     probed = tmp_path / "probed.html"
     html = page.read_text()
-    probed.write_text(html.replace("<head>", "<head>" + PROBE_HEAD, 1).replace("</body>", PROBE_TAIL + "</body>", 1))
+    probed.write_text(_probed(html))
     r = _browser(probed, "--virtual-time-budget=5000", "--dump-dom")
     assert r.returncode == 0, r.stderr[-2000:]
     probe = json.loads(r.stdout.split('<pre id="probe">', 1)[1].split("</pre>", 1)[0].replace("&quot;", '"'))
@@ -128,7 +140,7 @@ def test_the_live_view_of_a_served_warehouse_in_a_browser(tmp_path):
         assert e.value.code == 401
         html = urllib.request.urlopen(url + "?key=k3y", timeout=30).read().decode()
         assert 'http-equiv="refresh"' in html and "live (live)" in html
-        data = json.loads(html.split("const RUNS = ", 1)[1].split(";\n", 1)[0])[0]
+        data = _data(html)[0]
         logged = [e["type"] for entry in svc.service.store.tail("live", 0) for e in entry["events"]]
         # every journey the WMS reported (the events after the last assign never reach the service)
         assert len(data["moves"]) == logged.count("tote_arrived") + logged.count("tote_stored")
@@ -137,7 +149,88 @@ def test_the_live_view_of_a_served_warehouse_in_a_browser(tmp_path):
         if CHROMIUM is None:
             pytest.skip("Chromium is not installed: apt-get install chromium (the page itself was checked)")
         page = tmp_path / "live.html"
-        page.write_text(html.replace("<head>", "<head>" + PROBE_HEAD, 1).replace("</body>", PROBE_TAIL + "</body>", 1))
+        page.write_text(_probed(html))
         r = _browser(page, "--virtual-time-budget=3000", "--dump-dom")
         probe = json.loads(r.stdout.split('<pre id="probe">', 1)[1].split("</pre>", 1)[0].replace("&quot;", '"'))
         assert probe["errors"] == [] and probe["start"] != probe["middle"]
+
+
+#: a robot id that closes the page's script and opens one of its own, and an instance name
+#: that is markup with a handler: each would mark the document if it ran
+HOSTILE_ROBOT = "</script><script>document.documentElement.dataset.x='p'+'wned'</script>"
+HOSTILE_NAME = "<img src=x onerror=\"document.documentElement.dataset.y='p'+'wned'\"><b>bold</b>"
+
+
+def _hostile_instance():
+    from service_helpers import instance_json
+
+    data = instance_json("S-1")
+    data["name"] = HOSTILE_NAME
+    data["robots"][0]["id"] = HOSTILE_ROBOT
+    return data
+
+
+def test_the_live_view_renders_hostile_ids_as_text(tmp_path):
+    """A robot id with ``</script>`` and an instance name with markup, registered by anyone
+    who may register: the page carries them as data and shows them as text, under a
+    Content-Security-Policy that allows the page's own script and style only; in Chromium no
+    injected script runs and the page's own does."""
+    import urllib.request
+
+    from service_helpers import live_service
+
+    from olsf.service.settings import Settings
+
+    with live_service(Settings(policy="csgh", deadline_ms=30_000)) as svc:
+        body = json.dumps({"request_id": "r", "instance": _hostile_instance(), "order_book_closed": True}).encode()
+        put = urllib.request.Request(
+            f"{svc.rest_url}/v1/warehouses/evil", data=body, method="PUT", headers={"content-type": "application/json"}
+        )
+        assert urllib.request.urlopen(put, timeout=30).status == 200
+        url = f"{svc.rest_url}/v1/warehouses/evil/view"
+        with urllib.request.urlopen(url, timeout=30) as response:
+            headers, html = response.headers, response.read().decode()
+        csp = headers["Content-Security-Policy"]
+        assert "default-src 'none'" in csp and "script-src 'sha256-" in csp and "unsafe-inline" not in csp
+        assert headers["X-Content-Type-Options"] == "nosniff" and "no-store" in headers["Cache-Control"]
+        assert "</script><script>" not in html and "<img src=x" not in html  # carried as data, not markup
+        if CHROMIUM is None:
+            pytest.skip("Chromium is not installed: apt-get install chromium (the page itself was checked)")
+        r = subprocess.run(
+            [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage"]
+            + ["--virtual-time-budget=3000", "--dump-dom", url],
+            capture_output=True,
+            text=True,
+            timeout=180,
+            check=False,
+            env=dict(os.environ, HOME=str(tmp_path)),
+        )
+    assert r.returncode == 0, r.stderr[-2000:]
+    dom = r.stdout
+    assert "pwned" not in dom.replace("'p'+'wned'", "")  # no injected script or handler ran
+    assert "&lt;b&gt;bold&lt;/b&gt;" in dom and "<b>bold</b>" not in dom  # the page's script ran, the name is text
+
+
+def test_olsf_view_renders_hostile_ids_as_text(traces, tmp_path):
+    """``olsf view``'s file: the same data escaping, and the policy in a meta tag (a file has no headers)."""
+    trace = read_trace(traces / "csgh.jsonl")
+    header = trace["header"]
+    robot = header["instance"]["robots"][0]["id"]
+    header["instance"]["robots"][0]["id"] = HOSTILE_ROBOT
+    header["instance"]["name"] = HOSTILE_NAME
+    for e in trace["events"]:
+        if e.get("robot") == robot:
+            e["robot"] = HOSTILE_ROBOT
+    from olsf.viewer.replay import render
+
+    page = tmp_path / "hostile.html"
+    page.write_text(render([(trace, "<i>label</i>")]))
+    html = page.read_text()
+    assert "</script><script>" not in html and "<img src=x" not in html
+    assert '<meta http-equiv="Content-Security-Policy"' in html
+    if CHROMIUM is None:
+        pytest.skip("Chromium is not installed: apt-get install chromium (the page itself was checked)")
+    r = _browser(page, "--virtual-time-budget=3000", "--dump-dom")
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "pwned" not in r.stdout.replace("'p'+'wned'", "")
+    assert "&lt;b&gt;bold&lt;/b&gt;" in r.stdout and "&lt;i&gt;label&lt;/i&gt;" in r.stdout

@@ -174,10 +174,16 @@ def test_production_settings_refuse_unsafe():
 
 def test_metrics_exported(c):
     register(c)
-    c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"})
+    total_ms = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()["timing_ms"]["total"]
     c.post("/v1/warehouses/nope:assign", json={"request_id": "a1"})
     text = c.get("/metrics").text
-    assert 'olsf_assign_duration_seconds_bucket{le="0.05",policy="csgh",transport="rest"} 1.0' in text
+    # one assign observed, with its labels; the histogram's time covers the decision's own
+    # (no bucket is asserted: which one an assign lands in is the machine's speed, not the code's)
+    assert 'olsf_assign_duration_seconds_count{policy="csgh",transport="rest"} 1.0' in text
+    assert 'olsf_assign_duration_seconds_bucket{le="+Inf",policy="csgh",transport="rest"} 1.0' in text
+    observed = next(line for line in text.splitlines() if line.startswith("olsf_assign_duration_seconds_sum"))
+    observed = float(observed.split()[1])
+    assert observed >= total_ms / 1000.0 > 0
     assert 'le="0.0005"' in text and 'le="0.25"' in text
     assert 'olsf_requests_total{operation="assign",transport="rest"} 2.0' in text
     assert 'olsf_errors_total{code="not_found",transport="rest"} 1.0' in text

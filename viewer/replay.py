@@ -9,11 +9,21 @@ side on one clock, their charts on one axis.
 
 The page gets compact arrays computed here from the trace (``olsf-trace/1``,
 docs/simulator.md): robot segments, tote journeys, order opens and completions.
+
+Anything in a trace may be hostile (the service's live view draws what a WMS registered):
+the data goes into a JSON element of its own with ``<``, ``>`` and ``&`` escaped, so no id
+or name can close it, and the page's script puts text into the page, never markup. A
+Content-Security-Policy allows the page's own script and style only (by their hashes), so
+a script that did get in would not run.
 """
 
 from __future__ import annotations
 
+import base64
+import functools
+import hashlib
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -118,7 +128,30 @@ def write_replay(traces: list[str | Path], out: str | Path) -> Path:
     return out
 
 
+@functools.cache
+def content_security_policy() -> str:
+    """The page's policy: nothing loads, and only its own inline script and style run."""
+    page = PAGE.read_text()
+
+    def sha256(tag: str) -> str:
+        (body,) = re.findall(rf"<{tag}>(.*?)</{tag}>", page, flags=re.S)  # the one inline block of each
+        return "'sha256-" + base64.b64encode(hashlib.sha256(body.encode()).digest()).decode() + "'"
+
+    return (
+        f"default-src 'none'; script-src {sha256('script')}; style-src {sha256('style')}; "
+        "img-src 'none'; base-uri 'none'; form-action 'none'"
+    )
+
+
+def json_for_html(data: Any) -> str:
+    """JSON that cannot end the element it is in: ``<``, ``>`` and ``&`` as ``\\u`` escapes."""
+    text = json.dumps(data, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
 def render(traces: list[tuple[dict[str, Any], str]]) -> str:
     """The page for (trace, label) pairs, as ``read_trace`` gives a trace."""
     data = [replay_data(t, label) for t, label in traces]
-    return PAGE.read_text().replace("/*DATA*/null", json.dumps(data, separators=(",", ":")))
+    policy = f'<meta http-equiv="Content-Security-Policy" content="{content_security_policy()}">'
+    html = PAGE.read_text().replace("<head>", f"<head>\n{policy}", 1)
+    return html.replace("/*DATA*/null", json_for_html(data), 1)
