@@ -33,7 +33,7 @@ from olsf.service.fallback import (
 from olsf.service.live_state import LiveState, apply_decision, apply_event
 from olsf.service.prometheus import Metrics
 from olsf.service.snapshot import SnapshotError
-from olsf.service.state_store import Lost, Stale, Store, StoredWarehouse
+from olsf.service.state_store import Lost, RequestKey, Stale, Store, StoredWarehouse, new_generation
 from olsf.service.warehouse_log import Entry, Warehouse
 from olsf.service.watchdog import Watchdog
 from olsf.simulator import instance_io
@@ -54,9 +54,9 @@ def _keep_out_of_gc() -> None:
     gc.freeze()
 
 
-def _scoped(warehouse: Warehouse, request_id: str) -> str:
+def _scoped(warehouse: Warehouse, request_id: str) -> RequestKey:
     """A call's request_id within its warehouse's registration: a new registration starts afresh."""
-    return f"{request_id}@{warehouse.generation}"
+    return RequestKey(warehouse.generation, request_id)
 
 
 def _digest(request) -> str:
@@ -195,7 +195,7 @@ class DecisionService:
     def register(self, warehouse_id: str, request: schemas.RegisterRequest) -> schemas.RegisterResponse:
         digest = _digest(request)
         with self._registry_lock:
-            prior = self._prior(warehouse_id, request.request_id, digest)
+            prior = self._prior(warehouse_id, RequestKey(None, request.request_id), digest)
             if prior is not None:
                 return schemas.RegisterResponse.model_validate(prior)
             raw = request.instance.model_dump(mode="json")
@@ -206,7 +206,7 @@ class DecisionService:
             registration = {
                 "instance": instance_io.to_json(instance),
                 "order_book_closed": request.order_book_closed,
-                "generation": request.request_id,  # scopes the request_ids of this registration's calls
+                "generation": new_generation(),  # scopes the request_ids of this registration's calls
             }
             policies = build_policies(self.policy_factory, self.policy_name, instance)
             warehouse = Warehouse(
@@ -450,12 +450,12 @@ class DecisionService:
         finally:
             warehouse.lock.release()
 
-    def _prior(self, warehouse_id: str, request_id: str, digest: str) -> dict[str, Any] | None:
-        record = self.store.request(warehouse_id, request_id)
+    def _prior(self, warehouse_id: str, key: RequestKey, digest: str) -> dict[str, Any] | None:
+        record = self.store.request(warehouse_id, key)
         if record is None:
             return None
         if record["digest"] != digest:
-            raise Conflict(f"request_id {request_id!r} was used before with a different body", "request_id")
+            raise Conflict(f"request_id {key.request_id!r} was used before with a different body", "request_id")
         return record["response"]
 
     def _apply_events(self, warehouse: Warehouse, events: tuple[WmsEvent, ...]) -> None:

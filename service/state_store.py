@@ -1,10 +1,11 @@
 """Where the live state is kept: in the process (default, not durable) or in Redis.
 
 A store keeps what rebuilds every warehouse: its registration (instance, order-book flag
-and ``generation``, the request_id that registered it) and the ordered log of what changed
-it (event batches and applied decisions), plus the idempotency records (request_id -> body
-digest and first response). Each mutating request writes its log entry and its record in
-one transaction, so a retry after a crash finds either both or neither.
+and ``generation``, a random token drawn when it was registered, never the same twice) and
+the ordered log of what changed it (event batches and applied decisions), plus the
+idempotency records (a :class:`RequestKey` -> body digest and first response). Each
+mutating request writes its log entry and its record in one transaction, so a retry after
+a crash finds either both or neither.
 
 An append is *checked*: it lands only if the store still holds the registration the
 process decided on (same generation) and a log of the length the process holds. A store
@@ -21,12 +22,37 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from olsf.service.errors import Unavailable
+
+
+def new_generation() -> str:
+    """A registration's generation: random, so that a registration id used again (after its
+    record expired) starts a registration whose request ids no earlier record answers."""
+    return secrets.token_hex(16)
+
+
+@dataclass(frozen=True, slots=True)
+class RequestKey:
+    """Where a request's idempotency record is kept: a registration's own record has no
+    generation (it is looked up before one exists); every other call's is scoped to the
+    registration it was made under. Kept as parts, never joined by a character a request id
+    may hold, so two different (generation, request id) pairs never share a record."""
+
+    generation: str | None
+    request_id: str
+
+    def redis_suffix(self) -> str:
+        """The key's tail in Redis; the generation's length first makes it unambiguous."""
+        if self.generation is None:
+            return f"reg:{self.request_id}"
+        return f"gen:{len(self.generation)}:{self.generation}:{self.request_id}"
 
 
 class Lost(Exception):
@@ -66,7 +92,7 @@ class Store(Protocol):
         """Keep ``data`` as the snapshot of the first ``length`` entries if the registration is
         ``generation`` and the log is at least that long; False: it was not kept."""
 
-    def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None: ...
+    def request(self, warehouse_id: str, key: RequestKey) -> dict[str, Any] | None: ...
 
     def version(self, warehouse_id: str) -> tuple[str, int] | None:
         """(generation, log length) as the store holds them; None: no such warehouse."""
@@ -81,13 +107,14 @@ class Store(Protocol):
 
     def register(
         self, warehouse_id: str, registration: dict[str, Any], request_id: str, record: dict[str, Any]
-    ) -> None: ...
+    ) -> None:
+        """Replace the warehouse; the record is kept under ``RequestKey(None, request_id)``."""
 
     def append(
         self,
         warehouse_id: str,
         entry: dict[str, Any],
-        request_id: str,
+        key: RequestKey,
         record: dict[str, Any],
         *,
         generation: str,
@@ -106,10 +133,17 @@ class MemoryStore:
 
     durable = False
 
-    def __init__(self, ttl_s: float = 86_400, max_record_bytes: int = 256 * 2**20):
+    def __init__(
+        self,
+        ttl_s: float = 86_400,
+        max_record_bytes: int = 256 * 2**20,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         self._warehouses: dict[str, StoredWarehouse] = {}  # the whole log each; the snapshot beside it
         self._snapshots: dict[str, tuple[int, bytes]] = {}
-        self._requests: OrderedDict[tuple[str, str], tuple[float, str]] = OrderedDict()
+        self._requests: OrderedDict[tuple[str, RequestKey], tuple[float, str]] = OrderedDict()
+        self._clock = clock
         self._ttl_s = ttl_s
         self._max_bytes = max_record_bytes
         self.record_bytes = 0
@@ -138,19 +172,19 @@ class MemoryStore:
             self._snapshots[warehouse_id] = (length, data)
         return True
 
-    def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None:
-        hit = self._requests.get((warehouse_id, request_id))
-        if hit is None or hit[0] < time.monotonic():
+    def request(self, warehouse_id: str, key: RequestKey) -> dict[str, Any] | None:
+        hit = self._requests.get((warehouse_id, key))
+        if hit is None or hit[0] < self._clock():
             return None
         return json.loads(hit[1])
 
-    def _remember(self, warehouse_id: str, request_id: str, record: dict[str, Any]) -> None:
-        key, raw = (warehouse_id, request_id), _compact(record)
+    def _remember(self, warehouse_id: str, request_key: RequestKey, record: dict[str, Any]) -> None:
+        key, raw = (warehouse_id, request_key), _compact(record)
         if key in self._requests:
             self.record_bytes -= len(self._requests.pop(key)[1])
-        self._requests[key] = (time.monotonic() + self._ttl_s, raw)
+        now = self._clock()
+        self._requests[key] = (now + self._ttl_s, raw)
         self.record_bytes += len(raw)
-        now = time.monotonic()
         while self._requests and (self.record_bytes > self._max_bytes or next(iter(self._requests.values()))[0] < now):
             self.record_bytes -= len(self._requests.popitem(last=False)[1][1])
 
@@ -170,16 +204,16 @@ class MemoryStore:
     def register(self, warehouse_id, registration, request_id, record) -> None:
         self._warehouses[warehouse_id] = StoredWarehouse(warehouse_id, registration)
         self._snapshots.pop(warehouse_id, None)
-        self._remember(warehouse_id, request_id, record)
+        self._remember(warehouse_id, RequestKey(None, request_id), record)
 
-    def append(self, warehouse_id, entry, request_id, record, *, generation, length) -> None:
+    def append(self, warehouse_id, entry, key, record, *, generation, length) -> None:
         stored = self._warehouses.get(warehouse_id)
         if stored is None or stored.generation != generation:
             raise Lost(warehouse_id)
         if len(stored.log) != length:
             raise Stale(warehouse_id)
         stored.log.append(entry)
-        self._remember(warehouse_id, request_id, record)
+        self._remember(warehouse_id, key, record)
 
 
 #: the checked append, atomic in Redis: KEYS generation, log, record; ARGV generation, length, entry, record, ttl
@@ -216,7 +250,8 @@ class RedisStore:
     """Redis, with AOF persistence: ``{prefix}warehouses`` (a set of ids),
     ``{prefix}wh:{id}:registration``, ``{prefix}wh:{id}:generation``, ``{prefix}wh:{id}:log``
     (a list of JSON entries), ``{prefix}wh:{id}:snapshot`` (a hash: generation, length,
-    data) and ``{prefix}req:{id}:{request_id}`` (expiring records).
+    data) and the expiring records, ``{prefix}req:{id}:reg:{request_id}`` for a registration,
+    ``{prefix}req:{id}:gen:{len(generation)}:{generation}:{request_id}`` for the calls under it.
 
     ``durable`` is what Redis says of itself (``INFO persistence``: AOF on), read at every
     ``ping``; without AOF a restart loses the warehouses, and the checked append finds out.
@@ -292,8 +327,11 @@ class RedisStore:
         keys = [self._key(warehouse_id, what) for what in ("generation", "log", "snapshot")]
         return bool(self._call(lambda: self._snapshot(keys=keys, args=[generation, length, data])))
 
-    def request(self, warehouse_id: str, request_id: str) -> dict[str, Any] | None:
-        raw = self._call(lambda: self._r.get(f"{self._p}req:{warehouse_id}:{request_id}"))
+    def _request_key(self, warehouse_id: str, key: RequestKey) -> str:
+        return f"{self._p}req:{warehouse_id}:{key.redis_suffix()}"
+
+    def request(self, warehouse_id: str, key: RequestKey) -> dict[str, Any] | None:
+        raw = self._call(lambda: self._r.get(self._request_key(warehouse_id, key)))
         return None if raw is None else json.loads(raw)
 
     def version(self, warehouse_id: str) -> tuple[str, int] | None:
@@ -333,16 +371,16 @@ class RedisStore:
             pipe.delete(self._key(warehouse_id, "log"), self._key(warehouse_id, "snapshot"))
             pipe.set(self._key(warehouse_id, "registration"), _compact(registration))
             pipe.set(self._key(warehouse_id, "generation"), registration.get("generation", ""))
-            pipe.set(f"{self._p}req:{warehouse_id}:{request_id}", _compact(record), ex=self._ttl_s)
+            pipe.set(self._request_key(warehouse_id, RequestKey(None, request_id)), _compact(record), ex=self._ttl_s)
             pipe.execute()
 
         self._call(write)
 
-    def append(self, warehouse_id, entry, request_id, record, *, generation, length) -> None:
+    def append(self, warehouse_id, entry, key, record, *, generation, length) -> None:
         keys = [
             self._key(warehouse_id, "generation"),
             self._key(warehouse_id, "log"),
-            f"{self._p}req:{warehouse_id}:{request_id}",
+            self._request_key(warehouse_id, key),
         ]
         args = [generation, length, _compact(entry), _compact(record), self._ttl_s]
         result = self._call(lambda: self._append(keys=keys, args=args))

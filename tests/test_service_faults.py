@@ -15,7 +15,7 @@ from service_helpers import Driven, LiveService, client, register
 from olsf.policies.registry import make_policy
 from olsf.service.remote import RemotePolicy
 from olsf.service.settings import Settings
-from olsf.service.state_store import MemoryStore, RedisStore
+from olsf.service.state_store import MemoryStore, RedisStore, RequestKey
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
@@ -176,7 +176,9 @@ def test_idempotency_records_in_memory_are_bounded_by_size():
     for i in range(30):
         assert c.post("/v1/warehouses/w/events", json={"request_id": f"e{i}", "events": []}).status_code == 200
     assert 0 < store.record_bytes <= 5_000
-    assert store.request("w", "e29@r-reg") is not None and store.request("w", "e0@r-reg") is None  # oldest first
+    generation = store.load("w").generation
+    assert store.request("w", RequestKey(generation, "e29")) is not None  # the newest kept,
+    assert store.request("w", RequestKey(generation, "e0")) is None  # the oldest dropped first
 
 
 class LateCsgh:
@@ -293,3 +295,46 @@ def test_recovery_is_lazy_per_warehouse_and_health_answers_meanwhile():
     assert _summary(restarted, "b")["decisions"] == 1 and set(service.warehouses) == {"b"}  # b alone, on demand
     assert service.recover() == 2 and restarted.get("/readyz").status_code == 200
     assert _summary(restarted, "a")["decisions"] == 1
+
+
+def _store(kind, url, clock=None):
+    if kind == "memory":
+        return MemoryStore(clock=clock) if clock else MemoryStore()
+    redis.Redis.from_url(url).flushdb()
+    return RedisStore(url)
+
+
+@pytest.mark.parametrize("kind", ["memory", "redis"])
+def test_request_ids_with_at_signs_do_not_collide_across_registrations(kind, request):
+    """``a`` under the registration ``b@c`` and ``a@b`` under ``c`` were one key (``a@b@c``):
+    the second assign got the first registration's decision, never applied to this one."""
+    url = request.getfixturevalue("redis_url") if kind == "redis" else None
+    c = client(store=_store(kind, url))
+    register(c, "w", rid="b@c")
+    assert c.post("/v1/warehouses/w:assign", json={"request_id": "a"}).status_code == 200
+    register(c, "w", rid="c")  # a new shift
+    r = c.post("/v1/warehouses/w:assign", json={"request_id": "a@b"})
+    assert r.status_code == 200 and r.json()["epoch"] == 1
+    assert _summary(c, "w")["decisions"] == 1  # decided and applied here, not replayed
+
+
+@pytest.mark.parametrize("kind", ["memory", "redis"])
+def test_a_registration_id_reused_after_its_record_expired_replays_nothing(kind, request):
+    """A registration's record expires before the records of the calls made under it; the
+    same registration id again is a new registration, whose calls are new requests."""
+    url = request.getfixturevalue("redis_url") if kind == "redis" else None
+    now = [0.0]
+    store = _store(kind, url, clock=lambda: now[0])
+    c = client(store=store)
+    register(c, "w", rid="reg")
+    now[0] = 50_000.0  # (memory: a day's records; the registration's expires first)
+    assert c.post("/v1/warehouses/w:assign", json={"request_id": "a1"}).status_code == 200
+    now[0] = 90_000.0
+    if kind == "redis":  # the registration's record expired: gone, as Redis drops it
+        r = redis.Redis.from_url(url)
+        for key in r.keys("olsf:req:w:*"):
+            if "replaced" in r.get(key).decode():
+                r.delete(key)
+    assert register(c, "w", rid="reg").json()["replaced"] is True  # registered anew, not a retry
+    again = c.post("/v1/warehouses/w:assign", json={"request_id": "a1"})
+    assert again.status_code == 200 and _summary(c, "w")["decisions"] == 1  # decided and applied, not replayed

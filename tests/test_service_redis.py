@@ -8,7 +8,7 @@ from service_helpers import Driven, LiveService, Recording, client, register
 from olsf.policies.registry import make_policy
 from olsf.service.remote import RemotePolicy
 from olsf.service.settings import Settings
-from olsf.service.state_store import Lost, RedisStore, Stale
+from olsf.service.state_store import Lost, RedisStore, RequestKey, Stale
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
@@ -48,15 +48,21 @@ def test_restart_recovers_and_decides_the_same(redis_url):  # noqa: F811
 def test_redis_store_round_trip(redis_url):  # noqa: F811
     store = RedisStore(redis_url, prefix="t-roundtrip:")
     store.register("w", {"instance": {"x": 1}, "order_book_closed": False}, "r1", {"digest": "d", "response": {"a": 1}})
-    store.append("w", {"events": []}, "r2", {"digest": "e", "response": {"b": 2}}, generation="", length=0)
+    r2, r4 = RequestKey("", "r2"), RequestKey("", "r4")
+    store.append("w", {"events": []}, r2, {"digest": "e", "response": {"b": 2}}, generation="", length=0)
     with pytest.raises(Stale):  # the log is 1 long now: a process that holds 0 entries is behind
-        store.append("w", {"events": []}, "r4", {"digest": "g", "response": {}}, generation="", length=0)
+        store.append("w", {"events": []}, r4, {"digest": "g", "response": {}}, generation="", length=0)
     with pytest.raises(Lost):  # another registration than the one the process holds
-        store.append("w", {"events": []}, "r4", {"digest": "g", "response": {}}, generation="other", length=1)
-    assert store.request("w", "r4") is None
+        store.append("w", {"events": []}, r4, {"digest": "g", "response": {}}, generation="other", length=1)
+    assert store.request("w", r4) is None
     [w] = store.load_all()
     assert w.warehouse_id == "w" and w.log == [{"events": []}] and w.registration["order_book_closed"] is False
-    assert store.request("w", "r2") == {"digest": "e", "response": {"b": 2}} and store.request("w", "zz") is None
+    assert (
+        store.request("w", r2) == {"digest": "e", "response": {"b": 2}}
+        and store.request("w", RequestKey("", "zz")) is None
+    )
+    assert store.request("w", RequestKey(None, "r1")) == {"digest": "d", "response": {"a": 1}}  # the registration's
+    assert store.request("w", RequestKey(None, "r2")) is None and store.request("w", RequestKey("x", "r2")) is None
     store.register("w", {"instance": {"x": 2}, "order_book_closed": True}, "r3", {"digest": "f", "response": {}})
     assert store.load_all()[0].log == []  # a replaced warehouse starts a new log
 

@@ -152,7 +152,7 @@ def test_a_snapshot_that_would_run_code_is_refused_and_the_whole_log_replayed(ca
     register(c, "w", name="L-1")
     answers = [c.post("/v1/warehouses/w:assign", json={"request_id": f"a{i}", "now_s": 5.0 * i}) for i in range(5)]
     assert all(a.status_code == 200 for a in answers)
-    assert store.save_snapshot("w", pickle.dumps(Evil()), generation="r-reg", length=3)
+    assert store.save_snapshot("w", pickle.dumps(Evil()), generation=store.load("w").generation, length=3)
     restarted, _ = _client(Settings(policy="csgh", deadline_ms=30_000), store)
     summary = restarted.get("/v1/warehouses/w").json()
     assert summary["decisions"] == 5 and "replaying its whole log" in caplog.text
