@@ -3,6 +3,11 @@
 Requests become the same dicts REST receives and are validated by the same pydantic
 models; errors map to canonical codes, with the field in the message and in the
 ``olsf-field`` trailing metadata. Health (``grpc.health.v1``) and reflection are on.
+
+With an API key set, :class:`KeyFirst` (a server interceptor) answers a keyless mutating
+call UNAUTHENTICATED from its metadata alone, before its message is parsed, and no message
+larger than the request limit (``schemas.MAX_REQUEST_BYTES``) is taken in at all: nobody
+unauthenticated makes the service build a message.
 """
 
 from __future__ import annotations
@@ -39,18 +44,13 @@ CODES = {
 
 
 class DecisionServicer(pb_grpc.DecisionServiceServicer):
-    def __init__(self, service: DecisionService, api_key: str | None = None):
+    def __init__(self, service: DecisionService):
         self.service = service
         self.metrics = service.metrics
-        self.api_key = api_key
 
-    def _call(self, context, operation: str, request, fn, *, mutating: bool):
+    def _call(self, context, operation: str, request, fn):
         self.metrics.requests.labels(TRANSPORT, operation).inc()
         try:
-            if mutating and self.api_key is not None:
-                given = dict(context.invocation_metadata()).get("x-api-key", "")
-                if not hmac.compare_digest(given.encode(), self.api_key.encode()):
-                    raise _Abort("unauthenticated", "this call needs a valid x-api-key metadata entry", None)
             if isinstance(request, Undecodable):
                 raise _Abort("validation_error", f"the request is not a valid {request.message}: {request.error}", None)
             return fn()
@@ -74,12 +74,7 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             )
 
     def _abort(self, context, code: str, message: str, field: str | None):
-        self.metrics.errors.labels(TRANSPORT, code).inc()
-        if field:
-            context.set_trailing_metadata((("olsf-field", field), ("olsf-code", code)))
-        else:
-            context.set_trailing_metadata((("olsf-code", code),))
-        context.abort(CODES[code], message)
+        _abort(self.metrics, context, code, message, field)
 
     @staticmethod
     def _warehouse_id(msg) -> str:
@@ -94,7 +89,7 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             body = schemas.RegisterRequest.model_validate(protos.register_request(request))
             return protos.register_response(self.service.register(wid, body).model_dump(mode="json"))
 
-        return self._call(context, "register", request, run, mutating=True)
+        return self._call(context, "register", request, run)
 
     def ReportEvents(self, request, context):
         def run():
@@ -102,7 +97,7 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             body = schemas.EventsRequest.model_validate(protos.events_request(request))
             return protos.events_response(self.service.report(wid, body).model_dump(mode="json"))
 
-        return self._call(context, "events", request, run, mutating=True)
+        return self._call(context, "events", request, run)
 
     def Assign(self, request, context):
         def run():
@@ -114,14 +109,48 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             self.metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
             return out
 
-        return self._call(context, "assign", request, run, mutating=True)
+        return self._call(context, "assign", request, run)
 
     def GetWarehouse(self, request, context):
         def run():
             wid = self._warehouse_id(request)
             return protos.summary_response(self.service.summary(wid).model_dump(mode="json"))
 
-        return self._call(context, "summary", request, run, mutating=False)
+        return self._call(context, "summary", request, run)
+
+
+def _abort(metrics, context, code: str, message: str, field: str | None):
+    metrics.errors.labels(TRANSPORT, code).inc()
+    if field:
+        context.set_trailing_metadata((("olsf-field", field), ("olsf-code", code)))
+    else:
+        context.set_trailing_metadata((("olsf-code", code),))
+    context.abort(CODES[code], message)
+
+
+#: the calls that change a warehouse: with a key set, none is parsed without it
+MUTATING = frozenset(f"/{SERVICE_NAME}/{name}" for name in ("RegisterWarehouse", "ReportEvents", "Assign"))
+
+
+class KeyFirst(grpc.ServerInterceptor):
+    """With an API key set, a mutating call without it is answered UNAUTHENTICATED from its
+    metadata, by a handler that has no deserializer: its message is never parsed."""
+
+    def __init__(self, api_key: str, metrics):
+        self.api_key, self.metrics = api_key.encode(), metrics
+
+        def reject(raw: bytes, context):
+            _abort(self.metrics, context, "unauthenticated", "this call needs a valid x-api-key metadata entry", None)
+
+        self._reject = grpc.unary_unary_rpc_method_handler(reject)  # the request stays bytes
+
+    def intercept_service(self, continuation, handler_call_details):
+        if handler_call_details.method in MUTATING:
+            given = dict(handler_call_details.invocation_metadata or ()).get("x-api-key", "")
+            given = given.encode() if isinstance(given, str) else given
+            if not hmac.compare_digest(given, self.api_key):
+                return self._reject
+        return continuation(handler_call_details)
 
 
 class Undecodable:
@@ -171,20 +200,29 @@ class _Abort(Exception):
 _WAREHOUSE_ID = TypeAdapter(schemas.WarehouseId)
 
 
-def start_grpc(service: DecisionService, host: str, port: int, *, api_key: str | None = None, workers: int = 32):
+def start_grpc(
+    service: DecisionService,
+    host: str,
+    port: int,
+    *,
+    api_key: str | None = None,
+    workers: int = 32,
+    max_request_bytes: int = schemas.MAX_REQUEST_BYTES,
+):
     """Start the gRPC server; returns it and the port it listens on (``port=0``: a free one)."""
-    limit = 64 * 2**20  # as REST: an L-15 instance is about 0.6 MB
+    limit = max_request_bytes  # as REST's body limit; a larger message is refused before it is read in full
     server = grpc.server(
         futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"),
+        interceptors=[KeyFirst(api_key, service.metrics)] if api_key is not None else [],
         options=[
             ("grpc.max_receive_message_length", limit),
-            ("grpc.max_send_message_length", limit),
+            ("grpc.max_send_message_length", 64 * 2**20),
             # gRPC sets SO_REUSEPORT by default, so a second server on a taken port would start
             # and share it (the kernel spreading new connections over both): a port is one service's
             ("grpc.so_reuseport", 0),
         ],
     )
-    add_servicer(DecisionServicer(service, api_key), server)
+    add_servicer(DecisionServicer(service), server)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
     health_servicer.set("", health_pb2.HealthCheckResponse.SERVING)

@@ -26,7 +26,7 @@ from olsf.service.prometheus import CONTENT_TYPE
 
 log = logging.getLogger("olsf.service")
 TRANSPORT = "rest"
-MAX_BODY_BYTES = 64 * 2**20  # an L-15 instance is about 0.6 MB
+MAX_BODY_BYTES = schemas.MAX_REQUEST_BYTES
 ERRORS = {
     400: {"model": schemas.ErrorBody, "description": "the body cannot be read (say, not UTF-8)"},
     401: {"model": schemas.ErrorBody, "description": "an API key is set and the call lacks it"},

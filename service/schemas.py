@@ -12,6 +12,10 @@ from typing import Annotated, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
+#: the largest request either transport takes in (REST: 413 before it is parsed; gRPC:
+#: RESOURCE_EXHAUSTED before it is read in full). The largest generated instance (XL, 60,000
+#: totes and 20,000 orders) is 7.0 MB as JSON, an L-15 0.4 MB. ``OLSF_MAX_REQUEST_BYTES``.
+MAX_REQUEST_BYTES = 8 * 2**20
 MAX_ENTITIES = 200_000  # totes, orders, ... in one instance
 MAX_EVENTS = 20_000  # events in one request
 MAX_T_S = 1e9  # about 30 years of seconds

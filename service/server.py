@@ -168,7 +168,12 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     threading.Thread(target=service.recover, name="olsf-recovery", daemon=True).start()
     grpc_port = settings.grpc_port + worker if worker and settings.grpc_port else settings.grpc_port
     grpc_server, grpc_port = start_grpc(
-        service, settings.host, grpc_port, api_key=api_key(settings), workers=settings.grpc_workers
+        service,
+        settings.host,
+        grpc_port,
+        api_key=api_key(settings),
+        workers=settings.grpc_workers,
+        max_request_bytes=settings.max_request_bytes,
     )
     try:  # bound here, so that a taken port is an OSError (exit 1) and not uvicorn's own exit 3
         rest_socket = bind_socket(settings.host, settings.port) if rest_fd is None else socket.socket(fileno=rest_fd)
@@ -184,7 +189,7 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
         settings.policy,
     )
     config = uvicorn.Config(
-        create_app(service, api_key(settings)),
+        create_app(service, api_key(settings), max_body_bytes=settings.max_request_bytes),
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,

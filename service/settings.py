@@ -13,6 +13,7 @@ from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from olsf.policies.learned.model_store import DEFAULT_STORE
+from olsf.service.schemas import MAX_REQUEST_BYTES
 
 
 class Settings(BaseSettings):
@@ -43,6 +44,12 @@ class Settings(BaseSettings):
     idempotency_ttl_s: int = Field(86_400, ge=60, description="how long a request_id is remembered")
     concurrent_decisions: int = Field(1, ge=1, le=64, description="decisions run at once in the process (others queue)")
     grpc_workers: int = Field(32, ge=1, le=1024)
+    max_request_bytes: int = Field(
+        MAX_REQUEST_BYTES,
+        ge=2**16,
+        le=2**30,
+        description="the largest request body (REST: 413) or message (gRPC: RESOURCE_EXHAUSTED) taken in",
+    )
     workers: int = Field(
         1, ge=1, le=64, description="service processes over one Redis, sharing the REST port (docs/service.md)"
     )
