@@ -12,6 +12,7 @@ run (start-up included).
 from __future__ import annotations
 
 import argparse
+import re
 import shutil
 import statistics
 import subprocess
@@ -45,7 +46,9 @@ def main() -> None:
     olsf(["simulate", args.instance, "--system", args.system, "--policy", args.policy, "--trace", str(trace), "--json"])
     olsf(["view", str(trace), "--out", str(page)])
     timed = where / "timed.html"
-    timed.write_text(page.read_text().replace("</body>", MARK + "</body>", 1))
+    # the page's Content-Security-Policy allows its own script only: the copy drops it for the mark
+    html = re.sub(r'<meta http-equiv="Content-Security-Policy"[^>]*>', "", page.read_text(), count=1)
+    timed.write_text(html.replace("</body>", MARK + "</body>", 1))
     opened, wall = [], []
     for _ in range(args.runs):
         t0 = time.perf_counter()

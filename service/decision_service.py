@@ -30,7 +30,7 @@ from olsf.service.fallback import (
     PolicyFactory,
     build_policies,
 )
-from olsf.service.live_state import LiveState, apply_decision, apply_event
+from olsf.service.live_state import LiveState, apply_decision, apply_event, check_ahead
 from olsf.service.prometheus import Metrics
 from olsf.service.snapshot import SnapshotError
 from olsf.service.state_store import Lost, RequestKey, Stale, Store, StoredWarehouse, new_generation
@@ -89,6 +89,7 @@ class DecisionService:
         self._unrecovered: set[str] = set()  # stored, not rebuilt yet (recovery under way)
         self._recovery_lock = threading.Lock()
         self._registry_lock = threading.Lock()
+        self._views: dict[str, Any] = {}  # warehouse -> its live view's trace so far (live_view.LiveTrace)
         self._watchdog = Watchdog()
         # Policies run under the GIL: decisions side by side only slow each other down, and a
         # policy that calls onnxruntime many times waits for the GIL after every call (a convoy
@@ -294,6 +295,7 @@ class DecisionService:
         if request.now_s is not None:
             if request.now_s < state.now:
                 raise Conflict(f"now_s {request.now_s:g} is before the warehouse's time {state.now:g} s", "now_s")
+            check_ahead(state, request.now_s, "now_s")
             state.now = request.now_s
         timing["events"] = time.perf_counter() - t
         budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
@@ -330,15 +332,29 @@ class DecisionService:
             self._release(warehouse)
 
     def view(self, warehouse_id: str) -> str:
-        """The live replay page of a warehouse (service/live_view.py)."""
-        from olsf.service.live_view import page
+        """The live replay page of a warehouse (service/live_view.py), built outside its lock:
+        the lock is held only to read where the log ends, and the page drawn from the log up
+        to there, each view turning only the entries since the one before."""
+        from olsf.service import live_view
 
         warehouse = self._locked(warehouse_id)
         try:
-            entries = [Entry.from_json(raw) for raw in self.store.tail(warehouse_id, 0)]  # memory holds the tail only
-            return page(warehouse, entries)
+            generation, length = warehouse.generation, warehouse.length
+            instance, policy = warehouse.instance, warehouse.policies.primary_name
         finally:
             self._release(warehouse)
+        with self._registry_lock:
+            trace = self._views.get(warehouse_id)
+            if trace is None or trace.generation != generation:
+                trace = self._views[warehouse_id] = live_view.LiveTrace(instance, policy, generation)
+        with trace.lock:  # one view of the warehouse builds at a time; decisions go on
+            if trace.length < length:
+                raw = self.store.tail(warehouse_id, trace.length)[: length - trace.length]
+                version = self.store.version(warehouse_id)
+                if version is None or version[0] != generation:  # registered again meanwhile: not this log
+                    raise Conflict(f"warehouse {warehouse_id!r} was registered again; reload the view", "warehouse_id")
+                trace.extend(raw)
+            return live_view.page(warehouse_id, trace)
 
     # ------------------------------------------------------------ deciding
 

@@ -48,9 +48,24 @@ class LiveState(WarehouseState):
 
 # ------------------------------------------------------------------ events
 
+#: how far ahead of the warehouse's time an event (or a decision's ``now_s``) may be: a day.
+#: Times are seconds since the shift began; a Unix time or milliseconds would move the clock
+#: past every later event, each of which would then be refused as back in time.
+MAX_AHEAD_S = 86_400.0
+
+
+def check_ahead(state: WarehouseState, t: float, field: str) -> None:
+    if t > state.now + MAX_AHEAD_S:
+        raise Invalid(
+            f"t={t:g} s is {t - state.now:g} s after the warehouse's time {state.now:g} s; a time may be at most "
+            f"{MAX_AHEAD_S:.0f} s ahead (seconds since the shift began, not a Unix time or milliseconds)",
+            field,
+        )
+
 
 def apply_event(state: LiveState, event: ev.WmsEvent, field: str) -> None:
     """Check one event against the state, then apply it; ``field`` names it in errors (``events[3]``)."""
+    check_ahead(state, event.t, f"{field}.t")
     if event.t < state.now:
         raise Conflict(
             f"event at t={event.t:g} s is before the warehouse's time {state.now:g} s; events come in time order",

@@ -5,7 +5,10 @@ records the replay page reads (``viewer/replay.py``): a robot's departure and it
 make a travel segment, a load start and the tote loaded a load, a tote arriving at a
 station or stored an unload (one tote journey), opened orders from the decisions, an order
 done when its last unit is picked. The page reloads itself every few seconds, so it
-follows the shift as the WMS reports it.
+follows the shift as the WMS reports it. The warehouse's lock is held only to read where
+its log ends: the entries are read from the store and the page built after it, and each
+view turns only the entries logged since the one before (:class:`LiveTrace`), so an open
+view holds up no decision.
 
 Every id and name on the page came from a client, so the page is served as
 ``viewer/replay.py`` renders it (data as escaped JSON, text never markup) and with headers
@@ -15,51 +18,67 @@ framing), ``nosniff``, and no caching or referrer (the URL may carry the API key
 
 from __future__ import annotations
 
+import threading
 from typing import Any
 
+from olsf.service.warehouse_log import Entry
 from olsf.simulator import events as ev
 from olsf.simulator import instance_io
+from olsf.simulator.domain import Instance
 
 REFRESH_S = 5
 
 
-def live_trace(warehouse, entries) -> dict[str, Any]:
-    """The warehouse's log (``entries``, all of it) as ``read_trace`` gives a trace: header, events, summary."""
-    instance = warehouse.instance
-    position = {r.id: (r.x_m, r.y_m) for r in instance.robots}
-    home = {t.id: t.loc for t in instance.totes}
-    remaining: dict[str, int] = {o.id: sum(line.qty for line in o.lines) for o in instance.orders}
-    departed: dict[str, tuple[float, tuple[float, float]]] = {}
-    loading: dict[str, float] = {}
-    out: list[dict[str, Any]] = []
-    moves = 0
+class LiveTrace:
+    """The trace records of one registration's log, built as the log grows: each view turns
+    only the entries logged since the one before. Built outside the warehouse's lock (its
+    own lock keeps two views of the warehouse from building it at once)."""
 
-    def arrive(robot: str, t: float) -> None:
-        if robot in departed:
-            t0, to = departed.pop(robot)
-            out.append(
+    def __init__(self, instance: Instance, policy: str, generation: str):
+        self.instance, self.policy, self.generation = instance, policy, generation
+        self.lock = threading.Lock()
+        self.length = 0  # log entries turned into records
+        self._position = {r.id: (r.x_m, r.y_m) for r in instance.robots}
+        self._home = {t.id: t.loc for t in instance.totes}
+        self._remaining: dict[str, int] = {o.id: sum(line.qty for line in o.lines) for o in instance.orders}
+        self._departed: dict[str, tuple[float, tuple[float, float]]] = {}
+        self._loading: dict[str, float] = {}
+        self._out: list[dict[str, Any]] = []
+        self._moves = 0
+
+    def _arrive(self, robot: str, t: float) -> None:
+        if robot in self._departed:
+            t0, to = self._departed.pop(robot)
+            self._out.append(
                 {
                     "type": "travel",
                     "robot": robot,
                     "t_start": t0,
                     "t_end": t,
-                    "from": list(position[robot]),
+                    "from": list(self._position[robot]),
                     "to": list(to),
                 }
             )
-            position[robot] = to
+            self._position[robot] = to
 
-    for entry in entries:
+    def extend(self, raw_entries: list[dict[str, Any]]) -> None:
+        """Turn the next stored log entries (JSON) into records."""
+        for raw in raw_entries:
+            self._add(Entry.from_json(raw))
+            self.length += 1
+
+    def _add(self, entry: Entry) -> None:
+        out, home, remaining, arrive = self._out, self._home, self._remaining, self._arrive
         for e in entry.events:
             match e:
                 case ev.OrderArrived(order=o):
                     remaining[o.id] = sum(line.qty for line in o.lines)
                 case ev.RobotDeparted(t=t, robot=r, to=to):
                     arrive(r, t)
-                    departed[r] = (t, (float(to[0]), float(to[1])))
+                    self._departed[r] = (t, (float(to[0]), float(to[1])))
                 case ev.LoadStarted(t=t, robot=r) | ev.RobotWaiting(t=t, robot=r):
                     arrive(r, t)
-                    loading.setdefault(r, t)
+                    self._loading.setdefault(r, t)
                 case ev.ToteLoaded(t=t, robot=r, tote=tote):
                     arrive(r, t)
                     out.append(
@@ -67,7 +86,7 @@ def live_trace(warehouse, entries) -> dict[str, Any]:
                             "type": "load",
                             "robot": r,
                             "tote": tote,
-                            "t_start": loading.pop(r, t),
+                            "t_start": self._loading.pop(r, t),
                             "t_end": t,
                             "loc": home.get(tote),
                         }
@@ -75,13 +94,13 @@ def live_trace(warehouse, entries) -> dict[str, Any]:
                 case ev.ToteArrived(t=t, robot=r, tote=tote, station=s):
                     arrive(r, t)
                     out.append({"type": "unload", "robot": r, "tote": tote, "t_start": t, "t_end": t, "station": s})
-                    moves += 1
+                    self._moves += 1
                 case ev.ToteStored(t=t, robot=r, tote=tote):
                     arrive(r, t)
                     out.append(
                         {"type": "unload", "robot": r, "tote": tote, "t_start": t, "t_end": t, "loc": home.get(tote)}
                     )
-                    moves += 1
+                    self._moves += 1
                 case ev.PickStarted(t=t, station=s, picks=picks):
                     for pick in picks:
                         remaining[pick.order] = remaining.get(pick.order, 0) - pick.qty
@@ -89,16 +108,15 @@ def live_trace(warehouse, entries) -> dict[str, Any]:
                             out.append({"type": "order_done", "t": t, "order": pick.order, "station": s})
                 case ev.RobotIdle(t=t, robot=r, at=at):
                     arrive(r, t)
-                    position[r] = (float(at[0]), float(at[1]))
+                    self._position[r] = (float(at[0]), float(at[1]))
         if entry.decision is not None:
             for o in entry.decision.open_orders:
                 out.append({"type": "order_open", "t": entry.now_s, "order": o.order, "station": o.station})
-    header = {
-        "format": "olsf-trace/1",
-        "instance": instance_io.to_json(instance),
-        "policy": warehouse.policies.primary_name,
-    }
-    return {"header": header, "events": out, "summary": {"z_final": moves}}
+
+    def trace(self) -> dict[str, Any]:
+        """The records so far as ``read_trace`` gives a trace: header, events, summary."""
+        header = {"format": "olsf-trace/1", "instance": instance_io.to_json(self.instance), "policy": self.policy}
+        return {"header": header, "events": list(self._out), "summary": {"z_final": self._moves}}
 
 
 def headers() -> dict[str, str]:
@@ -113,8 +131,8 @@ def headers() -> dict[str, str]:
     }
 
 
-def page(warehouse, entries) -> str:
+def page(warehouse_id: str, trace: LiveTrace) -> str:
     from olsf.viewer.replay import render
 
-    html = render([(live_trace(warehouse, entries), f"{warehouse.id} (live)")])
+    html = render([(trace.trace(), f"{warehouse_id} (live)")])
     return html.replace("<head>", f'<head>\n<meta http-equiv="refresh" content="{REFRESH_S}">', 1)

@@ -16,6 +16,7 @@ from fastapi import Depends, FastAPI, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.security import APIKeyHeader
+from pydantic import ValidationError
 from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
 
@@ -148,6 +149,20 @@ class BodyLimit:
         await response(scope, receive, send)
 
 
+def parse_body(model, raw: bytes):
+    """``raw`` validated as ``model``; its errors as FastAPI's own (the body's fields, located under ``body``)."""
+    try:
+        return model.model_validate_json(raw)
+    except ValidationError as exc:
+        raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in exc.errors()]) from None
+
+
+async def _parsed(request: Request, model):
+    """The request's body as ``model``, validated in a worker thread, off the event loop."""
+    raw = await request.body()
+    return await to_thread.run_sync(lambda: parse_body(model, raw))
+
+
 def create_app(
     service: DecisionService, api_key: str | None = None, *, max_body_bytes: int = MAX_BODY_BYTES
 ) -> FastAPI:
@@ -217,37 +232,77 @@ def create_app(
         log.exception("%s %s failed", request.method, request.url.path)
         return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
 
-    @app.put(WAREHOUSE, response_model=schemas.RegisterResponse, responses=ERRORS, dependencies=auth)
-    async def register(warehouse_id: WarehouseIdParam, body: schemas.RegisterRequest):
-        """Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far."""
-        metrics.requests.labels(TRANSPORT, "register").inc()
-        return await to_thread.run_sync(service.register, warehouse_id, body)
+    # The mutating operations read their body as bytes and validate it in a worker thread
+    # (``parse_body``), so a registration of megabytes does not hold the event loop and every
+    # other request with it. ``documented`` below gives the same operations to the OpenAPI
+    # document with their body models.
 
-    @app.post(
-        WAREHOUSE + "/events",
-        response_model=schemas.EventsResponse,
-        responses=ERRORS,
-        dependencies=auth,
-    )
-    async def report(warehouse_id: WarehouseIdParam, body: schemas.EventsRequest):
-        """Report what happened, in order; all or nothing."""
+    @app.put(WAREHOUSE, dependencies=auth, include_in_schema=False)
+    async def register(warehouse_id: WarehouseIdParam, request: Request):
+        metrics.requests.labels(TRANSPORT, "register").inc()
+        body = await _parsed(request, schemas.RegisterRequest)
+        return _json(await to_thread.run_sync(service.register, warehouse_id, body))
+
+    @app.post(WAREHOUSE + "/events", dependencies=auth, include_in_schema=False)
+    async def report(warehouse_id: WarehouseIdParam, request: Request):
         metrics.requests.labels(TRANSPORT, "events").inc()
+        body = await _parsed(request, schemas.EventsRequest)
         return _json(await to_thread.run_sync(service.report, warehouse_id, body))
 
-    @app.post(
-        WAREHOUSE + ":assign",
-        response_model=schemas.AssignResponse,
-        responses=ERRORS,
-        dependencies=auth,
-    )
-    async def assign(warehouse_id: WarehouseIdParam, body: schemas.AssignRequest):
-        """Apply the events given, then decide: orders to open, tote moves, robot plans."""
+    @app.post(WAREHOUSE + ":assign", dependencies=auth, include_in_schema=False)
+    async def assign(warehouse_id: WarehouseIdParam, request: Request):
         metrics.requests.labels(TRANSPORT, "assign").inc()
         t0 = time.perf_counter()
+        body = await _parsed(request, schemas.AssignRequest)
         response = await to_thread.run_sync(service.assign, warehouse_id, body)
         out = _json(response)
         metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
         return out
+
+    def documented(method: str, path: str, name: str, body_model, response_model, summary: str) -> None:
+        """The operation as the OpenAPI document gives it, its body as ``body_model``. Routes
+        match in the order they were added, so the route above answers every request; this one
+        (the same models, validated on the event loop) is never reached."""
+
+        async def endpoint(warehouse_id, body):
+            raise RuntimeError(f"{method} {path} is answered by the route added before this one")
+
+        endpoint.__annotations__ = {"warehouse_id": WarehouseIdParam, "body": body_model}
+        endpoint.__doc__ = summary
+        app.add_api_route(
+            path,
+            endpoint,
+            methods=[method],
+            name=name,
+            response_model=response_model,
+            responses=ERRORS,
+            dependencies=auth,
+        )
+
+    documented(
+        "PUT",
+        WAREHOUSE,
+        "register",
+        schemas.RegisterRequest,
+        schemas.RegisterResponse,
+        "Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far.",
+    )
+    documented(
+        "POST",
+        WAREHOUSE + "/events",
+        "report",
+        schemas.EventsRequest,
+        schemas.EventsResponse,
+        "Report what happened, in order; all or nothing.",
+    )
+    documented(
+        "POST",
+        WAREHOUSE + ":assign",
+        "assign",
+        schemas.AssignRequest,
+        schemas.AssignResponse,
+        "Apply the events given, then decide: orders to open, tote moves, robot plans.",
+    )
 
     @app.get(WAREHOUSE, response_model=schemas.WarehouseSummary, responses=READ_ERRORS)
     async def summary(warehouse_id: WarehouseIdParam):
