@@ -239,6 +239,16 @@ return 1
 """
 
 
+#: take a lease that is free or already ours (a release that never reached Redis, or a
+#: request that gave up while its command was still on its way): KEYS lease; ARGV token, ms
+LEASE_SCRIPT = """
+local held = redis.call('GET', KEYS[1])
+if held and held ~= ARGV[1] then return 0 end
+redis.call('SET', KEYS[1], ARGV[1], 'PX', tonumber(ARGV[2]))
+return 1
+"""
+
+
 #: release a lease only if it is still ours: KEYS lease; ARGV token
 RELEASE_SCRIPT = """
 if redis.call('GET', KEYS[1]) == ARGV[1] then return redis.call('DEL', KEYS[1]) end
@@ -275,6 +285,13 @@ class RedisStore:
         self._ttl_s = ttl_s
         self._append = self._r.register_script(APPEND_SCRIPT)
         self._release = self._r.register_script(RELEASE_SCRIPT)
+        self._lease = self._r.register_script(LEASE_SCRIPT)
+        # One token per process (per store): a request holds its warehouse's lock in the process
+        # before it takes the lease, so a lease with this token is never another request's that
+        # is still running; one left behind (its release lost with the connection, or its
+        # command run by a Redis that resumed after the request gave up) is taken over at once,
+        # instead of holding the warehouse until it expires.
+        self._token = os.urandom(8).hex()
         self._snapshot = self._r.register_script(SNAPSHOT_SCRIPT)
         self.durable = False
         self.lease_ms = lease_ms  # a process that dies holding a lease holds it this long at most
@@ -350,10 +367,9 @@ class RedisStore:
         return [json.loads(x) for x in raw]
 
     def lease(self, warehouse_id: str) -> object:
-        token = os.urandom(8).hex()
-        key = self._key(warehouse_id, "lease")
+        token, key = self._token, self._key(warehouse_id, "lease")
         waited, pause = 0.0, 0.0005
-        while not self._call(lambda: self._r.set(key, token, nx=True, px=self.lease_ms)):
+        while not self._call(lambda: self._lease(keys=[key], args=[token, self.lease_ms])):
             if waited > self.lease_wait_s:
                 raise Unavailable(f"warehouse {warehouse_id!r} is held by another service process; retry")
             time.sleep(pause)

@@ -13,6 +13,7 @@ from redis_fixture import redis_url, start_redis  # noqa: F401  (the fixture)
 from service_helpers import Driven, LiveService, client, register
 
 from olsf.policies.registry import make_policy
+from olsf.service.errors import Unavailable
 from olsf.service.remote import RemotePolicy
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore, RedisStore, RequestKey
@@ -338,3 +339,43 @@ def test_a_registration_id_reused_after_its_record_expired_replays_nothing(kind,
     assert register(c, "w", rid="reg").json()["replaced"] is True  # registered anew, not a retry
     again = c.post("/v1/warehouses/w:assign", json={"request_id": "a1"})
     assert again.status_code == 200 and _summary(c, "w")["decisions"] == 1  # decided and applied, not replayed
+
+
+def test_a_lease_this_process_left_behind_is_taken_over_at_once(redis_url):  # noqa: F811
+    """A request whose release never reached Redis (a reset connection) left the lease to
+    expire (10 s), and every request for the warehouse waited for it. The lease is this
+    process's: its next request takes it over; another process still waits for it."""
+    redis.Redis.from_url(redis_url).delete("olsf:wh:held:lease")
+    store = RedisStore(redis_url, lease_wait_s=0.5)
+    store.lease("held")  # and never released
+    token = store.lease("held")  # the same process: at once, not after the lease's 10 s
+    other = RedisStore(redis_url, lease_wait_s=0.2)  # another process
+    with pytest.raises(Unavailable, match="held by another service process"):
+        other.lease("held")
+    store.release("held", token)
+    other.release("held", other.lease("held"))
+
+
+def test_a_lease_queued_in_a_frozen_redis_does_not_prolong_the_outage(tmp_path):
+    """A Redis frozen (SIGSTOP) while a request asked for the lease: the request gave up
+    (503), and on resume Redis ran the queued command, holding the warehouse for a lease
+    nobody would release (the outage twice the freeze). Now the next request goes through."""
+    import signal
+
+    proc, url = start_redis(tmp_path)
+    try:
+        store = RedisStore(url, socket_timeout_s=0.5, lease_wait_s=1.0)
+        c = client(Settings(policy="csgh", deadline_ms=30_000), store=store)
+        register(c, "frozen")
+        proc.send_signal(signal.SIGSTOP)
+        try:
+            r = c.post("/v1/warehouses/frozen:assign", json={"request_id": "a1"})
+            assert r.status_code == 503  # Redis does not answer: nothing changed
+        finally:
+            proc.send_signal(signal.SIGCONT)
+        r = c.post("/v1/warehouses/frozen:assign", json={"request_id": "a1"})
+        assert r.status_code == 200, r.text
+        assert _summary(c, "frozen")["decisions"] == 1
+    finally:
+        proc.kill()
+        proc.wait()
