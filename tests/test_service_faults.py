@@ -4,6 +4,7 @@ and recovery after fallbacks; each case once failed (issue 12)."""
 
 from __future__ import annotations
 
+import hashlib
 import socket
 import threading
 
@@ -16,14 +17,18 @@ from olsf.policies.registry import make_policy
 from olsf.service.errors import Unavailable
 from olsf.service.remote import RemotePolicy
 from olsf.service.settings import Settings
-from olsf.service.state_store import MemoryStore, RedisStore, RequestKey
+from olsf.service.state_store import APPEND_SCRIPT, MemoryStore, RedisStore, RequestKey
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
+#: how the commit's script call looks on the wire (EVALSHA names the script by its SHA-1)
+COMMIT_CALL = hashlib.sha1(APPEND_SCRIPT.encode()).hexdigest().encode()
+
 
 class ReplyDropper:
-    """A TCP proxy to Redis that can swallow the reply to the next script call (EVALSHA)
-    and cut that connection, as a network that loses a reply does; ``down`` refuses all."""
+    """A TCP proxy to Redis that can swallow the reply to the next commit (the append
+    script's EVALSHA) and cut that connection, as a network that loses a reply does; ``down``
+    refuses all."""
 
     def __init__(self, target_port: int):
         self.target = ("127.0.0.1", target_port)
@@ -50,7 +55,7 @@ class ReplyDropper:
     def _pump_up(self, client, upstream, state):
         try:
             while data := client.recv(65536):
-                if b"EVALSHA" in data and self.drop_next_script_reply.is_set():
+                if COMMIT_CALL in data and self.drop_next_script_reply.is_set():
                     self.drop_next_script_reply.clear()
                     state["drop"] = True
                 upstream.sendall(data)
