@@ -171,15 +171,37 @@ class DecisionService:
         """Bring the copy level with the store (another process may have gone on): replay
         the log's tail, or reload on a new registration; NotFound if the store lost it."""
         version = self.store.version(warehouse.id)
+        held, lost = warehouse.length, False
         if version is not None and not warehouse.uncertain:
             generation, length = version
-            if generation == warehouse.generation and length >= warehouse.length:
-                held = warehouse.length
+            if generation == warehouse.generation and length >= held:
                 if length > held:
                     warehouse.replay_log(self.store.tail(warehouse.id, held), held)
                 return
+            lost = generation == warehouse.generation  # a shorter log of the same registration
         if not self._reload(warehouse):  # the store lost it: dropped from memory
             raise NotFound(f"the store no longer holds warehouse {warehouse.id!r}; register it again", "warehouse_id")
+        if lost:
+            raise self._lost_entries(warehouse, held)
+
+    def _lost_entries(self, warehouse: Warehouse, held: int) -> Conflict:
+        """The store's log of this registration is shorter than the one this process held (a
+        Redis restarted without its last writes): never taken up silently."""
+        n = held - warehouse.length
+        log.error(
+            "the store lost the last %d log entries of warehouse %r (it holds %d, this process held %d): "
+            "data was lost; the warehouse is now as the store holds it",
+            n,
+            warehouse.id,
+            warehouse.length,
+            held,
+        )
+        return Conflict(
+            f"the store lost the last {n} log entries of warehouse {warehouse.id!r} (a Redis restarted without its "
+            f"last writes): data was lost; the warehouse is now as the store holds it ({warehouse.length} entries, "
+            "GET it for the summary); report again what happened since, then retry",
+            "warehouse_id",
+        )
 
     def _discover(self, warehouse_id: str) -> bool:
         """A warehouse another process registered: rebuilt here from the store."""
@@ -494,12 +516,15 @@ class DecisionService:
                 warehouse.id, entry.to_json(), key, record, generation=warehouse.generation, length=warehouse.length
             )
         except (Lost, Stale) as exc:
+            held = warehouse.length
             if not self._reload(warehouse):
                 raise NotFound(
                     f"the store no longer holds warehouse {warehouse.id!r} (a Redis restarted without persistence "
                     "loses every warehouse); register it again",
                     "warehouse_id",
                 ) from None
+            if isinstance(exc, Stale) and warehouse.length < held:
+                raise self._lost_entries(warehouse, held) from None
             what = "registered again" if isinstance(exc, Lost) else "changed by another service process"
             raise Conflict(
                 f"warehouse {warehouse.id!r} was {what}; nothing was applied, retry", "warehouse_id"

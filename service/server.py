@@ -13,6 +13,7 @@ import threading
 import time
 
 from olsf.service.decision_service import DecisionService
+from olsf.service.errors import Unavailable
 from olsf.service.fallback import default_factory
 from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
@@ -26,6 +27,17 @@ def build_store(settings: Settings) -> Store:
         return RedisStore(settings.redis_url, ttl_s=settings.idempotency_ttl_s)
     log.warning("no OLSF_REDIS_URL: warehouses live in this process only and are lost when it stops (not durable)")
     return MemoryStore(ttl_s=settings.idempotency_ttl_s)
+
+
+def check_durable(settings: Settings, store: Store) -> None:
+    """In production the store must keep what it acknowledged: a Redis without AOF loses every
+    warehouse when it restarts (``store.durable`` is what Redis says of itself, read by ``ping``)."""
+    if settings.env == "production" and not store.durable:
+        raise Unavailable(
+            "OLSF_ENV=production needs a durable store: the Redis at OLSF_REDIS_URL runs without AOF "
+            "(INFO persistence: aof_enabled:0), so a restart would lose every warehouse; run it with "
+            "appendonly yes (as docker-compose.yml does), or set OLSF_ENV=dev"
+        )
 
 
 def build_service(
@@ -110,7 +122,9 @@ def supervise(settings: Settings) -> int:
     fails (the others are stopped); returns the exit code."""
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     check_policy(settings)
-    build_store(settings).ping()  # fails the start here, once, not in N workers
+    store = build_store(settings)
+    store.ping()  # fails the start here, once, not in N workers
+    check_durable(settings, store)
     try:
         rest_socket = bind_socket(settings.host, settings.port)
     except OSError as exc:
@@ -163,6 +177,7 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     check_policy(settings)
     service = build_service(settings, recover=False)
     service.store.ping()  # an unreachable store stops the start here (exit 1), not in the background
+    check_durable(settings, service.store)
     # recovery in the background: /healthz answers at once, /readyz once it is done, and a
     # request for a warehouse not yet rebuilt rebuilds that one first
     threading.Thread(target=service.recover, name="olsf-recovery", daemon=True).start()

@@ -222,3 +222,32 @@ def test_serve_with_two_workers_over_redis(redis_url):  # noqa: F811
         server.send_signal(signal.SIGTERM)
         _, err = server.communicate(timeout=60)
     assert server.returncode == 0 and "Traceback" not in err, err
+
+
+def test_production_refuses_a_redis_without_persistence(redis_url, tmp_path):  # noqa: F811
+    """``OLSF_ENV=production`` on a Redis without AOF started with no word: a restart of
+    that Redis loses every warehouse. It is refused at start (exit 1, naming the setting)."""
+    env = dict(
+        os.environ,
+        OLSF_ENV="production",
+        OLSF_API_KEY="k",
+        OLSF_REDIS_URL=redis_url,
+        OLSF_PORT=str(free_port()),
+        OLSF_GRPC_PORT=str(free_port()),
+        OLSF_POLICY="csgh",
+    )
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "olsf.cli", "serve"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=False,
+            env=env,
+            cwd=tmp_path,
+            preexec_fn=_nice,
+        )
+    except subprocess.TimeoutExpired:
+        raise AssertionError("olsf serve started in production on a Redis without persistence") from None
+    assert r.returncode == 1, r.stderr
+    assert "OLSF_ENV=production" in r.stderr and "appendonly" in r.stderr and "Traceback" not in r.stderr

@@ -384,3 +384,28 @@ def test_a_lease_queued_in_a_frozen_redis_does_not_prolong_the_outage(tmp_path):
     finally:
         proc.kill()
         proc.wait()
+
+
+@pytest.mark.parametrize("kind", ["memory", "redis"])
+def test_a_store_that_lost_the_last_entries_says_data_was_lost(kind, request, caplog):
+    """A Redis that restarted without its last writes (AOF fsync'ed once a second) holds a
+    shorter log of the same registration: the service took it up silently. Now the request
+    is a 409 that says the entries were lost, the log says so too, and the retry is decided
+    on the store's state."""
+    url = request.getfixturevalue("redis_url") if kind == "redis" else None
+    store = _store(kind, url)
+    c = client(store=store)
+    register(c, "w")
+    for i in range(3):
+        assert c.post("/v1/warehouses/w:assign", json={"request_id": f"a{i}", "now_s": float(i)}).status_code == 200
+    if kind == "redis":
+        redis.Redis.from_url(url).rpop("olsf:wh:w:log", 2)
+    else:
+        del store.load("w").log[1:]
+    r = c.post("/v1/warehouses/w:assign", json={"request_id": "a3", "now_s": 3.0})
+    assert r.status_code == 409, r.text
+    error = r.json()["error"]
+    assert error["field"] == "warehouse_id" and "lost" in error["message"] and "2 log entries" in error["message"]
+    assert "lost" in caplog.text and "'w'" in caplog.text
+    assert _summary(c, "w")["decisions"] == 1  # as the store holds it
+    assert c.post("/v1/warehouses/w:assign", json={"request_id": "a3", "now_s": 3.0}).status_code == 200
