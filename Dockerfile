@@ -13,6 +13,9 @@ COPY proto/ proto/
 COPY service/ service/
 COPY cli/ cli/
 COPY viewer/ viewer/
+# the served versions of the heads install as package data (pyproject's package-data), and
+# the service finds them beside its packages
+COPY model_store/ model_store/
 RUN python -m venv /opt/olsf \
  && /opt/olsf/bin/pip install --no-cache-dir --upgrade pip \
  && /opt/olsf/bin/pip install --no-cache-dir -c constraints.txt '.[serve]' \
@@ -22,14 +25,12 @@ FROM python:3.11-slim
 RUN useradd --create-home --uid 10001 olsf
 COPY --from=build /opt/olsf /opt/olsf
 WORKDIR /app
-COPY --chown=olsf:olsf model_store/ model_store/
 USER olsf
 ENV PATH=/opt/olsf/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     OLSF_HOST=0.0.0.0 \
     OLSF_PORT=8080 \
-    OLSF_GRPC_PORT=50051 \
-    OLSF_MODEL_STORE=/app/model_store
+    OLSF_GRPC_PORT=50051
 EXPOSE 8080 50051
 HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \
   CMD python -c "import urllib.request,sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:8080/healthz', timeout=2).status != 200)"

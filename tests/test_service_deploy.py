@@ -36,7 +36,8 @@ def test_dockerfile():
     assert text.startswith("#") and "FROM python:3.11-slim" in text
     assert re.search(r"^USER (?!root)\w+", text, re.MULTILINE)
     assert "HEALTHCHECK" in text and "/healthz" in text
-    assert "-c constraints.txt '.[serve]'" in text and "COPY --chown=olsf:olsf model_store/" in text
+    assert "-c constraints.txt '.[serve]'" in text and "COPY model_store/ model_store/" in text
+    assert "OLSF_MODEL_STORE" not in text  # the heads are the installed package's (tests/test_service_wheel.py)
     code = "\n".join(line for line in text.splitlines() if not line.startswith("#"))
     assert "torch" not in code.replace(
         '! /opt/olsf/bin/python -c "import torch"', ""
