@@ -323,8 +323,11 @@ class DecisionService:
         budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
         t = time.perf_counter()
         with self._deciding:
-            timing["queue"] = time.perf_counter() - t
-            decision, source, reason = self._decide(warehouse, t0 + budget_ms / 1000.0, timing)
+            # the deadline rule (docs/service.md): the budget is the decision's own, from here, once
+            # the warehouse and a decision slot are held; the waits for them are reported, not spent
+            started = time.perf_counter()
+            timing["queue"] = started - t
+            decision, source, reason = self._decide(warehouse, started + budget_ms / 1000.0, timing)
         t = time.perf_counter()
         try:
             apply_decision(state, decision, checked=source == "primary")  # _decide checked the primary's

@@ -181,3 +181,58 @@ def test_runaway_run_of_a_stage_model_is_terminated():
     register(c)
     body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()  # endless: returns only if stopped
     assert body["fallback_reason"] == "deadline" and body["policy"]["tote"] == "csgh-fallback"
+
+
+class Gated:
+    """C-SGH that, on its first call, waits for ``gate`` (holding the decision slot) and
+    records, at every call, how long it was given (deadline less now, seconds)."""
+
+    name = "gated-csgh"
+
+    def __init__(self, gate: threading.Event, entered: threading.Event, given: list):
+        from olsf.policies.registry import make_policy
+
+        self.inner, self.gate, self.entered, self.given = make_policy("csgh"), gate, entered, given
+
+    def reset(self, instance, seed):
+        self.inner.reset(instance, seed)
+
+    def decide(self, state, deadline=None):
+        self.given.append(None if deadline is None else deadline - time.monotonic())
+        if len(self.given) == 1:
+            self.entered.set()
+            self.gate.wait(30)
+        return self.inner.decide(state)
+
+
+def test_the_queue_for_a_decision_slot_does_not_spend_the_deadline():
+    """One rule (docs/service.md, "the deadline contract"): the budget is the decision's own,
+    counted once the request holds its warehouse and a decision slot; the waits before are
+    reported (``lock_wait``, ``queue``) and spend none of it. Five simultaneous decisions
+    queued for one slot: the last one's budget was gone before it ran, and C-SGH answered
+    past the deadline."""
+    gate, entered, given = threading.Event(), threading.Event(), []
+    c = client(
+        Settings(policy="csgh", deadline_ms=1000, concurrent_decisions=1),
+        policy_factory=lambda instance: Gated(gate, entered, given),
+    )
+    register(c, "first")
+    register(c, "second")
+    answers = {}
+    first = threading.Thread(
+        target=lambda: answers.update(first=c.post("/v1/warehouses/first:assign", json={"request_id": "a"}))
+    )
+    first.start()
+    assert entered.wait(30)  # the first decision holds the slot
+    second = threading.Thread(
+        target=lambda: answers.update(second=c.post("/v1/warehouses/second:assign", json={"request_id": "a"}))
+    )
+    second.start()
+    time.sleep(1.5)  # the second queues for longer than its whole budget (1 s)
+    gate.set()
+    first.join(30)
+    second.join(30)
+    body = answers["second"].json()
+    assert answers["second"].status_code == 200 and body["fallback_reason"] is None
+    assert body["timing_ms"]["queue"] >= 1000  # the wait is reported,
+    assert given[1] > 0.25  # and the policy got its share of the budget (half: a first decision) after it
