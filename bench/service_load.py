@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import os
 import shutil
 import socket
@@ -33,40 +32,15 @@ from pathlib import Path
 
 import numpy as np
 
-from olsf.policies.registry import make_policy
-from olsf.service.remote import WmsOutbox
+from olsf.service.remote import record_shift
 from olsf.simulator.instances import generate
-from olsf.simulator.simulation import Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-class _Enough(Exception):
-    pass
-
-
 def record(policy_name: str, instance_name: str, system: str, seed: int, limit: int) -> tuple[dict, list[dict]]:
     """A warehouse's registration and its first ``limit`` assign bodies, from an in-process run."""
-    instance = generate(instance_name, system, seed)
-    policy = make_policy(policy_name, system=system)
-    outbox = WmsOutbox(instance)
-    bodies: list[dict] = []
-
-    class Recorder:
-        name = policy.name
-
-        def reset(self, inst, s):
-            policy.reset(inst, s)
-
-        def decide(self, state, deadline=None):
-            if len(bodies) >= limit:
-                raise _Enough
-            bodies.append({"request_id": f"a{len(bodies)}", "events": outbox.take(), "now_s": state.now})
-            return policy.decide(state)
-
-    with contextlib.suppress(_Enough):  # enough recorded
-        Simulation(instance, Recorder(), seed=seed, observer=outbox.observe).run()
-    return outbox.registration("reg"), bodies
+    return record_shift(policy_name, generate(instance_name, system, seed), seed, limit)
 
 
 def _free_port() -> int:

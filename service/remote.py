@@ -12,6 +12,7 @@ the same request_id, so a retry never applies anything twice.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import http.client
 import json
@@ -241,3 +242,35 @@ def simulate_remote(
     )
     summary["warehouse_id"] = wid
     return summary
+
+
+class _Recorded(Exception):
+    pass
+
+
+def record_shift(policy_name: str, instance: Instance, seed: int, limit: int) -> tuple[dict[str, Any], list[dict]]:
+    """A shift as a WMS would send it: the registration and the first ``limit`` assign bodies
+    (the events since the last decision, and the decision's time), from an in-process run of
+    ``policy_name``. Replayed against a service with that policy and a deadline that leaves no
+    fallback, it is decided exactly as recorded (``bench/service_load.py``, ``locustfile.py``)."""
+    from olsf.policies.registry import make_policy
+
+    policy = make_policy(policy_name, system=instance.system)
+    outbox = WmsOutbox(instance)
+    bodies: list[dict[str, Any]] = []
+
+    class Recorder:
+        name = policy.name
+
+        def reset(self, inst, s):
+            policy.reset(inst, s)
+
+        def decide(self, state, deadline=None):
+            if len(bodies) >= limit:
+                raise _Recorded
+            bodies.append({"request_id": f"a{len(bodies)}", "events": outbox.take(), "now_s": state.now})
+            return policy.decide(state)
+
+    with contextlib.suppress(_Recorded):  # enough recorded
+        Simulation(instance, Recorder(), seed=seed, observer=outbox.observe).run()
+    return outbox.registration("reg"), bodies
