@@ -21,7 +21,7 @@ from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
 
 from olsf.service import live_view, schemas
-from olsf.service.decision_service import DecisionService
+from olsf.service.decision_service import DecisionService, collector_paused
 from olsf.service.errors import ServiceError, Unauthenticated
 from olsf.service.prometheus import CONTENT_TYPE
 
@@ -160,7 +160,12 @@ def parse_body(model, raw: bytes):
 async def _parsed(request: Request, model):
     """The request's body as ``model``, validated in a worker thread, off the event loop."""
     raw = await request.body()
-    return await to_thread.run_sync(lambda: parse_body(model, raw))
+
+    def parse():
+        with collector_paused():
+            return parse_body(model, raw)
+
+    return await to_thread.run_sync(parse)
 
 
 def create_app(

@@ -115,3 +115,24 @@ def test_the_live_view_is_built_outside_the_warehouse_lock(monkeypatch):
     monkeypatch.undo()
     fresh = TestClient(create_app(build_service(Settings(policy="csgh"), store=service.store)))
     assert fresh.get("/v1/warehouses/w1/view").text == r.text  # built in two steps, as from the whole log
+
+
+def test_a_large_request_is_dumped_and_hashed_in_pieces_as_a_whole():
+    """The registration's dump and idempotency digest, taken a piece at a time (no one call
+    holds the GIL for long), are those of one dump: a retry after an upgrade is still a retry."""
+    import hashlib
+
+    from olsf.service.decision_service import LONG_LIST, _digest, dump_in_pieces
+
+    body = {"request_id": "r", "instance": instance_json("L-15x4", orders=False), "order_book_closed": True}
+    request = schemas.RegisterRequest.model_validate(body)
+    assert len(request.instance.totes) > LONG_LIST  # the long lists are dumped in pieces
+    assert dump_in_pieces(request.instance) == request.instance.model_dump(mode="json")
+    events = [{"type": "order_book_closed", "t": 1.0}] * (LONG_LIST + 5)
+    for req in (request, schemas.AssignRequest.model_validate({"request_id": "a", "events": events, "now_s": 2})):
+        whole = {
+            "operation": type(req).__name__,
+            "body": req.model_dump(mode="json", exclude={"request_id"}, exclude_unset=True),
+        }
+        text = json.dumps(whole, sort_keys=True, separators=(",", ":"))
+        assert _digest(req) == hashlib.sha256(text.encode()).hexdigest()
