@@ -14,16 +14,11 @@ from __future__ import annotations
 
 import contextlib
 import gc
-import hashlib
-import json
 import logging
 import queue
 import threading
 import time
-from collections.abc import Iterator
 from typing import Any
-
-from pydantic import BaseModel
 
 from olsf.service import codec, schemas
 from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError, Unavailable
@@ -33,6 +28,8 @@ from olsf.service.fallback import (
     PolicyFactory,
     build_policies,
 )
+from olsf.service.large_requests import collector_paused, dump_in_pieces
+from olsf.service.large_requests import digest as request_digest
 from olsf.service.live_state import LiveState, apply_decision, apply_event, check_ahead
 from olsf.service.prometheus import Metrics
 from olsf.service.snapshot import SnapshotError
@@ -57,89 +54,9 @@ def _keep_out_of_gc() -> None:
     gc.freeze()
 
 
-_paused = 0  # requests being built with the cyclic collector paused
-_paused_lock = threading.Lock()
-_was_enabled = True
-
-
-@contextlib.contextmanager
-def collector_paused():
-    """No cyclic collection while a large request is parsed and built (a registration of
-    60,000 totes allocates millions of objects, and each full collection they set off held
-    the GIL, so every other request, for hundreds of milliseconds). What it builds is long-lived
-    and frozen out of the collector afterwards; reference counting still frees the rest."""
-    global _paused, _was_enabled
-    with _paused_lock:
-        if _paused == 0:
-            _was_enabled = gc.isenabled()
-            gc.disable()
-        _paused += 1
-    try:
-        yield
-    finally:
-        with _paused_lock:
-            _paused -= 1
-            if _paused == 0 and _was_enabled:
-                gc.enable()
-
-
 def _scoped(warehouse: Warehouse, request_id: str) -> RequestKey:
     """A call's request_id within its warehouse's registration: a new registration starts afresh."""
     return RequestKey(warehouse.generation, request_id)
-
-
-#: a list longer than this is dumped and hashed an item at a time (``dump_in_pieces``)
-LONG_LIST = 1_000
-
-
-def dump_in_pieces(model: BaseModel, *, exclude_unset: bool = False, exclude: frozenset = frozenset()) -> dict:
-    """``model.model_dump(mode="json")``, its long lists of models dumped an item at a time:
-    one dump of a registration of 60,000 totes is one call that holds the GIL (and every
-    other request) for about 100 ms; these are many short ones."""
-    out: dict[str, Any] = {}
-    for name in type(model).model_fields:
-        if name in exclude or (exclude_unset and name not in model.model_fields_set):
-            continue
-        value = getattr(model, name)
-        if isinstance(value, BaseModel):
-            out[name] = dump_in_pieces(value, exclude_unset=exclude_unset)
-        elif isinstance(value, list) and len(value) > LONG_LIST and isinstance(value[0], BaseModel):
-            out[name] = [item.model_dump(mode="json", exclude_unset=exclude_unset) for item in value]
-        else:
-            out[name] = model.model_dump(mode="json", include={name}, exclude_unset=exclude_unset)[name]
-    return out
-
-
-def _canonical(data) -> Iterator[str]:
-    """``json.dumps(data, sort_keys=True, separators=(",", ":"))`` in pieces (the same text)."""
-    if isinstance(data, dict):
-        yield "{"
-        for k, key in enumerate(sorted(data)):
-            yield ("," if k else "") + json.dumps(key) + ":"
-            yield from _canonical(data[key])
-        yield "}"
-    elif isinstance(data, list) and len(data) > LONG_LIST:
-        yield "["
-        for start in range(0, len(data), LONG_LIST):  # "[a,b]"[1:-1] is "a,b"
-            yield ("," if start else "") + _dumps(data[start : start + LONG_LIST])[1:-1]
-        yield "]"
-    else:
-        yield _dumps(data)
-
-
-def _dumps(data) -> str:
-    return json.dumps(data, sort_keys=True, separators=(",", ":"))
-
-
-def _digest(request) -> str:
-    """The operation and what the client sent (an absent optional field and its default are
-    different requests; so are an events call and an assign with the same body), hashed in
-    pieces (``dump_in_pieces``)."""
-    body = dump_in_pieces(request, exclude_unset=True, exclude=frozenset({"request_id"}))
-    digest = hashlib.sha256()
-    for piece in _canonical({"operation": type(request).__name__, "body": body}):
-        digest.update(piece.encode())
-    return digest.hexdigest()
 
 
 class DecisionService:
@@ -291,7 +208,7 @@ class DecisionService:
     # ------------------------------------------------------------ operations
 
     def register(self, warehouse_id: str, request: schemas.RegisterRequest) -> schemas.RegisterResponse:
-        digest = _digest(request)
+        digest = request_digest(request)
         with self._registry_lock, collector_paused():
             prior = self._prior(warehouse_id, RequestKey(None, request.request_id), digest)
             if prior is not None:
@@ -336,7 +253,7 @@ class DecisionService:
             return response
 
     def report(self, warehouse_id: str, request: schemas.EventsRequest) -> schemas.EventsResponse:
-        digest = _digest(request)
+        digest = request_digest(request)
         warehouse = self._locked(warehouse_id)
         try:
             prior = self._prior(warehouse_id, _scoped(warehouse, request.request_id), digest)
@@ -358,7 +275,7 @@ class DecisionService:
 
     def assign(self, warehouse_id: str, request: schemas.AssignRequest) -> schemas.AssignResponse:
         t0 = time.perf_counter()
-        digest = _digest(request)
+        digest = request_digest(request)
         warehouse = self._locked(warehouse_id)
         try:
             timing = {"lock_wait": time.perf_counter() - t0}

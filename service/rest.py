@@ -21,8 +21,9 @@ from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
 
 from olsf.service import live_view, schemas
-from olsf.service.decision_service import DecisionService, collector_paused
+from olsf.service.decision_service import DecisionService
 from olsf.service.errors import ServiceError, Unauthenticated
+from olsf.service.large_requests import collector_paused
 from olsf.service.prometheus import CONTENT_TYPE
 
 log = logging.getLogger("olsf.service")

@@ -35,9 +35,20 @@ REGISTRY = "olsf.policies.registry"
 BARE = {"simulator", "stages", "features", "policies", "training", "service", "cli", "heads", "viewer"}
 
 
+#: installed packages that hold data, not code (the model store's served heads)
+DATA_PACKAGES = {"olsf.model_store"}
+
+
 def package_dirs() -> dict[str, Path]:
+    """The packages of code and their folders (pyproject's package-dir)."""
     mapping = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
-    return {package: ROOT / folder for package, folder in mapping.items()}
+    return {package: ROOT / folder for package, folder in mapping.items() if package not in DATA_PACKAGES}
+
+
+def test_data_packages_hold_no_code():
+    mapping = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-dir"]
+    for package in DATA_PACKAGES:
+        assert not list((ROOT / mapping[package]).rglob("*.py")), package
 
 
 def modules() -> dict[str, Path]:

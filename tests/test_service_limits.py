@@ -122,7 +122,7 @@ def test_a_large_request_is_dumped_and_hashed_in_pieces_as_a_whole():
     holds the GIL for long), are those of one dump: a retry after an upgrade is still a retry."""
     import hashlib
 
-    from olsf.service.decision_service import LONG_LIST, _digest, dump_in_pieces
+    from olsf.service.large_requests import LONG_LIST, digest, dump_in_pieces
 
     body = {"request_id": "r", "instance": instance_json("L-15x4", orders=False), "order_book_closed": True}
     request = schemas.RegisterRequest.model_validate(body)
@@ -135,4 +135,4 @@ def test_a_large_request_is_dumped_and_hashed_in_pieces_as_a_whole():
             "body": req.model_dump(mode="json", exclude={"request_id"}, exclude_unset=True),
         }
         text = json.dumps(whole, sort_keys=True, separators=(",", ":"))
-        assert _digest(req) == hashlib.sha256(text.encode()).hexdigest()
+        assert digest(req) == hashlib.sha256(text.encode()).hexdigest()
