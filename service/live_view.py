@@ -45,6 +45,7 @@ class LiveTrace:
         self._loading: dict[str, float] = {}
         self._out: list[dict[str, Any]] = []
         self._moves = 0
+        self._instance_json: dict[str, Any] | None = None
 
     def _arrive(self, robot: str, t: float) -> None:
         if robot in self._departed:
@@ -115,7 +116,9 @@ class LiveTrace:
 
     def trace(self) -> dict[str, Any]:
         """The records so far as ``read_trace`` gives a trace: header, events, summary."""
-        header = {"format": "olsf-trace/1", "instance": instance_io.to_json(self.instance), "policy": self.policy}
+        if self._instance_json is None:  # once: the registration does not change
+            self._instance_json = instance_io.to_json(self.instance)
+        header = {"format": "olsf-trace/1", "instance": self._instance_json, "policy": self.policy}
         return {"header": header, "events": list(self._out), "summary": {"z_final": self._moves}}
 
 

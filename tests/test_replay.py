@@ -234,3 +234,14 @@ def test_olsf_view_renders_hostile_ids_as_text(traces, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     assert "pwned" not in r.stdout.replace("'p'+'wned'", "")
     assert "&lt;b&gt;bold&lt;/b&gt;" in r.stdout and "&lt;i&gt;label&lt;/i&gt;" in r.stdout
+
+
+def test_the_page_data_dumped_in_pieces_is_the_dump_of_the_whole(traces):
+    """The replay data is dumped a chunk of a long list at a time (the live view gives way to
+    decisions between chunks); the text is that of one dump, escaped."""
+    from olsf.viewer.replay import CHUNK, json_for_html
+
+    data = [replay_data(read_trace(traces / "csgh.jsonl"), "<b>&</b>")]
+    assert max(len(v) for v in data[0].values() if isinstance(v, list)) > CHUNK  # the pieces are used
+    whole = json.dumps(data, separators=(",", ":"))
+    assert json_for_html(data) == whole.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")

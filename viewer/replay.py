@@ -24,6 +24,7 @@ import functools
 import hashlib
 import json
 import re
+import time
 from pathlib import Path
 from typing import Any
 
@@ -143,9 +144,39 @@ def content_security_policy() -> str:
     )
 
 
+#: items of a list dumped by one call (``json_for_html``)
+CHUNK = 500
+
+
+def _pieces(data: Any):
+    """``json.dumps(data, separators=(",", ":"))`` in pieces (the same text): a long list a
+    chunk at a time, the thread giving way between chunks, so that the service's live view
+    never holds the GIL (and a decision waiting for it) for one dump of the whole page."""
+    if isinstance(data, dict):
+        yield "{"
+        for k, (key, value) in enumerate(data.items()):
+            yield ("," if k else "") + json.dumps(key) + ":"
+            yield from _pieces(value)
+        yield "}"
+    elif isinstance(data, list) and len(data) > CHUNK:
+        yield "["
+        for start in range(0, len(data), CHUNK):  # "[a,b]"[1:-1] is "a,b"
+            yield ("," if start else "") + json.dumps(data[start : start + CHUNK], separators=(",", ":"))[1:-1]
+            time.sleep(0)
+        yield "]"
+    elif isinstance(data, list):
+        yield "["
+        for k, item in enumerate(data):
+            yield ("," if k else "")
+            yield from _pieces(item)
+        yield "]"
+    else:
+        yield json.dumps(data, separators=(",", ":"))
+
+
 def json_for_html(data: Any) -> str:
     """JSON that cannot end the element it is in: ``<``, ``>`` and ``&`` as ``\\u`` escapes."""
-    text = json.dumps(data, separators=(",", ":"))
+    text = "".join(_pieces(data))
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
