@@ -32,9 +32,21 @@ raise SystemExit(main(["simulate", "S-1", "--policy", "bq-order"]))
 """
 
 
-#: what the build does not read
+#: what the build does not read (caches, outputs, and the folders no package maps)
 SKIP = shutil.ignore_patterns(
-    ".git", ".venv", "build", "*.egg-info", "__pycache__", ".*_cache", ".hypothesis", "node_modules", "runs", "out"
+    ".git",
+    ".venv",
+    "build",
+    "*.egg-info",
+    "__pycache__",
+    ".*_cache",
+    ".hypothesis",
+    "node_modules",
+    "runs",
+    "out",
+    "data",
+    "docs",
+    "tests",
 )
 
 
