@@ -151,7 +151,12 @@ class BodyLimit:
 
 
 def parse_body(model, raw: bytes):
-    """``raw`` validated as ``model``; its errors as FastAPI's own (the body's fields, located under ``body``)."""
+    """``raw`` validated as ``model``; its errors as FastAPI's own (the body's fields, located
+    under ``body``; bytes that are not UTF-8 a 400)."""
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise HTTPException(400, "the body cannot be read: it is not UTF-8") from None
     try:
         return model.model_validate_json(raw)
     except ValidationError as exc:
@@ -258,8 +263,8 @@ def create_app(
     @app.post(WAREHOUSE + ":assign", dependencies=auth, include_in_schema=False)
     async def assign(warehouse_id: WarehouseIdParam, request: Request):
         metrics.requests.labels(TRANSPORT, "assign").inc()
-        t0 = time.perf_counter()
         body = await _parsed(request, schemas.AssignRequest)
+        t0 = time.perf_counter()  # the histogram: from the request parsed to the response serialised
         response = await to_thread.run_sync(service.assign, warehouse_id, body)
         out = _json(response)
         metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)

@@ -136,3 +136,16 @@ def test_a_large_request_is_dumped_and_hashed_in_pieces_as_a_whole():
         }
         text = json.dumps(whole, sort_keys=True, separators=(",", ":"))
         assert digest(req) == hashlib.sha256(text.encode()).hexdigest()
+
+
+def test_a_body_that_is_not_utf8_is_a_400(c):
+    register(c)
+    r = c.post(
+        "/v1/warehouses/w1:assign", content=b'{"request_id": "\xff"}', headers={"content-type": "application/json"}
+    )
+    assert (
+        r.status_code == 400
+        and r.json()["error"]["code"] == "validation_error"
+        and "UTF-8" in r.json()["error"]["message"]
+    )
+    assert _summary(c)["decisions"] == 0
