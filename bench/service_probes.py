@@ -10,11 +10,14 @@ Each probe runs a service of its own on loopback and prints one line of figures:
   registration's status and time.
 - ``grpc-unauth``: an unauthenticated gRPC RegisterWarehouse of 60 MB, and the service
   process's peak RSS before and after (``VmHWM``).
+- ``queue``: five first decisions of five L-15 warehouses asked at once (one decision slot):
+  per decision its wait in the queue, its own time (the deadline's, from the slot on) and
+  whether C-SGH answered.
 - ``view``: an L-15 shift with ``--policy`` decided in-process, with and without a thread
   that asks for the warehouse's live view every 0.5 s: max and p99 of the decisions' server
   time, and how long a view took.
 
-    python bench/service_probes.py freeze registration grpc-unauth view
+    python bench/service_probes.py freeze registration grpc-unauth queue view
 """
 
 from __future__ import annotations
@@ -224,7 +227,39 @@ def view(args) -> None:
         )
 
 
-PROBES = {"freeze": freeze, "registration": registration, "grpc-unauth": grpc_unauth, "view": view}
+def queue(args) -> None:
+    from olsf.service import schemas
+    from olsf.service.remote import record_shift
+    from olsf.service.server import build_service
+    from olsf.service.state_store import MemoryStore
+
+    service = build_service(Settings(policy=args.policy), store=MemoryStore())
+    firsts = []
+    for seed in range(5):
+        registration, bodies = record_shift(args.policy, generate("L-15", "hai", seed), seed, 1)
+        service.register(f"q{seed}", schemas.RegisterRequest.model_validate(registration))
+        firsts.append(schemas.AssignRequest.model_validate(bodies[0]))
+    start, answers = threading.Barrier(5), {}
+
+    def ask(k):
+        start.wait()
+        answers[k] = service.assign(f"q{k}", firsts[k])
+
+    threads = [threading.Thread(target=ask, args=(k,)) for k in range(5)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for k in range(5):
+        ms = answers[k].timing_ms
+        own = ms["total"] - ms["lock_wait"] - ms["events"] - ms["queue"]
+        print(
+            f"queue {args.policy} q{k}: queued {ms['queue']:.1f} ms, own {own:.1f} ms, total {ms['total']:.1f} ms, "
+            f"fallback {answers[k].fallback_reason}"
+        )
+
+
+PROBES = {"freeze": freeze, "queue": queue, "registration": registration, "grpc-unauth": grpc_unauth, "view": view}
 
 
 def main() -> None:
