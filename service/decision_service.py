@@ -82,6 +82,7 @@ class DecisionService:
         self._recovery_lock = threading.Lock()
         self._registry_lock = threading.Lock()
         self._views: dict[str, Any] = {}  # warehouse -> its live view's trace so far (live_view.LiveTrace)
+        self._views_lock = threading.Lock()  # (not the registry's: a registration of megabytes holds that one)
         self._watchdog = Watchdog()
         # Policies run under the GIL: decisions side by side only slow each other down, and a
         # policy that calls onnxruntime many times waits for the GIL after every call (a convoy
@@ -360,7 +361,7 @@ class DecisionService:
             instance, policy = warehouse.instance, warehouse.policies.primary_name
         finally:
             self._release(warehouse)
-        with self._registry_lock:
+        with self._views_lock:
             trace = self._views.get(warehouse_id)
             if trace is None or trace.generation != generation:
                 trace = self._views[warehouse_id] = live_view.LiveTrace(instance, policy, generation)
