@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import contextlib
 import gc
-import hashlib
-import json
 import logging
 import queue
 import threading
@@ -30,10 +28,12 @@ from olsf.service.fallback import (
     PolicyFactory,
     build_policies,
 )
-from olsf.service.live_state import LiveState, apply_decision, apply_event
+from olsf.service.large_requests import collector_paused, dump_in_pieces
+from olsf.service.large_requests import digest as request_digest
+from olsf.service.live_state import LiveState, apply_decision, apply_event, check_ahead
 from olsf.service.prometheus import Metrics
 from olsf.service.snapshot import SnapshotError
-from olsf.service.state_store import Lost, Stale, Store, StoredWarehouse
+from olsf.service.state_store import Lost, RequestKey, Stale, Store, StoredWarehouse, new_generation
 from olsf.service.warehouse_log import Entry, Warehouse
 from olsf.service.watchdog import Watchdog
 from olsf.simulator import instance_io
@@ -54,17 +54,9 @@ def _keep_out_of_gc() -> None:
     gc.freeze()
 
 
-def _scoped(warehouse: Warehouse, request_id: str) -> str:
+def _scoped(warehouse: Warehouse, request_id: str) -> RequestKey:
     """A call's request_id within its warehouse's registration: a new registration starts afresh."""
-    return f"{request_id}@{warehouse.generation}"
-
-
-def _digest(request) -> str:
-    """The operation and what the client sent (an absent optional field and its default are
-    different requests; so are an events call and an assign with the same body)."""
-    body = request.model_dump(mode="json", exclude={"request_id"}, exclude_unset=True)
-    body = {"operation": type(request).__name__, "body": body}
-    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return RequestKey(warehouse.generation, request_id)
 
 
 class DecisionService:
@@ -89,6 +81,8 @@ class DecisionService:
         self._unrecovered: set[str] = set()  # stored, not rebuilt yet (recovery under way)
         self._recovery_lock = threading.Lock()
         self._registry_lock = threading.Lock()
+        self._views: dict[str, Any] = {}  # warehouse -> its live view's trace so far (live_view.LiveTrace)
+        self._views_lock = threading.Lock()  # (not the registry's: a registration of megabytes holds that one)
         self._watchdog = Watchdog()
         # Policies run under the GIL: decisions side by side only slow each other down, and a
         # policy that calls onnxruntime many times waits for the GIL after every call (a convoy
@@ -170,15 +164,37 @@ class DecisionService:
         """Bring the copy level with the store (another process may have gone on): replay
         the log's tail, or reload on a new registration; NotFound if the store lost it."""
         version = self.store.version(warehouse.id)
+        held, lost = warehouse.length, False
         if version is not None and not warehouse.uncertain:
             generation, length = version
-            if generation == warehouse.generation and length >= warehouse.length:
-                held = warehouse.length
+            if generation == warehouse.generation and length >= held:
                 if length > held:
                     warehouse.replay_log(self.store.tail(warehouse.id, held), held)
                 return
+            lost = generation == warehouse.generation  # a shorter log of the same registration
         if not self._reload(warehouse):  # the store lost it: dropped from memory
             raise NotFound(f"the store no longer holds warehouse {warehouse.id!r}; register it again", "warehouse_id")
+        if lost:
+            raise self._lost_entries(warehouse, held)
+
+    def _lost_entries(self, warehouse: Warehouse, held: int) -> Conflict:
+        """The store's log of this registration is shorter than the one this process held (a
+        Redis restarted without its last writes): never taken up silently."""
+        n = held - warehouse.length
+        log.error(
+            "the store lost the last %d log entries of warehouse %r (it holds %d, this process held %d): "
+            "data was lost; the warehouse is now as the store holds it",
+            n,
+            warehouse.id,
+            warehouse.length,
+            held,
+        )
+        return Conflict(
+            f"the store lost the last {n} log entries of warehouse {warehouse.id!r} (a Redis restarted without its "
+            f"last writes): data was lost; the warehouse is now as the store holds it ({warehouse.length} entries, "
+            "GET it for the summary); report again what happened since, then retry",
+            "warehouse_id",
+        )
 
     def _discover(self, warehouse_id: str) -> bool:
         """A warehouse another process registered: rebuilt here from the store."""
@@ -193,12 +209,12 @@ class DecisionService:
     # ------------------------------------------------------------ operations
 
     def register(self, warehouse_id: str, request: schemas.RegisterRequest) -> schemas.RegisterResponse:
-        digest = _digest(request)
-        with self._registry_lock:
-            prior = self._prior(warehouse_id, request.request_id, digest)
+        digest = request_digest(request)
+        with self._registry_lock, collector_paused():
+            prior = self._prior(warehouse_id, RequestKey(None, request.request_id), digest)
             if prior is not None:
                 return schemas.RegisterResponse.model_validate(prior)
-            raw = request.instance.model_dump(mode="json")
+            raw = dump_in_pieces(request.instance)
             try:
                 instance = instance_io.from_json(raw)
             except instance_io.InstanceError as exc:
@@ -206,7 +222,7 @@ class DecisionService:
             registration = {
                 "instance": instance_io.to_json(instance),
                 "order_book_closed": request.order_book_closed,
-                "generation": request.request_id,  # scopes the request_ids of this registration's calls
+                "generation": new_generation(),  # scopes the request_ids of this registration's calls
             }
             policies = build_policies(self.policy_factory, self.policy_name, instance)
             warehouse = Warehouse(
@@ -238,7 +254,7 @@ class DecisionService:
             return response
 
     def report(self, warehouse_id: str, request: schemas.EventsRequest) -> schemas.EventsResponse:
-        digest = _digest(request)
+        digest = request_digest(request)
         warehouse = self._locked(warehouse_id)
         try:
             prior = self._prior(warehouse_id, _scoped(warehouse, request.request_id), digest)
@@ -260,7 +276,7 @@ class DecisionService:
 
     def assign(self, warehouse_id: str, request: schemas.AssignRequest) -> schemas.AssignResponse:
         t0 = time.perf_counter()
-        digest = _digest(request)
+        digest = request_digest(request)
         warehouse = self._locked(warehouse_id)
         try:
             timing = {"lock_wait": time.perf_counter() - t0}
@@ -294,13 +310,17 @@ class DecisionService:
         if request.now_s is not None:
             if request.now_s < state.now:
                 raise Conflict(f"now_s {request.now_s:g} is before the warehouse's time {state.now:g} s", "now_s")
+            check_ahead(state, request.now_s, "now_s")
             state.now = request.now_s
         timing["events"] = time.perf_counter() - t
         budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
         t = time.perf_counter()
         with self._deciding:
-            timing["queue"] = time.perf_counter() - t
-            decision, source, reason = self._decide(warehouse, t0 + budget_ms / 1000.0, timing)
+            # the deadline rule (docs/service.md): the budget is the decision's own, from here, once
+            # the warehouse and a decision slot are held; the waits for them are reported, not spent
+            started = time.perf_counter()
+            timing["queue"] = started - t
+            decision, source, reason = self._decide(warehouse, started + budget_ms / 1000.0, timing)
         t = time.perf_counter()
         try:
             apply_decision(state, decision, checked=source == "primary")  # _decide checked the primary's
@@ -330,15 +350,29 @@ class DecisionService:
             self._release(warehouse)
 
     def view(self, warehouse_id: str) -> str:
-        """The live replay page of a warehouse (service/live_view.py)."""
-        from olsf.service.live_view import page
+        """The live replay page of a warehouse (service/live_view.py), built outside its lock:
+        the lock is held only to read where the log ends, and the page drawn from the log up
+        to there, each view turning only the entries since the one before."""
+        from olsf.service import live_view
 
         warehouse = self._locked(warehouse_id)
         try:
-            entries = [Entry.from_json(raw) for raw in self.store.tail(warehouse_id, 0)]  # memory holds the tail only
-            return page(warehouse, entries)
+            generation, length = warehouse.generation, warehouse.length
+            instance, policy = warehouse.instance, warehouse.policies.primary_name
         finally:
             self._release(warehouse)
+        with self._views_lock:
+            trace = self._views.get(warehouse_id)
+            if trace is None or trace.generation != generation:
+                trace = self._views[warehouse_id] = live_view.LiveTrace(instance, policy, generation)
+        with trace.lock:  # one view of the warehouse builds at a time; decisions go on
+            if trace.length < length:
+                raw = self.store.tail(warehouse_id, trace.length)[: length - trace.length]
+                version = self.store.version(warehouse_id)
+                if version is None or version[0] != generation:  # registered again meanwhile: not this log
+                    raise Conflict(f"warehouse {warehouse_id!r} was registered again; reload the view", "warehouse_id")
+                trace.extend(raw)
+            return live_view.page(warehouse_id, trace)
 
     # ------------------------------------------------------------ deciding
 
@@ -450,12 +484,12 @@ class DecisionService:
         finally:
             warehouse.lock.release()
 
-    def _prior(self, warehouse_id: str, request_id: str, digest: str) -> dict[str, Any] | None:
-        record = self.store.request(warehouse_id, request_id)
+    def _prior(self, warehouse_id: str, key: RequestKey, digest: str) -> dict[str, Any] | None:
+        record = self.store.request(warehouse_id, key)
         if record is None:
             return None
         if record["digest"] != digest:
-            raise Conflict(f"request_id {request_id!r} was used before with a different body", "request_id")
+            raise Conflict(f"request_id {key.request_id!r} was used before with a different body", "request_id")
         return record["response"]
 
     def _apply_events(self, warehouse: Warehouse, events: tuple[WmsEvent, ...]) -> None:
@@ -478,12 +512,15 @@ class DecisionService:
                 warehouse.id, entry.to_json(), key, record, generation=warehouse.generation, length=warehouse.length
             )
         except (Lost, Stale) as exc:
+            held = warehouse.length
             if not self._reload(warehouse):
                 raise NotFound(
                     f"the store no longer holds warehouse {warehouse.id!r} (a Redis restarted without persistence "
                     "loses every warehouse); register it again",
                     "warehouse_id",
                 ) from None
+            if isinstance(exc, Stale) and warehouse.length < held:
+                raise self._lost_entries(warehouse, held) from None
             what = "registered again" if isinstance(exc, Lost) else "changed by another service process"
             raise Conflict(
                 f"warehouse {warehouse.id!r} was {what}; nothing was applied, retry", "warehouse_id"

@@ -16,17 +16,19 @@ from fastapi import Depends, FastAPI, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.security import APIKeyHeader
+from pydantic import ValidationError
 from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
 
-from olsf.service import schemas
+from olsf.service import live_view, schemas
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import ServiceError, Unauthenticated
+from olsf.service.large_requests import collector_paused
 from olsf.service.prometheus import CONTENT_TYPE
 
 log = logging.getLogger("olsf.service")
 TRANSPORT = "rest"
-MAX_BODY_BYTES = 64 * 2**20  # an L-15 instance is about 0.6 MB
+MAX_BODY_BYTES = schemas.MAX_REQUEST_BYTES
 ERRORS = {
     400: {"model": schemas.ErrorBody, "description": "the body cannot be read (say, not UTF-8)"},
     401: {"model": schemas.ErrorBody, "description": "an API key is set and the call lacks it"},
@@ -148,6 +150,30 @@ class BodyLimit:
         await response(scope, receive, send)
 
 
+def parse_body(model, raw: bytes):
+    """``raw`` validated as ``model``; its errors as FastAPI's own (the body's fields, located
+    under ``body``; bytes that are not UTF-8 a 400)."""
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise HTTPException(400, "the body cannot be read: it is not UTF-8") from None
+    try:
+        return model.model_validate_json(raw)
+    except ValidationError as exc:
+        raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in exc.errors()]) from None
+
+
+async def _parsed(request: Request, model):
+    """The request's body as ``model``, validated in a worker thread, off the event loop."""
+    raw = await request.body()
+
+    def parse():
+        with collector_paused():
+            return parse_body(model, raw)
+
+    return await to_thread.run_sync(parse)
+
+
 def create_app(
     service: DecisionService, api_key: str | None = None, *, max_body_bytes: int = MAX_BODY_BYTES
 ) -> FastAPI:
@@ -217,37 +243,77 @@ def create_app(
         log.exception("%s %s failed", request.method, request.url.path)
         return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
 
-    @app.put(WAREHOUSE, response_model=schemas.RegisterResponse, responses=ERRORS, dependencies=auth)
-    async def register(warehouse_id: WarehouseIdParam, body: schemas.RegisterRequest):
-        """Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far."""
-        metrics.requests.labels(TRANSPORT, "register").inc()
-        return await to_thread.run_sync(service.register, warehouse_id, body)
+    # The mutating operations read their body as bytes and validate it in a worker thread
+    # (``parse_body``), so a registration of megabytes does not hold the event loop and every
+    # other request with it. ``documented`` below gives the same operations to the OpenAPI
+    # document with their body models.
 
-    @app.post(
-        WAREHOUSE + "/events",
-        response_model=schemas.EventsResponse,
-        responses=ERRORS,
-        dependencies=auth,
-    )
-    async def report(warehouse_id: WarehouseIdParam, body: schemas.EventsRequest):
-        """Report what happened, in order; all or nothing."""
+    @app.put(WAREHOUSE, dependencies=auth, include_in_schema=False)
+    async def register(warehouse_id: WarehouseIdParam, request: Request):
+        metrics.requests.labels(TRANSPORT, "register").inc()
+        body = await _parsed(request, schemas.RegisterRequest)
+        return _json(await to_thread.run_sync(service.register, warehouse_id, body))
+
+    @app.post(WAREHOUSE + "/events", dependencies=auth, include_in_schema=False)
+    async def report(warehouse_id: WarehouseIdParam, request: Request):
         metrics.requests.labels(TRANSPORT, "events").inc()
+        body = await _parsed(request, schemas.EventsRequest)
         return _json(await to_thread.run_sync(service.report, warehouse_id, body))
 
-    @app.post(
-        WAREHOUSE + ":assign",
-        response_model=schemas.AssignResponse,
-        responses=ERRORS,
-        dependencies=auth,
-    )
-    async def assign(warehouse_id: WarehouseIdParam, body: schemas.AssignRequest):
-        """Apply the events given, then decide: orders to open, tote moves, robot plans."""
+    @app.post(WAREHOUSE + ":assign", dependencies=auth, include_in_schema=False)
+    async def assign(warehouse_id: WarehouseIdParam, request: Request):
         metrics.requests.labels(TRANSPORT, "assign").inc()
-        t0 = time.perf_counter()
+        body = await _parsed(request, schemas.AssignRequest)
+        t0 = time.perf_counter()  # the histogram: from the request parsed to the response serialised
         response = await to_thread.run_sync(service.assign, warehouse_id, body)
         out = _json(response)
         metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
         return out
+
+    def documented(method: str, path: str, name: str, body_model, response_model, summary: str) -> None:
+        """The operation as the OpenAPI document gives it, its body as ``body_model``. Routes
+        match in the order they were added, so the route above answers every request; this one
+        (the same models, validated on the event loop) is never reached."""
+
+        async def endpoint(warehouse_id, body):
+            raise RuntimeError(f"{method} {path} is answered by the route added before this one")
+
+        endpoint.__annotations__ = {"warehouse_id": WarehouseIdParam, "body": body_model}
+        endpoint.__doc__ = summary
+        app.add_api_route(
+            path,
+            endpoint,
+            methods=[method],
+            name=name,
+            response_model=response_model,
+            responses=ERRORS,
+            dependencies=auth,
+        )
+
+    documented(
+        "PUT",
+        WAREHOUSE,
+        "register",
+        schemas.RegisterRequest,
+        schemas.RegisterResponse,
+        "Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far.",
+    )
+    documented(
+        "POST",
+        WAREHOUSE + "/events",
+        "report",
+        schemas.EventsRequest,
+        schemas.EventsResponse,
+        "Report what happened, in order; all or nothing.",
+    )
+    documented(
+        "POST",
+        WAREHOUSE + ":assign",
+        "assign",
+        schemas.AssignRequest,
+        schemas.AssignResponse,
+        "Apply the events given, then decide: orders to open, tote moves, robot plans.",
+    )
 
     @app.get(WAREHOUSE, response_model=schemas.WarehouseSummary, responses=READ_ERRORS)
     async def summary(warehouse_id: WarehouseIdParam):
@@ -272,7 +338,7 @@ def create_app(
         if api_key is not None and not (key_matches(x_api_key, api_key) or key_matches(key, api_key)):
             raise Unauthenticated("the view needs a valid X-API-Key header or ?key=")
         metrics.requests.labels(TRANSPORT, "view").inc()
-        return HTMLResponse(await to_thread.run_sync(service.view, warehouse_id))
+        return HTMLResponse(await to_thread.run_sync(service.view, warehouse_id), headers=live_view.headers())
 
     @app.get("/healthz")
     async def healthz():

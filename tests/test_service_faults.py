@@ -4,6 +4,7 @@ and recovery after fallbacks; each case once failed (issue 12)."""
 
 from __future__ import annotations
 
+import hashlib
 import socket
 import threading
 
@@ -13,16 +14,21 @@ from redis_fixture import redis_url, start_redis  # noqa: F401  (the fixture)
 from service_helpers import Driven, LiveService, client, register
 
 from olsf.policies.registry import make_policy
+from olsf.service.errors import Unavailable
 from olsf.service.remote import RemotePolicy
 from olsf.service.settings import Settings
-from olsf.service.state_store import MemoryStore, RedisStore
+from olsf.service.state_store import APPEND_SCRIPT, MemoryStore, RedisStore, RequestKey
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
+#: how the commit's script call looks on the wire (EVALSHA names the script by its SHA-1)
+COMMIT_CALL = hashlib.sha1(APPEND_SCRIPT.encode()).hexdigest().encode()
+
 
 class ReplyDropper:
-    """A TCP proxy to Redis that can swallow the reply to the next script call (EVALSHA)
-    and cut that connection, as a network that loses a reply does; ``down`` refuses all."""
+    """A TCP proxy to Redis that can swallow the reply to the next commit (the append
+    script's EVALSHA) and cut that connection, as a network that loses a reply does; ``down``
+    refuses all."""
 
     def __init__(self, target_port: int):
         self.target = ("127.0.0.1", target_port)
@@ -49,7 +55,7 @@ class ReplyDropper:
     def _pump_up(self, client, upstream, state):
         try:
             while data := client.recv(65536):
-                if b"EVALSHA" in data and self.drop_next_script_reply.is_set():
+                if COMMIT_CALL in data and self.drop_next_script_reply.is_set():
                     self.drop_next_script_reply.clear()
                     state["drop"] = True
                 upstream.sendall(data)
@@ -176,7 +182,9 @@ def test_idempotency_records_in_memory_are_bounded_by_size():
     for i in range(30):
         assert c.post("/v1/warehouses/w/events", json={"request_id": f"e{i}", "events": []}).status_code == 200
     assert 0 < store.record_bytes <= 5_000
-    assert store.request("w", "e29@r-reg") is not None and store.request("w", "e0@r-reg") is None  # oldest first
+    generation = store.load("w").generation
+    assert store.request("w", RequestKey(generation, "e29")) is not None  # the newest kept,
+    assert store.request("w", RequestKey(generation, "e0")) is None  # the oldest dropped first
 
 
 class LateCsgh:
@@ -293,3 +301,111 @@ def test_recovery_is_lazy_per_warehouse_and_health_answers_meanwhile():
     assert _summary(restarted, "b")["decisions"] == 1 and set(service.warehouses) == {"b"}  # b alone, on demand
     assert service.recover() == 2 and restarted.get("/readyz").status_code == 200
     assert _summary(restarted, "a")["decisions"] == 1
+
+
+def _store(kind, url, clock=None):
+    if kind == "memory":
+        return MemoryStore(clock=clock) if clock else MemoryStore()
+    redis.Redis.from_url(url).flushdb()
+    return RedisStore(url)
+
+
+@pytest.mark.parametrize("kind", ["memory", "redis"])
+def test_request_ids_with_at_signs_do_not_collide_across_registrations(kind, request):
+    """``a`` under the registration ``b@c`` and ``a@b`` under ``c`` were one key (``a@b@c``):
+    the second assign got the first registration's decision, never applied to this one."""
+    url = request.getfixturevalue("redis_url") if kind == "redis" else None
+    c = client(store=_store(kind, url))
+    register(c, "w", rid="b@c")
+    assert c.post("/v1/warehouses/w:assign", json={"request_id": "a"}).status_code == 200
+    register(c, "w", rid="c")  # a new shift
+    r = c.post("/v1/warehouses/w:assign", json={"request_id": "a@b"})
+    assert r.status_code == 200 and r.json()["epoch"] == 1
+    assert _summary(c, "w")["decisions"] == 1  # decided and applied here, not replayed
+
+
+@pytest.mark.parametrize("kind", ["memory", "redis"])
+def test_a_registration_id_reused_after_its_record_expired_replays_nothing(kind, request):
+    """A registration's record expires before the records of the calls made under it; the
+    same registration id again is a new registration, whose calls are new requests."""
+    url = request.getfixturevalue("redis_url") if kind == "redis" else None
+    now = [0.0]
+    store = _store(kind, url, clock=lambda: now[0])
+    c = client(store=store)
+    register(c, "w", rid="reg")
+    now[0] = 50_000.0  # (memory: a day's records; the registration's expires first)
+    assert c.post("/v1/warehouses/w:assign", json={"request_id": "a1"}).status_code == 200
+    now[0] = 90_000.0
+    if kind == "redis":  # the registration's record expired: gone, as Redis drops it
+        r = redis.Redis.from_url(url)
+        for key in r.keys("olsf:req:w:*"):
+            if "replaced" in r.get(key).decode():
+                r.delete(key)
+    assert register(c, "w", rid="reg").json()["replaced"] is True  # registered anew, not a retry
+    again = c.post("/v1/warehouses/w:assign", json={"request_id": "a1"})
+    assert again.status_code == 200 and _summary(c, "w")["decisions"] == 1  # decided and applied, not replayed
+
+
+def test_a_lease_this_process_left_behind_is_taken_over_at_once(redis_url):  # noqa: F811
+    """A request whose release never reached Redis (a reset connection) left the lease to
+    expire (10 s), and every request for the warehouse waited for it. The lease is this
+    process's: its next request takes it over; another process still waits for it."""
+    redis.Redis.from_url(redis_url).delete("olsf:wh:held:lease")
+    store = RedisStore(redis_url, lease_wait_s=0.5)
+    store.lease("held")  # and never released
+    token = store.lease("held")  # the same process: at once, not after the lease's 10 s
+    other = RedisStore(redis_url, lease_wait_s=0.2)  # another process
+    with pytest.raises(Unavailable, match="held by another service process"):
+        other.lease("held")
+    store.release("held", token)
+    other.release("held", other.lease("held"))
+
+
+def test_a_lease_queued_in_a_frozen_redis_does_not_prolong_the_outage(tmp_path):
+    """A Redis frozen (SIGSTOP) while a request asked for the lease: the request gave up
+    (503), and on resume Redis ran the queued command, holding the warehouse for a lease
+    nobody would release (the outage twice the freeze). Now the next request goes through."""
+    import signal
+
+    proc, url = start_redis(tmp_path)
+    try:
+        store = RedisStore(url, socket_timeout_s=0.5, lease_wait_s=1.0)
+        c = client(Settings(policy="csgh", deadline_ms=30_000), store=store)
+        register(c, "frozen")
+        proc.send_signal(signal.SIGSTOP)
+        try:
+            r = c.post("/v1/warehouses/frozen:assign", json={"request_id": "a1"})
+            assert r.status_code == 503  # Redis does not answer: nothing changed
+        finally:
+            proc.send_signal(signal.SIGCONT)
+        r = c.post("/v1/warehouses/frozen:assign", json={"request_id": "a1"})
+        assert r.status_code == 200, r.text
+        assert _summary(c, "frozen")["decisions"] == 1
+    finally:
+        proc.kill()
+        proc.wait()
+
+
+@pytest.mark.parametrize("kind", ["memory", "redis"])
+def test_a_store_that_lost_the_last_entries_says_data_was_lost(kind, request, caplog):
+    """A Redis that restarted without its last writes (AOF fsync'ed once a second) holds a
+    shorter log of the same registration: the service took it up silently. Now the request
+    is a 409 that says the entries were lost, the log says so too, and the retry is decided
+    on the store's state."""
+    url = request.getfixturevalue("redis_url") if kind == "redis" else None
+    store = _store(kind, url)
+    c = client(store=store)
+    register(c, "w")
+    for i in range(3):
+        assert c.post("/v1/warehouses/w:assign", json={"request_id": f"a{i}", "now_s": float(i)}).status_code == 200
+    if kind == "redis":
+        redis.Redis.from_url(url).rpop("olsf:wh:w:log", 2)
+    else:
+        del store.load("w").log[1:]
+    r = c.post("/v1/warehouses/w:assign", json={"request_id": "a3", "now_s": 3.0})
+    assert r.status_code == 409, r.text
+    error = r.json()["error"]
+    assert error["field"] == "warehouse_id" and "lost" in error["message"] and "2 log entries" in error["message"]
+    assert "lost" in caplog.text and "'w'" in caplog.text
+    assert _summary(c, "w")["decisions"] == 1  # as the store holds it
+    assert c.post("/v1/warehouses/w:assign", json={"request_id": "a3", "now_s": 3.0}).status_code == 200
