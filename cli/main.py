@@ -345,6 +345,8 @@ def cmd_train_imitate(args) -> int:
         threads=args.threads,
         max_minutes=args.max_minutes,
         limit=args.limit,
+        init_channel=args.init_channel,
+        proven_only=args.proven_only,
     )
     command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
     out = train(
@@ -654,6 +656,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=int, default=2, help="torch threads (default 2)")
     p.add_argument("--max-minutes", type=float, default=30.0, help="stop after the epoch that passes this (default 30)")
     p.add_argument("--limit", type=int, default=None, help="use only the first N records of each split (quick runs)")
+    p.add_argument(
+        "--proven-only",
+        action="store_true",
+        help="static targets: train on the records CP-SAT proved optimal only (validation keeps them all)",
+    )
+    p.add_argument(
+        "--init-channel",
+        default=None,
+        help="warm start from this channel's head (its feature scale kept; a head of an older feature schema is "
+        "widened, the new columns starting at zero weight); default: a fresh head",
+    )
     p.add_argument("--store", default=str(DEFAULT_STORE), help="model store (default model_store/)")
     p.add_argument("--version", default=None, help="version name (default: the next integer)")
     p.add_argument("--checkpoints", default="runs/train", help="checkpoint folder (default runs/train)")

@@ -71,9 +71,13 @@ def replay_record(stage: str, record: dict, k: int, out: Samples) -> None:
             sub.apply(action)
 
 
-def load_samples(path, stage: str, k: int | None = None, limit: int | None = None) -> Samples:
+def load_samples(
+    path, stage: str, k: int | None = None, limit: int | None = None, *, proven_only: bool = False
+) -> Samples:
+    """The samples of the first ``limit`` records (of those CP-SAT proved optimal, with ``proven_only``)."""
     out = Samples()
-    for i, record in enumerate(read_records(path)):
+    records = (r for r in read_records(path) if not proven_only or r["status"] == "OPTIMAL")
+    for i, record in enumerate(records):
         if limit is not None and i >= limit:
             break
         replay_record(stage, record, k or K_DEFAULTS[stage], out)

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from olsf.features import COUPLING, K_DEFAULTS, N_FEATURES, SCHEMA_VERSION
+from olsf.features import COUPLING, K_DEFAULTS, N_FEATURES
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
 from olsf.training.imitation import online
@@ -56,7 +56,8 @@ class TrainConfig:
     threads: int = 2
     max_minutes: float = 30.0
     limit: int | None = None  # records per split (tests, quick looks)
-    init_channel: str | None = None  # warm start from this channel's head (its standardisation kept); None: fresh
+    proven_only: bool = False  # static targets: only the records CP-SAT proved optimal (its incumbents teach worse)
+    init_channel: str | None = None  # warm start from this channel's head (its scale kept; widened); None: fresh
 
 
 def batches(samples: Samples, size: int, rng: np.random.Generator | None):
@@ -99,6 +100,26 @@ def loss_terms(
     return ce, (gap**2).sum(-1), correct
 
 
+def widened(head: PolicyHead, n_features: int, samples: Samples) -> PolicyHead:
+    """``head`` reading ``n_features`` columns: a head of an older feature schema reads a
+    prefix of today's (``READ_WIDTH``), so the new columns get zero input weights (the
+    widened head scores every row as the old one did) and their scale from ``samples``."""
+    old = head.config["n_features"]
+    if old == n_features:
+        return head
+    if old > n_features:
+        raise ValueError(f"a head of {old} features cannot read {n_features}")
+    wide = PolicyHead(**{**head.config, "n_features": n_features})
+    state = head.state_dict()
+    mean, std = standardisation(samples)
+    state["mean"] = torch.cat([state["mean"], torch.from_numpy(mean[old:])])
+    state["std"] = torch.cat([state["std"], torch.from_numpy(std[old:])])
+    w = state["inp.weight"]  # [d, old + kind_dim]: the features' columns, then the kind embedding's
+    state["inp.weight"] = torch.cat([w[:, :old], torch.zeros(w.shape[0], n_features - old), w[:, old:]], dim=1)
+    wide.load_state_dict(state)
+    return wide
+
+
 def evaluate(model: PolicyHead, samples: Samples, cfg: TrainConfig) -> dict:
     model.eval()
     ce_sum = cp_sum = acc_sum = 0.0
@@ -138,7 +159,9 @@ def train(
             raise ValueError(f"no online samples in {data / cfg.stage}: run `olsf expert --online` first")
         train_set, val_set = (online.load_samples(split[s], cfg.limit) for s in ("train", "val"))
     else:
-        train_set = load_samples(data / cfg.stage / "train.jsonl.gz", cfg.stage, k, cfg.limit)
+        train_set = load_samples(
+            data / cfg.stage / "train.jsonl.gz", cfg.stage, k, cfg.limit, proven_only=cfg.proven_only
+        )
         val_set = load_samples(data / cfg.stage / "val.jsonl.gz", cfg.stage, k, cfg.limit)
     if not len(train_set) or not len(val_set):
         raise ValueError(f"no training samples in {data / cfg.stage}: run `olsf expert` first")
@@ -148,12 +171,9 @@ def train(
         mean, std = standardisation(train_set)
         model.mean.copy_(torch.from_numpy(mean))
         model.std.copy_(torch.from_numpy(std))
-    else:  # adapt a trained head (a site's own model from the generalist): same features, same scale
+    else:  # adapt a trained head (a site's own model, a generalist from a profile's head): its scale kept
         data_bytes, init_manifest = model_store.load(store, cfg.system, cfg.stage, channel=cfg.init_channel)
-        if init_manifest["feature_schema"] != SCHEMA_VERSION:
-            schema = init_manifest["feature_schema"]
-            raise ValueError(f"the {cfg.init_channel!r} head speaks {schema}: retrain it on {SCHEMA_VERSION} first")
-        model = head_from_onnx(data_bytes, init_manifest["model"]).train()
+        model = widened(head_from_onnx(data_bytes, init_manifest["model"]), N_FEATURES[cfg.stage], train_set).train()
     optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     steps_per_epoch = -(-len(train_set) // cfg.batch)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
