@@ -8,7 +8,7 @@ decision (one whole stage solution) of the ``bq`` head, greedy and with beam sea
 Gaps are on the stage's primary objective: tote moves (order and tote stages), makespan
 (robot stage).
 
-    python bench/bq_table.py [--store model_store] [--beam 4] [--limit N] [--k K] [--out docs/results]
+    python bench/bq_table.py [--store model_store] [--channel current] [--beam 4] [--limit N] [--k K] [--out DIR]
 """
 
 from __future__ import annotations
@@ -49,9 +49,16 @@ class TimedModel(OnnxHead):
 
 
 def rows_for(
-    system: str, stage: str, data: Path, store: str, beam: int, limit: int | None, k: int | None = None
+    system: str,
+    stage: str,
+    data: Path,
+    store: str,
+    beam: int,
+    limit: int | None,
+    k: int | None = None,
+    channel: str = "current",
 ) -> list[dict]:
-    model = TimedModel.load(store, system, stage)
+    model = TimedModel.load(store, system, stage, channel=channel)
     if k is not None:  # decode with another candidate bound than the model was trained with
         model.k = k
     rows = []
@@ -169,6 +176,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", default="data/expert")
     parser.add_argument("--store", default="model_store")
+    parser.add_argument("--channel", default="current", help="the model-store channel of the heads (default current)")
     parser.add_argument("--systems", default="hai,exotec")
     parser.add_argument("--stages", default=",".join(STAGES))
     parser.add_argument("--beam", type=int, default=4)
@@ -189,7 +197,7 @@ def main() -> int:
     rows = []
     for system in args.systems.split(","):
         for stage in args.stages.split(","):
-            rows += rows_for(system, stage, Path(args.data), args.store, args.beam, args.limit, args.k)
+            rows += rows_for(system, stage, Path(args.data), args.store, args.beam, args.limit, args.k, args.channel)
     text = table(rows, args.beam)
     print(text)
     if args.out:

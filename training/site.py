@@ -282,8 +282,14 @@ def train_site(
 ) -> dict:
     """The whole workflow (module docstring); returns the verdict and writes the channel."""
     model_store.check_channel(cfg.name)
-    if cfg.name in model_store.CHANNELS:
-        raise SiteHistoryError(f"--name {cfg.name!r} is a shipped channel; name the site's model otherwise")
+    pointer = model_store.stage_dir(store, instance.system, "order") / cfg.name
+    taken_by_other = (
+        pointer.is_file() and "site" not in model_store.load(store, instance.system, "order", channel=cfg.name)[1]
+    )
+    if cfg.name in model_store.CHANNELS or taken_by_other:
+        raise SiteHistoryError(
+            f"--name {cfg.name!r} is a channel of the store's own models; name the site's model otherwise"
+        )
     system = instance.system
     folder = Path(out) / cfg.name
     folder.mkdir(parents=True, exist_ok=True)
