@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
+from olsf.policies.station_views import StationViews
 from olsf.simulator.domain import STORAGE, Decision, Instance, Point
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -220,6 +221,7 @@ class EpochPipeline:
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
         self._geometry: dict[tuple, tuple[Point, Point, float]] = {}  # scored_move's cache, per instance
+        self.views = StationViews()  # the tote stage's per-station answers, kept between epochs
         # protocol checks cost microseconds each: made once here, not per demand
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
@@ -235,6 +237,7 @@ class EpochPipeline:
         self.params = for_system(self.preset, instance.system)
         self._popularity = SkuPopularity()
         self._geometry = {}
+        self.views.clear()
         for chooser in self.choosers:
             chooser.reset(instance, seed)
 
@@ -294,17 +297,17 @@ class EpochPipeline:
 
     def _tasks(self, epoch: Epoch) -> Generator[Ask, object, list[ScoredMove]]:
         p = self.params
-        draft, state = epoch.draft, epoch.state
+        draft, state, views = epoch.draft, epoch.state, self.views
         spare: dict[str, list[ToteState]] = {}
-        for station in state.stations.values():
-            for tote in draft.leaving_candidates(station):
+        leaving_at = [(station, views.leaving(draft, station)) for station in state.stations.values()]
+        for _, totes in leaving_at:
+            for tote in totes:
                 spare.setdefault(tote.sku, []).append(tote)
         stored: dict[str, list[str]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
         asked: list[tuple[StationState, str, int, float]] = []  # (station, SKU, gap, f_batch), in turn
-        for station, room, uncovered in neediest_stations(draft, self.tote_stations):
-            open_counts = _open_counts(draft, station)
-            needs = sorted(uncovered.items(), key=lambda kv: (-open_counts.get(kv[0], 0), kv[0]))
-            for sku, gap in needs[:room]:
+        for station, room, _ in neediest_stations(draft, self.tote_stations, views):
+            open_counts = views.open_counts(draft, station)
+            for sku, gap in views.needs(draft, station)[:room]:
                 asked.append(
                     (station, sku, gap, open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0))
                 )
@@ -341,7 +344,7 @@ class EpochPipeline:
             used_skus.add(sku)
             bonus = p.transfer_bonus if tote.where == "station" else 0.0
             tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
-        leaving = [(st, t) for st in state.stations.values() for t in draft.leaving_candidates(st) if t.id not in used]
+        leaving = [(st, t) for st, totes in leaving_at for t in totes if t.id not in used]
         if self._ahead["hold"]:
             self.hold.ask_ahead(epoch, leaving)
         for station, tote in leaving:
@@ -358,7 +361,9 @@ class EpochPipeline:
         return tasks
 
 
-def neediest_stations(draft: DecisionDraft, limit: int | None) -> list[tuple[StationState, int, dict[str, int]]]:
+def neediest_stations(
+    draft: DecisionDraft, limit: int | None, views: StationViews | None = None
+) -> list[tuple[StationState, int, dict[str, int]]]:
     """The stations whose tote demands an epoch builds, with their buffer room and uncovered
     demand: every one with both, or past ``limit`` of them the ``limit`` with the most room
     (ties in station order), in station order.
@@ -368,24 +373,12 @@ def neediest_stations(draft: DecisionDraft, limit: int | None) -> list[tuple[Sta
     wanting = []
     for station in draft.state.stations.values():
         room = draft.buffer_room(station)
-        if room > 0 and (uncovered := draft.uncovered(station)):
+        if room > 0 and (uncovered := draft.uncovered(station) if views is None else views.uncovered(draft, station)):
             wanting.append((station, room, uncovered))
     if limit is None or len(wanting) <= limit:
         return wanting
     ranked = sorted(range(len(wanting)), key=lambda i: (-wanting[i][1], i))[:limit]
     return [wanting[i] for i in sorted(ranked)]
-
-
-def _open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:
-    """SKU -> open orders at ``station`` (this epoch's included) that still need it."""
-    counts: dict[str, int] = {}
-    orders = draft.state.orders
-    ids = list(station.open_orders) + [op.order for op in draft.open_orders if op.station == station.id]
-    for oid in ids:
-        for sku, units in orders[oid].remaining.items():
-            if units > 0:
-                counts[sku] = counts.get(sku, 0) + 1
-    return counts
 
 
 def scored_move(

@@ -28,6 +28,7 @@ class DecisionDraft:
         self._need: dict[str, Counter[str]] = defaultdict(Counter)
         self._supply: dict[str, Counter[str]] = defaultdict(Counter)
         self.waiting_moves: dict[str, ToteMove] = dict(state.unassigned)  # moves without a robot
+        self._changed: set[str] = set()  # stations this draft opened an order at or moved a tote to or from
 
     # ------------------------------------------------------------ building
 
@@ -35,6 +36,7 @@ class DecisionDraft:
         self.open_orders.append(OrderOpen(order_id, station_id))
         self.opened.add(order_id)
         self._slots_used[station_id] += 1
+        self._changed.add(station_id)
         for sku, qty in self.state.orders[order_id].remaining.items():
             self._need[station_id][sku] += qty
 
@@ -46,8 +48,10 @@ class DecisionDraft:
         self.waiting_moves[tote_id] = move
         if tote.where == "station":
             self._supply[tote.station][tote.sku] -= tote.qty
+            self._changed.add(tote.station)
         if dest != STORAGE:
             self._inbound[dest] += 1
+            self._changed.add(dest)
             self._supply[dest][tote.sku] += tote.qty
         return move
 
@@ -61,6 +65,11 @@ class DecisionDraft:
         return Decision(tuple(self.open_orders), tuple(self.tote_moves), tuple(self.robot_plans))
 
     # ------------------------------------------------------------ queries
+
+    def changes(self, station: StationState) -> bool:
+        """Whether this draft changes what ``station`` needs or holds: else every query on it
+        answers as the state's own (a policy may then reuse what it derived from the state)."""
+        return station.id in self._changed
 
     def pending_orders(self):
         return [o for oid, o in self.state.pending.items() if oid not in self.opened]

@@ -53,7 +53,9 @@ class OrderState:
 
 
 class StationState:
-    __slots__ = ("busy_s", "id", "inbound", "need", "open_orders", "picking", "present", "queue", "spec", "waiting")
+    __slots__ = (
+        "busy_s", "id", "inbound", "need", "open_orders", "picking", "present", "queue", "spec", "version", "waiting",
+    )  # fmt: skip
 
     def __init__(self, spec):
         self.id: str = spec.id
@@ -66,6 +68,9 @@ class StationState:
         self.inbound: set[str] = set()  # totes on their way here (reserved buffer room)
         self.waiting: dict[str, str] = {}  # tote -> robot waiting to load it
         self.busy_s = 0.0
+        # counts the transitions that changed what the station needs or holds (its orders,
+        # its totes, their units and status): a policy's per-station view is stale when it moves
+        self.version = 0
 
     @property
     def free_slots(self) -> int:

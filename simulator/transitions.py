@@ -32,6 +32,7 @@ def open_order(state: WarehouseState, op: OrderOpen, now: float) -> StationState
     station = state.stations[op.station]
     order.status, order.station, order.opened_s = "open", op.station, now
     station.open_orders.append(order.id)
+    station.version += 1
     for sku, qty in order.remaining.items():
         station.need[sku] = station.need.get(sku, 0) + qty
     for tid in station.present:  # a tote still here serves orders opened later
@@ -47,8 +48,12 @@ def reserve(state: WarehouseState, move: ToteMove) -> None:
     tote.move = move
     if tote.where == "storage":
         state.available[tote.sku].pop(tote.id, None)  # an empty tote is never listed
+    elif tote.where == "station":
+        state.stations[tote.station].version += 1  # it no longer supplies the station
     if move.dest != STORAGE:
-        state.stations[move.dest].inbound.add(tote.id)
+        dest = state.stations[move.dest]
+        dest.inbound.add(tote.id)
+        dest.version += 1
     state.unassigned[tote.id] = move
 
 
@@ -86,7 +91,9 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
     journey = None
     if stop.action == "load":
         if tote.where == "station":
-            state.stations[tote.station].present.remove(tote.id)
+            station = state.stations[tote.station]
+            station.present.remove(tote.id)
+            station.version += 1
             tote.loaded_from = tote.station
         else:
             tote.loaded_from = STORAGE
@@ -100,6 +107,7 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
         station = state.stations[stop.place]
         station.inbound.discard(tote.id)
         station.present.append(tote.id)
+        station.version += 1
         tote.where, tote.station, tote.status = "station", station.id, "queued"
         station.queue.append(tote.id)
         journey = "retrieval" if tote.loaded_from == STORAGE else "transfer"
@@ -131,6 +139,7 @@ def present_head(state: WarehouseState, station: StationState) -> ToteState:
     tote = state.totes[station.queue.popleft()]
     tote.status = "picking"
     station.picking = tote.id
+    station.version += 1
     return tote
 
 
@@ -152,6 +161,7 @@ def due_picks(state: WarehouseState, station: StationState, tote: ToteState) -> 
 def pick(station: StationState, tote: ToteState, order: OrderState, qty: int) -> None:
     tote.qty -= qty
     order.remaining[tote.sku] -= qty
+    station.version += 1
     left = station.need[tote.sku] - qty
     if left:
         station.need[tote.sku] = left
@@ -166,6 +176,7 @@ def finish_picking(
     waited to load the tote, if any (it may load now)."""
     station.picking = None
     tote.status = "idle"
+    station.version += 1
     done = []
     for order in served:
         if order.status == "open" and not any(order.remaining.values()):
