@@ -1,0 +1,99 @@
+"""Incremental decisions make the same decisions: traces byte for byte, and kept views checked.
+
+``data/trace_digests.json`` holds the sha256 (first 16 hex digits) of the trace file of
+every registered policy on small instances of both systems and both order profiles, seed
+0, recorded from the code before the tote stage kept anything between epochs (commit
+2434de6). A speed-up that changes one decision changes a digest. ``cpsat-rh`` decides
+within a wall-clock budget, so it has one case, where every solve ends well inside it; and
+it iterates sets of SKU names, so its decisions follow the string hash seed: its case runs
+in a child process with ``PYTHONHASHSEED=0``.
+"""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from olsf.policies.csgh import csgh
+from olsf.policies.registry import REGISTRY, PolicyOptions, make_policy
+from olsf.policies.station_views import CHECK_ENV, StaleView, StationViews
+from olsf.simulator import transitions
+from olsf.simulator.domain import OrderOpen
+from olsf.simulator.draft import DecisionDraft
+from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
+from olsf.simulator.state import WarehouseState
+
+DIGESTS = json.loads((Path(__file__).parent / "data" / "trace_digests.json").read_text())
+PIPELINES = ("csgh", "csgh-v1", "bq", "bq-order", "mappo", "ippo")
+
+
+def trace_digest(tmp_path, name, system, profile, policy) -> str:
+    options = PolicyOptions(time_limit_s=5.0) if policy == "cpsat-rh" else None
+    sim = Simulation(generate(name, system, 0, profile), make_policy(policy, options, system=system), trace=True)
+    sim.run()
+    sim.write_trace(tmp_path / "trace.jsonl")
+    return hashlib.sha256((tmp_path / "trace.jsonl").read_bytes()).hexdigest()[:16]
+
+
+def test_the_golden_set_covers_every_policy_system_and_profile():
+    cases = [key.split("/") for key in DIGESTS]
+    assert {policy for *_, policy in cases} == set(REGISTRY)
+    assert {(system, profile) for _, system, profile, _ in cases} == {
+        (s, p) for s in ("hai", "exotec") for p in ("default", "paper")
+    }
+
+
+@pytest.mark.parametrize("key", sorted(DIGESTS))
+def test_traces_are_byte_identical_to_the_recorded_ones(key, tmp_path):
+    if key.endswith("/cpsat-rh"):
+        code = (
+            f"import sys, pathlib; sys.path.insert(0, {str(Path(__file__).parent)!r}); import test_incremental as t; "
+            f"print(t.trace_digest(pathlib.Path({str(tmp_path)!r}), *{key.split('/')!r}))"
+        )
+        env = {**os.environ, "PYTHONHASHSEED": "0"}
+        child = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        assert child.stdout.strip() == DIGESTS[key]
+    else:
+        assert trace_digest(tmp_path, *key.split("/")) == DIGESTS[key]
+
+
+@pytest.mark.parametrize("policy", PIPELINES)
+@pytest.mark.parametrize("system", ["hai", "exotec"])
+@pytest.mark.parametrize("profile", ["default", "paper"])
+def test_kept_views_equal_views_derived_afresh_every_epoch(policy, system, profile, monkeypatch, tmp_path):
+    """The debug mode rebuilds every station's view at every epoch and raises on a difference."""
+    monkeypatch.setenv(CHECK_ENV, "1")
+    for name in ("S-3", "L-1"):
+        assert trace_digest(tmp_path, name, system, profile, policy) == DIGESTS[f"{name}/{system}/{profile}/{policy}"]
+
+
+def test_kept_views_hold_with_a_bounded_tote_stage():
+    policy = csgh()
+    policy.tote_stations = 2
+    policy.views = StationViews(check=True)
+    summary = Simulation(generate("L-5", "exotec", 0, "paper"), policy).run()
+    assert summary["orders_done"] == summary["orders"]
+
+
+def test_a_change_no_transition_counted_is_caught(tiny):
+    """What keeps a view right is the station's version: a change made behind the
+    transitions' back leaves a stale view, which the check reports."""
+    state = WarehouseState(tiny)
+    for order in tiny.orders:
+        transitions.arrive(state, order.id)
+    transitions.open_order(state, OrderOpen("O0", "W0"), 0.0)
+    station = state.stations["W0"]
+    kept, checked = StationViews(), StationViews(check=True)
+    assert kept.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 1}
+    assert checked.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 1}
+    station.need["C"] = 3  # not through a transition: the version stays
+    assert kept.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 1}
+    with pytest.raises(StaleView, match="uncovered"):
+        checked.uncovered(DecisionDraft(state), station)
+    transitions.open_order(state, OrderOpen("O2", "W0"), 0.0)  # a counted change rebuilds the view
+    assert kept.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 3, "C": 6}
