@@ -36,6 +36,7 @@ from scipy.optimize import linear_sum_assignment
 
 from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
+from olsf.policies.station_views import StaleView, checking
 from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
@@ -97,15 +98,42 @@ class CSGHOrder(_Params):
 
 
 class CSGHTote(_Params):
-    """A covering transfer first, else the fullest stored tote (or the nearest that covers the gap)."""
+    """A covering transfer first, else the fullest stored tote (or the nearest that covers the gap).
+
+    The stored tote chosen for a station and gap depends only on the SKU's stored totes, so
+    it is remembered until they change (``state.stock_version``): a shift asks the same
+    question at every epoch until a tote of the SKU leaves or comes home."""
+
+    def __init__(self, preset: Preset):
+        super().__init__(preset)
+        self.check = checking()  # choose afresh too, and compare
+        self._state = None
+        self._chosen: dict[str, tuple[int, dict[tuple[str, int], ToteState | None]]] = {}
 
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
         transfer = covering_transfer(demand)
         if transfer is not None:
             return transfer
-        state, station, gap = epoch.state, demand.station, demand.gap
         if not demand.stored:
             return None
+        state = epoch.state
+        if len(demand.stored) != len(state.available[demand.sku]):  # some taken this epoch: not the usual question
+            return self._stored(state, demand)
+        if state is not self._state:
+            self._state, self._chosen = state, {}
+        version = state.stock_version[demand.sku]
+        known = self._chosen.get(demand.sku)
+        if known is None or known[0] != version:
+            known = self._chosen[demand.sku] = (version, {})
+        key = (demand.station.id, 0 if self.params.prefer_large else demand.gap)
+        if key not in known[1]:
+            known[1][key] = self._stored(state, demand)
+        elif self.check and known[1][key] is not self._stored(state, demand):
+            raise StaleView(f"{demand.sku} for {key}: remembered {known[1][key].id}, chosen afresh otherwise")
+        return known[1][key]
+
+    def _stored(self, state, demand: Demand) -> ToteState:
+        station, gap = demand.station, demand.gap
         # the same order as the key (-qty, distance, id) or (not covers, distance | -qty, id),
         # with distances only for the totes that can still win (a shift-scale stage: many totes a SKU)
         if self.params.prefer_large:
@@ -169,15 +197,22 @@ class CSGHRobot(_Params):
     def _fill(self, tasks: list[ScoredMove], rest: list[int], lead: ScoredMove, capacity: int, v: float):
         """Unmatched tasks worth their detour from the lead task's trip, up to capacity."""
         p = self.params
-        points = [lead.origin, lead.dest_point]
+        # per unmatched task, its ends' distances to the nearest point of the trip so far,
+        # brought up to date as the trip grows (a minimum is the same in any order)
+        near = {
+            k: [
+                min(manhattan_m(tasks[k].origin, lead.origin), manhattan_m(tasks[k].origin, lead.dest_point)),
+                min(manhattan_m(tasks[k].dest_point, lead.origin), manhattan_m(tasks[k].dest_point, lead.dest_point)),
+            ]
+            for k in rest
+        }
         extra: list[ScoredMove] = []
         while rest and len(extra) + 1 < capacity:
             best = None
             for k in rest:
                 task = tasks[k]
-                detour_m = min(manhattan_m(task.origin, q) for q in points) + min(
-                    manhattan_m(task.dest_point, q) for q in points
-                )
+                to_origin, to_dest = near[k]
+                detour_m = to_origin + to_dest
                 own_m = manhattan_m(task.origin, task.dest_point)
                 gain = p.alpha * task.value - p.beta * (detour_m / v + task.work_s - own_m / v) / 60.0
                 if gain > 0 and (best is None or gain > best[0]):
@@ -185,9 +220,13 @@ class CSGHRobot(_Params):
             if best is None:
                 break
             rest.remove(best[1])
-            task = tasks[best[1]]
-            extra.append(task)
-            points += [task.origin, task.dest_point]
+            added = tasks[best[1]]
+            extra.append(added)
+            for k in rest:
+                task, ends = tasks[k], near[k]
+                for q in (added.origin, added.dest_point):
+                    ends[0] = min(ends[0], manhattan_m(task.origin, q))
+                    ends[1] = min(ends[1], manhattan_m(task.dest_point, q))
         return extra
 
 

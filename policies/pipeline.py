@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
-from olsf.policies.station_views import StationViews
+from olsf.policies.station_views import StaleView, StationViews, checking
 from olsf.simulator.domain import STORAGE, Decision, Instance, Point
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -85,6 +85,44 @@ class SkuPopularity:
         popularity.cursor, popularity.seen = int(data["cursor"]), int(data["seen"])
         popularity.orders = {k: int(v) for k, v in data["orders"].items()}
         return popularity
+
+
+class PoolDemand:
+    """SKU -> orders of the active pool that need it, after the order stage, kept from epoch
+    to epoch: the pool moves by the few orders opened, arrived or pushed back in line since,
+    and a pending order's lines never change. ``check``: count afresh too, and compare."""
+
+    def __init__(self, check: bool = False) -> None:
+        self.check = check
+        self._state: WarehouseState | None = None
+        self._skus: dict[str, tuple[str, ...]] = {}  # pool order -> the SKUs it counts for
+        self._counts: dict[str, int] = {}
+
+    def update(self, state: WarehouseState, pool: list[OrderState]) -> dict[str, int]:
+        """The counts for ``pool`` (read only: the next epoch updates them in place)."""
+        if state is not self._state:
+            self._state, self._skus, self._counts = state, {}, {}
+        skus, counts = self._skus, self._counts
+        now = {order.id: order for order in pool}
+        for oid in [oid for oid in skus if oid not in now]:
+            for sku in skus.pop(oid):
+                if counts[sku] == 1:
+                    del counts[sku]
+                else:
+                    counts[sku] -= 1
+        for oid, order in now.items():
+            if oid not in skus:
+                skus[oid] = tuple(order.remaining)
+                for sku in skus[oid]:
+                    counts[sku] = counts.get(sku, 0) + 1
+        if self.check:
+            fresh: dict[str, int] = {}
+            for order in pool:
+                for sku in order.remaining:
+                    fresh[sku] = fresh.get(sku, 0) + 1
+            if fresh != counts:
+                raise StaleView(f"pool demand: kept {counts!r} != {fresh!r}")
+        return counts
 
 
 @dataclass
@@ -222,6 +260,7 @@ class EpochPipeline:
         self._popularity = SkuPopularity()
         self._geometry: dict[tuple, tuple[Point, Point, float]] = {}  # scored_move's cache, per instance
         self.views = StationViews()  # the tote stage's per-station answers, kept between epochs
+        self._pool_demand = PoolDemand(checking())
         # protocol checks cost microseconds each: made once here, not per demand
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
@@ -238,6 +277,7 @@ class EpochPipeline:
         self._popularity = SkuPopularity()
         self._geometry = {}
         self.views.clear()
+        self._pool_demand = PoolDemand(self._pool_demand.check)
         for chooser in self.choosers:
             chooser.reset(instance, seed)
 
@@ -279,9 +319,7 @@ class EpochPipeline:
             yield from _asked("order", epoch, self.order.steps(epoch))
         else:
             self.order.open_orders(epoch)
-        for order in epoch.pool:
-            for sku in order.remaining:
-                epoch.pool_demand[sku] = epoch.pool_demand.get(sku, 0) + 1
+        epoch.pool_demand = self._pool_demand.update(state, epoch.pool)
         robots = draft.idle_robots()
         if robots:  # totes are sent only when a robot can start now; later epochs see fresher demand
             tasks = yield from self._tasks(epoch)

@@ -22,6 +22,11 @@ from olsf.simulator.state import StationState, ToteState, WarehouseState
 CHECK_ENV = "OLSF_CHECK_VIEWS"
 
 
+def checking() -> bool:
+    """Whether what policies keep between epochs is checked against a rebuild (the debug mode)."""
+    return os.environ.get(CHECK_ENV) == "1"
+
+
 class StaleView(AssertionError):
     """A kept view differs from the one derived afresh: a transition did not count a change."""
 
@@ -39,7 +44,7 @@ class _View:
 class StationViews:
     """Per-station answers of the tote stage for one live state (another state: all rebuilt)."""
 
-    check: bool = field(default_factory=lambda: os.environ.get(CHECK_ENV) == "1")
+    check: bool = field(default_factory=checking)
     _state: WarehouseState | None = None
     _views: dict[str, _View] = field(default_factory=dict)
 

@@ -113,6 +113,9 @@ class WarehouseState:
         for tote in instance.totes:
             if tote.qty > 0:
                 self.available[tote.sku][tote.id] = None
+        # per SKU, the changes to ``available`` so far: what a policy chose among a SKU's stored
+        # totes stays right while it stays (stored totes are never picked from)
+        self.stock_version: dict[str, int] = dict.fromkeys(instance.skus, 0)
         self.unassigned: dict[str, ToteMove] = {}  # decided moves no robot carries out yet
         self.idle_robots: dict[str, None] = dict.fromkeys(self.robots)
         self.orders_done = 0

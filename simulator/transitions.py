@@ -48,6 +48,7 @@ def reserve(state: WarehouseState, move: ToteMove) -> None:
     tote.move = move
     if tote.where == "storage":
         state.available[tote.sku].pop(tote.id, None)  # an empty tote is never listed
+        state.stock_version[tote.sku] += 1
     elif tote.where == "station":
         state.stations[tote.station].version += 1  # it no longer supplies the station
     if move.dest != STORAGE:
@@ -115,6 +116,7 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
         tote.where, tote.status = "storage", "stored"
         if tote.qty > 0:  # empty totes would pile up in the lists over a shift
             state.available[tote.sku][tote.id] = None
+            state.stock_version[tote.sku] += 1
         state.totes_away -= 1
         journey = "return"
     tote.loaded_from = None

@@ -72,10 +72,10 @@ def test_kept_views_equal_views_derived_afresh_every_epoch(policy, system, profi
         assert trace_digest(tmp_path, name, system, profile, policy) == DIGESTS[f"{name}/{system}/{profile}/{policy}"]
 
 
-def test_kept_views_hold_with_a_bounded_tote_stage():
+def test_kept_views_hold_with_a_bounded_tote_stage(monkeypatch):
+    monkeypatch.setenv(CHECK_ENV, "1")
     policy = csgh()
     policy.tote_stations = 2
-    policy.views = StationViews(check=True)
     summary = Simulation(generate("L-5", "exotec", 0, "paper"), policy).run()
     assert summary["orders_done"] == summary["orders"]
 
