@@ -35,8 +35,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
+from olsf.policies.kept_views import StaleView, checking
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
-from olsf.policies.station_views import StaleView, checking
 from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route

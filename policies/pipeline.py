@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
-from olsf.policies.station_views import StaleView, StationViews, checking
+from olsf.policies.kept_views import PoolDemand, StationView, StationViews, StoredTotes, checking
 from olsf.simulator.domain import STORAGE, Decision, Instance, Point
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -85,44 +85,6 @@ class SkuPopularity:
         popularity.cursor, popularity.seen = int(data["cursor"]), int(data["seen"])
         popularity.orders = {k: int(v) for k, v in data["orders"].items()}
         return popularity
-
-
-class PoolDemand:
-    """SKU -> orders of the active pool that need it, after the order stage, kept from epoch
-    to epoch: the pool moves by the few orders opened, arrived or pushed back in line since,
-    and a pending order's lines never change. ``check``: count afresh too, and compare."""
-
-    def __init__(self, check: bool = False) -> None:
-        self.check = check
-        self._state: WarehouseState | None = None
-        self._skus: dict[str, tuple[str, ...]] = {}  # pool order -> the SKUs it counts for
-        self._counts: dict[str, int] = {}
-
-    def update(self, state: WarehouseState, pool: list[OrderState]) -> dict[str, int]:
-        """The counts for ``pool`` (read only: the next epoch updates them in place)."""
-        if state is not self._state:
-            self._state, self._skus, self._counts = state, {}, {}
-        skus, counts = self._skus, self._counts
-        now = {order.id: order for order in pool}
-        for oid in [oid for oid in skus if oid not in now]:
-            for sku in skus.pop(oid):
-                if counts[sku] == 1:
-                    del counts[sku]
-                else:
-                    counts[sku] -= 1
-        for oid, order in now.items():
-            if oid not in skus:
-                skus[oid] = tuple(order.remaining)
-                for sku in skus[oid]:
-                    counts[sku] = counts.get(sku, 0) + 1
-        if self.check:
-            fresh: dict[str, int] = {}
-            for order in pool:
-                for sku in order.remaining:
-                    fresh[sku] = fresh.get(sku, 0) + 1
-            if fresh != counts:
-                raise StaleView(f"pool demand: kept {counts!r} != {fresh!r}")
-        return counts
 
 
 @dataclass
@@ -259,8 +221,9 @@ class EpochPipeline:
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
         self._geometry: dict[tuple, tuple[Point, Point, float]] = {}  # scored_move's cache, per instance
-        self.views = StationViews()  # the tote stage's per-station answers, kept between epochs
-        self._pool_demand = PoolDemand(checking())
+        # what the tote stage derives from the state, kept between epochs (policies/kept_views.py)
+        check = checking()
+        self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
         # protocol checks cost microseconds each: made once here, not per demand
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
@@ -276,8 +239,8 @@ class EpochPipeline:
         self.params = for_system(self.preset, instance.system)
         self._popularity = SkuPopularity()
         self._geometry = {}
-        self.views.clear()
-        self._pool_demand = PoolDemand(self._pool_demand.check)
+        check = self.views.check
+        self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
         for chooser in self.choosers:
             chooser.reset(instance, seed)
 
@@ -335,44 +298,43 @@ class EpochPipeline:
 
     def _tasks(self, epoch: Epoch) -> Generator[Ask, object, list[ScoredMove]]:
         p = self.params
-        draft, state, views = epoch.draft, epoch.state, self.views
-        spare: dict[str, list[ToteState]] = {}
-        leaving_at = [(station, views.leaving(draft, station)) for station in state.stations.values()]
+        draft, state = epoch.draft, epoch.state
+        views = self.views.of(draft)
+        spare_lists: dict[str, list[ToteState]] = {}
+        leaving_at = [(view.station, view.leaving(draft)) for view in views]
         for _, totes in leaving_at:
             for tote in totes:
-                spare.setdefault(tote.sku, []).append(tote)
-        stored: dict[str, list[str]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
+                spare_lists.setdefault(tote.sku, []).append(tote)
+        spare = {sku: tuple(totes) for sku, totes in spare_lists.items()}
+        stored: dict[str, tuple[str, ...]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
         asked: list[tuple[StationState, str, int, float]] = []  # (station, SKU, gap, f_batch), in turn
-        for station, room, _ in neediest_stations(draft, self.tote_stations, views):
-            open_counts = views.open_counts(draft, station)
-            for sku, gap in views.needs(draft, station)[:room]:
-                asked.append(
-                    (station, sku, gap, open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0))
-                )
+        pool_demand, pool_weight = epoch.pool_demand, p.pool_weight
+        for view, room in neediest_views(draft, self.tote_stations, views):
+            station, open_counts = view.station, view.open_counts(draft)
+            for sku, gap in view.needs(draft)[:room]:
+                asked.append((station, sku, gap, open_counts.get(sku, 0) + pool_weight * pool_demand.get(sku, 0)))
                 if sku not in stored:
-                    stored[sku] = draft.available(sku)
+                    stored[sku] = self._stored.of(draft, sku)
         if self._ahead["tote"]:  # each SKU's first demand sees every tote of it, whatever came before
             firsts: dict[str, tuple[StationState, int]] = {}
             for station, sku, gap, _ in asked:
                 firsts.setdefault(sku, (station, gap))
             self.tote.ask_ahead(
                 epoch,
-                [
-                    Demand(st, sku, gap, tuple(spare.get(sku, ())), tuple(stored[sku]))
-                    for sku, (st, gap) in firsts.items()
-                ],
+                [Demand(st, sku, gap, spare.get(sku, ()), stored[sku]) for sku, (st, gap) in firsts.items()],
             )
         used: set[str] = set()
         used_skus: set[str] = set()
         tasks: list[ScoredMove] = []
+        stepped = self._stepped["tote"]
         for station, sku, gap, f_batch in asked:
             if sku in used_skus:
                 transfers = tuple(t for t in spare.get(sku, ()) if t.id not in used)
                 candidates = tuple(t for t in stored[sku] if t not in used)
             else:  # no tote of the SKU taken yet this epoch
-                transfers, candidates = tuple(spare.get(sku, ())), tuple(stored[sku])
+                transfers, candidates = spare.get(sku, ()), stored[sku]
             demand = Demand(station, sku, gap, transfers, candidates)
-            if self._stepped["tote"]:
+            if stepped:
                 tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
             else:
                 tote = self.tote.pick(epoch, demand)
@@ -399,20 +361,24 @@ class EpochPipeline:
         return tasks
 
 
-def neediest_stations(
-    draft: DecisionDraft, limit: int | None, views: StationViews | None = None
-) -> list[tuple[StationState, int, dict[str, int]]]:
+def neediest_stations(draft: DecisionDraft, limit: int | None) -> list[tuple[StationState, int, dict[str, int]]]:
     """The stations whose tote demands an epoch builds, with their buffer room and uncovered
     demand: every one with both, or past ``limit`` of them the ``limit`` with the most room
     (ties in station order), in station order.
 
     The bound keeps the tote stage's work per epoch flat on a site with many stations, but it
     costs tote moves (``bench/tote_stage_bound.py``: 9% more at L-15x4), so no policy sets it."""
+    views = [StationView(station) for station in draft.state.stations.values()]
+    return [(view.station, room, view.uncovered(draft)) for view, room in neediest_views(draft, limit, views)]
+
+
+def neediest_views(draft: DecisionDraft, limit: int | None, views: list[StationView]) -> list[tuple[StationView, int]]:
+    """:func:`neediest_stations` over the epoch's station views, with their buffer room."""
     wanting = []
-    for station in draft.state.stations.values():
-        room = draft.buffer_room(station)
-        if room > 0 and (uncovered := draft.uncovered(station) if views is None else views.uncovered(draft, station)):
-            wanting.append((station, room, uncovered))
+    for view in views:
+        room = draft.buffer_room(view.station)
+        if room > 0 and view.uncovered(draft):
+            wanting.append((view, room))
     if limit is None or len(wanting) <= limit:
         return wanting
     ranked = sorted(range(len(wanting)), key=lambda i: (-wanting[i][1], i))[:limit]

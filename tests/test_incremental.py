@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 
 from olsf.policies.csgh import csgh
+from olsf.policies.kept_views import CHECK_ENV, StaleView, StationViews
 from olsf.policies.registry import REGISTRY, PolicyOptions, make_policy
-from olsf.policies.station_views import CHECK_ENV, StaleView, StationViews
 from olsf.simulator import transitions
 from olsf.simulator.domain import OrderOpen
 from olsf.simulator.draft import DecisionDraft
@@ -87,13 +87,16 @@ def test_a_change_no_transition_counted_is_caught(tiny):
     for order in tiny.orders:
         transitions.arrive(state, order.id)
     transitions.open_order(state, OrderOpen("O0", "W0"), 0.0)
-    station = state.stations["W0"]
-    kept, checked = StationViews(), StationViews(check=True)
-    assert kept.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 1}
-    assert checked.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 1}
-    station.need["C"] = 3  # not through a transition: the version stays
-    assert kept.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 1}
+    kept, checked = StationViews(check=False), StationViews(check=True)
+
+    def uncovered(views: StationViews) -> dict[str, int]:
+        draft = DecisionDraft(state)
+        return views.of(draft)[0].uncovered(draft)
+
+    assert uncovered(kept) == uncovered(checked) == {"A": 2, "B": 1}
+    state.stations["W0"].need["C"] = 3  # not through a transition: the version stays
+    assert uncovered(kept) == {"A": 2, "B": 1}
     with pytest.raises(StaleView, match="uncovered"):
-        checked.uncovered(DecisionDraft(state), station)
-    transitions.open_order(state, OrderOpen("O2", "W0"), 0.0)  # a counted change rebuilds the view
-    assert kept.uncovered(DecisionDraft(state), station) == {"A": 2, "B": 3, "C": 6}
+        uncovered(checked)
+    transitions.open_order(state, OrderOpen("O2", "W0"), 0.0)  # a counted change: the view is rebuilt
+    assert uncovered(kept) == {"A": 2, "B": 3, "C": 6}
