@@ -159,6 +159,8 @@ def cmd_bench(args) -> int:
     reference = args.reference or ("csgh" if "csgh" in policies else policies[-1])
     profile = _profile(args.profile)
     out = Path(args.out)
+    if args.replays and args.ray_address not in (None, "local"):
+        raise UsageError("--replays writes traces where the runs are: use it with no --ray-address or 'local'")
     if args.replays:  # the first seed of every set traced, for the replay pages
         (out / "traces").mkdir(parents=True, exist_ok=True)
 
@@ -173,7 +175,7 @@ def cmd_bench(args) -> int:
         for p in policies
     ]
     workers = args.workers or os.cpu_count() or 1
-    rows = run_bench(jobs, workers=workers, progress=not args.quiet)
+    rows = run_bench(jobs, workers=workers, progress=not args.quiet, ray_address=args.ray_address)
     command = "olsf " + " ".join(shlex.quote(a) for a in args.argv)
     table = write_outputs(rows, out, names, systems, policies, command, reference)
     print(table.read_text())
@@ -634,6 +636,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed-base", type=int, default=0, help="first seed (default 0; C-SGH was tuned on seeds >= 1000)")
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        help="run the episodes on this Ray cluster, olsf installed on its nodes ('local': start one here with"
+        " --workers CPUs); the same rows as the process pool but for the wall-clock columns",
+    )
     p.add_argument("--out", default="runs/bench", help="output folder (default runs/bench)")
     p.add_argument(
         "--time-limit", type=float, default=None, help="solver seconds per stage and epoch (cpsat-rh; default 0.05)"

@@ -1,4 +1,5 @@
-"""The benchmark harness: every (instance set, system, policy, seed), in parallel processes.
+"""The benchmark harness: every (instance set, system, policy, seed), in parallel processes
+or on a Ray cluster.
 
 Writes ``results.csv`` (one row a run), ``table.md`` (means over seeds in the shape of the
 paper's Tables 3-6: z_final and runtime per policy and instance, one table per system) and,
@@ -51,10 +52,22 @@ def run_job(job: Job) -> dict:
     return {k: summary[k] for k in COLUMNS}
 
 
-def run_bench(jobs: list[Job], *, workers: int = 1, progress: bool = True) -> list[dict]:
+#: the columns that hold wall-clock figures: they differ from run to run, the others never
+WALL_CLOCK_COLUMNS = ("decision_ms_p50", "decision_ms_p99", "runtime_s")
+
+
+def run_bench(
+    jobs: list[Job], *, workers: int = 1, progress: bool = True, ray_address: str | None = None
+) -> list[dict]:
+    """One row per job, in the order of ``jobs``: in this process (``workers`` <= 1), in
+    ``workers`` processes, or as Ray tasks (``ray_address``: a cluster's address, or
+    ``local`` to start one here with ``workers`` CPUs). Each job seeds everything it draws,
+    so where it runs changes none of its figures but the wall-clock ones."""
     bar = tqdm(total=len(jobs), desc="episodes", unit="run", disable=not progress)
     rows: list[dict] = []
-    if workers <= 1:
+    if ray_address is not None:
+        rows = _on_ray(jobs, workers, ray_address, bar)
+    elif workers <= 1:
         for job in jobs:
             rows.append(run_job(job))
             bar.update()
@@ -65,6 +78,32 @@ def run_bench(jobs: list[Job], *, workers: int = 1, progress: bool = True) -> li
                 bar.update()
     bar.close()
     return rows
+
+
+def _on_ray(jobs: list[Job], workers: int, address: str, bar) -> list[dict]:
+    """The jobs as Ray tasks, connected as ``olsf train --ray-address`` connects; the bar
+    moves as tasks finish, the rows come back in job order."""
+    import ray
+
+    ray.init(
+        address=None if address == "local" else address,
+        num_cpus=max(workers, 1) if address == "local" else None,
+        include_dashboard=False,
+        log_to_driver=False,
+    )
+    try:
+        task = ray.remote(run_job)
+        pending = [task.remote(job) for job in jobs]
+        order = {ref: i for i, ref in enumerate(pending)}
+        rows: list[dict | None] = [None] * len(jobs)
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            for ref in done:
+                rows[order[ref]] = ray.get(ref)
+                bar.update()
+        return rows
+    finally:
+        ray.shutdown()
 
 
 def means(rows: list[dict]) -> dict[tuple[str, str, str], dict[str, float]]:
