@@ -195,38 +195,42 @@ class CSGHRobot(_Params):
             plan_route(draft, robots[r], [t.tote.id for t in chosen])
 
     def _fill(self, tasks: list[ScoredMove], rest: list[int], lead: ScoredMove, capacity: int, v: float):
-        """Unmatched tasks worth their detour from the lead task's trip, up to capacity."""
+        """Unmatched tasks worth their detour from the lead task's trip, up to capacity.
+
+        Per unmatched task, its ends' distances to the nearest point of the trip so far are
+        brought up to date as the trip grows (a minimum is the same in any order), with
+        ``physics.manhattan_m``'s sum written out: the same floats as ever."""
         p = self.params
-        # per unmatched task, its ends' distances to the nearest point of the trip so far,
-        # brought up to date as the trip grows (a minimum is the same in any order)
-        near = {
-            k: [
-                min(manhattan_m(tasks[k].origin, lead.origin), manhattan_m(tasks[k].origin, lead.dest_point)),
-                min(manhattan_m(tasks[k].dest_point, lead.origin), manhattan_m(tasks[k].dest_point, lead.dest_point)),
+        alpha, beta = p.alpha, p.beta
+        near: dict[int, list[float]] = {}  # task -> [origin to trip, destination to trip, own length]
+        (ax, ay), (bx, by) = lead.origin, lead.dest_point
+        for k in rest:
+            (ox, oy), (dx, dy) = tasks[k].origin, tasks[k].dest_point
+            near[k] = [
+                min(abs(ox - ax) + abs(oy - ay), abs(ox - bx) + abs(oy - by)),
+                min(abs(dx - ax) + abs(dy - ay), abs(dx - bx) + abs(dy - by)),
+                abs(ox - dx) + abs(oy - dy),
             ]
-            for k in rest
-        }
         extra: list[ScoredMove] = []
         while rest and len(extra) + 1 < capacity:
-            best = None
+            best, best_gain = -1, 0.0
             for k in rest:
                 task = tasks[k]
-                to_origin, to_dest = near[k]
-                detour_m = to_origin + to_dest
-                own_m = manhattan_m(task.origin, task.dest_point)
-                gain = p.alpha * task.value - p.beta * (detour_m / v + task.work_s - own_m / v) / 60.0
-                if gain > 0 and (best is None or gain > best[0]):
-                    best = (gain, k)
-            if best is None:
+                to_origin, to_dest, own_m = near[k]
+                gain = alpha * task.value - beta * ((to_origin + to_dest) / v + task.work_s - own_m / v) / 60.0
+                if gain > 0 and (best < 0 or gain > best_gain):
+                    best, best_gain = k, gain
+            if best < 0:
                 break
-            rest.remove(best[1])
-            added = tasks[best[1]]
+            rest.remove(best)
+            added = tasks[best]
             extra.append(added)
+            (ax, ay), (bx, by) = added.origin, added.dest_point
             for k in rest:
-                task, ends = tasks[k], near[k]
-                for q in (added.origin, added.dest_point):
-                    ends[0] = min(ends[0], manhattan_m(task.origin, q))
-                    ends[1] = min(ends[1], manhattan_m(task.dest_point, q))
+                (ox, oy), (dx, dy) = tasks[k].origin, tasks[k].dest_point
+                ends = near[k]
+                ends[0] = min(ends[0], abs(ox - ax) + abs(oy - ay), abs(ox - bx) + abs(oy - by))
+                ends[1] = min(ends[1], abs(dx - ax) + abs(dy - ay), abs(dx - bx) + abs(dy - by))
         return extra
 
 
