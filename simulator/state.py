@@ -8,7 +8,6 @@ them mean the same thing by "an order's demand is covered".
 
 from __future__ import annotations
 
-import heapq
 from collections import deque
 from typing import Literal
 
@@ -107,7 +106,7 @@ class WarehouseState:
         self.robots: dict[str, RobotState] = {r.id: RobotState(r.id, r.point) for r in instance.robots}
         self.pending: dict[str, OrderState] = {}  # arrived, not opened; in arrival order
         self.arrivals: list[str] = []  # every order id, in the order of arrival
-        self.pending_heap: list[tuple] = []  # heap of fcfs_key of pending orders (opened ones dropped when met)
+        self.pending_line: list[tuple] = []  # fcfs_key of every pending order, sorted: the line they wait in
         # stored, unreserved totes with units left, by SKU
         self.available: dict[str, dict[str, None]] = {sku: {} for sku in instance.skus}
         for tote in instance.totes:
@@ -135,19 +134,10 @@ class WarehouseState:
 
     def first_pending(self, n: int) -> list[OrderState]:
         """The first ``n`` pending orders, first come first served: ``sorted(pending,
-        key=fcfs_key)[:n]`` in O(n log pending) rather than a sort of every pending order."""
-        heap, pending = self.pending_heap, self.pending
-        out: list[OrderState] = []
-        kept: list[tuple] = []
-        while heap and len(out) < n:
-            key = heapq.heappop(heap)
-            order = pending.get(key[2])
-            if order is not None:  # else it was opened since it arrived: dropped for good
-                out.append(order)
-                kept.append(key)
-        for key in kept:
-            heapq.heappush(heap, key)
-        return out
+        key=fcfs_key)[:n]``, read off the line the transitions keep sorted (an arrival is
+        inserted, an opened order taken out), in O(n) per decision."""
+        pending = self.pending
+        return [pending[key[2]] for key in self.pending_line[:n]]
 
     def place_of(self, tote: ToteState) -> str | Loc:
         """Where a robot loads this tote: its station, or its storage location."""

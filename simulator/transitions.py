@@ -8,7 +8,7 @@ are the caller's: the simulator meets them by construction, the service checks t
 
 from __future__ import annotations
 
-import heapq
+import bisect
 from collections import deque
 
 from olsf.simulator.domain import STORAGE, OrderOpen, Point, RobotPlan, Stop, ToteMove
@@ -23,12 +23,15 @@ def arrive(state: WarehouseState, order_id: str) -> None:
     state.orders_arrived += 1
     state.pending[order_id] = order
     state.arrivals.append(order_id)
-    heapq.heappush(state.pending_heap, fcfs_key(order))
+    bisect.insort(state.pending_line, fcfs_key(order))
 
 
 def open_order(state: WarehouseState, op: OrderOpen, now: float) -> StationState:
     """Open a pending order; an idle tote still at the station rejoins the queue if it needs it."""
     order = state.pending.pop(op.order)
+    key = fcfs_key(order)
+    line = state.pending_line
+    del line[bisect.bisect_left(line, key)]  # it is there: every pending order is
     station = state.stations[op.station]
     order.status, order.station, order.opened_s = "open", op.station, now
     station.open_orders.append(order.id)
