@@ -75,22 +75,23 @@ class DecisionDraft:
         return [o for oid, o in self.state.pending.items() if oid not in self.opened]
 
     def free_slots(self, station: StationState) -> int:
-        return station.free_slots - self._slots_used[station.id]
+        return station.free_slots - self._slots_used.get(station.id, 0)  # (get: a Counter's miss is slow)
 
     def buffer_room(self, station: StationState) -> int:
-        return station.buffer_room - self._inbound[station.id]
+        return station.buffer_room - self._inbound.get(station.id, 0)
 
     def need(self, station: StationState, sku: str) -> int:
-        return station.need.get(sku, 0) + self._need[station.id][sku]
+        extra = self._need.get(station.id)
+        return station.need.get(sku, 0) + (extra.get(sku, 0) if extra else 0)
 
     def uncovered(self, station: StationState) -> dict[str, int]:
         """SKU -> units that open orders (this draft's too) need and no tote covers."""
         extra_need = self._need.get(station.id)
-        extra_supply = self._supply[station.id]
+        extra_supply = self._supply.get(station.id)
         if extra_need:
             wanted = {}
             for sku in set(station.need) | set(extra_need):
-                units = station.need.get(sku, 0) + extra_need[sku]
+                units = station.need.get(sku, 0) + extra_need.get(sku, 0)
                 if units > 0:
                     wanted[sku] = units
         else:
@@ -100,7 +101,7 @@ class DecisionDraft:
         supply = self.state.supplies(station, wanted)
         short = {}
         for sku, units in wanted.items():
-            gap = units - supply.get(sku, 0) - extra_supply[sku]
+            gap = units - supply.get(sku, 0) - (extra_supply.get(sku, 0) if extra_supply else 0)
             if gap > 0:
                 short[sku] = gap
         return short
@@ -130,10 +131,11 @@ class DecisionDraft:
 
     def leaving_candidates(self, station: StationState) -> list[ToteState]:
         """Idle, unreserved totes at the station that no open order (this draft's too) needs."""
+        need = self._need.get(station.id)
         return [
             t
             for t in self.state.leaving_candidates(station)
-            if t.id not in self.reserved and (t.qty == 0 or self._need[station.id][t.sku] == 0)
+            if t.id not in self.reserved and (t.qty == 0 or not need or need.get(t.sku, 0) == 0)
         ]
 
     def available(self, sku: str):
