@@ -347,11 +347,12 @@ class EpochPipeline:
         leaving = [(st, t) for st, totes in leaving_at for t in totes if t.id not in used]
         if self._ahead["hold"]:
             self.hold.ask_ahead(epoch, leaving)
+        stepped, hold = self._stepped["hold"], self.hold
         for station, tote in leaving:
-            if self._stepped["hold"]:
-                keep = yield from _asked("hold", epoch, self.hold.steps(epoch, station, tote))
+            if stepped:
+                keep = yield from _asked("hold", epoch, hold.steps(epoch, station, tote))
             else:
-                keep = self.hold.hold(epoch, station, tote)
+                keep = hold.hold(epoch, station, tote)
             if keep:
                 continue
             pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
@@ -396,7 +397,7 @@ def scored_move(
     """The task of moving ``tote`` to ``dest``. ``geometry``: a cache of the moves' ends and
     work, by tote, place and destination (fixed by the instance; the same moves are tasks
     epoch after epoch)."""
-    origin_place = state.place_of(tote)
+    origin_place = tote.station if tote.where == "station" else tote.home  # state.place_of, inline: a hot path
     key = (tote.id, origin_place, dest)
     known = geometry.get(key) if geometry is not None else None
     if known is None:
