@@ -26,7 +26,7 @@ from __future__ import annotations
 
 from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.policies.kept_views import PoolDemand, StationView, StationViews, StoredTotes, checking
@@ -103,9 +103,9 @@ class Epoch:
         return self.draft.state
 
 
-@dataclass(frozen=True, slots=True)
-class Demand:
-    """One uncovered (station, SKU) demand the tote stage serves."""
+class Demand(NamedTuple):
+    """One uncovered (station, SKU) demand the tote stage serves. (Immutable as a tuple: an
+    epoch makes dozens, and a frozen dataclass takes four times as long to build.)"""
 
     station: StationState
     sku: str
