@@ -195,42 +195,46 @@ class CSGHRobot(_Params):
             plan_route(draft, robots[r], [t.tote.id for t in chosen])
 
     def _fill(self, tasks: list[ScoredMove], rest: list[int], lead: ScoredMove, capacity: int, v: float):
-        """Unmatched tasks worth their detour from the lead task's trip, up to capacity.
+        """Unmatched tasks worth their detour from the lead task's trip, up to capacity: the
+        task of highest positive gain (the first on a tie) joins, until none gains.
 
-        Per unmatched task, its ends' distances to the nearest point of the trip so far are
-        brought up to date as the trip grows (a minimum is the same in any order), with
-        ``physics.manhattan_m``'s sum written out: the same floats as ever."""
+        One pass over the unmatched tasks per task added: it brings each one's distances to
+        the trip up to date with the added task's ends (a minimum is the same in any order)
+        and finds the next best, with ``physics.manhattan_m``'s sum written out: the same
+        floats, so the same tasks, as a pass that measured every task to every trip point."""
         p = self.params
         alpha, beta = p.alpha, p.beta
         near: dict[int, list[float]] = {}  # task -> [origin to trip, destination to trip, own length]
         (ax, ay), (bx, by) = lead.origin, lead.dest_point
+        best, best_gain = -1, 0.0
         for k in rest:
-            (ox, oy), (dx, dy) = tasks[k].origin, tasks[k].dest_point
-            near[k] = [
+            task = tasks[k]
+            (ox, oy), (dx, dy) = task.origin, task.dest_point
+            ends = near[k] = [
                 min(abs(ox - ax) + abs(oy - ay), abs(ox - bx) + abs(oy - by)),
                 min(abs(dx - ax) + abs(dy - ay), abs(dx - bx) + abs(dy - by)),
                 abs(ox - dx) + abs(oy - dy),
             ]
+            gain = alpha * task.value - beta * ((ends[0] + ends[1]) / v + task.work_s - ends[2] / v) / 60.0
+            if gain > 0 and (best < 0 or gain > best_gain):
+                best, best_gain = k, gain
         extra: list[ScoredMove] = []
-        while rest and len(extra) + 1 < capacity:
-            best, best_gain = -1, 0.0
-            for k in rest:
-                task = tasks[k]
-                to_origin, to_dest, own_m = near[k]
-                gain = alpha * task.value - beta * ((to_origin + to_dest) / v + task.work_s - own_m / v) / 60.0
-                if gain > 0 and (best < 0 or gain > best_gain):
-                    best, best_gain = k, gain
-            if best < 0:
-                break
+        while best >= 0:
             rest.remove(best)
             added = tasks[best]
             extra.append(added)
+            if len(extra) + 1 >= capacity:
+                break
             (ax, ay), (bx, by) = added.origin, added.dest_point
+            best, best_gain = -1, 0.0
             for k in rest:
-                (ox, oy), (dx, dy) = tasks[k].origin, tasks[k].dest_point
-                ends = near[k]
+                task, ends = tasks[k], near[k]
+                (ox, oy), (dx, dy) = task.origin, task.dest_point
                 ends[0] = min(ends[0], abs(ox - ax) + abs(oy - ay), abs(ox - bx) + abs(oy - by))
                 ends[1] = min(ends[1], abs(dx - ax) + abs(dy - ay), abs(dx - bx) + abs(dy - by))
+                gain = alpha * task.value - beta * ((ends[0] + ends[1]) / v + task.work_s - ends[2] / v) / 60.0
+                if gain > 0 and (best < 0 or gain > best_gain):
+                    best, best_gain = k, gain
         return extra
 
 
