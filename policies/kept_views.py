@@ -57,8 +57,10 @@ class StationView:
         """SKU -> open orders at the station (the draft's included) that still need it."""
         if self._open_counts is None:
             self._open_counts = open_counts(draft, self.station)
-        elif self.check:
-            self._same("open counts", self._open_counts, open_counts(draft, self.station))
+        if self.check:  # as a dict: the kept count's order is the order SKUs were first needed in
+            fresh = counted_afresh(draft, self.station)
+            if self._open_counts != fresh:
+                raise StaleView(f"station {self.station.id}: kept open counts {self._open_counts!r} != {fresh!r}")
         return self._open_counts
 
     def needs(self, draft: DecisionDraft) -> list[tuple[str, int]]:
@@ -66,7 +68,7 @@ class StationView:
         if self._needs is None:
             self._needs = ranked_needs(self.uncovered(draft), self.open_counts(draft))
         elif self.check:
-            fresh = ranked_needs(draft.uncovered(self.station), open_counts(draft, self.station))
+            fresh = ranked_needs(draft.uncovered(self.station), counted_afresh(draft, self.station))
             self._same("needs", self._needs, fresh)
         return self._needs
 
@@ -175,11 +177,24 @@ class PoolDemand:
 
 
 def open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:
-    """SKU -> open orders at ``station`` (the draft's included) that still need it."""
+    """SKU -> open orders at ``station`` (the draft's included) that still need it: the
+    count the transitions keep (``station.open_skus``, read only), plus the draft's orders."""
+    opened = [op.order for op in draft.open_orders if op.station == station.id] if draft.changes(station) else []
+    if not opened:
+        return station.open_skus
+    counts = dict(station.open_skus)
+    for oid in opened:
+        for sku, units in draft.state.orders[oid].remaining.items():
+            if units > 0:
+                counts[sku] = counts.get(sku, 0) + 1
+    return counts
+
+
+def counted_afresh(draft: DecisionDraft, station: StationState) -> dict[str, int]:
+    """:func:`open_counts` from the orders themselves (the debug mode's check)."""
     counts: dict[str, int] = {}
     orders = draft.state.orders
-    ids = list(station.open_orders) + [op.order for op in draft.open_orders if op.station == station.id]
-    for oid in ids:
+    for oid in list(station.open_orders) + [op.order for op in draft.open_orders if op.station == station.id]:
         for sku, units in orders[oid].remaining.items():
             if units > 0:
                 counts[sku] = counts.get(sku, 0) + 1
@@ -187,4 +202,5 @@ def open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:
 
 
 def ranked_needs(uncovered: dict[str, int], counts: dict[str, int]) -> list[tuple[str, int]]:
-    return sorted(uncovered.items(), key=lambda kv: (-counts.get(kv[0], 0), kv[0]))
+    """Most open orders first, then by SKU (a total order: no gap is ever compared)."""
+    return [(sku, gap) for _, sku, gap in sorted([(-counts.get(sku, 0), sku, gap) for sku, gap in uncovered.items()])]

@@ -53,7 +53,8 @@ class OrderState:
 
 class StationState:
     __slots__ = (
-        "busy_s", "id", "inbound", "need", "open_orders", "picking", "present", "queue", "spec", "version", "waiting",
+        "busy_s", "id", "inbound", "need", "open_orders", "open_skus", "picking", "present", "queue", "spec", "version",
+        "waiting",
     )  # fmt: skip
 
     def __init__(self, spec):
@@ -61,6 +62,7 @@ class StationState:
         self.spec = spec
         self.open_orders: list[str] = []  # in the order they were opened
         self.need: dict[str, int] = {}  # SKU -> units still to pick for open orders
+        self.open_skus: dict[str, int] = {}  # SKU -> open orders here that still need some of it
         self.present: list[str] = []  # totes here: queued, being picked, idle or loading
         self.queue: deque[str] = deque()  # FIFO for the picker
         self.picking: str | None = None

@@ -38,6 +38,8 @@ def open_order(state: WarehouseState, op: OrderOpen, now: float) -> StationState
     station.version += 1
     for sku, qty in order.remaining.items():
         station.need[sku] = station.need.get(sku, 0) + qty
+        if qty > 0:
+            station.open_skus[sku] = station.open_skus.get(sku, 0) + 1
     for tid in station.present:  # a tote still here serves orders opened later
         requeue_if_needed(station, state.totes[tid])
     return station
@@ -167,6 +169,11 @@ def pick(station: StationState, tote: ToteState, order: OrderState, qty: int) ->
     tote.qty -= qty
     order.remaining[tote.sku] -= qty
     station.version += 1
+    if qty and order.remaining[tote.sku] == 0:  # the order needs no more of it (a pick of 0 changes nothing)
+        if station.open_skus[tote.sku] == 1:
+            del station.open_skus[tote.sku]
+        else:
+            station.open_skus[tote.sku] -= 1
     left = station.need[tote.sku] - qty
     if left:
         station.need[tote.sku] = left
