@@ -58,6 +58,7 @@ class Timed:
             finally:
                 self.clock[self.stage_name] += time.perf_counter() - t0
 
+        setattr(self, name, timed)  # found directly from now on: the wrapper costs one call
         return timed
 
 
