@@ -18,15 +18,17 @@ from pathlib import Path
 
 import pytest
 
-from olsf.policies.csgh import csgh
-from olsf.policies.kept_views import CHECK_ENV, StaleView, StationViews
+from olsf.policies.csgh import CSGHTote, csgh
+from olsf.policies.csgh_params import CSGHParams
+from olsf.policies.kept_views import CHECK_ENV, StaleView, StationViews, counted_afresh
+from olsf.policies.pipeline import Demand, Epoch, SkuPopularity
 from olsf.policies.registry import REGISTRY, PolicyOptions, make_policy
 from olsf.simulator import transitions
 from olsf.simulator.domain import OrderOpen
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
-from olsf.simulator.state import WarehouseState
+from olsf.simulator.state import WarehouseState, fcfs_key
 
 DIGESTS = json.loads((Path(__file__).parent / "data" / "trace_digests.json").read_text())
 PIPELINES = ("csgh", "csgh-v1", "bq", "bq-order", "mappo", "ippo")
@@ -100,3 +102,40 @@ def test_a_change_no_transition_counted_is_caught(tiny):
         uncovered(checked)
     transitions.open_order(state, OrderOpen("O2", "W0"), 0.0)  # a counted change: the view is rebuilt
     assert uncovered(kept) == {"A": 2, "B": 3, "C": 6}
+
+
+def test_the_transitions_keep_the_pending_line_and_the_open_counts():
+    """``pending_line`` and ``open_skus`` equal what the orders say, at every epoch of a shift."""
+    sim = Simulation(generate("L-1", "hai", 0, "paper"), None)
+    policy = csgh()
+    policy.reset(sim.instance, 0)
+    epochs = 0
+    while sim.next_epoch():
+        state = sim.state
+        assert state.pending_line == sorted(fcfs_key(o) for o in state.pending.values())
+        for station in state.stations.values():
+            assert station.open_skus == counted_afresh(DecisionDraft(state), station)
+        sim.submit(policy.decide(state))
+        epochs += 1
+    assert epochs > 100 and not sim.state.pending_line
+
+
+def test_c_sghs_remembered_tote_choice_is_checked(tiny):
+    """The stored tote chosen for a demand is remembered until the SKU's stored totes change
+    (``stock_version``); changed behind the transitions' back, the check reports it."""
+    state = WarehouseState(tiny)
+    transitions.arrive(state, "O0")
+    transitions.open_order(state, OrderOpen("O0", "W0"), 0.0)
+    kept, checked = CSGHTote(CSGHParams()), CSGHTote(CSGHParams())
+    checked.check = True
+
+    def pick(chooser: CSGHTote) -> str:
+        epoch = Epoch(DecisionDraft(state), [], SkuPopularity())
+        demand = Demand(state.stations["W0"], "A", 2, (), tuple(state.available["A"]))
+        return chooser.pick(epoch, demand).id
+
+    assert pick(kept) == pick(checked) == "T0"  # the fullest: 5 units against 3
+    state.totes["T1"].qty = 9  # not through a transition: the SKU's version stays
+    assert pick(kept) == "T0"
+    with pytest.raises(StaleView):
+        pick(checked)
