@@ -110,6 +110,10 @@ class CSGHTote(_Params):
         self._state = None
         self._chosen: dict[str, tuple[int, dict[tuple[str, int], ToteState | None]]] = {}
 
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        self._state, self._chosen = None, {}
+
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
         transfer = covering_transfer(demand)
         if transfer is not None:

@@ -90,11 +90,8 @@ class StationViews:
     """The stations' views for one live state (another state: all rebuilt)."""
 
     check: bool = field(default_factory=checking)
-    _state: WarehouseState | None = None
-    _views: dict[str, StationView] = field(default_factory=dict)
-
-    def clear(self) -> None:
-        self._state, self._views = None, {}
+    _state: WarehouseState | None = field(default=None, init=False, repr=False)
+    _views: dict[str, StationView] = field(default_factory=dict, init=False, repr=False)
 
     def of(self, draft: DecisionDraft) -> list[StationView]:
         """A view per station, in station order, current for ``draft``: kept where neither a
