@@ -189,29 +189,49 @@ class CSGHRobot(_Params):
         rows, cols = linear_sum_assignment(weights, maximize=True)
         matched = set(cols.tolist())
         rest = [k for k in range(len(tasks)) if k not in matched]
+        hopeful = self._hopeful(tasks, rest, v) if capacity > 1 else []
         for r, k in zip(rows.tolist(), cols.tolist()):
             chosen = [tasks[k]]
             if capacity > 1:
-                chosen += self._fill(tasks, rest, chosen[0], capacity, v)
+                chosen += self._fill(tasks, rest, hopeful, chosen[0], capacity, v)
             for task in chosen:
                 if not task.existing:
                     draft.move(task.tote.id, task.dest)
             plan_route(draft, robots[r], [t.tote.id for t in chosen])
 
-    def _fill(self, tasks: list[ScoredMove], rest: list[int], lead: ScoredMove, capacity: int, v: float):
+    def _hopeful(self, tasks: list[ScoredMove], rest: list[int], v: float) -> list[int]:
+        """The unmatched tasks that could gain on some trip: a task's gain with no detour at
+        all bounds every gain it can have (the detour only adds, and each rounding keeps the
+        order), so one whose bound is not positive never joins."""
+        p = self.params
+        if p.beta < 0:  # the bound holds for a non-negative weight of robot minutes only
+            return list(rest)
+        hopeful = []
+        for k in rest:
+            task = tasks[k]
+            (ox, oy), (dx, dy) = task.origin, task.dest_point
+            own_m = abs(ox - dx) + abs(oy - dy)
+            if p.alpha * task.value - p.beta * (task.work_s - own_m / v) / 60.0 > 0:
+                hopeful.append(k)
+        return hopeful
+
+    def _fill(
+        self, tasks: list[ScoredMove], rest: list[int], hopeful: list[int], lead: ScoredMove, capacity: int, v: float
+    ):
         """Unmatched tasks worth their detour from the lead task's trip, up to capacity: the
         task of highest positive gain (the first on a tie) joins, until none gains.
 
-        One pass over the unmatched tasks per task added: it brings each one's distances to
-        the trip up to date with the added task's ends (a minimum is the same in any order)
-        and finds the next best, with ``physics.manhattan_m``'s sum written out: the same
-        floats, so the same tasks, as a pass that measured every task to every trip point."""
+        One pass over the hopeful unmatched tasks (``_hopeful``: the others never gain) per
+        task added: it brings each one's distances to the trip up to date with the added
+        task's ends (a minimum is the same in any order) and finds the next best, with
+        ``physics.manhattan_m``'s sum written out: the same floats, so the same tasks, as a
+        pass that measured every unmatched task to every trip point."""
         p = self.params
         alpha, beta = p.alpha, p.beta
         near: dict[int, list[float]] = {}  # task -> [origin to trip, destination to trip, own length]
         (ax, ay), (bx, by) = lead.origin, lead.dest_point
         best, best_gain = -1, 0.0
-        for k in rest:
+        for k in hopeful:
             task = tasks[k]
             (ox, oy), (dx, dy) = task.origin, task.dest_point
             ends = near[k] = [
@@ -225,13 +245,14 @@ class CSGHRobot(_Params):
         extra: list[ScoredMove] = []
         while best >= 0:
             rest.remove(best)
+            hopeful.remove(best)
             added = tasks[best]
             extra.append(added)
             if len(extra) + 1 >= capacity:
                 break
             (ax, ay), (bx, by) = added.origin, added.dest_point
             best, best_gain = -1, 0.0
-            for k in rest:
+            for k in hopeful:
                 task, ends = tasks[k], near[k]
                 (ox, oy), (dx, dy) = task.origin, task.dest_point
                 ends[0] = min(ends[0], abs(ox - ax) + abs(oy - ay), abs(ox - bx) + abs(oy - by))
