@@ -120,21 +120,23 @@ class CSGHTote(_Params):
             return transfer
         if not demand.stored:
             return None
-        state = epoch.state
-        if len(demand.stored) != len(state.available[demand.sku]):  # some taken this epoch: not the usual question
+        state, sku = epoch.state, demand.sku
+        if len(demand.stored) != len(state.available[sku]):  # some taken this epoch: not the usual question
             return self._stored(state, demand)
         if state is not self._state:
             self._state, self._chosen = state, {}
-        version = state.stock_version[demand.sku]
-        known = self._chosen.get(demand.sku)
+        version = state.stock_version[sku]
+        known = self._chosen.get(sku)
         if known is None or known[0] != version:
-            known = self._chosen[demand.sku] = (version, {})
+            known = self._chosen[sku] = (version, {})
+        chosen = known[1]
         key = (demand.station.id, 0 if self.params.prefer_large else demand.gap)
-        if key not in known[1]:
-            known[1][key] = self._stored(state, demand)
-        elif self.check and known[1][key] is not self._stored(state, demand):
-            raise StaleView(f"{demand.sku} for {key}: remembered {known[1][key].id}, chosen afresh otherwise")
-        return known[1][key]
+        tote = chosen.get(key)
+        if tote is None:
+            tote = chosen[key] = self._stored(state, demand)
+        elif self.check and tote is not self._stored(state, demand):
+            raise StaleView(f"{sku} for {key}: remembered {tote.id}, chosen afresh otherwise")
+        return tote
 
     def _stored(self, state, demand: Demand) -> ToteState:
         station, gap = demand.station, demand.gap

@@ -145,12 +145,16 @@ class PoolDemand:
         self._state: WarehouseState | None = None
         self._skus: dict[str, tuple[str, ...]] = {}  # pool order -> the SKUs it counts for
         self._counts: dict[str, int] = {}
+        self._pool: list[OrderState] = []  # the pool counted last
 
     def update(self, state: WarehouseState, pool: list[OrderState]) -> dict[str, int]:
         """The counts for ``pool`` (read only: the next epoch updates them in place)."""
         if state is not self._state:
-            self._state, self._skus, self._counts = state, {}, {}
+            self._state, self._skus, self._counts, self._pool = state, {}, {}, []
         skus, counts = self._skus, self._counts
+        if pool == self._pool and not self.check:  # the same orders (most epochs): nothing to count
+            return counts
+        self._pool = list(pool)
         now = {order.id: order for order in pool}
         for oid in [oid for oid in skus if oid not in now]:
             for sku in skus.pop(oid):
