@@ -66,6 +66,8 @@ class CSGHOrder(_Params):
     def open_orders(self, epoch: Epoch) -> None:
         p = self.params
         draft, state, pool = epoch.draft, epoch.state, epoch.pool
+        if not state.slots_free:  # no slot anywhere (most epochs of a busy shift; none is ever overfilled)
+            return
         free = [s for s in state.stations.values() if draft.free_slots(s) > 0]
         if not free or not pool:
             return

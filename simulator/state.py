@@ -119,6 +119,7 @@ class WarehouseState:
         self.stock_version: dict[str, int] = dict.fromkeys(instance.skus, 0)
         self.unassigned: dict[str, ToteMove] = {}  # decided moves no robot carries out yet
         self.idle_robots: dict[str, None] = dict.fromkeys(self.robots)
+        self.slots_free = sum(s.free_slots for s in self.stations.values())  # order slots free, all stations
         self.orders_done = 0
         self.orders_arrived = 0
         self.totes_away = 0  # totes not stored (reserved-in-storage counts as stored)

@@ -36,6 +36,7 @@ def open_order(state: WarehouseState, op: OrderOpen, now: float) -> StationState
     order.status, order.station, order.opened_s = "open", op.station, now
     station.open_orders.append(order.id)
     station.version += 1
+    state.slots_free -= 1
     for sku, qty in order.remaining.items():
         station.need[sku] = station.need.get(sku, 0) + qty
         if qty > 0:
@@ -195,6 +196,7 @@ def finish_picking(
             order.status, order.done_s = "done", now
             station.open_orders.remove(order.id)
             state.orders_done += 1
+            state.slots_free += 1
             done.append(order)
     requeue_if_needed(station, tote)
     robot_id = station.waiting.pop(tote.id, None) if tote.status == "idle" else None

@@ -104,8 +104,8 @@ def test_a_change_no_transition_counted_is_caught(tiny):
     assert uncovered(kept) == {"A": 2, "B": 3, "C": 6}
 
 
-def test_the_transitions_keep_the_pending_line_and_the_open_counts():
-    """``pending_line`` and ``open_skus`` equal what the orders say, at every epoch of a shift."""
+def test_the_transitions_keep_the_pending_line_free_slots_and_open_counts():
+    """``pending_line``, ``slots_free`` and ``open_skus`` equal what the orders say, at every epoch of a shift."""
     sim = Simulation(generate("L-1", "hai", 0, "paper"), None)
     policy = csgh()
     policy.reset(sim.instance, 0)
@@ -113,6 +113,7 @@ def test_the_transitions_keep_the_pending_line_and_the_open_counts():
     while sim.next_epoch():
         state = sim.state
         assert state.pending_line == sorted(fcfs_key(o) for o in state.pending.values())
+        assert state.slots_free == sum(station.free_slots for station in state.stations.values())
         for station in state.stations.values():
             assert station.open_skus == counted_afresh(DecisionDraft(state), station)
         sim.submit(policy.decide(state))
