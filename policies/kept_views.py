@@ -1,7 +1,7 @@
 """What the tote stage derives from the state, kept from epoch to epoch.
 
-A station's uncovered demand, the open orders needing each SKU, its demands in the order
-the tote stage serves them and its totes ready to leave change only when something happens
+A station's buffer room and uncovered demand, the open orders needing each SKU, its demands
+in the order the tote stage serves them and its totes ready to leave change only when something happens
 at that station: an order opened or finished there, a tote arriving, leaving, picked or
 emptied. The simulator's transitions count those in ``StationState.version``, so a view
 built at one version stays right until the next, and an epoch rebuilds only the stations
@@ -36,7 +36,7 @@ class StaleView(AssertionError):
 class StationView:
     """One station's answers for the epoch's draft; each derived when first asked."""
 
-    __slots__ = ("_leaving", "_needs", "_open_counts", "_uncovered", "check", "station", "version")
+    __slots__ = ("_leaving", "_needs", "_open_counts", "_room", "_uncovered", "check", "station", "version")
 
     def __init__(self, station: StationState, check: bool = False):
         self.station, self.version, self.check = station, station.version, check
@@ -44,6 +44,15 @@ class StationView:
         self._open_counts: dict[str, int] | None = None
         self._needs: list[tuple[str, int]] | None = None
         self._leaving: list[ToteState] | None = None
+        self._room: int | None = None
+
+    def room(self, draft: DecisionDraft) -> int:
+        """``draft.buffer_room(station)``."""
+        if self._room is None:
+            self._room = draft.buffer_room(self.station)
+        elif self.check and self._room != draft.buffer_room(self.station):
+            raise StaleView(f"station {self.station.id}: kept room {self._room} != {draft.buffer_room(self.station)}")
+        return self._room
 
     def uncovered(self, draft: DecisionDraft) -> dict[str, int]:
         """``draft.uncovered(station)``."""

@@ -377,7 +377,7 @@ def neediest_views(draft: DecisionDraft, limit: int | None, views: list[StationV
     """:func:`neediest_stations` over the epoch's station views, with their buffer room."""
     wanting = []
     for view in views:
-        room = draft.buffer_room(view.station)
+        room = view.room(draft)
         if room > 0 and view.uncovered(draft):
             wanting.append((view, room))
     if limit is None or len(wanting) <= limit:
