@@ -1,7 +1,7 @@
 """Simulator speed, and where the time goes: one shift per system and order profile.
 
     python bench/sim_speed.py [--instance L-15] [--policy csgh] [--systems hai,exotec]
-        [--profiles default,paper] [--repeat 1] [--flame DIR]
+        [--profiles default,paper] [--repeat 1] [--plain] [--flame DIR]
 
 Per (system, profile): wall and CPU seconds of the shift, decision epochs, the mean
 decision time, and the shift's seconds per stage: ``order``, ``tote`` (the pipeline's
@@ -10,7 +10,8 @@ not take), ``hold``, ``robot`` (the choosers, timed by composed wrappers), ``fea
 (the check of every decision) and ``simulator core`` (events, transitions, applying
 decisions). The shift runs in the simulator's external mode, which makes the same
 decisions as ``Simulation.run`` (the z_final column says so). A policy that is not an
-epoch pipeline shows its decisions whole under ``tote``.
+epoch pipeline shows its decisions whole under ``tote``. The clocks cost a call per
+chooser use; ``--plain`` times ``Simulation.run`` as ``olsf simulate`` runs it instead.
 
 ``--flame DIR``: each shift once more under py-spy (the ``test`` extra pins it), sampled
 into ``DIR/<system>-<profile>.collapsed`` (the stacks under ``Simulation.run``), the
@@ -62,9 +63,22 @@ class Timed:
         return timed
 
 
-def episode(name: str, system: str, profile: str, policy_name: str, seed: int) -> dict:
+def episode(name: str, system: str, profile: str, policy_name: str, seed: int, plain: bool = False) -> dict:
     instance = generate(name, system, seed, profile)
     policy = make_policy(policy_name, system=system)
+    if plain:  # Simulation.run as olsf simulate runs it: no stage clocks
+        sim = Simulation(instance, policy, seed=seed)
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        summary = sim.run()
+        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+        return {
+            "wall_s": wall,
+            "cpu_s": cpu,
+            "epochs": summary["epochs"],
+            "decision_ms_mean": summary["decision_ms_mean"],
+            "z_final": summary["z_final"],
+            "stages": None,
+        }
     clock: Counter = Counter()
     if isinstance(policy, EpochPipeline):  # the tote chooser's own time stays in "tote"
         policy.order = Timed(policy.order, "order", clock)
@@ -144,6 +158,7 @@ def main() -> None:
     ap.add_argument("--systems", default="hai,exotec")
     ap.add_argument("--profiles", default="default,paper", help="order profiles (simulator/instances.py)")
     ap.add_argument("--repeat", type=int, default=1, help="shifts per row; the one of median wall time is shown")
+    ap.add_argument("--plain", action="store_true", help="Simulation.run without the stage clocks (no stage columns)")
     ap.add_argument("--flame", type=Path, metavar="DIR", help="also sample each shift with py-spy into DIR")
     args = ap.parse_args()
     systems, profiles = args.systems.split(","), args.profiles.split(",")
@@ -155,10 +170,12 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|" + "---|" * len(STAGES))
     for system in systems:
         for profile in profiles:
-            runs = [episode(args.instance, system, profile, args.policy, args.seed) for _ in range(args.repeat)]
+            runs = [
+                episode(args.instance, system, profile, args.policy, args.seed, args.plain) for _ in range(args.repeat)
+            ]
             r = sorted(runs, key=lambda run: run["wall_s"])[len(runs) // 2]
             assert len({run["z_final"] for run in runs}) == 1
-            stages = " | ".join(f"{r['stages'][s]:.2f}" for s in STAGES)
+            stages = " | ".join("-" if r["stages"] is None else f"{r['stages'][s]:.2f}" for s in STAGES)
             print(
                 f"| {system} | {profile} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | {r['epochs']}"
                 f" | {r['decision_ms_mean']:.3f} | {r['z_final']} | {stages} |",
