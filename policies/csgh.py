@@ -35,6 +35,7 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
+from olsf.policies.kept_views import StaleView, checking
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
 from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
@@ -65,6 +66,8 @@ class CSGHOrder(_Params):
     def open_orders(self, epoch: Epoch) -> None:
         p = self.params
         draft, state, pool = epoch.draft, epoch.state, epoch.pool
+        if not state.slots_free:  # no slot anywhere (most epochs of a busy shift; none is ever overfilled)
+            return
         free = [s for s in state.stations.values() if draft.free_slots(s) > 0]
         if not free or not pool:
             return
@@ -97,15 +100,48 @@ class CSGHOrder(_Params):
 
 
 class CSGHTote(_Params):
-    """A covering transfer first, else the fullest stored tote (or the nearest that covers the gap)."""
+    """A covering transfer first, else the fullest stored tote (or the nearest that covers the gap).
+
+    The stored tote chosen for a station and gap depends only on the SKU's stored totes, so
+    it is remembered until they change (``state.stock_version``): a shift asks the same
+    question at every epoch until a tote of the SKU leaves or comes home."""
+
+    def __init__(self, preset: Preset):
+        super().__init__(preset)
+        self.check = checking()  # choose afresh too, and compare
+        self._state = None
+        self._chosen: dict[str, tuple[int, dict[tuple[str, int], ToteState | None]]] = {}
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        self._state, self._chosen = None, {}
 
     def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
         transfer = covering_transfer(demand)
         if transfer is not None:
             return transfer
-        state, station, gap = epoch.state, demand.station, demand.gap
         if not demand.stored:
             return None
+        state, sku = epoch.state, demand.sku
+        if len(demand.stored) != len(state.available[sku]):  # some taken this epoch: not the usual question
+            return self._stored(state, demand)
+        if state is not self._state:
+            self._state, self._chosen = state, {}
+        version = state.stock_version[sku]
+        known = self._chosen.get(sku)
+        if known is None or known[0] != version:
+            known = self._chosen[sku] = (version, {})
+        chosen = known[1]
+        key = (demand.station.id, 0 if self.params.prefer_large else demand.gap)
+        tote = chosen.get(key)
+        if tote is None:
+            tote = chosen[key] = self._stored(state, demand)
+        elif self.check and tote is not self._stored(state, demand):
+            raise StaleView(f"{sku} for {key}: remembered {tote.id}, chosen afresh otherwise")
+        return tote
+
+    def _stored(self, state, demand: Demand) -> ToteState:
+        station, gap = demand.station, demand.gap
         # the same order as the key (-qty, distance, id) or (not covers, distance | -qty, id),
         # with distances only for the totes that can still win (a shift-scale stage: many totes a SKU)
         if self.params.prefer_large:
@@ -157,37 +193,77 @@ class CSGHRobot(_Params):
         rows, cols = linear_sum_assignment(weights, maximize=True)
         matched = set(cols.tolist())
         rest = [k for k in range(len(tasks)) if k not in matched]
+        hopeful = self._hopeful(tasks, rest, v) if capacity > 1 else []
         for r, k in zip(rows.tolist(), cols.tolist()):
             chosen = [tasks[k]]
             if capacity > 1:
-                chosen += self._fill(tasks, rest, chosen[0], capacity, v)
+                chosen += self._fill(tasks, rest, hopeful, chosen[0], capacity, v)
             for task in chosen:
                 if not task.existing:
                     draft.move(task.tote.id, task.dest)
             plan_route(draft, robots[r], [t.tote.id for t in chosen])
 
-    def _fill(self, tasks: list[ScoredMove], rest: list[int], lead: ScoredMove, capacity: int, v: float):
-        """Unmatched tasks worth their detour from the lead task's trip, up to capacity."""
+    def _hopeful(self, tasks: list[ScoredMove], rest: list[int], v: float) -> list[int]:
+        """The unmatched tasks that could gain on some trip: a task's gain with no detour at
+        all bounds every gain it can have (the detour only adds, and each rounding keeps the
+        order), so one whose bound is not positive never joins."""
         p = self.params
-        points = [lead.origin, lead.dest_point]
+        if p.beta < 0:  # the bound holds for a non-negative weight of robot minutes only
+            return list(rest)
+        hopeful = []
+        for k in rest:
+            task = tasks[k]
+            (ox, oy), (dx, dy) = task.origin, task.dest_point
+            own_m = abs(ox - dx) + abs(oy - dy)
+            if p.alpha * task.value - p.beta * (task.work_s - own_m / v) / 60.0 > 0:
+                hopeful.append(k)
+        return hopeful
+
+    def _fill(
+        self, tasks: list[ScoredMove], rest: list[int], hopeful: list[int], lead: ScoredMove, capacity: int, v: float
+    ):
+        """Unmatched tasks worth their detour from the lead task's trip, up to capacity: the
+        task of highest positive gain (the first on a tie) joins, until none gains.
+
+        One pass over the hopeful unmatched tasks (``_hopeful``: the others never gain) per
+        task added: it brings each one's distances to the trip up to date with the added
+        task's ends (a minimum is the same in any order) and finds the next best, with
+        ``physics.manhattan_m``'s sum written out: the same floats, so the same tasks, as a
+        pass that measured every unmatched task to every trip point."""
+        p = self.params
+        alpha, beta = p.alpha, p.beta
+        near: dict[int, list[float]] = {}  # task -> [origin to trip, destination to trip, own length]
+        (ax, ay), (bx, by) = lead.origin, lead.dest_point
+        best, best_gain = -1, 0.0
+        for k in hopeful:
+            task = tasks[k]
+            (ox, oy), (dx, dy) = task.origin, task.dest_point
+            ends = near[k] = [
+                min(abs(ox - ax) + abs(oy - ay), abs(ox - bx) + abs(oy - by)),
+                min(abs(dx - ax) + abs(dy - ay), abs(dx - bx) + abs(dy - by)),
+                abs(ox - dx) + abs(oy - dy),
+            ]
+            gain = alpha * task.value - beta * ((ends[0] + ends[1]) / v + task.work_s - ends[2] / v) / 60.0
+            if gain > 0 and (best < 0 or gain > best_gain):
+                best, best_gain = k, gain
         extra: list[ScoredMove] = []
-        while rest and len(extra) + 1 < capacity:
-            best = None
-            for k in rest:
-                task = tasks[k]
-                detour_m = min(manhattan_m(task.origin, q) for q in points) + min(
-                    manhattan_m(task.dest_point, q) for q in points
-                )
-                own_m = manhattan_m(task.origin, task.dest_point)
-                gain = p.alpha * task.value - p.beta * (detour_m / v + task.work_s - own_m / v) / 60.0
-                if gain > 0 and (best is None or gain > best[0]):
-                    best = (gain, k)
-            if best is None:
+        while best >= 0:
+            rest.remove(best)
+            hopeful.remove(best)
+            added = tasks[best]
+            extra.append(added)
+            if len(extra) + 1 >= capacity:
                 break
-            rest.remove(best[1])
-            task = tasks[best[1]]
-            extra.append(task)
-            points += [task.origin, task.dest_point]
+            (ax, ay), (bx, by) = added.origin, added.dest_point
+            best, best_gain = -1, 0.0
+            for k in hopeful:
+                task, ends = tasks[k], near[k]
+                (ox, oy), (dx, dy) = task.origin, task.dest_point
+                ends[0] = min(ends[0], abs(ox - ax) + abs(oy - ay), abs(ox - bx) + abs(oy - by))
+                ends[1] = min(ends[1], abs(dx - ax) + abs(dy - ay), abs(dx - bx) + abs(dy - by))
+                gain = alpha * task.value - beta * ((ends[0] + ends[1]) / v + task.work_s - ends[2] / v) / 60.0
+                if gain > 0 and (best < 0 or gain > best_gain):
+                    best, best_gain = k, gain
         return extra
 
 

@@ -26,9 +26,10 @@ from __future__ import annotations
 
 from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
-from typing import Protocol, runtime_checkable
+from typing import NamedTuple, Protocol, runtime_checkable
 
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
+from olsf.policies.kept_views import PoolDemand, StationView, StationViews, StoredTotes, checking
 from olsf.simulator.domain import STORAGE, Decision, Instance, Point
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -102,9 +103,9 @@ class Epoch:
         return self.draft.state
 
 
-@dataclass(frozen=True, slots=True)
-class Demand:
-    """One uncovered (station, SKU) demand the tote stage serves."""
+class Demand(NamedTuple):
+    """One uncovered (station, SKU) demand the tote stage serves. (Immutable as a tuple: an
+    epoch makes dozens, and a frozen dataclass takes four times as long to build.)"""
 
     station: StationState
     sku: str
@@ -220,6 +221,9 @@ class EpochPipeline:
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
         self._geometry: dict[tuple, tuple[Point, Point, float]] = {}  # scored_move's cache, per instance
+        # what the tote stage derives from the state, kept between epochs (policies/kept_views.py)
+        check = checking()
+        self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
         # protocol checks cost microseconds each: made once here, not per demand
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
@@ -235,6 +239,8 @@ class EpochPipeline:
         self.params = for_system(self.preset, instance.system)
         self._popularity = SkuPopularity()
         self._geometry = {}
+        check = self.views.check
+        self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
         for chooser in self.choosers:
             chooser.reset(instance, seed)
 
@@ -276,9 +282,7 @@ class EpochPipeline:
             yield from _asked("order", epoch, self.order.steps(epoch))
         else:
             self.order.open_orders(epoch)
-        for order in epoch.pool:
-            for sku in order.remaining:
-                epoch.pool_demand[sku] = epoch.pool_demand.get(sku, 0) + 1
+        epoch.pool_demand = self._pool_demand.update(state, epoch.pool)
         robots = draft.idle_robots()
         if robots:  # totes are sent only when a robot can start now; later epochs see fresher demand
             tasks = yield from self._tasks(epoch)
@@ -295,43 +299,42 @@ class EpochPipeline:
     def _tasks(self, epoch: Epoch) -> Generator[Ask, object, list[ScoredMove]]:
         p = self.params
         draft, state = epoch.draft, epoch.state
-        spare: dict[str, list[ToteState]] = {}
-        for station in state.stations.values():
-            for tote in draft.leaving_candidates(station):
-                spare.setdefault(tote.sku, []).append(tote)
-        stored: dict[str, list[str]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
+        views = self.views.of(draft)
+        spare_lists: dict[str, list[ToteState]] = {}
+        leaving_at = [(view.station, view.leaving(draft)) for view in views]
+        for _, totes in leaving_at:
+            for tote in totes:
+                spare_lists.setdefault(tote.sku, []).append(tote)
+        spare = {sku: tuple(totes) for sku, totes in spare_lists.items()}
+        stored: dict[str, tuple[str, ...]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
         asked: list[tuple[StationState, str, int, float]] = []  # (station, SKU, gap, f_batch), in turn
-        for station, room, uncovered in neediest_stations(draft, self.tote_stations):
-            open_counts = _open_counts(draft, station)
-            needs = sorted(uncovered.items(), key=lambda kv: (-open_counts.get(kv[0], 0), kv[0]))
-            for sku, gap in needs[:room]:
-                asked.append(
-                    (station, sku, gap, open_counts.get(sku, 0) + p.pool_weight * epoch.pool_demand.get(sku, 0))
-                )
+        pool_demand, pool_weight = epoch.pool_demand, p.pool_weight
+        for view, room in neediest_views(draft, self.tote_stations, views):
+            station, open_counts = view.station, view.open_counts(draft)
+            for sku, gap in view.needs(draft)[:room]:
+                asked.append((station, sku, gap, open_counts.get(sku, 0) + pool_weight * pool_demand.get(sku, 0)))
                 if sku not in stored:
-                    stored[sku] = draft.available(sku)
+                    stored[sku] = self._stored.of(draft, sku)
         if self._ahead["tote"]:  # each SKU's first demand sees every tote of it, whatever came before
             firsts: dict[str, tuple[StationState, int]] = {}
             for station, sku, gap, _ in asked:
                 firsts.setdefault(sku, (station, gap))
             self.tote.ask_ahead(
                 epoch,
-                [
-                    Demand(st, sku, gap, tuple(spare.get(sku, ())), tuple(stored[sku]))
-                    for sku, (st, gap) in firsts.items()
-                ],
+                [Demand(st, sku, gap, spare.get(sku, ()), stored[sku]) for sku, (st, gap) in firsts.items()],
             )
         used: set[str] = set()
         used_skus: set[str] = set()
         tasks: list[ScoredMove] = []
+        stepped = self._stepped["tote"]
         for station, sku, gap, f_batch in asked:
             if sku in used_skus:
                 transfers = tuple(t for t in spare.get(sku, ()) if t.id not in used)
                 candidates = tuple(t for t in stored[sku] if t not in used)
             else:  # no tote of the SKU taken yet this epoch
-                transfers, candidates = tuple(spare.get(sku, ())), tuple(stored[sku])
+                transfers, candidates = spare.get(sku, ()), stored[sku]
             demand = Demand(station, sku, gap, transfers, candidates)
-            if self._stepped["tote"]:
+            if stepped:
                 tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
             else:
                 tote = self.tote.pick(epoch, demand)
@@ -341,14 +344,15 @@ class EpochPipeline:
             used_skus.add(sku)
             bonus = p.transfer_bonus if tote.where == "station" else 0.0
             tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
-        leaving = [(st, t) for st in state.stations.values() for t in draft.leaving_candidates(st) if t.id not in used]
+        leaving = [(st, t) for st, totes in leaving_at for t in totes if t.id not in used]
         if self._ahead["hold"]:
             self.hold.ask_ahead(epoch, leaving)
+        stepped, hold = self._stepped["hold"], self.hold
         for station, tote in leaving:
-            if self._stepped["hold"]:
-                keep = yield from _asked("hold", epoch, self.hold.steps(epoch, station, tote))
+            if stepped:
+                keep = yield from _asked("hold", epoch, hold.steps(epoch, station, tote))
             else:
-                keep = self.hold.hold(epoch, station, tote)
+                keep = hold.hold(epoch, station, tote)
             if keep:
                 continue
             pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
@@ -365,27 +369,21 @@ def neediest_stations(draft: DecisionDraft, limit: int | None) -> list[tuple[Sta
 
     The bound keeps the tote stage's work per epoch flat on a site with many stations, but it
     costs tote moves (``bench/tote_stage_bound.py``: 9% more at L-15x4), so no policy sets it."""
+    views = [StationView(station) for station in draft.state.stations.values()]
+    return [(view.station, room, view.uncovered(draft)) for view, room in neediest_views(draft, limit, views)]
+
+
+def neediest_views(draft: DecisionDraft, limit: int | None, views: list[StationView]) -> list[tuple[StationView, int]]:
+    """:func:`neediest_stations` over the epoch's station views, with their buffer room."""
     wanting = []
-    for station in draft.state.stations.values():
-        room = draft.buffer_room(station)
-        if room > 0 and (uncovered := draft.uncovered(station)):
-            wanting.append((station, room, uncovered))
+    for view in views:
+        room = view.room(draft)
+        if room > 0 and view.uncovered(draft):
+            wanting.append((view, room))
     if limit is None or len(wanting) <= limit:
         return wanting
     ranked = sorted(range(len(wanting)), key=lambda i: (-wanting[i][1], i))[:limit]
     return [wanting[i] for i in sorted(ranked)]
-
-
-def _open_counts(draft: DecisionDraft, station: StationState) -> dict[str, int]:
-    """SKU -> open orders at ``station`` (this epoch's included) that still need it."""
-    counts: dict[str, int] = {}
-    orders = draft.state.orders
-    ids = list(station.open_orders) + [op.order for op in draft.open_orders if op.station == station.id]
-    for oid in ids:
-        for sku, units in orders[oid].remaining.items():
-            if units > 0:
-                counts[sku] = counts.get(sku, 0) + 1
-    return counts
 
 
 def scored_move(
@@ -399,7 +397,7 @@ def scored_move(
     """The task of moving ``tote`` to ``dest``. ``geometry``: a cache of the moves' ends and
     work, by tote, place and destination (fixed by the instance; the same moves are tasks
     epoch after epoch)."""
-    origin_place = state.place_of(tote)
+    origin_place = tote.station if tote.where == "station" else tote.home  # state.place_of, inline: a hot path
     key = (tote.id, origin_place, dest)
     known = geometry.get(key) if geometry is not None else None
     if known is None:

@@ -8,7 +8,6 @@ them mean the same thing by "an order's demand is covered".
 
 from __future__ import annotations
 
-import heapq
 from collections import deque
 from typing import Literal
 
@@ -53,19 +52,26 @@ class OrderState:
 
 
 class StationState:
-    __slots__ = ("busy_s", "id", "inbound", "need", "open_orders", "picking", "present", "queue", "spec", "waiting")
+    __slots__ = (
+        "busy_s", "id", "inbound", "need", "open_orders", "open_skus", "picking", "present", "queue", "spec", "version",
+        "waiting",
+    )  # fmt: skip
 
     def __init__(self, spec):
         self.id: str = spec.id
         self.spec = spec
         self.open_orders: list[str] = []  # in the order they were opened
         self.need: dict[str, int] = {}  # SKU -> units still to pick for open orders
+        self.open_skus: dict[str, int] = {}  # SKU -> open orders here that still need some of it
         self.present: list[str] = []  # totes here: queued, being picked, idle or loading
         self.queue: deque[str] = deque()  # FIFO for the picker
         self.picking: str | None = None
         self.inbound: set[str] = set()  # totes on their way here (reserved buffer room)
         self.waiting: dict[str, str] = {}  # tote -> robot waiting to load it
         self.busy_s = 0.0
+        # counts the transitions that changed what the station needs or holds (its orders,
+        # its totes, their units and status): a policy's per-station view is stale when it moves
+        self.version = 0
 
     @property
     def free_slots(self) -> int:
@@ -102,14 +108,18 @@ class WarehouseState:
         self.robots: dict[str, RobotState] = {r.id: RobotState(r.id, r.point) for r in instance.robots}
         self.pending: dict[str, OrderState] = {}  # arrived, not opened; in arrival order
         self.arrivals: list[str] = []  # every order id, in the order of arrival
-        self.pending_heap: list[tuple] = []  # heap of fcfs_key of pending orders (opened ones dropped when met)
+        self.pending_line: list[tuple] = []  # fcfs_key of every pending order, sorted: the line they wait in
         # stored, unreserved totes with units left, by SKU
         self.available: dict[str, dict[str, None]] = {sku: {} for sku in instance.skus}
         for tote in instance.totes:
             if tote.qty > 0:
                 self.available[tote.sku][tote.id] = None
+        # per SKU, the changes to ``available`` so far: what a policy chose among a SKU's stored
+        # totes stays right while it stays (stored totes are never picked from)
+        self.stock_version: dict[str, int] = dict.fromkeys(instance.skus, 0)
         self.unassigned: dict[str, ToteMove] = {}  # decided moves no robot carries out yet
         self.idle_robots: dict[str, None] = dict.fromkeys(self.robots)
+        self.slots_free = sum(s.free_slots for s in self.stations.values())  # order slots free, all stations
         self.orders_done = 0
         self.orders_arrived = 0
         self.totes_away = 0  # totes not stored (reserved-in-storage counts as stored)
@@ -127,19 +137,10 @@ class WarehouseState:
 
     def first_pending(self, n: int) -> list[OrderState]:
         """The first ``n`` pending orders, first come first served: ``sorted(pending,
-        key=fcfs_key)[:n]`` in O(n log pending) rather than a sort of every pending order."""
-        heap, pending = self.pending_heap, self.pending
-        out: list[OrderState] = []
-        kept: list[tuple] = []
-        while heap and len(out) < n:
-            key = heapq.heappop(heap)
-            order = pending.get(key[2])
-            if order is not None:  # else it was opened since it arrived: dropped for good
-                out.append(order)
-                kept.append(key)
-        for key in kept:
-            heapq.heappush(heap, key)
-        return out
+        key=fcfs_key)[:n]``, read off the line the transitions keep sorted (an arrival is
+        inserted, an opened order taken out), in O(n) per decision."""
+        pending = self.pending
+        return [pending[key[2]] for key in self.pending_line[:n]]
 
     def place_of(self, tote: ToteState) -> str | Loc:
         """Where a robot loads this tote: its station, or its storage location."""

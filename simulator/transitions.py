@@ -8,7 +8,7 @@ are the caller's: the simulator meets them by construction, the service checks t
 
 from __future__ import annotations
 
-import heapq
+import bisect
 from collections import deque
 
 from olsf.simulator.domain import STORAGE, OrderOpen, Point, RobotPlan, Stop, ToteMove
@@ -23,17 +23,24 @@ def arrive(state: WarehouseState, order_id: str) -> None:
     state.orders_arrived += 1
     state.pending[order_id] = order
     state.arrivals.append(order_id)
-    heapq.heappush(state.pending_heap, fcfs_key(order))
+    bisect.insort(state.pending_line, fcfs_key(order))
 
 
 def open_order(state: WarehouseState, op: OrderOpen, now: float) -> StationState:
     """Open a pending order; an idle tote still at the station rejoins the queue if it needs it."""
     order = state.pending.pop(op.order)
+    key = fcfs_key(order)
+    line = state.pending_line
+    del line[bisect.bisect_left(line, key)]  # it is there: every pending order is
     station = state.stations[op.station]
     order.status, order.station, order.opened_s = "open", op.station, now
     station.open_orders.append(order.id)
+    station.version += 1
+    state.slots_free -= 1
     for sku, qty in order.remaining.items():
         station.need[sku] = station.need.get(sku, 0) + qty
+        if qty > 0:
+            station.open_skus[sku] = station.open_skus.get(sku, 0) + 1
     for tid in station.present:  # a tote still here serves orders opened later
         requeue_if_needed(station, state.totes[tid])
     return station
@@ -47,8 +54,13 @@ def reserve(state: WarehouseState, move: ToteMove) -> None:
     tote.move = move
     if tote.where == "storage":
         state.available[tote.sku].pop(tote.id, None)  # an empty tote is never listed
+        state.stock_version[tote.sku] += 1
+    elif tote.where == "station":
+        state.stations[tote.station].version += 1  # it no longer supplies the station
     if move.dest != STORAGE:
-        state.stations[move.dest].inbound.add(tote.id)
+        dest = state.stations[move.dest]
+        dest.inbound.add(tote.id)
+        dest.version += 1
     state.unassigned[tote.id] = move
 
 
@@ -86,7 +98,9 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
     journey = None
     if stop.action == "load":
         if tote.where == "station":
-            state.stations[tote.station].present.remove(tote.id)
+            station = state.stations[tote.station]
+            station.present.remove(tote.id)
+            station.version += 1
             tote.loaded_from = tote.station
         else:
             tote.loaded_from = STORAGE
@@ -100,6 +114,7 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
         station = state.stations[stop.place]
         station.inbound.discard(tote.id)
         station.present.append(tote.id)
+        station.version += 1
         tote.where, tote.station, tote.status = "station", station.id, "queued"
         station.queue.append(tote.id)
         journey = "retrieval" if tote.loaded_from == STORAGE else "transfer"
@@ -107,6 +122,7 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
         tote.where, tote.status = "storage", "stored"
         if tote.qty > 0:  # empty totes would pile up in the lists over a shift
             state.available[tote.sku][tote.id] = None
+            state.stock_version[tote.sku] += 1
         state.totes_away -= 1
         journey = "return"
     tote.loaded_from = None
@@ -131,6 +147,7 @@ def present_head(state: WarehouseState, station: StationState) -> ToteState:
     tote = state.totes[station.queue.popleft()]
     tote.status = "picking"
     station.picking = tote.id
+    station.version += 1
     return tote
 
 
@@ -152,6 +169,12 @@ def due_picks(state: WarehouseState, station: StationState, tote: ToteState) -> 
 def pick(station: StationState, tote: ToteState, order: OrderState, qty: int) -> None:
     tote.qty -= qty
     order.remaining[tote.sku] -= qty
+    station.version += 1
+    if qty and order.remaining[tote.sku] == 0:  # the order needs no more of it (a pick of 0 changes nothing)
+        if station.open_skus[tote.sku] == 1:
+            del station.open_skus[tote.sku]
+        else:
+            station.open_skus[tote.sku] -= 1
     left = station.need[tote.sku] - qty
     if left:
         station.need[tote.sku] = left
@@ -166,12 +189,14 @@ def finish_picking(
     waited to load the tote, if any (it may load now)."""
     station.picking = None
     tote.status = "idle"
+    station.version += 1
     done = []
     for order in served:
         if order.status == "open" and not any(order.remaining.values()):
             order.status, order.done_s = "done", now
             station.open_orders.remove(order.id)
             state.orders_done += 1
+            state.slots_free += 1
             done.append(order)
     requeue_if_needed(station, tote)
     robot_id = station.waiting.pop(tote.id, None) if tote.status == "idle" else None
