@@ -19,7 +19,8 @@ from olsf.service.live_state import LiveState
 from olsf.simulator.domain import Instance
 from olsf.simulator.state import ToteState
 
-FORMAT = "olsf-snapshot/1"
+#: 2: the state keeps the transitions' indexes (per-station versions, open SKUs, the pending line)
+FORMAT = "olsf-snapshot/2"
 
 #: a tote's fields, in the order of a snapshot's rows (thousands of totes: rows of plain
 #: values pickle about ten times faster than the objects)
