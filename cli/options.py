@@ -40,13 +40,11 @@ def add_options(parser: argparse.ArgumentParser, cls, *, skip: tuple[str, ...] =
     for f in dataclasses.fields(cls):
         if f.name in skip or f.default is dataclasses.MISSING:
             continue
-        kind = type(f.default)
-        parser.add_argument(
-            "--" + f.name.replace("_", "-"),
-            type=kind,
-            default=f.default,
-            help=docs.get(f.name, "").replace("%", "%%"),
-        )
+        flag, text = "--" + f.name.replace("_", "-"), docs.get(f.name, "").replace("%", "%%")
+        if isinstance(f.default, bool):  # --flag / --no-flag
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default, help=text)
+        else:
+            parser.add_argument(flag, type=type(f.default), default=f.default, help=text)
 
 
 def from_options(cls, args: argparse.Namespace, **given):

@@ -3,7 +3,8 @@
 ``data/trace_digests.json`` holds the sha256 (first 16 hex digits) of the trace file of
 every registered policy on small instances of both systems and both order profiles, seed
 0, recorded from the code before the tote stage kept anything between epochs (commit
-2434de6). A speed-up that changes one decision changes a digest. ``cpsat-rh`` decides
+2434de6); those of ``bq`` and ``bq-order`` again when their order head became version 5
+(the same code, the shipped model changed). A speed-up that changes one decision changes a digest. ``cpsat-rh`` decides
 within a wall-clock budget, so it has one case, where every solve ends well inside it; and
 it iterates sets of SKU names, so its decisions follow the string hash seed: its case runs
 in a child process with ``PYTHONHASHSEED=0``.

@@ -70,6 +70,8 @@ class SiteConfig:
     """static site instances solved exactly for the order head (a third as many more for validation)"""
     expert_time_limit_s: float = 1.0
     """CP-SAT seconds per static instance"""
+    proven_only: bool = True
+    """adapt on the instances CP-SAT proved optimal only (its incumbents teach worse: docs/heads.md)"""
     epochs: int = 8
     """imitation epochs from the generalist"""
     lr: float = 3e-4
@@ -326,16 +328,21 @@ def train_site(
         seed=cfg.seed,
         threads=cfg.threads,
         init_channel="current",
+        proven_only=cfg.proven_only,
     )
-    trained = imitate(
-        train_cfg,
-        store=store,
-        checkpoints=folder / "checkpoints",
-        version=version,
-        command=command,
-        channel=cfg.name,
-        extra={"site": site},
-    )
+    try:
+        trained = imitate(
+            train_cfg,
+            store=store,
+            checkpoints=folder / "checkpoints",
+            version=version,
+            command=command,
+            channel=cfg.name,
+            extra={"site": site},
+        )
+    except ValueError as exc:  # no samples left (none proven optimal): say so, name the way out
+        way_out = "more --expert-instances, a longer --expert-time-limit-s, or --no-proven-only"
+        raise SiteHistoryError(f"{exc}; {way_out}") from None
     for stage in ("tote", "hold", "robot"):  # bq@NAME: the shipped heads on the other stages
         current = model_store.current_version(store, system, stage)
         (model_store.stage_dir(store, system, stage) / cfg.name).write_text(current + "\n")

@@ -37,7 +37,9 @@ class OnnxHead:
         self.manifest = manifest
         self.k: int = manifest["k"]
         # a head of an older feature schema reads the prefix of today's columns it was trained on
-        self.width: int = READ_WIDTH[manifest["feature_schema"]][manifest["stage"]]
+        # (a manifest that names no schema and stage: every column)
+        schema, stage = manifest.get("feature_schema"), manifest.get("stage")
+        self.width: int | None = READ_WIDTH[schema][stage] if schema in READ_WIDTH and stage else None
         self._active: ort.RunOptions | None = None
         self._lock = threading.Lock()
 
