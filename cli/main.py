@@ -41,26 +41,11 @@ def _csv(text: str, known, what: str) -> list[str]:
 
 def _site(args):
     """``olsf instance --orders ...``: a user's site from its WMS files (simulator/site_import.py)."""
-    from olsf.simulator.site_import import SiteDataError, build_site
-
     if args.name is not None:
         raise UsageError(f"give an instance set ({args.name}) or --orders, not both")
     if args.robots is None or args.stations is None:
         raise UsageError("--orders needs --robots N and --stations M")
-    try:
-        return build_site(
-            args.orders,
-            system=args.system,
-            robots=args.robots,
-            stations=args.stations,
-            stock_csv=args.stock,
-            layout=args.layout,
-            profile=_member(args),
-            seed=args.seed,
-            name=args.site_name,
-        )
-    except (SiteDataError, ValueError) as exc:
-        raise UsageError(str(exc)) from None
+    return train_site.site_from_orders(args, name=args.site_name, profile=_member(args))
 
 
 PROFILE_HELP = (

@@ -42,7 +42,6 @@ def add_parser(train_sub) -> None:
 def _history(args):
     """The history as an instance, and where it came from (files and their sha256)."""
     from olsf.simulator import instance_io
-    from olsf.simulator.site_import import SiteDataError, build_site
 
     if (args.instance is None) == (args.orders is None):
         raise UsageError("give the history as --instance FILE or as --orders CSV (with --robots, --stations)")
@@ -61,20 +60,28 @@ def _history(args):
         return inst, source
     if args.system is None or args.robots is None or args.stations is None:
         raise UsageError("--orders needs --system, --robots and --stations")
+    return site_from_orders(args, name=args.name), source
+
+
+def site_from_orders(args, *, name: str, profile: str = "default"):
+    """The site of ``--orders`` (``--stock``, ``--robots``, ``--stations``, ``--layout``,
+    ``--seed``), a problem in its files a :class:`UsageError` naming file, line and column."""
+    from olsf.simulator.site_import import SiteDataError, build_site
+
     try:
-        inst = build_site(
+        return build_site(
             args.orders,
             system=args.system,
             robots=args.robots,
             stations=args.stations,
             stock_csv=args.stock,
             layout=args.layout,
+            profile=profile,
             seed=args.seed,
-            name=args.name,
+            name=name,
         )
     except (SiteDataError, ValueError) as exc:
         raise UsageError(str(exc)) from None
-    return inst, source
 
 
 def cmd_train_site(args) -> int:
