@@ -36,7 +36,7 @@ from tqdm import tqdm
 from olsf.policies.csgh import csgh
 from olsf.policies.csgh_params import CANDIDATES, TUNED, CSGHParams
 from olsf.simulator.instances import expand_names, generate
-from olsf.simulator.profiles import member_for
+from olsf.simulator.profiles import check_trainable, member_for
 from olsf.simulator.simulation import Simulation, Stall
 
 TRAIN_SETS = expand_names("L-2..L-14")
@@ -95,6 +95,10 @@ def main() -> None:
     args = Args(**vars(parser.parse_args()))
     if args.system not in ("hai", "exotec"):
         parser.error(f"--system must be hai or exotec, not {args.system!r}")
+    try:
+        check_trainable(args.profile)
+    except ValueError as exc:
+        parser.error(f"--profile: {exc}")
     if args.start not in ("v1", "tuned"):
         parser.error(f"--start must be v1 or tuned, not {args.start!r}")
     started = time.perf_counter()

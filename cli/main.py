@@ -421,7 +421,10 @@ def cmd_expert(args) -> int:
     unknown = [s for s in stages if s not in STATIC_STAGES]
     if unknown or not stages:
         raise UsageError(f"--stages {args.stages!r}: known stages {', '.join(STATIC_STAGES)}")
-    _profile(args.profile)
+    try:
+        profiles.check_trainable(args.profile)
+    except ValueError as exc:
+        raise UsageError(f"--profile: {exc}") from None
     manifest = generate_experts(
         names,
         args.system,

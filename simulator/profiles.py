@@ -158,6 +158,16 @@ def check_spec(spec: str) -> str:
     return spec
 
 
+def check_trainable(spec: str) -> str:
+    """A profile spec that training and tuning may draw from: not the held-out corner."""
+    check_spec(spec)
+    if spec == "holdout" or spec.startswith("holdout:"):
+        raise ValueError(
+            f"{spec!r} is the held-out corner of the profile family: for evaluation only, never trained or tuned on"
+        )
+    return spec
+
+
 def profile_named(name: str) -> OrderProfile:
     """``default``, ``paper``, ``family:SEED`` or ``holdout:SEED``."""
     if name in PROFILES:

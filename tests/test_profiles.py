@@ -109,3 +109,21 @@ def test_describe_prints_the_member_and_its_measured_figures(tmp_path, capsys):
 def test_a_bad_profile_is_exit_2(tmp_path, capsys):
     assert main(["instance", "L-1", "--profile", "family:x", "--out", str(tmp_path / "i.json")]) == 2
     assert "--profile" in capsys.readouterr().err and not (tmp_path / "i.json").exists()
+
+
+def test_nothing_trains_or_tunes_on_the_held_out_corner(tmp_path, capsys):
+    assert main(["expert", "--system", "hai", "--profile", "holdout", "--out", str(tmp_path / "x")]) == 2
+    assert "held-out corner" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+def test_bench_draws_one_member_per_seed(tmp_path):
+    out = tmp_path / "b"
+    args = ["bench", "--instances", "S-1", "--systems", "hai", "--policies", "r3", "--seeds", "2"]
+    assert main([*args, "--profile", "family", "--workers", "1", "--out", str(out)]) == 0
+    rows = (out / "results.csv").read_text().splitlines()[1:]
+    seed_one = next(r for r in rows if r.split(",")[3] == "1")
+    from olsf.policies.registry import make_policy
+    from olsf.simulator.simulation import Simulation
+
+    alone = Simulation(generate("S-1", "hai", 1, "family:1"), make_policy("r3"), seed=1).run()
+    assert int(seed_one.split(",")[4]) == alone["z_final"]
