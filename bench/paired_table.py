@@ -16,7 +16,7 @@ import csv
 import sys
 from pathlib import Path
 
-from olsf.cli.sweep import paired_ratios
+from olsf.simulator.metrics import paired_ratios
 
 
 def load(specs: list[str]) -> list[dict]:

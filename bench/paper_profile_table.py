@@ -18,7 +18,7 @@ import argparse
 import csv
 from collections import defaultdict
 
-from olsf.cli.sweep import paired_ratios
+from olsf.simulator.metrics import paired_ratios
 
 #: the paper's tote moves per set: (OLSF-TRS, C-SGH, IPPO, R³, G³); 2D = hai, 3D = exotec
 PAPER = {

@@ -70,15 +70,7 @@ def episode(name: str, system: str, profile: str, policy_name: str, seed: int, p
         sim = Simulation(instance, policy, seed=seed)
         wall0, cpu0 = time.perf_counter(), time.process_time()
         summary = sim.run()
-        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-        return {
-            "wall_s": wall,
-            "cpu_s": cpu,
-            "epochs": summary["epochs"],
-            "decision_ms_mean": summary["decision_ms_mean"],
-            "z_final": summary["z_final"],
-            "stages": None,
-        }
+        return _figures(time.perf_counter() - wall0, time.process_time() - cpu0, summary, None)
     clock: Counter = Counter()
     if isinstance(policy, EpochPipeline):  # the tote chooser's own time stays in "tote"
         policy.order = Timed(policy.order, "order", clock)
@@ -103,13 +95,17 @@ def episode(name: str, system: str, profile: str, policy_name: str, seed: int, p
     summary = sim.summary()
     clock["tote"] = decide_s - clock["order"] - clock["hold"] - clock["robot"]
     clock["simulator core"] = wall - decide_s - clock["feasibility"]
+    return _figures(wall, cpu, summary, {stage: clock[stage] for stage in STAGES})
+
+
+def _figures(wall: float, cpu: float, summary: dict, stages: dict | None) -> dict:
     return {
         "wall_s": wall,
         "cpu_s": cpu,
         "epochs": summary["epochs"],
         "decision_ms_mean": summary["decision_ms_mean"],
         "z_final": summary["z_final"],
-        "stages": {stage: clock[stage] for stage in STAGES},
+        "stages": stages,
     }
 
 

@@ -19,6 +19,7 @@ from tqdm import tqdm
 
 from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.instances import generate
+from olsf.simulator.metrics import paired_ratios
 from olsf.simulator.profiles import member_for
 from olsf.simulator.simulation import Simulation
 
@@ -155,32 +156,6 @@ def markdown_table(
             out.append("| " + " | ".join([name, f"{lb:.1f}"] + z + rt + ([" ".join(links)] if replays else [])) + " |")
         out.append("")
     return "\n".join(out)
-
-
-def paired_ratios(rows: list[dict], system: str, policy: str, reference: str) -> dict | None:
-    """``policy`` against ``reference`` over the runs both made (same instance and seed):
-    total-moves ratio, mean per-run ratio with its 95% t-interval, and wins/ties/losses."""
-    import statistics
-
-    from scipy import stats
-
-    z = {(r["instance"], r["seed"], r["policy"]): r["z_final"] for r in rows if r["system"] == system}
-    pairs = [(z[i, s, policy], z[i, s, reference]) for i, s, p in z if p == reference and (i, s, policy) in z]
-    if not pairs:
-        return None
-    ratios = [a / b for a, b in pairs]
-    n = len(ratios)
-    mean = sum(ratios) / n
-    half = float(stats.t.ppf(0.975, n - 1) * statistics.stdev(ratios) / n**0.5) if n > 1 else float("nan")
-    return {
-        "runs": n,
-        "total_ratio": sum(a for a, _ in pairs) / sum(b for _, b in pairs),
-        "mean_ratio": mean,
-        "ci95": (mean - half, mean + half),
-        "wins": sum(a < b for a, b in pairs),
-        "ties": sum(a == b for a, b in pairs),
-        "losses": sum(a > b for a, b in pairs),
-    }
 
 
 def comparison_table(rows: list[dict], systems: list[str], policies: list[str], reference: str) -> str:

@@ -94,8 +94,6 @@ def cmd_train_site(args) -> int:
     for name in ("expert_instances", "epochs", "tune_shifts", "replicates", "threads"):
         if getattr(args, name) < 1:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 1")
-    if args.replicates < 2:
-        raise UsageError("--replicates must be >= 2 (the interval pairs copies)")
     if args.lr <= 0 or args.expert_time_limit_s <= 0:
         raise UsageError("--lr and --expert-time-limit-s must be > 0")
     instance, source = _history(args)

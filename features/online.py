@@ -19,11 +19,11 @@ from olsf.features.hold import HoldSubproblem
 from olsf.features.order import OrderSubproblem
 from olsf.features.robot import RobotSubproblem
 from olsf.features.tote import ToteSubproblem
-from olsf.simulator.domain import STORAGE, Instance
+from olsf.simulator.domain import STORAGE
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import handle_station_s, handle_storage_s, manhattan_m, round_trip_s
 from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState
-from olsf.stages.problems import lines_per_tote, mean_tote_units
+from olsf.stages.problems import lines_per_tote
 
 
 def order_subproblem(draft: DecisionDraft, pool: list[OrderState]) -> OrderSubproblem:
@@ -36,23 +36,8 @@ def order_subproblem(draft: DecisionDraft, pool: list[OrderState]) -> OrderSubpr
         bin_skus={s.id: draft.station_skus(s) for s in free},
         filled={s.id: s.spec.slots - draft.free_slots(s) for s in free},
         close_allowed=False,
-        lines_per_tote=lines_per_tote(
-            _tote_units(draft.state.instance), [line for o in pool for line in o.order.lines]
-        ),
+        lines_per_tote=lines_per_tote(draft.state.mean_tote_units, [line for o in pool for line in o.order.lines]),
     )
-
-
-_TOTE_UNITS: dict[int, tuple[Instance, float]] = {}
-
-
-def _tote_units(instance: Instance) -> float:
-    """The instance's mean units per tote (its stock at the start, known to every policy), once per instance."""
-    hit = _TOTE_UNITS.get(id(instance))
-    if hit is None or hit[0] is not instance:
-        if len(_TOTE_UNITS) > 16:
-            _TOTE_UNITS.clear()
-        hit = _TOTE_UNITS[id(instance)] = (instance, mean_tote_units(instance))
-    return hit[1]
 
 
 def waiting_demand(draft: DecisionDraft) -> dict[str, int]:

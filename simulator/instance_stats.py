@@ -13,6 +13,11 @@ import numpy as np
 from olsf.simulator.domain import Instance
 
 
+def mean_tote_units(instance: Instance) -> float:
+    """Mean units per tote of the stock at the start (0 without totes)."""
+    return sum(t.qty for t in instance.totes) / len(instance.totes) if instance.totes else 0.0
+
+
 def measure(instance: Instance) -> dict[str, float]:
     """Mean lines and units per order, SKU concentration, stock depth and arrivals."""
     orders = instance.orders
@@ -31,7 +36,7 @@ def measure(instance: Instance) -> dict[str, float]:
         # the share of order lines on the fifth of the assortment asked most (0.2 is flat)
         "top_fifth_sku_share": round(sum(top) / max(len(lines), 1), 3),
         "skus_ordered_share": round(len(per_sku) / max(len(instance.skus), 1), 3),
-        "mean_units_per_tote": round(float(np.mean([t.qty for t in instance.totes])) if instance.totes else 0.0, 3),
+        "mean_units_per_tote": round(mean_tote_units(instance), 3),
         "mean_totes_per_sku": round(len(instance.totes) / max(len(totes_per_sku), 1), 3),
         "orders_at_start_share": round(sum(o.arrival_s == 0 for o in orders) / max(len(orders), 1), 3),
         "last_arrival_s": max((o.arrival_s for o in orders), default=0.0),

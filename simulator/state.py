@@ -9,9 +9,11 @@ them mean the same thing by "an order's demand is covered".
 from __future__ import annotations
 
 from collections import deque
+from functools import cached_property
 from typing import Literal
 
 from olsf.simulator.domain import STORAGE, Instance, Loc, Order, Point, Stop, ToteMove
+from olsf.simulator.instance_stats import mean_tote_units
 
 ToteWhere = Literal["storage", "station", "robot"]
 ToteStatus = Literal["stored", "queued", "picking", "idle", "loading", "carried"]
@@ -99,6 +101,11 @@ class RobotState:
 
 
 class WarehouseState:
+    @cached_property
+    def mean_tote_units(self) -> float:
+        """Mean units per tote of the stock at the start: the instance's, known to every policy."""
+        return mean_tote_units(self.instance)
+
     def __init__(self, instance: Instance):
         self.instance = instance
         self.now = 0.0

@@ -25,6 +25,7 @@ from typing import Any
 
 from olsf.simulator import physics
 from olsf.simulator.domain import Instance, Loc, Point
+from olsf.simulator.instance_stats import mean_tote_units
 from olsf.simulator.physics import handle_station_s, handle_storage_s, manhattan_m
 
 Bin = tuple[str, int]  # (station id, wave index)
@@ -110,10 +111,6 @@ def order_stage_input(instance: Instance) -> OrderStageInput:
         waves,
         lines_per_tote(mean_tote_units(instance), [line for o in orders for line in o.lines]),
     )
-
-
-def mean_tote_units(instance: Instance) -> float:
-    return sum(t.qty for t in instance.totes) / len(instance.totes) if instance.totes else 0.0
 
 
 def lines_per_tote(tote_units: float, lines) -> float:

@@ -14,11 +14,20 @@ pytest.importorskip("torch")
 pytest.importorskip("ortools")
 
 from olsf.cli.main import main
+from olsf.policies.csgh import csgh
 from olsf.policies.learned import model_store
 from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
 from olsf.simulator.site_import import build_site
-from olsf.training.site import SiteConfig, SiteGenerator, SiteHistoryError, split_history, train_site
+from olsf.training.site import (
+    SiteConfig,
+    SiteGenerator,
+    SiteHistoryError,
+    replicate,
+    split_history,
+    train_site,
+)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -88,14 +97,32 @@ def test_the_workflow_writes_a_channel_that_serves(tmp_path):
     cfg = SiteConfig(name="famsite", expert_instances=4, epochs=1, tune_shifts=1, replicates=2)
     verdict = train_site(site, cfg, store=store, out=tmp_path / "runs")
     assert set(verdict["rows"]) == {"csgh", "csgh@famsite", "bq-order", "bq-order@famsite"}
-    assert verdict["rows"]["csgh@famsite"]["ratio"] == 1.0
+    # the shipped C-SGH's moves are those of its own runs on the copies of the last fifth
+    _, held = split_history(site, 0.2)
+    alone = [Simulation(replicate(held, r), csgh(), seed=r).run()["z_final"] for r in range(2)]
+    assert verdict["rows"]["csgh"]["tote_moves"] == sum(alone)
+    assert verdict["rows"]["csgh"]["copies"] == 2
     _, manifest = model_store.load(store, "hai", "order", channel="famsite")
     assert manifest["site"]["orders"]["held_out"] == 10 and manifest["site"]["csgh_params"]
+    assert manifest["site"]["verdict"]["rows"] == verdict["rows"]
     assert json.loads((tmp_path / "runs" / "famsite" / "verdict.json").read_text())["version"] == "famsite-1"
     options = PolicyOptions(model_store=store)
     assert make_policy("bq-order@famsite", options, system="hai").name == "bq-order@famsite"
     assert make_policy("csgh@famsite", options, system="hai").name == "csgh@famsite"
     # a second run of the same name is a new version of the channel, the first one kept
+    (model_store.stage_dir(store, "hai", "order") / "famsite-x").mkdir()  # a folder that is no version of it
     again = train_site(site, cfg, store=store, out=tmp_path / "runs")
     assert again["version"] == "famsite-2"
     assert again["rows"]["bq-order@famsite"]["tote_moves"] == verdict["rows"]["bq-order@famsite"]["tote_moves"]
+
+
+def test_one_copy_of_the_held_out_part_is_refused(tmp_path):
+    with pytest.raises(SiteHistoryError, match="--replicates must be at least 2"):
+        train_site(example_site(), SiteConfig(name="one", replicates=1), store=tmp_path, out=tmp_path / "runs")
+
+
+def test_a_one_station_site_still_draws_static_instances():
+    site = example_site()
+    fit, _ = split_history(replace(site, layout=replace(site.layout, stations=site.layout.stations[:1])), 0.2)
+    static = SiteGenerator(fit).static(np.random.default_rng(0), "s")
+    assert len(static.layout.stations) == 1 and len(static.orders) >= 2

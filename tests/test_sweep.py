@@ -4,7 +4,8 @@ import math
 
 import pytest
 
-from olsf.cli.sweep import comparison_table, paired_ratios
+from olsf.cli.sweep import comparison_table
+from olsf.simulator.metrics import paired_ratios
 
 
 def row(instance, seed, policy, z, system="hai"):

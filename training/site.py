@@ -34,7 +34,7 @@ from __future__ import annotations
 import gzip
 import json
 import math
-import statistics
+import re
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -47,6 +47,7 @@ from olsf.policies.learned import model_store
 from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.domain import Instance, Order
 from olsf.simulator.instances import robots_on_floor
+from olsf.simulator.metrics import paired_ratios
 from olsf.simulator.simulation import Simulation, Stall
 from olsf.training.expert import TRAIN_SEED_BASE, VAL_SEED_BASE, expert_records
 from olsf.training.imitation.train import TrainConfig
@@ -151,7 +152,8 @@ class SiteGenerator:
 
     def static(self, rng: np.random.Generator, name: str) -> Instance:
         """A small instance of the site, every order at t = 0 (what the exact order stage solves)."""
-        stations = self.site.layout.stations[: int(rng.integers(2, min(4, len(self.site.layout.stations)) + 1))]
+        n_stations = len(self.site.layout.stations)  # two to four of them (all of a smaller site)
+        stations = self.site.layout.stations[: int(rng.integers(min(2, n_stations), min(4, n_stations) + 1))]
         slots = sum(s.slots for s in stations)
         n = int(rng.integers(max(2, slots), 3 * slots + 1))
         layout = replace(self.site.layout, stations=stations)
@@ -239,20 +241,22 @@ def replicate(held: Instance, r: int) -> Instance:
 
 
 def paired(z: dict[str, list[int]], against: str) -> dict[str, dict]:
-    """Per policy: mean ratio of tote moves to ``against``'s, copy by copy, its 95% t-interval and wins."""
-    from scipy import stats
-
+    """Per policy: its tote moves, copy by copy against ``against``'s (``paired_ratios``:
+    the mean ratio with its 95% t-interval, and the wins)."""
+    rows = [
+        {"instance": "held-out", "system": "site", "seed": r, "policy": policy, "z_final": moves}
+        for policy, per_copy in z.items()
+        for r, moves in enumerate(per_copy)
+    ]
     out = {}
     for policy, moves in z.items():
-        ratios = [a / b for a, b in zip(moves, z[against])]
-        mean = statistics.fmean(ratios)
-        half = float(stats.t.ppf(0.975, len(ratios) - 1)) * statistics.stdev(ratios) / math.sqrt(len(ratios))
+        c = paired_ratios(rows, "site", policy, against)
         out[policy] = {
             "tote_moves": sum(moves),
-            "ratio": round(mean, 4),
-            "ci95": [round(mean - half, 4), round(mean + half, 4)],
-            "wins": sum(a < b for a, b in zip(moves, z[against])),
-            "copies": len(moves),
+            "ratio": round(c["mean_ratio"], 4),
+            "ci95": [round(c["ci95"][0], 4), round(c["ci95"][1], 4)],
+            "wins": c["wins"],
+            "copies": c["runs"],
         }
     return out
 
@@ -284,6 +288,8 @@ def train_site(
 ) -> dict:
     """The whole workflow (module docstring); returns the verdict and writes the channel."""
     model_store.check_channel(cfg.name)
+    if cfg.replicates < 2:
+        raise SiteHistoryError("--replicates must be at least 2: the interval pairs copies of the held-out part")
     pointer = model_store.stage_dir(store, instance.system, "order") / cfg.name
     taken_by_other = (
         pointer.is_file() and "site" not in model_store.load(store, instance.system, "order", channel=cfg.name)[1]
@@ -307,7 +313,10 @@ def train_site(
     ]
     params, search = tune_csgh(shifts, TUNED[system])
 
-    taken = [int(p.name.rsplit("-", 1)[1]) for p in model_store.stage_dir(store, system, "order").glob(f"{cfg.name}-*")]
+    # this channel's versions only (a channel "site-b" has pointer "site-b" and versions "site-b-N")
+    mine = re.compile(rf"{re.escape(cfg.name)}-(\d+)")
+    folder_names = (p.name for p in model_store.stage_dir(store, system, "order").glob("*") if p.is_dir())
+    taken = [int(m.group(1)) for m in map(mine.fullmatch, folder_names) if m]
     version = f"{cfg.name}-{max(taken, default=0) + 1}"
     site = {
         "name": cfg.name,
