@@ -160,21 +160,23 @@ def test_without_the_key_no_message_is_parsed(channel, svc, monkeypatch):
     """With a key set, a keyless mutating call is UNAUTHENTICATED before its message is
     parsed (an interceptor reads the metadata first), and one larger than the service's
     request limit is refused before it is even held in full: no unauthenticated caller makes
-    the service build a message."""
+    the service build a message. It registers its own warehouse: under xdist it may run
+    without the tests above."""
+    stub = pb_grpc.DecisionServiceStub(channel)
+    _register(stub, "g-key", "reg-key")
     parsed = []
     for cls in (pb.RegisterWarehouseRequest, pb.AssignRequest):
         original = cls.FromString
         monkeypatch.setattr(cls, "FromString", staticmethod(lambda raw, f=original: parsed.append(len(raw)) or f(raw)))
-    stub = pb_grpc.DecisionServiceStub(channel)
     with pytest.raises(grpc.RpcError) as e:
-        stub.Assign(pb.AssignRequest(warehouse_id="g1", request_id="a-nokey"))
+        stub.Assign(pb.AssignRequest(warehouse_id="g-key", request_id="a-nokey"))
     assert e.value.code() == grpc.StatusCode.UNAUTHENTICATED
     assert dict(e.value.trailing_metadata())["olsf-code"] == "unauthenticated"
-    big = pb.RegisterWarehouseRequest(warehouse_id="g1", request_id="r" * (20 * 2**20)).SerializeToString()
+    big = pb.RegisterWarehouseRequest(warehouse_id="g-key", request_id="r" * (20 * 2**20)).SerializeToString()
     raw = channel.unary_unary("/olsf.v1.DecisionService/RegisterWarehouse")
     with pytest.raises(grpc.RpcError) as e:
         raw(big)
     assert e.value.code() in (grpc.StatusCode.RESOURCE_EXHAUSTED, grpc.StatusCode.UNAUTHENTICATED)
     assert parsed == []  # neither message was parsed
-    assert stub.Assign(pb.AssignRequest(warehouse_id="g1", request_id="a-key"), metadata=KEY).epoch >= 1
+    assert stub.Assign(pb.AssignRequest(warehouse_id="g-key", request_id="a-key"), metadata=KEY).epoch >= 1
     assert parsed  # with the key, it is
