@@ -255,7 +255,7 @@ def queue(args) -> None:
         own = ms["total"] - ms["lock_wait"] - ms["events"] - ms["queue"]
         print(
             f"queue {args.policy} q{k}: queued {ms['queue']:.1f} ms, own {own:.1f} ms, total {ms['total']:.1f} ms, "
-            f"fallback {answers[k].fallback_reason}"
+            f"fallback {answers[k].fallback_reason}, order part {answers[k].policy.order}"
         )
 
 

@@ -21,6 +21,7 @@ import time
 from typing import Any
 
 from olsf.service import codec, schemas
+from olsf.service.decided_ahead import decide_ahead, put_back
 from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError, Unavailable
 from olsf.service.fallback import (
     DEADLINE_ERRORS,
@@ -234,6 +235,8 @@ class DecisionService:
             )
             with self._recovery_lock:  # a registration replaces what recovery would rebuild
                 self._unrecovered.discard(warehouse_id)
+            # the first decision, known from the registration alone (service/decided_ahead.py)
+            warehouse.ahead = decide_ahead(policies, warehouse.state, 0, self._deciding, self._watchdog)
             old = self.warehouses.get(warehouse_id)
             response = schemas.RegisterResponse(
                 warehouse_id=warehouse_id,
@@ -262,6 +265,7 @@ class DecisionService:
                 return schemas.EventsResponse.model_validate(prior)
             events = tuple(codec.event_from_body(b) for b in request.events)
             self._apply_events(warehouse, events)
+            self._drop_ahead(warehouse)
             entry = Entry(events)
             response = schemas.EventsResponse(
                 warehouse_id=warehouse_id,
@@ -314,6 +318,14 @@ class DecisionService:
             state.now = request.now_s
         timing["events"] = time.perf_counter() - t
         budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
+        ahead, warehouse.ahead = warehouse.ahead, None
+        if ahead is not None and ahead.fits(warehouse.length, state.now, len(events)):
+            timing.update(ahead.stage_seconds, ahead=ahead.seconds, queue=0.0, policy=0.0)
+            self.metrics.decided_ahead.labels("used").inc()
+            return self._applied(warehouse, request, events, ahead.decision, "primary", None, timing, t0)
+        if ahead is not None:
+            put_back(warehouse.policies, ahead)
+            self.metrics.decided_ahead.labels("dropped").inc()
         t = time.perf_counter()
         with self._deciding:
             # the deadline rule (docs/service.md): the budget is the decision's own, from here, once
@@ -321,6 +333,21 @@ class DecisionService:
             started = time.perf_counter()
             timing["queue"] = started - t
             decision, source, reason = self._decide(warehouse, started + budget_ms / 1000.0, timing)
+        return self._applied(warehouse, request, events, decision, source, reason, timing, t0)
+
+    def _applied(
+        self,
+        warehouse: Warehouse,
+        request: schemas.AssignRequest,
+        events: tuple[WmsEvent, ...],
+        decision: Decision,
+        source: str,
+        reason: str | None,
+        timing: dict[str, float],
+        t0: float,
+    ) -> tuple[schemas.AssignResponse, Entry]:
+        """The decision applied to the state, and the response and log entry that say so."""
+        state = warehouse.state
         t = time.perf_counter()
         try:
             apply_decision(state, decision, checked=source == "primary")  # _decide checked the primary's
@@ -328,6 +355,8 @@ class DecisionService:
             raise ServiceError(f"the fallback policy's decision was rejected: {exc}") from None
         timing["apply"] = time.perf_counter() - t
         label = warehouse.policies.primary_name if source == "primary" else FALLBACK
+        # the order head ran out of its share of the budget: C-SGH's rule opened the slots left
+        order_label = f"{label}+csgh" if source == "primary" and "order_rule" in timing else label
         timing["total"] = time.perf_counter() - t0
         response = schemas.AssignResponse(
             warehouse_id=warehouse.id,
@@ -335,7 +364,7 @@ class DecisionService:
             epoch=warehouse.decisions + 1,
             now_s=state.now,
             decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
-            policy=schemas.PolicyParts(order=label, tote=label, robot=label),
+            policy=schemas.PolicyParts(order=order_label, tote=label, robot=label),
             fallback_reason=reason if source == "fallback" else None,  # "late" is the primary's answer
             timing_ms={k: round(v * 1000.0, 3) for k, v in timing.items()},
         )
@@ -423,7 +452,7 @@ class DecisionService:
             finally:
                 self._watchdog.disarm(token)
             stages = policies.primary_timing()
-            for stage in ("order", "tote", "hold", "robot"):
+            for stage in ("order", "order_rule", "tote", "hold", "robot"):
                 if stage in stages:
                     timing[stage] = stages[stage]
         timing["policy"] = time.perf_counter() - t
@@ -491,6 +520,13 @@ class DecisionService:
         if record["digest"] != digest:
             raise Conflict(f"request_id {key.request_id!r} was used before with a different body", "request_id")
         return record["response"]
+
+    def _drop_ahead(self, warehouse: Warehouse) -> None:
+        """Events changed the state the first decision was made in at registration: not used."""
+        ahead, warehouse.ahead = warehouse.ahead, None
+        if ahead is not None:
+            put_back(warehouse.policies, ahead)
+            self.metrics.decided_ahead.labels("dropped").inc()
 
     def _apply_events(self, warehouse: Warehouse, events: tuple[WmsEvent, ...]) -> None:
         i = 0

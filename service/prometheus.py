@@ -44,6 +44,12 @@ class Metrics:
         self.late = Counter(
             "olsf_late_decisions", "Decisions of the configured policy that finished after their deadline", registry=r
         )
+        self.decided_ahead = Counter(
+            "olsf_decided_ahead",
+            "First decisions made at registration: used by the first assign, or dropped (the state changed first)",
+            ["outcome"],
+            registry=r,
+        )
         self.snapshots = Counter("olsf_snapshots", "Snapshots of a warehouse's state taken", registry=r)
         self.snapshot_seconds = Counter(
             "olsf_snapshot_seconds", "Time spent taking and saving snapshots (in the background)", registry=r

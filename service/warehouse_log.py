@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from olsf.service import codec, schemas, snapshot
+from olsf.service.decided_ahead import DecidedAhead
 from olsf.service.fallback import Policies
 from olsf.service.live_state import LiveState, apply_decision, apply_event
 from olsf.service.snapshot import Snapshot
@@ -66,6 +67,7 @@ class Warehouse:
     lease: object = None  # the store's lease while a request holds the warehouse
     snapshot_queued: bool = False  # a snapshot of it waits for the background thread
     fallback_s: float | None = None  # how long this warehouse's last fallback took (its budget's reserve)
+    ahead: DecidedAhead | None = None  # the first decision, made at registration (service/decided_ahead.py)
 
     @property
     def generation(self) -> str:
@@ -82,6 +84,7 @@ class Warehouse:
         self.length, self.base, self.tail = other.length, other.base, other.tail
         self.events_applied, self.decisions = other.events_applied, other.decisions
         self.uncertain = False
+        self.ahead = None  # made by the policies just replaced, in a state gone by
 
     def replay_log(self, raw_entries: list[dict[str, Any]], first_index: int = 0) -> None:
         """Apply stored log entries (JSON) after the ones held, the policies remembering each decision."""

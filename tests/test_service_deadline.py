@@ -7,7 +7,7 @@ import time
 
 import numpy as np
 import pytest
-from service_helpers import client, register
+from service_helpers import client, instance_json, register
 
 from olsf.service.settings import Settings
 
@@ -236,3 +236,78 @@ def test_the_queue_for_a_decision_slot_does_not_spend_the_deadline():
     assert answers["second"].status_code == 200 and body["fallback_reason"] is None
     assert body["timing_ms"]["queue"] >= 1000  # the wait is reported,
     assert given[1] > 0.25  # and the policy got its share of the budget (half: a first decision) after it
+
+
+def _bq_service(**kw):
+    from olsf.service.server import build_service
+    from olsf.service.state_store import MemoryStore
+
+    return build_service(Settings(policy="bq-order", **kw), store=MemoryStore())
+
+
+def _register_direct(service, wid="w1", closed=True, **kw):
+    from olsf.service import schemas
+
+    body = {"request_id": "r", "instance": instance_json(**kw), "order_book_closed": closed}
+    return service.register(wid, schemas.RegisterRequest.model_validate(body))
+
+
+def _assign_direct(service, wid="w1", **body):
+    from olsf.service import schemas
+
+    return service.assign(wid, schemas.AssignRequest.model_validate({"request_id": "a1", **body}))
+
+
+def test_the_first_decision_is_made_at_registration():
+    """service/decided_ahead.py: a registration that holds its orders decides the first
+    epoch then; the first assign in that same state answers with it (no fallback, the
+    primary's), and it is the decision the assign would have made."""
+    from olsf.service import decision_service
+
+    ahead = _bq_service(deadline_ms=30_000)  # (so that the reference's order head opens every slot too)
+    _register_direct(ahead, name="L-1")
+    first = _assign_direct(ahead)
+    assert "ahead" in first.timing_ms and first.fallback_reason is None and first.policy.order == "bq-order"
+    assert 'olsf_decided_ahead_total{outcome="used"} 1.0' in ahead.metrics.exposition().decode()
+    original = decision_service.decide_ahead
+    try:
+        decision_service.decide_ahead = lambda *args: None
+        plain = _bq_service(deadline_ms=30_000)
+        _register_direct(plain, name="L-1")
+        reference = _assign_direct(plain)
+    finally:
+        decision_service.decide_ahead = original
+    assert "ahead" not in reference.timing_ms and reference.policy.order == "bq-order"
+    assert first.decision == reference.decision
+
+
+def test_a_first_decision_the_state_moved_past_is_dropped_and_its_memory_put_back():
+    ahead = _bq_service()
+    _register_direct(ahead, name="L-1")
+    warehouse = ahead.warehouses["w1"]
+    assert warehouse.ahead is not None
+    moved = warehouse.policies.primary.memory()
+    put_back = warehouse.ahead.memory_before
+    assert moved != put_back  # deciding moved the memory (the orders it saw)
+    later = _assign_direct(ahead, now_s=5.0)  # the clock moved: not the registration's state
+    assert "ahead" not in later.timing_ms
+    assert 'olsf_decided_ahead_total{outcome="dropped"} 1.0' in ahead.metrics.exposition().decode()
+    fresh = _bq_service()
+    _register_direct(fresh, "w2", name="L-1")
+    assert fresh.warehouses["w2"].ahead.memory_before == put_back
+    assert warehouse.policies.primary.memory() == moved  # as deciding at 5 s moves it from the put-back memory
+
+
+def test_an_order_head_past_its_share_is_completed_by_the_rule_and_says_so(monkeypatch):
+    """The order head out of its share of the budget: C-SGH's rule opens the slots left, the
+    decision is the primary's (no fallback), and its order part says both."""
+    from olsf.policies.learned import bq as bq_module
+
+    monkeypatch.setattr(bq_module, "ORDER_SHARE", 0.0)
+    service = _bq_service(deadline_ms=30_000)
+    _register_direct(service, name="L-1", closed=False, orders=False)  # the orders come as events
+    at_start = [o for o in instance_json(name="L-1")["orders"] if o["arrival_s"] == 0.0]
+    answer = _assign_direct(service, events=[{"type": "order_arrived", "t": 0.0, "order": o} for o in at_start])
+    assert answer.fallback_reason is None and len(answer.decision.open_orders) > 0
+    assert answer.policy.order == "bq-order+csgh" and answer.policy.tote == "bq-order"
+    assert "order_rule" in answer.timing_ms and "ahead" not in answer.timing_ms

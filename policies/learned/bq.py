@@ -42,6 +42,8 @@ from olsf.simulator.policy_protocol import DeadlineExceeded
 from olsf.simulator.state import StationState, ToteState
 
 STAGES = ("order", "tote", "hold", "robot")
+#: the share of a decision's time left that the order head may spend (HeadOrder)
+ORDER_SHARE = 0.5
 MEMO_SIZE = 65_536
 MEMOISED = ("tote", "hold")
 
@@ -178,11 +180,39 @@ class _Learned:
 
 
 class HeadOrder(_Learned):
-    def __init__(self, heads: Heads):
+    """The order head, slot by slot. Under a deadline it may spend ``ORDER_SHARE`` of the
+    time left; the slots still free then are opened by C-SGH's rule (``rest``), so that the
+    stages after it get their time: the first decision of an L-15 shift opens 64 slots, a
+    head run each, more than a 50 ms budget holds. The seconds the rule took are reported
+    as the stage timing ``order_rule``. Without a deadline (the simulator, training) the
+    head opens every slot."""
+
+    def __init__(self, heads: Heads, rest: CSGHOrder):
         super().__init__(OrderRows(), heads)
+        self.rest = rest
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        self.rest.reset(instance, seed)
 
     def open_orders(self, epoch: Epoch) -> None:
-        self._answered(epoch, self.rows.steps(epoch))
+        due = epoch.deadline
+        if due is None:
+            self._answered(epoch, self.rows.steps(epoch))
+            return
+        now = time.monotonic()
+        epoch.deadline = now + ORDER_SHARE * max(due - now, 0.0)
+        try:
+            self._answered(epoch, self.rows.steps(epoch))
+        except DeadlineExceeded:
+            if time.monotonic() >= due:  # the decision's own deadline, not the stage's share
+                raise
+            epoch.deadline = due
+            started = time.perf_counter()
+            self.rest.open_orders(epoch)
+            epoch.timing["order_rule"] = time.perf_counter() - started
+        finally:
+            epoch.deadline = due
 
 
 class HeadTote(_Learned):
@@ -278,7 +308,7 @@ def bq(
     heads = Heads(system, store, intra_op_threads, tuple(s for s in STAGES if s in stages), channel)
     return EpochPipeline(
         name,
-        order=HeadOrder(heads) if "order" in stages else CSGHOrder(params),
+        order=HeadOrder(heads, CSGHOrder(params)) if "order" in stages else CSGHOrder(params),
         tote=HeadTote(heads) if "tote" in stages else CSGHTote(params),
         hold=HeadHold(heads) if "hold" in stages else CSGHHold(params),
         robot=HeadRobot(heads) if "robot" in stages else CSGHRobot(params),
