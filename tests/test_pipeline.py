@@ -61,9 +61,11 @@ def test_csgh_from_its_parts_is_csgh(tmp_path):
 
 @pytest.mark.parametrize("system", ["hai", "exotec"])
 def test_a_swapped_hold_chooser_takes_effect_and_stays_feasible(system, tmp_path):
-    base, _ = run(assembled(), system=system)
+    _, base = run(assembled(), system=system)
     never, sim = run(assembled(hold=NeverHold()), system=system)
-    assert never != base  # the chooser was used
+    # the chooser was used: the decisions differ (the traces hold no wall-clock time; the
+    # summaries do, so comparing those would hold even with the swap undone)
+    assert trace(sim, tmp_path / "t.jsonl")[1:] != trace(base, tmp_path / "base.jsonl")[1:]
     figures = check_trace(trace(sim, tmp_path / "t.jsonl"))
     assert figures["z_final"] == never["z_final"]
 
@@ -119,5 +121,5 @@ def test_a_bounded_tote_stage_serves_the_stations_with_most_room(tmp_path):
     bounded, sim = run(policy, name="L-2")  # 5 stations
     assert tote.demands and len({d.station.id for d in tote.demands}) > 2  # every station is served in turn
     assert check_trace(trace(sim, tmp_path / "t.jsonl"))["z_final"] == bounded["z_final"]
-    unbounded, _ = run(assembled())
-    assert bounded != unbounded  # the bound took effect
+    _, unbounded = run(assembled())
+    assert trace(sim, tmp_path / "t.jsonl")[1:] != trace(unbounded, tmp_path / "u.jsonl")[1:]  # the bound took effect
