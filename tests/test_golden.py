@@ -35,13 +35,23 @@ GOLDEN = {  # (set, system, policy): (z_final, makespan_s), seed 0
     ("S-3", "exotec", "csgh"): (45, 142.262),
     ("L-2", "hai", "csgh"): (203, 400.6),
     ("L-2", "exotec", "csgh"): (220, 331.0),
+    # the shipped learned policies (current: order head version 5; mappo-order-tote-hold-2),
+    # recorded at commit d2d292b: a new model or feature change moves them, on purpose
+    ("S-3", "hai", "bq-order"): (42, 231.3),
+    ("S-3", "hai", "mappo"): (43, 221.5),
+    ("S-3", "exotec", "bq-order"): (48, 149.187),
+    ("S-3", "exotec", "mappo"): (50, 160.237),
+    ("L-2", "hai", "bq-order"): (190, 354.06),
+    ("L-2", "hai", "mappo"): (200, 372.78),
+    ("L-2", "exotec", "bq-order"): (186, 318.468),
+    ("L-2", "exotec", "mappo"): (187, 320.965),
 }
 
 
 @pytest.mark.parametrize("key", sorted(GOLDEN), ids=lambda k: "-".join(k))
 def test_golden_figures(key):
     name, system, policy = key
-    summary = Simulation(generate(name, system, 0), make_policy(policy)).run()
+    summary = Simulation(generate(name, system, 0), make_policy(policy, system=system)).run()
     assert (summary["z_final"], summary["makespan_s"]) == GOLDEN[key]
 
 
