@@ -2,18 +2,33 @@
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
-# The stamp names the pyproject's hash, so a changed dependency list reinstalls.
-STAMP  := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha1(open('pyproject.toml','rb').read()).hexdigest()[:10])")
+# The deps stamp names the pyproject's hash, so a changed dependency list reinstalls.
+DEPS   := $(VENV)/.installed-$(shell $(PYTHON) -c "import hashlib;print(hashlib.sha1(open('pyproject.toml','rb').read()).hexdigest()[:10])")
+# The install is editable in setuptools' strict mode: build/__editable__.*/olsf/ is a tree of
+# links to the sources, on sys.path by a plain .pth entry, which type checkers and editors
+# follow (the default mode's import hook they cannot). Edits show at once; a new or removed
+# module needs its link: this stamp names the hash of the package folders' file list, so any
+# target that needs the venv relinks first (a few seconds, no dependency is touched).
+PACKAGE_DIRS := $(shell $(PYTHON) -c "import tomllib;print(' '.join(tomllib.load(open('pyproject.toml','rb'))['tool']['setuptools']['package-dir'].values()))")
+STAMP  := $(VENV)/.linked-$(shell $(PYTHON) -c "import hashlib,pathlib,sys;print(hashlib.sha1(' '.join(sorted(str(p) for d in sys.argv[1:] for p in pathlib.Path(d).rglob('*.py*') if p.suffix in ('.py','.pyi'))).encode()).hexdigest()[:10])" $(PACKAGE_DIRS))
+# mypy checks every package that holds code (the model store holds data only)
+TYPED  := $(shell $(PYTHON) -c "import tomllib,pathlib;d=tomllib.load(open('pyproject.toml','rb'))['tool']['setuptools']['package-dir'];print(' '.join('-p '+p for p,f in d.items() if any(pathlib.Path(f).rglob('*.py'))))")
 EXTRAS ?= env,solve,test,plot,train,ray,serve
+EDITABLE := --config-settings editable_mode=strict
 
-.PHONY: run test lint contracts api-docs format bench venv clean
+.PHONY: run test lint typecheck contracts api-docs format bench venv clean
 NODE_OK := $(shell node -e 'const [a,b]=process.versions.node.split(".").map(Number);process.exit(a>20||(a==20&&b>=19)?0:1)' 2>/dev/null && command -v npm >/dev/null && echo yes)
 
-$(STAMP): pyproject.toml
+$(DEPS): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[$(EXTRAS)]'
+	$(BIN)/python -m pip install --quiet -c constraints.txt $(EDITABLE) -e '.[$(EXTRAS)]'
 	rm -f $(VENV)/.installed-*
+	touch $@
+
+$(STAMP): $(DEPS)
+	$(BIN)/python -m pip install --quiet --no-deps $(EDITABLE) -e .
+	rm -f $(VENV)/.linked-*
 	touch $@
 
 venv: $(STAMP)
@@ -26,6 +41,10 @@ run: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+## Type check (mypy, configured in pyproject.toml) of every package, as installed.
+typecheck: $(STAMP)
+	$(BIN)/mypy $(TYPED)
 
 ## The published contracts checked as API teams check them: Redocly on openapi.json, buf lint
 ## and buf breaking (against the committed v1 baseline) on proto/. The tools are pinned in
@@ -50,8 +69,8 @@ else
 	@echo "api-docs: needs node >= 20.19 and npm"
 endif
 
-## The whole test suite, after the lint and the contract checks.
-test: lint contracts
+## The whole test suite, after the lint, the type and the contract checks.
+test: lint typecheck contracts
 	$(BIN)/python -m pytest -n 2 -q
 
 ## The full baseline benchmark recorded in BENCHMARKS.md.

@@ -23,7 +23,11 @@ from olsf.features.tote import ToteSubproblem
 
 #: stage -> its subproblem class (each has ``from_input(static stage input)``); the hold
 #: stage has no static input (its heads learn from online data only)
-SUBPROBLEMS = {"order": OrderSubproblem, "tote": ToteSubproblem, "robot": RobotSubproblem}
+SUBPROBLEMS: dict[str, type[OrderSubproblem | ToteSubproblem | RobotSubproblem]] = {
+    "order": OrderSubproblem,
+    "tote": ToteSubproblem,
+    "robot": RobotSubproblem,
+}
 #: stage -> continuous features per row, the candidate bound k the shipped heads use, and
 #: the feature columns the coupling term of the imitation loss compares
 N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "hold": hold.N_FEATURES, "robot": robot.N_FEATURES}

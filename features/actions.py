@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Generator
 
-from olsf.features.hold import HOLD
+from olsf.features.hold import HOLD, HoldSubproblem
 from olsf.features.observation import NO_ACTION
 from olsf.features.online import LiveMove, hold_subproblem, order_subproblem, robot_subproblem, tote_subproblem
 from olsf.features.order import OrderSubproblem
@@ -31,7 +31,9 @@ from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.state import OrderState, StationState, ToteState
 
 
-def order_steps(draft: DecisionDraft, pool: list[OrderState]) -> Generator[OrderSubproblem, object, None]:
+def order_steps(
+    draft: DecisionDraft, pool: list[OrderState]
+) -> Generator[OrderSubproblem, tuple[str, str] | str, None]:
     """Open orders of ``pool`` (removing them from it) at the stations with free slots."""
     if not pool:
         return
@@ -42,6 +44,7 @@ def order_steps(draft: DecisionDraft, pool: list[OrderState]) -> Generator[Order
         if key == NO_ACTION:
             break
         sub.apply(key)
+        assert not isinstance(key, str)  # sub.apply took it: an (order, station) pair
         oid, station = key
         draft.open(oid, station)
         pool.remove(by_id[oid])
@@ -55,20 +58,22 @@ def tote_steps(
     stored: list[str],
     transfers: list[ToteState],
     later_units: int,
-) -> Generator[ToteSubproblem, object, str | None]:
+) -> Generator[ToteSubproblem, str, str | None]:
     """The tote (a ``stored`` id or one of ``transfers``) to send to ``station`` for ``sku``, or None."""
     key = yield tote_subproblem(draft, station, sku, gap, stored, transfers, later_units)
     return None if key == NO_ACTION else key
 
 
-def hold_steps(draft: DecisionDraft, station: StationState, tote: ToteState, **demand) -> Generator:
+def hold_steps(
+    draft: DecisionDraft, station: StationState, tote: ToteState, **demand
+) -> Generator[HoldSubproblem, str, bool]:
     """True where ``tote`` stays at ``station`` (``demand``: :func:`hold_subproblem`'s keywords)."""
     return (yield hold_subproblem(draft, station, tote, **demand)) == HOLD
 
 
 def robot_steps(
     draft: DecisionDraft, robots: list[str], tasks: list[LiveMove]
-) -> Generator[RobotSubproblem, object, None]:
+) -> Generator[RobotSubproblem, tuple[str, int] | str, None]:
     """Routes for the idle ``robots`` over ``tasks``, then committed to the draft."""
     sub = robot_subproblem(draft, robots, tasks)
     while not sub.done:

@@ -14,6 +14,7 @@ the model: 0 no action, then a stage's candidate types (see each stage's ``KINDS
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -70,7 +71,11 @@ def pad_rows(conts: list[np.ndarray], kinds: list[np.ndarray], *flags: list[np.n
     return (cont, kind, *padded)
 
 
-def top_k(scored: list[tuple[tuple, object]], k: int) -> tuple[list, int]:
+Score = TypeVar("Score", bound=tuple[Any, ...])
+Item = TypeVar("Item")
+
+
+def top_k(scored: list[tuple[Score, Item]], k: int) -> tuple[list[Item], int]:
     """The ``k`` items of lowest score (ties by the rest of the score tuple), and how many were cut."""
     scored.sort(key=lambda s: s[0])
     return [item for _, item in scored[:k]], max(0, len(scored) - k)

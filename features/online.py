@@ -69,6 +69,7 @@ def tote_subproblem(
     }
     totes = {tid: (sku, state.totes[tid].qty) for tid in stored}
     for tote in transfers:
+        assert tote.station is not None  # a transfer leaves a station
         origin = state.stations[tote.station].spec.point
         one_way = manhattan_m(origin, station.spec.point) / model.v_floor_mps + 2 * handle_station_s(model)
         trip[tote.id] = {station.id: round(one_way, 3)}

@@ -215,9 +215,10 @@ class OrderSubproblem:
 
     # ------------------------------------------------------------ transition
 
-    def apply(self, key: tuple) -> None:
+    def apply(self, key: tuple[str, str] | str) -> None:
         if key == NO_ACTION:
             return
+        assert not isinstance(key, str), key  # an (order or CLOSE, station) pair
         what, station = key
         if what == CLOSE:
             self._next_bin(station)

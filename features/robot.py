@@ -37,7 +37,8 @@ class _Robot:
     __slots__ = ("clock", "id", "onboard", "picks", "pos", "working")
 
     def __init__(self, rid: str, pos):
-        self.id, self.pos, self.clock, self.onboard, self.picks, self.working = rid, tuple(pos), 0.0, [], 0, True
+        self.onboard: list[int] = []  # task indices picked up, not yet dropped
+        self.id, self.pos, self.clock, self.picks, self.working = rid, tuple(pos), 0.0, 0, True
 
     def copy(self) -> _Robot:
         twin = copy.copy(self)
@@ -95,11 +96,18 @@ class RobotSubproblem:
         return self.current is None
 
     @property
+    def chooser(self) -> _Robot:
+        """The robot that chooses next; asking once the subproblem is done is a caller's bug."""
+        if self.current is None:
+            raise RuntimeError("the robot subproblem is done: no robot chooses")
+        return self.current
+
+    @property
     def makespan(self) -> float:
         return max((r.clock for r in self.robots), default=0.0)
 
     def observe(self, k: int = K_DEFAULT) -> Observation:
-        me, tau = self.current, self.tau
+        me, tau = self.chooser, self.tau
         others = [r for r in self.robots if r.working and r is not me]
         work_left = sum(self.work[i] for i in self.remaining) + sum(self.tasks[i].dropoff_s for i in me.onboard)
         share = work_left / (len(others) + 1)
@@ -193,11 +201,12 @@ class RobotSubproblem:
                     rows.add(obs.index(key))
         return sorted(rows)
 
-    def apply(self, key) -> None:
-        me = self.current
+    def apply(self, key: tuple[str, int] | str) -> None:
+        me = self.chooser
         if key in (NO_ACTION, "END"):
             me.working = False
         else:
+            assert not isinstance(key, str), key  # a ("P" or "D", task) pair
             action, i = key[0], key[1]
             t = self.tasks[i]
             if action == "P":
@@ -219,7 +228,8 @@ class RobotSubproblem:
 def expert_in_time_order(sub: RobotSubproblem, steps: list) -> list:
     """The expert's per-robot routes (robots in order, each closed by END) as the sequence
     of actions that this subproblem's time-ordered construction takes to build them."""
-    routes, rid = {}, 0
+    routes: dict[str, list[tuple[str, int]]] = {}
+    rid = 0
     ids = [r.id for r in sub.robots]
     for step in steps:
         action = step[0]
@@ -229,7 +239,7 @@ def expert_in_time_order(sub: RobotSubproblem, steps: list) -> list:
             routes.setdefault(ids[rid], []).append((action[0], action[1]))
     probe, sequence = sub.clone(), []
     while not probe.done:
-        route = routes.get(probe.current.id, [])
+        route = routes.get(probe.chooser.id, [])
         key = route.pop(0) if route else "END"
         sequence.append(key)
         probe.apply(key)

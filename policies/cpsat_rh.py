@@ -67,21 +67,21 @@ class CpSatRollingPolicy:
         }
         started = time.perf_counter()
         m = cp_model.CpModel()
-        x = {(o.id, s): m.NewBoolVar("") for o in pool for s in free}
+        x = {(o.id, s): m.new_bool_var("") for o in pool for s in free}
         for o in pool:
-            m.AddAtMostOne(x[o.id, s] for s in free)
+            m.add_at_most_one(x[o.id, s] for s in free)
         for s, slots in free.items():
-            m.Add(sum(x[o.id, s] for o in pool) <= slots)
-        m.Add(sum(x.values()) == min(len(pool), sum(free.values())))
+            m.add(sum(x[o.id, s] for o in pool) <= slots)
+        m.add(sum(x.values()) == min(len(pool), sum(free.values())))
         new = []
         for s in free:
             for sku in {k for o in pool for k in o.remaining} - known[s]:
-                y = m.NewBoolVar("")
+                y = m.new_bool_var("")
                 new.append(y)
                 for o in pool:
                     if sku in o.remaining:
-                        m.AddImplication(x[o.id, s], y)
-        m.Minimize(1000 * sum(new) + sum(rank * x[o.id, s] for rank, o in enumerate(pool) for s in free))
+                        m.add_implication(x[o.id, s], y)
+        m.minimize(1000 * sum(new) + sum(rank * x[o.id, s] for rank, o in enumerate(pool) for s in free))
         solver, status = cpsat.solve(m, self.time_limit_s, started, seed=self._seed)
         if status in ("OPTIMAL", "FEASIBLE"):
             for (oid, s), var in x.items():
@@ -89,17 +89,17 @@ class CpSatRollingPolicy:
                     draft.open(oid, s)
         else:  # nothing in time: first come, first served
             for order in pool:
-                s = next((s for s in free if draft.free_slots(state.stations[s]) > 0), None)
-                if s is None:
+                sid = next((s for s in free if draft.free_slots(state.stations[s]) > 0), None)
+                if sid is None:
                     break
-                draft.open(order.id, s)
+                draft.open(order.id, sid)
 
     # ------------------------------------------------------------ tote
 
     def _send_totes(self, draft: DecisionDraft) -> None:
         state = draft.state
         spare = [t for s in state.stations.values() for t in draft.leaving_candidates(s) if t.qty > 0]
-        bins, wanted = [], set()
+        bins, wanted = [], set[str]()
         for station in state.stations.values():
             room = draft.buffer_room(station)
             needs = sorted(draft.uncovered(station).items())[: max(room, 0)]

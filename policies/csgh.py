@@ -40,7 +40,7 @@ from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, cov
 from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
-from olsf.simulator.state import StationState, ToteState
+from olsf.simulator.state import StationState, ToteState, WarehouseState
 
 
 class _Params:
@@ -48,10 +48,17 @@ class _Params:
 
     def __init__(self, preset: Preset):
         self.preset = preset
-        self.params = preset if isinstance(preset, CSGHParams) else None
+        self._params = preset if isinstance(preset, CSGHParams) else None
+
+    @property
+    def params(self) -> CSGHParams:
+        """The setting in use: the one given, or the instance's system's (chosen at ``reset``)."""
+        if self._params is None:
+            raise RuntimeError(f"{type(self).__name__}: reset() chooses the per-system parameters before a decision")
+        return self._params
 
     def reset(self, instance: Instance, seed: int) -> None:
-        self.params = for_system(self.preset, instance.system)
+        self._params = for_system(self.preset, instance.system)
 
 
 class CSGHOrder(_Params):
@@ -109,7 +116,7 @@ class CSGHTote(_Params):
     def __init__(self, preset: Preset):
         super().__init__(preset)
         self.check = checking()  # choose afresh too, and compare
-        self._state = None
+        self._state: WarehouseState | None = None
         self._chosen: dict[str, tuple[int, dict[tuple[str, int], ToteState | None]]] = {}
 
     def reset(self, instance: Instance, seed: int) -> None:

@@ -47,7 +47,7 @@ class G3Policy:
         for station in draft.state.stations.values():
             while pending and draft.free_slots(station) > 0:
                 skus = draft.station_skus(station)
-                best = max(pending, key=lambda o: len(skus.intersection(o.remaining)), default=None)
+                best = max(pending, key=lambda o: len(skus.intersection(o.remaining)))
                 if not skus.intersection(best.remaining):
                     best = pending[0]
                 pending.remove(best)

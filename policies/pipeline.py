@@ -26,11 +26,11 @@ from __future__ import annotations
 
 from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
-from typing import NamedTuple, Protocol, runtime_checkable
+from typing import Any, NamedTuple, Protocol, cast, runtime_checkable
 
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.policies.kept_views import PoolDemand, StationView, StationViews, StoredTotes, checking
-from olsf.simulator.domain import STORAGE, Decision, Instance, Point
+from olsf.simulator.domain import STORAGE, Decision, Instance, Loc, Point
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.policy_protocol import Cancellable
@@ -155,7 +155,7 @@ class SteppedChooser(Protocol):
 
     stage: str
 
-    def steps(self, epoch: Epoch, *args) -> Generator: ...
+    def steps(self, epoch: Epoch, *args) -> Generator[object, Any, Any]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -167,7 +167,7 @@ class Ask:
     epoch: Epoch
 
 
-def _asked(stage: str, epoch: Epoch, steps: Generator) -> Generator[Ask, object, object]:
+def _asked(stage: str, epoch: Epoch, steps: Generator[object, Any, Any]) -> Generator[Ask, Any, Any]:
     """Forward a stage's steps as :class:`Ask` requests; the steps' return value."""
     try:
         sub = next(steps)
@@ -217,14 +217,17 @@ class EpochPipeline:
         self.tote_stations = tote_stations
         self.order, self.tote, self.hold, self.robot = order, tote, hold, robot
         self.preset = params or CSGHParams()
-        self.params = self.preset if isinstance(self.preset, CSGHParams) else None  # per system: set at reset
+        self._params = self.preset if isinstance(self.preset, CSGHParams) else None  # per system: set at reset
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
-        self._geometry: dict[tuple, tuple[Point, Point, float]] = {}  # scored_move's cache, per instance
+        self._geometry: dict[
+            tuple[str, str | Loc, str], tuple[Point, Point, float]
+        ] = {}  # scored_move's cache, per instance
         # what the tote stage derives from the state, kept between epochs (policies/kept_views.py)
         check = checking()
         self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
         # protocol checks cost microseconds each: made once here, not per demand
+        # (so run() casts a chooser to SteppedChooser or AsksAhead where these say it is one)
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
         self._ahead = {
@@ -235,8 +238,15 @@ class EpochPipeline:
     def choosers(self) -> tuple[Chooser, ...]:
         return (self.order, self.tote, self.hold, self.robot)
 
+    @property
+    def params(self) -> CSGHParams:
+        """The setting in use: the one given, or the instance's system's (chosen at ``reset``)."""
+        if self._params is None:
+            raise RuntimeError(f"{self.name}: reset() chooses the per-system parameters before a decision")
+        return self._params
+
     def reset(self, instance: Instance, seed: int) -> None:
-        self.params = for_system(self.preset, instance.system)
+        self._params = for_system(self.preset, instance.system)
         self._popularity = SkuPopularity()
         self._geometry = {}
         check = self.views.check
@@ -279,7 +289,7 @@ class EpochPipeline:
         epoch = Epoch(draft, pool, self._popularity, deadline)
         epoch.timing = dict.fromkeys(self._timed, 0.0)
         if self._stepped["order"]:
-            yield from _asked("order", epoch, self.order.steps(epoch))
+            yield from _asked("order", epoch, cast(SteppedChooser, self.order).steps(epoch))
         else:
             self.order.open_orders(epoch)
         epoch.pool_demand = self._pool_demand.update(state, epoch.pool)
@@ -288,7 +298,7 @@ class EpochPipeline:
             tasks = yield from self._tasks(epoch)
             if tasks:
                 if self._stepped["robot"]:
-                    yield from _asked("robot", epoch, self.robot.steps(epoch, robots, tasks))
+                    yield from _asked("robot", epoch, cast(SteppedChooser, self.robot).steps(epoch, robots, tasks))
                 else:
                     self.robot.assign(epoch, robots, tasks)
         self.last_timing = epoch.timing
@@ -303,8 +313,8 @@ class EpochPipeline:
         spare_lists: dict[str, list[ToteState]] = {}
         leaving_at = [(view.station, view.leaving(draft)) for view in views]
         for _, totes in leaving_at:
-            for tote in totes:
-                spare_lists.setdefault(tote.sku, []).append(tote)
+            for spare_tote in totes:
+                spare_lists.setdefault(spare_tote.sku, []).append(spare_tote)
         spare = {sku: tuple(totes) for sku, totes in spare_lists.items()}
         stored: dict[str, tuple[str, ...]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
         asked: list[tuple[StationState, str, int, float]] = []  # (station, SKU, gap, f_batch), in turn
@@ -319,7 +329,7 @@ class EpochPipeline:
             firsts: dict[str, tuple[StationState, int]] = {}
             for station, sku, gap, _ in asked:
                 firsts.setdefault(sku, (station, gap))
-            self.tote.ask_ahead(
+            cast(AsksAhead, self.tote).ask_ahead(
                 epoch,
                 [Demand(st, sku, gap, spare.get(sku, ()), stored[sku]) for sku, (st, gap) in firsts.items()],
             )
@@ -335,7 +345,7 @@ class EpochPipeline:
                 transfers, candidates = spare.get(sku, ()), stored[sku]
             demand = Demand(station, sku, gap, transfers, candidates)
             if stepped:
-                tote = yield from _asked("tote", epoch, self.tote.steps(epoch, demand))
+                tote = yield from _asked("tote", epoch, cast(SteppedChooser, self.tote).steps(epoch, demand))
             else:
                 tote = self.tote.pick(epoch, demand)
             if tote is None:
@@ -346,11 +356,11 @@ class EpochPipeline:
             tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
         leaving = [(st, t) for st, totes in leaving_at for t in totes if t.id not in used]
         if self._ahead["hold"]:
-            self.hold.ask_ahead(epoch, leaving)
+            cast(AsksAhead, self.hold).ask_ahead(epoch, leaving)
         stepped, hold = self._stepped["hold"], self.hold
         for station, tote in leaving:
             if stepped:
-                keep = yield from _asked("hold", epoch, hold.steps(epoch, station, tote))
+                keep = yield from _asked("hold", epoch, cast(SteppedChooser, hold).steps(epoch, station, tote))
             else:
                 keep = hold.hold(epoch, station, tote)
             if keep:
@@ -392,12 +402,14 @@ def scored_move(
     dest: str,
     value: float,
     existing: bool = False,
-    geometry: dict | None = None,
+    geometry: dict[tuple[str, str | Loc, str], tuple[Point, Point, float]] | None = None,
 ) -> ScoredMove:
     """The task of moving ``tote`` to ``dest``. ``geometry``: a cache of the moves' ends and
     work, by tote, place and destination (fixed by the instance; the same moves are tasks
     epoch after epoch)."""
-    origin_place = tote.station if tote.where == "station" else tote.home  # state.place_of, inline: a hot path
+    # state.place_of, inline: a hot path
+    origin_place: str | Loc | None = tote.station if tote.where == "station" else tote.home
+    assert origin_place is not None  # a tote at a station names it
     key = (tote.id, origin_place, dest)
     known = geometry.get(key) if geometry is not None else None
     if known is None:

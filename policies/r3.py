@@ -11,12 +11,23 @@ Expected: short makespan, more tote moves.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from olsf.policies.tote_rules import nearest_tote
 from olsf.simulator.domain import STORAGE, Decision, Instance
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
-from olsf.simulator.state import WarehouseState, fcfs_key
+from olsf.simulator.state import StationState, WarehouseState, fcfs_key
+
+
+@dataclass(slots=True)
+class _Need:
+    """A station's uncovered units of one SKU; ``gap`` shrinks as totes are sent."""
+
+    station: StationState
+    sku: str
+    gap: int
 
 
 class R3Policy:
@@ -53,7 +64,7 @@ class R3Policy:
         if not robots:
             return
         needs = [
-            [station, sku, gap]
+            _Need(station, sku, gap)
             for station in state.stations.values()
             for sku, gap in sorted(draft.uncovered(station).items())
         ]
@@ -62,7 +73,7 @@ class R3Policy:
             pos = state.robots[rid].pos
             taken: list[str] = []
             while len(taken) < self._capacity:
-                best = None
+                best: tuple[float, str, _Need | None] | None = None
                 for tid, move in draft.waiting_moves.items():
                     if tid not in taken:
                         d = manhattan_m(pos, state.point_of(state.move_endpoints(move)[0]))
@@ -71,7 +82,7 @@ class R3Policy:
                 # Needs of one SKU share its nearest tote: only the first of them can be strictly nearer.
                 asked: set[str] = set()
                 for need in needs:
-                    station, sku, gap = need
+                    station, sku, gap = need.station, need.sku, need.gap
                     if gap <= 0 or room[station.id] <= 0 or sku in asked:
                         continue
                     asked.add(sku)
@@ -82,11 +93,11 @@ class R3Policy:
                             best = (d, tote.id, need)
                 if best is None:
                     break
-                _, tid, need = best
-                if need is not None:
-                    draft.move(tid, need[0].id)
-                    need[2] -= state.totes[tid].qty
-                    room[need[0].id] = draft.buffer_room(need[0])
+                _, tid, served = best
+                if served is not None:
+                    draft.move(tid, served.station.id)
+                    served.gap -= state.totes[tid].qty
+                    room[served.station.id] = draft.buffer_room(served.station)
                 taken.append(tid)
                 pos = state.point_of(state.move_endpoints(draft.waiting_moves[tid])[0])
             if not taken:

@@ -60,6 +60,7 @@ def _site_params(options: PolicyOptions, system: System | None):
 
     if system is None:
         raise ValueError(f"a policy on the channel {options.channel!r} needs the instance's system to load")
+    assert options.channel is not None  # the callers serve the default channel themselves
     _, manifest = model_store.load(options.model_store, system, "order", channel=options.channel)
     site = manifest.get("site")
     return None if site is None else CSGHParams(**site["csgh_params"])
@@ -119,7 +120,7 @@ def _coordinated(trainer: str) -> Callable[[PolicyOptions, System | None], Polic
 
         # without a system the heads load at reset, all of the channel's stages then
         stages = model_store.channel_stages(options.model_store, system, trainer) if system else STAGES
-        if not stages:
+        if system and not stages:
             model_store.current_version(options.model_store, system, "order", trainer)  # raises: how to train one
         return bq(
             system,

@@ -18,7 +18,7 @@ import logging
 import queue
 import threading
 import time
-from typing import Any
+from typing import Any, Literal
 
 from olsf.service import codec, schemas
 from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError, Unavailable
@@ -142,8 +142,9 @@ class DecisionService:
                 warehouse.start_from(stored.snapshot)
             except SnapshotError as exc:
                 log.warning("the snapshot of warehouse %s is not used (%s): replaying its whole log", warehouse.id, exc)
-                stored = self.store.load(stored.warehouse_id, snapshot=False)
-                warehouse = fresh()
+                whole = self.store.load(stored.warehouse_id, snapshot=False)
+                assert whole is not None  # just loaded with its snapshot
+                stored, warehouse = whole, fresh()
         warehouse.replay_log(stored.log, stored.log_start)
         return warehouse
 
@@ -336,7 +337,7 @@ class DecisionService:
             now_s=state.now,
             decision=schemas.DecisionBody.model_validate(codec.decision_to_json(decision)),
             policy=schemas.PolicyParts(order=label, tote=label, robot=label),
-            fallback_reason=reason if source == "fallback" else None,  # "late" is the primary's answer
+            fallback_reason=reason if source == "fallback" and reason != "late" else None,  # "late": the primary's
             timing_ms={k: round(v * 1000.0, 3) for k, v in timing.items()},
         )
         tried = source == "fallback" and reason != "model-missing"
@@ -376,7 +377,9 @@ class DecisionService:
 
     # ------------------------------------------------------------ deciding
 
-    def _decide(self, warehouse: Warehouse, due: float, timing: dict[str, float]) -> tuple[Decision, str, str | None]:
+    def _decide(
+        self, warehouse: Warehouse, due: float, timing: dict[str, float]
+    ) -> tuple[Decision, str, schemas.FallbackReason | Literal["late"] | None]:
         """The primary's decision by ``due`` (a ``perf_counter`` time), keeping back what the
         fallback needs (1.5 times its last time in this warehouse and 2 ms, at most half the
         budget; before it was measured, half for the first decision, a fifth after); else C-SGH's.
@@ -385,7 +388,7 @@ class DecisionService:
         recomputing it with the fallback could only answer later still."""
         policies = warehouse.policies
         state = warehouse.state
-        reason = None
+        reason: schemas.FallbackReason | Literal["late"] | None = None
         t = time.perf_counter()
         if policies.primary is None:
             reason = "model-missing"

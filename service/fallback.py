@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import cast
 
 from olsf.policies.csgh import csgh
 from olsf.policies.pipeline import EpochPipeline
@@ -52,6 +53,8 @@ class Policies:
     missing: str | None = None  # why the primary is missing
 
     def decide_primary(self, state: WarehouseState, deadline: float | None) -> Decision:
+        if self.primary is None:
+            raise PolicyMissing(self.missing or self.primary_name)
         return self.primary.decide(state, deadline)
 
     def cancel(self) -> None:
@@ -71,6 +74,7 @@ class Policies:
             if isinstance(policy, Replayable):
                 policy.replay(state, decision)
             else:
+                assert policy is not None  # asked: the primary is there
                 policy.decide(state, None)
 
     @property
@@ -78,13 +82,14 @@ class Policies:
         """Whether the memory of both policies can be saved (:class:`Remembering`)."""
         return all(p is None or isinstance(p, Remembering) for p in (self.primary, self.fallback))
 
+    # memory and restore: only where ``snapshottable`` (the snapshot's callers check it)
     def memory(self) -> dict:
-        primary = self.primary.memory() if self.primary is not None else None
+        primary = cast(Remembering, self.primary).memory() if self.primary is not None else None
         return {"primary": primary, "fallback": self.fallback.memory()}
 
     def restore(self, memory: dict) -> None:
         if self.primary is not None:
-            self.primary.restore(memory["primary"])
+            cast(Remembering, self.primary).restore(memory["primary"])
         self.fallback.restore(memory["fallback"])
 
 

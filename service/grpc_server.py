@@ -18,7 +18,7 @@ import time
 from concurrent import futures
 
 import grpc
-from google.protobuf.message import DecodeError
+from google.protobuf.message import DecodeError, Message
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 from pydantic import TypeAdapter, ValidationError
@@ -142,7 +142,7 @@ class KeyFirst(grpc.ServerInterceptor):
         def reject(raw: bytes, context):
             _abort(self.metrics, context, "unauthenticated", "this call needs a valid x-api-key metadata entry", None)
 
-        self._reject = grpc.unary_unary_rpc_method_handler(reject)  # the request stays bytes
+        self._reject: grpc.RpcMethodHandler[bytes, bytes] = grpc.unary_unary_rpc_method_handler(reject)  # bytes stay
 
     def intercept_service(self, continuation, handler_call_details):
         if handler_call_details.method in MUTATING:
@@ -171,7 +171,7 @@ def _tolerant(cls):
 
 
 #: rpc -> (request, response) message classes, as the generated ``add_..._to_server`` has them
-RPCS = {
+RPCS: dict[str, tuple[type[Message], type[Message]]] = {
     "RegisterWarehouse": (pb.RegisterWarehouseRequest, pb.RegisterWarehouseResponse),
     "ReportEvents": (pb.ReportEventsRequest, pb.ReportEventsResponse),
     "Assign": (pb.AssignRequest, pb.AssignResponse),

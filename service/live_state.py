@@ -153,6 +153,7 @@ def _load(state: LiveState, event, field: str) -> None:
                 f"tote {tote.id!r} is {tote.status}: a robot waits only for a tote the picker still has",
                 f"{field}.tote",
             )
+        assert isinstance(stop.place, str)  # at_station
         transitions.wait_for_picker(state, stop.place, tote.id, robot.id)
         return
     if busy_at_picker:

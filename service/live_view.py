@@ -111,8 +111,8 @@ class LiveTrace:
                     arrive(r, t)
                     self._position[r] = (float(at[0]), float(at[1]))
         if entry.decision is not None:
-            for o in entry.decision.open_orders:
-                out.append({"type": "order_open", "t": entry.now_s, "order": o.order, "station": o.station})
+            for opened in entry.decision.open_orders:
+                out.append({"type": "order_open", "t": entry.now_s, "order": opened.order, "station": opened.station})
 
     def trace(self) -> dict[str, Any]:
         """The records so far as ``read_trace`` gives a trace: header, events, summary."""

@@ -45,7 +45,8 @@ def _instance(data: dict[str, Any]) -> dict[str, Any]:
     data = dict(data)
     if not data.get("format"):
         data.pop("format", None)
-    data["system"] = SYSTEMS.get(data.get("system"), data.get("system"))
+    system = data.get("system")  # the enum's name (protobuf's JSON form), or absent
+    data["system"] = SYSTEMS.get(system, system) if isinstance(system, str) else system
     return data
 
 

@@ -46,7 +46,7 @@ class _Rest:
         self._netloc = parsed.netloc
         self._timeout_s = timeout_s
         self._headers = {"content-type": "application/json", **({"x-api-key": api_key} if api_key else {})}
-        self._conn = None
+        self._conn: http.client.HTTPConnection | None = None
 
     def _connection(self):
         if self._conn is None:
@@ -76,6 +76,7 @@ class _Rest:
                     detail = raw[:500].decode(errors="replace")
                 raise RemoteError(f"{method} {path}: HTTP {status} {detail}")
             return json.loads(raw)
+        raise AssertionError("unreachable: the last attempt returns or raises")
 
     def register(self, wid: str, body: dict[str, Any]) -> None:
         self._send("PUT", f"/v1/warehouses/{wid}", body)
@@ -196,14 +197,20 @@ class RemotePolicy:
         self._outbox = WmsOutbox(instance)
         self._client.register(self.warehouse_id, self._outbox.registration(self._request_id()))
 
+    @property
+    def outbox(self) -> WmsOutbox:
+        if self._outbox is None:
+            raise RuntimeError("the remote policy registers its warehouse at reset(), before any event or decision")
+        return self._outbox
+
     def observe(self, event: ev.WmsEvent) -> None:
-        self._outbox.observe(event)
+        self.outbox.observe(event)
 
     def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
-        events = self._outbox.events  # taken only once the service has them
+        events = self.outbox.events  # taken only once the service has them
         body = {"request_id": self._request_id(), "events": events, "now_s": state.now}
         decision, response = self._client.assign(self.warehouse_id, body)
-        self._outbox.take()
+        self.outbox.take()
         self.responses.append(response)
         return codec.decision_from_json(decision)
 

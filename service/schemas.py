@@ -8,7 +8,7 @@ seconds, metres, units. Bounds keep a single request from exhausting the service
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Literal, get_args
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
 
@@ -224,7 +224,7 @@ EventBody = Annotated[
     Field(discriminator="type"),
 ]
 EVENT_TYPES = frozenset(
-    m.model_fields["type"].annotation.__args__[0]
+    get_args(m.model_fields["type"].annotation)[0]
     for m in (
         OrderArrivedBody,
         OrderBookClosedBody,
@@ -294,6 +294,10 @@ class PolicyParts(Strict):
     robot: str
 
 
+#: why C-SGH answered instead of the configured policy
+FallbackReason = Literal["deadline", "model-missing", "model-error", "infeasible"]
+
+
 class AssignResponse(Strict):
     warehouse_id: str
     request_id: str
@@ -301,7 +305,7 @@ class AssignResponse(Strict):
     now_s: float
     decision: DecisionBody
     policy: PolicyParts = Field(description="which policy produced each part: a model name, or csgh-fallback")
-    fallback_reason: Literal["deadline", "model-missing", "model-error", "infeasible"] | None = None
+    fallback_reason: FallbackReason | None = None
     timing_ms: dict[str, float] = Field(description="wall-clock milliseconds per step, and the total")
 
 

@@ -27,7 +27,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 from olsf.service.errors import Unavailable
 
@@ -85,7 +85,7 @@ class Store(Protocol):
 
     def load_all(self) -> list[StoredWarehouse]: ...
 
-    def load(self, warehouse_id: str) -> StoredWarehouse | None:
+    def load(self, warehouse_id: str, *, snapshot: bool = True) -> StoredWarehouse | None:
         """The registration, the newest snapshot and the log after it (the whole log if ``snapshot`` is False)."""
 
     def save_snapshot(self, warehouse_id: str, data: bytes, *, generation: str, length: int) -> bool:
@@ -155,7 +155,7 @@ class MemoryStore:
         return list(self._warehouses)
 
     def load_all(self) -> list[StoredWarehouse]:
-        return [self.load(wid) for wid in self._warehouses]
+        return [w for w in map(self.load, self._warehouses) if w is not None]  # none is None: all are there
 
     def load(self, warehouse_id: str, *, snapshot: bool = True) -> StoredWarehouse | None:
         stored = self._warehouses.get(warehouse_id)
@@ -311,7 +311,10 @@ class RedisStore:
         self.durable = bool(info.get("aof_enabled"))
 
     def ids(self) -> list[str]:
-        return self._call(lambda: sorted(x.decode() for x in self._r.smembers(self._p + "warehouses")))
+        # the client decodes nothing (no decode_responses): its replies are bytes
+        return self._call(
+            lambda: sorted(x.decode() for x in cast(set[bytes], self._r.smembers(self._p + "warehouses")))
+        )
 
     def load_all(self) -> list[StoredWarehouse]:
         return [w for w in map(self.load, self.ids()) if w is not None]
@@ -324,14 +327,19 @@ class RedisStore:
             return pipe.execute()
 
         def load():
-            kept = self._r.hmget(self._key(warehouse_id, "snapshot"), "generation", "length", "data")
+            kept = cast(
+                list[bytes | None], self._r.hmget(self._key(warehouse_id, "snapshot"), "generation", "length", "data")
+            )
             start = int(kept[1]) if snapshot and kept[1] is not None else 0
             registration, raw_log = read(start)
             if registration is None:
                 return None
             registration = json.loads(registration)
-            if start and kept[0].decode() != registration.get("generation", ""):  # of an earlier registration
-                start, (_, raw_log) = 0, read(0)
+            if start:
+                generation = kept[0]
+                assert generation is not None  # written with the snapshot's length
+                if generation.decode() != registration.get("generation", ""):  # of an earlier registration
+                    start, (_, raw_log) = 0, read(0)
             log = [json.loads(x) for x in raw_log]
             stored = StoredWarehouse(warehouse_id, registration, log, kept[2] if start else None, start)
             # written before generations existed: its generation is ""
@@ -378,7 +386,8 @@ class RedisStore:
         return token
 
     def release(self, warehouse_id: str, token: object) -> None:
-        self._call(lambda: self._release(keys=[self._key(warehouse_id, "lease")], args=[token]))
+        # the token lease() returned: a str
+        self._call(lambda: self._release(keys=[self._key(warehouse_id, "lease")], args=[cast(str, token)]))
 
     def register(self, warehouse_id, registration, request_id, record) -> None:
         def write():

@@ -127,6 +127,7 @@ def replay(state: LiveState, entry: Entry, policies: Policies | None = None) -> 
     for i, event in enumerate(entry.events):
         apply_event(state, event, f"events[{i}]")
     if entry.decision is not None:
+        assert entry.now_s is not None  # an entry with a decision has its time
         state.now = max(state.now, entry.now_s)
         if policies is not None:  # the policies that decided remember it, so that their memory is what it was
             primary = entry.source == "primary" or entry.primary_tried  # a primary stopped at its deadline ran too

@@ -47,6 +47,7 @@ class DecisionDraft:
         self.reserved.add(tote_id)
         self.waiting_moves[tote_id] = move
         if tote.where == "station":
+            assert tote.station is not None  # set while where == "station"
             self._supply[tote.station][tote.sku] -= tote.qty
             self._changed.add(tote.station)
         if dest != STORAGE:

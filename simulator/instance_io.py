@@ -215,7 +215,7 @@ def from_json(data: Any) -> Instance:
 
     raw_orders = _list(data, "orders", "", nonempty=False)
     _unique_ids(raw_orders, "orders")
-    stock = Counter()
+    stock: Counter[str] = Counter()
     for tote in totes:
         stock[tote.sku] += tote.qty
     demand: Counter = Counter()
@@ -225,7 +225,7 @@ def from_json(data: Any) -> Instance:
         arrival = _number(o, "arrival_s", p, minimum=0)
         priority = _int(o, "priority", p)
         raw_lines = _list(o, "lines", p)
-        lines = []
+        lines: list[OrderLine] = []
         for j, line in enumerate(raw_lines):
             lp = f"{p}.lines[{j}]"
             sku = _field(line, "sku", lp, str)

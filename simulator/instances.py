@@ -224,7 +224,7 @@ def _totes(size, skus, weights, orders, layout: Layout, profile: OrderProfile, r
             demand[line.sku] += line.qty
     n_locs = layout.bays * layout.aisles * layout.levels
     flat = rng.choice(n_locs, size=size.totes, replace=False)
-    totes = []
+    totes: list[Tote] = []
     for sku, count in zip(skus, counts):
         qty = rng.integers(profile.tote_qty[0], profile.tote_qty[1] + 1, size=int(count))
         deficit = demand[sku] - int(qty.sum())

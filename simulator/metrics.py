@@ -36,10 +36,10 @@ def summarize(state: WarehouseState, recorder: Recorder) -> dict:
     j = recorder.journeys
     z = j["retrieval"] + j["return"] + j["transfer"]
     lb = lb_z(inst)
-    done = [o for o in state.orders.values() if o.done_s is not None]
-    makespan = max((o.done_s for o in done), default=0.0)
+    done = [(o.done_s, o.order.arrival_s) for o in state.orders.values() if o.done_s is not None]
+    makespan = max((done_s for done_s, _ in done), default=0.0)
     end = state.now
-    cycle = np.array([o.done_s - o.order.arrival_s for o in done]) if done else np.zeros(1)
+    cycle = np.array([done_s - arrival_s for done_s, arrival_s in done]) if done else np.zeros(1)
     decision_ms = np.array(recorder.decision_s) * 1e3 if recorder.decision_s else np.zeros(1)
     span = max(end, 1e-9)
     return {

@@ -30,7 +30,7 @@ def build_route(state: WarehouseState, start: Point, moves: list[ToteMove]) -> t
     stops: list[Stop] = []
     pos, total = start, 0.0
     while loads or onboard:
-        best = None
+        best: tuple[float, int, int] | None = None
         for k, (_tote, _dest, point) in enumerate(onboard):
             t = travel_s(model, pos, point)
             if best is None or t < best[0]:
@@ -40,6 +40,7 @@ def build_route(state: WarehouseState, start: Point, moves: list[ToteMove]) -> t
                 t = travel_s(model, pos, point)
                 if best is None or t < best[0]:
                     best = (t, 1, k)
+        assert best is not None  # something is on board, or there is room for a load
         t, is_load, k = best
         if is_load:
             tote, origin, point, dest, dest_point = loads.pop(k)

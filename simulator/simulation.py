@@ -235,18 +235,19 @@ class Simulation:
         stop = robot.plan[0]
         tote = self.state.totes[stop.tote]
         now = self.engine.now
-        at_station = isinstance(stop.place, str)
-        if stop.action == "load" and at_station and tote.status != "idle":
-            transitions.wait_for_picker(self.state, stop.place, tote.id, robot.id)
+        place = stop.place
+        if stop.action == "load" and isinstance(place, str) and tote.status != "idle":
+            transitions.wait_for_picker(self.state, place, tote.id, robot.id)
             if self._observer is not None:
                 self._observer(events.RobotWaiting(now, robot.id, tote.id))
             return
-        if at_station:
+        where: dict[str, str | list[int]]
+        if isinstance(place, str):
             duration = physics.handle_station_s(self._model)
-            where = {"station": stop.place}
+            where = {"station": place}
         else:
-            duration = physics.handle_storage_s(self._model, self._layout, stop.place)
-            where = {"loc": list(stop.place)}
+            duration = physics.handle_storage_s(self._model, self._layout, place)
+            where = {"loc": list(place)}
         if stop.action == "load":
             transitions.start_load(tote)
             if self._observer is not None:
@@ -267,10 +268,12 @@ class Simulation:
             elif journey == "return":
                 self._observer(events.ToteStored(now, robot.id, tote.id))
             else:
+                assert isinstance(stop.place, str)  # a retrieval or a transfer ends at a station
                 self._observer(events.ToteArrived(now, robot.id, tote.id, stop.place))
         if journey is not None:
             self.recorder.journey(journey)
             if journey != "return":
+                assert isinstance(stop.place, str)  # a retrieval or a transfer ends at a station
                 self._start_pick(self.state.stations[stop.place])
         self._next_stop(robot)
 

@@ -112,7 +112,11 @@ def read_orders(path: Path) -> tuple[list[Order], dict[str, tuple[int, int]]]:
     orders = []
     for oid, skus in lines.items():
         arrival, priority = first[oid]
-        t = (arrival - t0).total_seconds() if isinstance(arrival, datetime) else (arrival or 0.0)
+        if isinstance(arrival, datetime):
+            assert t0 is not None  # the first of ``stamps``, which holds every timestamp
+            t = (arrival - t0).total_seconds()
+        else:
+            t = arrival or 0.0
         orders.append(Order(oid, round(t, 3), priority, tuple(OrderLine(s, q) for s, q in sorted(skus.items()))))
     orders.sort(key=lambda o: (o.arrival_s, o.id))
     return orders, demand
@@ -120,7 +124,8 @@ def read_orders(path: Path) -> tuple[list[Order], dict[str, tuple[int, int]]]:
 
 def read_stock(path: Path) -> list[tuple[int, str, str, int, tuple[int, int, int] | None]]:
     """(line, tote_id, sku, qty, location or None) per stock row."""
-    out, seen = [], {}
+    out: list[tuple[int, str, str, int, tuple[int, int, int] | None]] = []
+    seen: dict[str, int] = {}
     for line, row in _rows(path, ("tote_id", "sku", "qty")):
         tid, sku = row["tote_id"], row["sku"]
         for column in ("tote_id", "sku"):
@@ -130,9 +135,10 @@ def read_stock(path: Path) -> list[tuple[int, str, str, int, tuple[int, int, int
             raise SiteDataError(path, line, "tote_id", f"duplicate tote {tid!r} (first on line {seen[tid]})")
         seen[tid] = line
         qty = _int(path, line, "qty", row["qty"], low=0)
-        loc = None
+        loc: tuple[int, int, int] | None = None
         if any(row.get(c) for c in ("bay", "aisle", "level")):
-            loc = tuple(_int(path, line, c, row.get(c, ""), low=0) for c in ("bay", "aisle", "level"))
+            bay, aisle, level = (_int(path, line, c, row.get(c, ""), low=0) for c in ("bay", "aisle", "level"))
+            loc = (bay, aisle, level)
         out.append((line, tid, sku, qty, loc))
     if not out:
         raise SiteDataError(path, None, None, "no totes")
@@ -185,7 +191,7 @@ def build_site(
                 raise SiteDataError(
                     orders_path, line, "qty", f"demand for {sku!r} ({units} units) is above its stock ({held[sku]})"
                 )
-        stock = rows
+        stock.extend(rows)
     else:
         low, high = prof.tote_qty
         for sku in sorted(demand):
@@ -199,16 +205,17 @@ def build_site(
     bays, aisles = storage_shape(len(stock), system) if shape is None else shape
     given = [loc for *_, loc in stock if loc is not None]
     seen_loc: dict[tuple[int, int, int], int] = {}
-    for line, tid, _, _, loc in stock:
+    for at, tid, _, _, loc in stock:
         if loc is None:
             continue
+        assert stock_csv is not None and at is not None  # only the stock file's lines place totes
         if loc[0] >= bays or loc[1] >= aisles or loc[2] >= levels:
             raise SiteDataError(
-                stock_csv, line, "bay", f"tote {tid!r} at {loc} is outside the {bays}x{aisles}x{levels} racks"
+                stock_csv, at, "bay", f"tote {tid!r} at {loc} is outside the {bays}x{aisles}x{levels} racks"
             )
         if loc in seen_loc:
-            raise SiteDataError(stock_csv, line, "bay", f"location {loc} is taken by the tote on line {seen_loc[loc]}")
-        seen_loc[loc] = line
+            raise SiteDataError(stock_csv, at, "bay", f"location {loc} is taken by the tote on line {seen_loc[loc]}")
+        seen_loc[loc] = at
     n_locs = bays * aisles * levels
     if len(stock) > n_locs:
         raise ValueError(f"{len(stock)} totes do not fit {bays}x{aisles}x{levels} storage locations: a larger --layout")

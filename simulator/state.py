@@ -151,7 +151,10 @@ class WarehouseState:
 
     def place_of(self, tote: ToteState) -> str | Loc:
         """Where a robot loads this tote: its station, or its storage location."""
-        return tote.station if tote.where == "station" else tote.home
+        if tote.where == "station":
+            assert tote.station is not None  # set while where == "station"
+            return tote.station
+        return tote.home
 
     def point_of(self, place: str | Loc) -> Point:
         if isinstance(place, str):

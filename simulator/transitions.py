@@ -56,6 +56,7 @@ def reserve(state: WarehouseState, move: ToteMove) -> None:
         state.available[tote.sku].pop(tote.id, None)  # an empty tote is never listed
         state.stock_version[tote.sku] += 1
     elif tote.where == "station":
+        assert tote.station is not None  # set while where == "station"
         state.stations[tote.station].version += 1  # it no longer supplies the station
     if move.dest != STORAGE:
         dest = state.stations[move.dest]
@@ -98,6 +99,7 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
     journey = None
     if stop.action == "load":
         if tote.where == "station":
+            assert tote.station is not None  # set while where == "station"
             station = state.stations[tote.station]
             station.present.remove(tote.id)
             station.version += 1

@@ -30,38 +30,38 @@ def solve_exact(inp: OrderStageInput, time_limit_s: float = 10.0, *, workers: in
             reason=f"{len(orders)} orders but only {capacity} slots over {inp.waves} waves",
         )
     m = cp_model.CpModel()
-    x = {(i, j): m.NewBoolVar(f"x{i}_{j}") for i in range(len(orders)) for j in range(len(bins))}
+    x = {(i, j): m.new_bool_var(f"x{i}_{j}") for i in range(len(orders)) for j in range(len(bins))}
     skus = sorted(set().union(*(s for _, s in orders)))
-    y = {(k, j): m.NewBoolVar(f"y{k}_{j}") for k in skus for j in range(len(bins))}
+    y = {(k, j): m.new_bool_var(f"y{k}_{j}") for k in skus for j in range(len(bins))}
     for i in range(len(orders)):
-        m.AddExactlyOne(x[i, j] for j in range(len(bins)))
+        m.add_exactly_one(x[i, j] for j in range(len(bins)))
     for j, (station, _) in enumerate(bins):
-        m.Add(sum(x[i, j] for i in range(len(orders))) <= inp.slots(station))
+        m.add(sum(x[i, j] for i in range(len(orders))) <= inp.slots(station))
     for i, (_, need) in enumerate(orders):
         for k in need:
             for j in range(len(bins)):
-                m.AddImplication(x[i, j], y[k, j])
+                m.add_implication(x[i, j], y[k, j])
     # A SKU that n orders need is in at least ceil(n / largest bin) bins: tightens the bound.
     largest = max(inp.slots(s) for s, _ in bins)
     for k in skus:
         n = sum(1 for _, need in orders if k in need)
-        m.Add(sum(y[k, j] for j in range(len(bins))) >= -(-n // largest))
+        m.add(sum(y[k, j] for j in range(len(bins))) >= -(-n // largest))
     # Bins of equal size are interchangeable (the objective has no travel): the first
     # order of a bin comes before the first order of the next bin of that size.
     if len({inp.slots(s) for s, _ in bins}) == 1:
         for i in range(len(orders)):
             for j in range(i + 1, len(bins)):
-                m.Add(x[i, j] == 0)
+                m.add(x[i, j] == 0)
         for j in range(1, len(bins)):  # bin j is used only if bin j-1 holds an earlier order
             for i in range(len(orders)):
-                m.Add(sum(x[h, j - 1] for h in range(i)) >= 1).OnlyEnforceIf(x[i, j])
-    m.Minimize(2 * sum(y.values()))
+                m.add(sum(x[h, j - 1] for h in range(i)) >= 1).OnlyEnforceIf(x[i, j])
+    m.minimize(2 * sum(y.values()))
     # The best heuristic assignment as a hint: a time-limited run is never worse. Its bins
     # are relabelled into the canonical order the symmetry breaking above demands.
-    hint = min((method(inp) for method in METHODS.values()), key=lambda r: r.objective)
+    hint = min((method(inp) for method in METHODS.values()), key=lambda r: r.value)
     canonical = _canonical(inp, hint.solution)
     for (i, j), var in x.items():
-        m.AddHint(var, canonical[orders[i][0]] == bins[j])
+        m.add_hint(var, canonical[orders[i][0]] == bins[j])
     solver, status = cpsat.solve(m, time_limit_s, started, workers=workers, core=True)
     elapsed = time.perf_counter() - started
     if status == "INFEASIBLE":
@@ -161,6 +161,7 @@ def solve_csgh(inp: OrderStageInput) -> SolveResult:
                 key = (len(need - skus[b]), -len(need & skus[b]), rank, b[1], b[0])
                 if best is None or key < best[0]:
                     best = (key, oid, need, b)
+        assert best is not None  # a pending order fits some bin with room
         _, oid, need, b = best
         pending.remove((oid, need))
         assignment[oid] = b

@@ -50,6 +50,14 @@ class SolveResult:
     reason: str = ""
 
     @property
+    def value(self) -> float:
+        """The objective of a result that holds a solution (every heuristic's); asking one
+        without is a bug."""
+        if self.objective is None:
+            raise ValueError(f"{self.stage} stage, {self.method}: {self.status} holds no objective")
+        return self.objective
+
+    @property
     def gap(self) -> float | None:
         """Relative gap to the proven bound (0 when optimal), None without a bound."""
         if self.objective is None or self.bound is None:

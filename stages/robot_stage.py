@@ -34,7 +34,8 @@ MS = 1000  # CP-SAT works in integer milliseconds
 
 def _sequence(inp: RobotStageInput, start, batch: list[int]) -> tuple[Route, float, tuple]:
     """Nearest-next stops over ``batch`` from ``start``; returns (stops, seconds, end point)."""
-    pending, onboard, stops = list(batch), [], []
+    pending, stops = list(batch), []
+    onboard: list[int] = []
     pos, t = start, 0.0
     while pending or onboard:
         options = [(inp.travel_s(pos, inp.tasks[k].dropoff), 0, k) for k in onboard]
@@ -86,7 +87,8 @@ def _list_schedule(inp: RobotStageInput, method: str, choose, first_batches=None
 
 
 def _nearest_chain(inp: RobotStageInput, pos, left: list[int]) -> list[int]:
-    batch, here = [], pos
+    batch: list[int] = []
+    here = pos
     while left and len(batch) < inp.capacity:
         k = min(
             (k for k in left if k not in batch),
@@ -172,7 +174,7 @@ def solve_exact(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: in
         return SolveResult("robot", "exact", "INFEASIBLE", None, None, 0.0, reason="no robots to carry the tasks")
     if not inp.tasks:
         return SolveResult("robot", "exact", "OPTIMAL", 0.0, 0.0, 0.0, {rid: [] for rid, _ in inp.robots})
-    hint = min((method(inp) for method in METHODS.values()), key=lambda r: r.objective)  # the best heuristic schedule
+    hint = min((method(inp) for method in METHODS.values()), key=lambda r: r.value)  # the best heuristic schedule
     n = 2 * len(inp.tasks)  # node 1 + 2k: pickup of task k, node 2 + 2k: its drop-off; node 0: the robot's start
 
     def point(node: int, start):
@@ -185,41 +187,41 @@ def solve_exact(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: in
         task = inp.tasks[(node - 1) // 2]
         return task.pickup_s if node % 2 == 1 else task.dropoff_s
 
-    horizon = int(np.ceil(hint.objective * MS)) + n + 1  # + 1 ms of rounding per arc
+    horizon = int(np.ceil(hint.value * MS)) + n + 1  # + 1 ms of rounding per arc
     m = cp_model.CpModel()
-    t = [m.NewConstant(0)] + [m.NewIntVar(0, horizon, f"t{i}") for i in range(1, n + 1)]
-    makespan = m.NewIntVar(0, horizon, "makespan")
+    t = [m.new_constant(0)] + [m.new_int_var(0, horizon, f"t{i}") for i in range(1, n + 1)]
+    makespan = m.new_int_var(0, horizon, "makespan")
     visit = {}
     arcs_of = {}
     for rid, start in inp.robots:
-        load = [m.NewConstant(0)] + [m.NewIntVar(0, inp.capacity, f"l{rid}_{i}") for i in range(1, n + 1)]
-        arcs = [(0, 0, m.NewBoolVar(f"idle{rid}"))]
+        load = [m.new_constant(0)] + [m.new_int_var(0, inp.capacity, f"l{rid}_{i}") for i in range(1, n + 1)]
+        arcs: list[tuple[int, int, cp_model.BoolVarT]] = [(0, 0, m.new_bool_var(f"idle{rid}"))]
         for i in range(1, n + 1):
-            visit[rid, i] = m.NewBoolVar(f"v{rid}_{i}")
+            visit[rid, i] = m.new_bool_var(f"v{rid}_{i}")
             arcs.append((i, i, visit[rid, i].Not()))
         for i in range(n + 1):
             for j in range(1, n + 1):
                 if i == j or not _arc_possible(i, j, inp.capacity):
                     continue
-                lit = m.NewBoolVar(f"a{rid}_{i}_{j}")
+                lit = m.new_bool_var(f"a{rid}_{i}_{j}")
                 arcs.append((i, j, lit))
                 step = round((inp.travel_s(point(i, start), point(j, start)) + handle(j)) * MS)
-                m.Add(t[j] >= t[i] + step).OnlyEnforceIf(lit)
-                m.Add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).OnlyEnforceIf(lit)
+                m.add(t[j] >= t[i] + step).OnlyEnforceIf(lit)
+                m.add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).OnlyEnforceIf(lit)
             if i > 0 and i % 2 == 0:  # a drop-off may end the route
-                arcs.append((i, 0, m.NewBoolVar(f"e{rid}_{i}")))
-        m.AddCircuit(arcs)
+                arcs.append((i, 0, m.new_bool_var(f"e{rid}_{i}")))
+        m.add_circuit(arcs)
         arcs_of[rid] = arcs
         for k in range(len(inp.tasks)):
-            m.Add(visit[rid, 1 + 2 * k] == visit[rid, 2 + 2 * k])
+            m.add(visit[rid, 1 + 2 * k] == visit[rid, 2 + 2 * k])
     for i in range(1, n + 1):
-        m.AddExactlyOne(visit[rid, i] for rid, _ in inp.robots)
+        m.add_exactly_one(visit[rid, i] for rid, _ in inp.robots)
     for k, task in enumerate(inp.tasks):
-        m.Add(t[2 + 2 * k] >= t[1 + 2 * k] + round((inp.travel_s(task.pickup, task.dropoff) + task.dropoff_s) * MS))
-        m.Add(makespan >= t[2 + 2 * k])
+        m.add(t[2 + 2 * k] >= t[1 + 2 * k] + round((inp.travel_s(task.pickup, task.dropoff) + task.dropoff_s) * MS))
+        m.add(makespan >= t[2 + 2 * k])
     simple_bound = lower_bound(inp)
-    m.Add(makespan >= int(simple_bound * MS))
-    m.Minimize(makespan)
+    m.add(makespan >= int(simple_bound * MS))
+    m.minimize(makespan)
     _add_hint(m, hint.solution, arcs_of, visit, n)
     solver, status = cpsat.solve(m, time_limit_s, started, workers=workers)
     elapsed = time.perf_counter() - started
@@ -233,9 +235,9 @@ def solve_exact(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: in
     if status in ("OPTIMAL", "FEASIBLE"):
         routes = {rid: _route_from(solver, arcs_of[rid], n) for rid, _ in inp.robots}
         objective = evaluate_robot(inp, routes)
-    if status not in ("OPTIMAL", "FEASIBLE") or objective > hint.objective:
+    if status not in ("OPTIMAL", "FEASIBLE") or objective > hint.value:
         # No schedule of its own in time (or one worse by millisecond rounding): the hint stands.
-        routes, objective, status = hint.solution, hint.objective, "FEASIBLE"
+        routes, objective, status = hint.solution, hint.value, "FEASIBLE"
         reason = f"CP-SAT improved on no heuristic schedule in the time limit; {hint.method}'s stands"
     if status == "OPTIMAL":
         bound = objective
@@ -280,6 +282,6 @@ def _add_hint(m: cp_model.CpModel, routes, arcs_of, visit, n: int) -> None:
         used = set(zip([0] + nodes, nodes + [0]))
         for i, j, lit in arcs:
             if i != j:
-                m.AddHint(lit, (i, j) in used)
+                m.add_hint(lit, (i, j) in used)
         for i in range(1, n + 1):
-            m.AddHint(visit[rid, i], i in nodes)
+            m.add_hint(visit[rid, i], i in nodes)

@@ -11,21 +11,29 @@ from __future__ import annotations
 
 from olsf.simulator.domain import Instance
 from olsf.stages import order_stage, robot_stage, tote_stage
-from olsf.stages.problems import SolveResult, order_stage_input, robot_stage_input, tote_stage_input
+from olsf.stages.problems import (
+    OrderStageInput,
+    RobotStageInput,
+    SolveResult,
+    ToteStageInput,
+    order_stage_input,
+    robot_stage_input,
+    tote_stage_input,
+)
 
 STAGES = ("order", "tote", "robot")
 METHODS = ("exact", "r3", "g3", "csgh")
 MODULES = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
 
 
-def stage_input(instance: Instance, stage: str):
-    inp = order_stage_input(instance)
+def stage_input(instance: Instance, stage: str) -> OrderStageInput | ToteStageInput | RobotStageInput:
+    orders = order_stage_input(instance)
     if stage == "order":
-        return inp
-    inp = tote_stage_input(instance, order_stage.solve_csgh(inp).solution)
+        return orders
+    totes = tote_stage_input(instance, order_stage.solve_csgh(orders).solution)
     if stage == "tote":
-        return inp
-    return robot_stage_input(instance, tote_stage.solve_csgh(inp).solution["uses"])
+        return totes
+    return robot_stage_input(instance, tote_stage.solve_csgh(totes).solution["uses"])
 
 
 def run_method(stage: str, method: str, inp, time_limit_s: float = 10.0) -> SolveResult:

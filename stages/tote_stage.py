@@ -45,17 +45,17 @@ def solve_exact(inp: ToteStageInput, time_limit_s: float = 10.0, *, workers: int
         for ti, t in enumerate(totes):
             for bi, (_b, units) in enumerate(needs):
                 cap = min(t.qty, units)
-                u[ti, bi] = m.NewBoolVar(f"u{ti}_{bi}")
-                a[ti, bi] = m.NewIntVar(0, cap, f"a{ti}_{bi}")
-                m.Add(a[ti, bi] <= cap * u[ti, bi])
-                m.Add(a[ti, bi] >= u[ti, bi])
+                u[ti, bi] = m.new_bool_var(f"u{ti}_{bi}")
+                a[ti, bi] = m.new_int_var(0, cap, f"a{ti}_{bi}")
+                m.add(a[ti, bi] <= cap * u[ti, bi])
+                m.add(a[ti, bi] >= u[ti, bi])
         for bi, (_, units) in enumerate(needs):
-            m.Add(sum(a[ti, bi] for ti in range(len(totes))) == units)
+            m.add(sum(a[ti, bi] for ti in range(len(totes))) == units)
         for ti, t in enumerate(totes):
-            m.Add(sum(a[ti, bi] for bi in range(len(needs))) <= t.qty)
+            m.add(sum(a[ti, bi] for bi in range(len(needs))) <= t.qty)
         ms = {(ti, bi): round(1000 * totes[ti].trip_s[needs[bi][0][0]]) for ti, bi in u}
         big = sum(ms.values()) + 1
-        m.Minimize(sum((big + ms[k]) * var for k, var in u.items()))
+        m.minimize(sum((big + ms[k]) * var for k, var in u.items()))
         # Share what is left of the budget among the SKUs still to solve.
         left = time_limit_s - (time.perf_counter() - started)
         share = left / (len(by_sku) - n)

@@ -22,7 +22,7 @@ The questions of an epoch that no other answer changes are asked ahead, in one m
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import partial
 from pathlib import Path
 
@@ -92,7 +92,7 @@ class Heads:
             self._memo.clear()
         self._memo[key] = value
 
-    def ask_ahead(self, stage: str, questions: list[tuple[tuple, Callable]], epoch: Epoch, value: Callable) -> list:
+    def ask_ahead(self, stage: str, questions: Sequence[tuple[tuple, Callable]], epoch: Epoch, value: Callable) -> list:
         """The answers to the ``(inputs, subproblem())`` questions, those not remembered yet
         in one batched model run: ``value(chosen key)``, or None where ``subproblem()`` is
         None (it asks nothing). Each is remembered on its inputs. The questions must not

@@ -10,6 +10,7 @@ is better), the greedy one included, so a wider beam is never worse than greedy.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +30,7 @@ def beam(sub, model: OnnxHead, width: int, score: Callable, deadline: float | No
     if width <= 1:
         return greedy(sub, model, deadline)
     finished = [(score(s := greedy(sub.clone(), model, deadline)), 0.0, s)]
-    beams: list[tuple[float, object]] = [(0.0, sub)]
+    beams: list[tuple[float, Any]] = [(0.0, sub)]  # (log-probability, a features subproblem)
     while beams:
         expansions, asked = [], []
         for logp, s in beams:

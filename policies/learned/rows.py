@@ -47,7 +47,7 @@ class ToteRows(_Rows):
             self._epoch, self._waiting = epoch, waiting_demand(epoch.draft)
         return self._waiting.get(sku, 0)
 
-    def steps(self, epoch: Epoch, demand: Demand) -> Generator[object, object, ToteState | None]:
+    def steps(self, epoch: Epoch, demand: Demand) -> Generator[ToteSubproblem, str, ToteState | None]:
         transfers = transfers_in(demand)
         if not transfers and not demand.stored:
             return None
@@ -75,7 +75,7 @@ class HoldRows(_Rows):
     def reset(self, instance: Instance, seed: int) -> None:
         self._epoch: Epoch | None = None
 
-    def steps(self, epoch: Epoch, station: StationState, tote: ToteState) -> Generator[object, object, bool]:
+    def steps(self, epoch: Epoch, station: StationState, tote: ToteState) -> Generator[HoldSubproblem, str, bool]:
         if self._epoch is not epoch:  # once per epoch: the tote stage is over when holds are asked
             self._epoch = epoch
             self._waiting, self._lacking = waiting_demand(epoch.draft), lacking_units(epoch.draft)

@@ -52,6 +52,8 @@ def solve_bq(
     beam: int = 1,
 ) -> SolveResult:
     if model is None:
+        if system is None:
+            raise ValueError("solve_bq loads the stage's head from the store: it needs the system")
         model = OnnxHead.load(store, system, stage)
     started = time.perf_counter()
     sub = decode.beam(SUBPROBLEMS[stage].from_input(inp), model, beam, lambda s: ranking(stage, inp, s))
