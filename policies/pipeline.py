@@ -196,6 +196,8 @@ class TimedChooser(Protocol):
 
 
 _STAGES = ("order", "tote", "hold", "robot")
+#: scored_move's cache: (tote, origin place, destination) -> (origin point, destination point, work_s)
+Geometry = dict[tuple[str, str | Loc, str], tuple[Point, Point, float]]
 GEOMETRY_CACHE = 1 << 17  # moves remembered (a few MB); cleared when full
 
 
@@ -220,9 +222,7 @@ class EpochPipeline:
         self._params = self.preset if isinstance(self.preset, CSGHParams) else None  # per system: set at reset
         self.last_timing: Mapping[str, float] = {}
         self._popularity = SkuPopularity()
-        self._geometry: dict[
-            tuple[str, str | Loc, str], tuple[Point, Point, float]
-        ] = {}  # scored_move's cache, per instance
+        self._geometry: Geometry = {}  # scored_move's cache, per instance
         # what the tote stage derives from the state, kept between epochs (policies/kept_views.py)
         check = checking()
         self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
@@ -402,7 +402,7 @@ def scored_move(
     dest: str,
     value: float,
     existing: bool = False,
-    geometry: dict[tuple[str, str | Loc, str], tuple[Point, Point, float]] | None = None,
+    geometry: Geometry | None = None,
 ) -> ScoredMove:
     """The task of moving ``tote`` to ``dest``. ``geometry``: a cache of the moves' ends and
     work, by tote, place and destination (fixed by the instance; the same moves are tasks
