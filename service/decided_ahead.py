@@ -18,7 +18,6 @@ import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
 
 from olsf.service.fallback import Policies
 from olsf.service.live_state import LiveState
@@ -38,7 +37,7 @@ class DecidedAhead:
     log_length: int  # the warehouse's log entries when it was decided
     now: float  # the state's clock then
     decision: Decision
-    memory_before: dict[str, Any]  # the primary's memory before it decided
+    memory_before: object  # the primary's memory before it decided (JSON data)
     seconds: float  # how long it took, at the registration
     stage_seconds: Mapping[str, float]  # the primary's per-stage timing of it
 
