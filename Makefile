@@ -54,7 +54,7 @@ endif
 test: lint contracts
 	$(BIN)/python -m pytest -n 2 -q
 
-## The full baseline benchmark recorded in BENCHMARKS.md.
+## The full baseline benchmark of issue 2 (docs/results/history.md); today's figures: BENCHMARKS.md.
 bench: $(STAMP)
 	$(BIN)/olsf bench --instances L-1..L-15 --systems hai,exotec --policies r3,g3,csgh --seeds 5 --out runs/bench
 

@@ -62,7 +62,7 @@ class CoordinationConfig:
     trainer: str  # mappo | ippo
     system: str
     # the agents trained; the other stages decide as C-SGH does. The robot stage's default is
-    # C-SGH's matching: its imitation head costs 8-17% on hai (BENCHMARKS.md, "Which head does what")
+    # C-SGH's matching: its imitation head costs 8-17% on hai (docs/results/history.md, "Which head does what")
     stages: tuple[str, ...] = ("order", "tote", "hold")
     curriculum: tuple[str, ...] = ("L-1,L-2", "L-1..L-4", "L-1..L-6")  # equal shares of the iterations
     iterations: int = 30
