@@ -16,7 +16,7 @@ TYPED  := $(shell $(PYTHON) -c "import tomllib,pathlib;d=tomllib.load(open('pypr
 EXTRAS ?= env,solve,test,plot,train,ray,serve
 EDITABLE := --config-settings editable_mode=strict
 
-.PHONY: run test lint typecheck contracts api-docs format bench venv clean
+.PHONY: run test test-fast lint typecheck contracts api-docs format bench venv clean
 NODE_OK := $(shell node -e 'const [a,b]=process.versions.node.split(".").map(Number);process.exit(a>20||(a==20&&b>=19)?0:1)' 2>/dev/null && command -v npm >/dev/null && echo yes)
 
 $(DEPS): pyproject.toml
@@ -72,6 +72,10 @@ endif
 ## The whole test suite, after the lint, the type and the contract checks.
 test: lint typecheck contracts
 	$(BIN)/python -m pytest -n 2 -q
+
+## The inner loop: the suite without the tests marked slow (servers, wheels, Ray, whole-shift sweeps); no lint, no contracts.
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -n 2 -q -m "not slow"
 
 ## The full baseline benchmark of issue 2 (docs/results/history.md); today's figures: BENCHMARKS.md.
 bench: $(STAMP)

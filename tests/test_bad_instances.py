@@ -63,6 +63,7 @@ def test_reader_names_the_field(mutate, field, words):
     assert str(err.value).startswith(field) and words in str(err.value)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mutate, field, words", CASES[:5], ids=[c[0].__name__ for c in CASES[:5]])
 def test_cli_exits_2_with_the_field_and_no_traceback(tmp_path, mutate, field, words):
     data = good()
@@ -77,6 +78,7 @@ def test_cli_exits_2_with_the_field_and_no_traceback(tmp_path, mutate, field, wo
     assert "Traceback" not in proc.stderr and proc.stdout == ""
 
 
+@pytest.mark.slow
 def test_cli_rejects_a_file_that_is_not_json(tmp_path):
     path = tmp_path / "bad.json"
     path.write_text("{not json")

@@ -5,6 +5,7 @@ import json
 import subprocess
 import sys
 
+import pytest
 from trace_checker import check_trace
 
 
@@ -61,6 +62,7 @@ def test_bench_writes_csv_and_table(tmp_path):
     assert "results in" in out.stdout
 
 
+@pytest.mark.slow
 def test_bad_arguments_exit_2_with_a_message(tmp_path):
     cases = [
         (("simulate", "L-1", "--policy", "nope"), "unknown policy 'nope'"),
@@ -76,6 +78,7 @@ def test_bad_arguments_exit_2_with_a_message(tmp_path):
         assert words in proc.stderr, (args, proc.stderr)
 
 
+@pytest.mark.slow
 def test_system_mismatch_with_a_file_is_bad_input(tmp_path):
     inst = tmp_path / "s1.json"
     olsf("instance", "S-1", "--system", "hai", "--out", inst)
@@ -83,6 +86,7 @@ def test_system_mismatch_with_a_file_is_bad_input(tmp_path):
     assert proc.returncode == 2 and "system" in proc.stderr
 
 
+@pytest.mark.slow
 def test_expert_command_writes_data_and_manifest(tmp_path):
     out = olsf(
         "expert",

@@ -61,6 +61,7 @@ def val_inputs(system: str, stage: str, n: int):
         yield rec, input_from_json(stage, rec["input"])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stage", STATIC_STAGES)
 def test_onnx_matches_pytorch_on_200_states(stage):
     torch.manual_seed(3)

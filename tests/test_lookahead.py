@@ -21,6 +21,8 @@ from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 from olsf.stages import cpsat
 
+pytestmark = pytest.mark.slow  # every registered policy, twice per system
+
 #: the share of the shift's arrivals before T
 BEFORE = 0.4
 

@@ -259,6 +259,7 @@ def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):
     assert out["iterations"] == 2 and [line.split(",")[0] for line in history[1:]] == ["0", "1"]
 
 
+@pytest.mark.slow
 def test_one_iteration_on_a_local_ray_instance_trains_exactly_as_the_local_pool(tiny_store, tmp_path):
     pytest.importorskip("ray")
     shas = []

@@ -10,10 +10,13 @@ import time
 import urllib.request
 from pathlib import Path
 
+import pytest
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import free_port
 
 from olsf.cli.main import main
+
+pytestmark = pytest.mark.slow  # each test starts `olsf serve` processes
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_LOG_LEVEL="warning")

@@ -8,9 +8,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from service_helpers import live_service
 
 from olsf.service.settings import Settings
+
+pytestmark = pytest.mark.slow  # a 10 s Locust run
 
 ROOT = Path(__file__).resolve().parents[1]
 

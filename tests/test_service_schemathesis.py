@@ -20,6 +20,8 @@ from service_helpers import live_service
 
 from olsf.service.settings import Settings
 
+pytestmark = pytest.mark.slow  # thousands of generated requests
+
 EXE = shutil.which("schemathesis", path=str(Path(sys.executable).parent))
 
 

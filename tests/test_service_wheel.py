@@ -16,7 +16,11 @@ import sysconfig
 import zipfile
 from pathlib import Path
 
+import pytest
+
 from olsf.policies.learned import model_store
+
+pytestmark = pytest.mark.slow  # builds and installs a wheel
 
 ROOT = Path(__file__).resolve().parents[1]
 CHANNELS = (*model_store.CHANNELS, "default-profile")  # the shipped ones; a site's own channel stays in its store

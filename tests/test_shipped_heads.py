@@ -28,6 +28,8 @@ from olsf.simulator.instances import generate  # noqa: E402
 from olsf.simulator.simulation import Simulation, Stall  # noqa: E402
 from olsf.training.imitation.export import head_from_onnx  # noqa: E402
 
+pytestmark = pytest.mark.slow  # every shipped head over the first epochs of a shift
+
 CHANNELS = ("current", "default-profile", "mappo", "ippo")
 FEEDS_PER_STAGE = 40
 EPOCHS = 120

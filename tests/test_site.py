@@ -90,6 +90,7 @@ def test_the_generator_resamples_the_fit_part_only():
     assert all(o.arrival_s == 0 for o in static.orders) and 2 <= len(static.layout.stations) <= 3
 
 
+@pytest.mark.slow
 def test_the_workflow_writes_a_channel_that_serves(tmp_path):
     store = tmp_path / "store"
     shutil.copytree(model_store.DEFAULT_STORE, store)

@@ -163,6 +163,7 @@ def test_small_robot_stage_is_solved_to_optimality():
     assert r.objective == pytest.approx(10.0)
 
 
+@pytest.mark.slow
 def test_cli_solve_json_and_bad_limit():
     run = lambda *a: subprocess.run([sys.executable, "-m", "olsf.cli", "solve", *a], capture_output=True, text=True)
     # a budget far above what S-2 needs: CP-SAT stops once it proves the optimum, so the

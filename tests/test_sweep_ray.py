@@ -14,6 +14,8 @@ import pytest
 
 from olsf.cli.sweep import COLUMNS, WALL_CLOCK_COLUMNS
 
+pytestmark = pytest.mark.slow  # a local Ray cluster
+
 pytest.importorskip("ray")
 
 
