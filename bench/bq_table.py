@@ -22,10 +22,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from olsf.features import STAGES as HEAD_STAGES
 from olsf.policies.learned.onnx_head import OnnxHead
 from olsf.policies.learned.stage_solve import solve_bq
-from olsf.stages.solve import STAGES, run_method
+from olsf.stages.solve import run_method
+from olsf.stages.spec import STAGE_NAMES as HEAD_STAGES
+from olsf.stages.spec import STATIC_STAGE_NAMES as STAGES
 from olsf.training.expert import read_records, record_input
 
 HEURISTICS = ("r3", "g3", "csgh")

@@ -16,7 +16,7 @@ import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.policies.csgh_params import TUNED, V1, CSGHParams
 from olsf.simulator.instances import expand_names, generate
 from olsf.simulator.simulation import Simulation

@@ -10,11 +10,12 @@ from __future__ import annotations
 import argparse
 import sys
 
-from olsf.features import STAGES
 from olsf.policies.learned import model_store
 from olsf.simulator import instances
+from olsf.simulator.seeds import VALIDATION
+from olsf.stages.spec import STAGE_NAMES as STAGES
 from olsf.training.imitation.export import head_from_onnx
-from olsf.training.mappo.train import VAL_SEED_BASE, CoordinationConfig, Pool, validate, validation_reference
+from olsf.training.mappo.train import CoordinationConfig, Pool, validate, validation_reference
 
 
 def main() -> int:
@@ -26,7 +27,7 @@ def main() -> int:
     for system in args.systems.split(","):
         cfg = CoordinationConfig("mappo", system, workers=1, store=args.store)
         names = instances.expand_names(cfg.val_sets)
-        reference = validation_reference(system, names, range(VAL_SEED_BASE, VAL_SEED_BASE + cfg.val_seeds))
+        reference = validation_reference(system, names, VALIDATION.take(cfg.val_seeds))
         sizes = [instances.SIZES[n] for n in names]
         for channel in model_store.CHANNELS:
             try:

@@ -17,7 +17,7 @@ import sys
 
 from olsf.features.actions import drive
 from olsf.features.order import K_DEFAULT
-from olsf.policies.csgh import CSGHHold, CSGHRobot, CSGHTote, csgh
+from olsf.policies.compose import compose, csgh
 from olsf.policies.csgh_params import TUNED
 from olsf.policies.learned.bq import bq
 from olsf.policies.learned.rows import OrderRows
@@ -50,14 +50,7 @@ class FewestNewOrder:
 
 
 def fewest_new_rule() -> EpochPipeline:
-    return EpochPipeline(
-        "fewest-new",
-        order=FewestNewOrder(),
-        tote=CSGHTote(TUNED),
-        hold=CSGHHold(TUNED),
-        robot=CSGHRobot(TUNED),
-        params=TUNED,
-    )
+    return compose("fewest-new", params=TUNED, choosers={"order": FewestNewOrder()})
 
 
 def policy(stages: tuple[str, ...]):

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.simulator.instances import expand_names, generate
 from olsf.simulator.simulation import Simulation
 from olsf.training.rollout import VARIANTS, run_probe

@@ -20,7 +20,8 @@ from pathlib import Path
 from tqdm import tqdm
 
 from olsf.simulator.instances import expand_names, generate
-from olsf.stages.solve import STAGES, run_method, stage_input
+from olsf.stages.solve import run_method, stage_input
+from olsf.stages.spec import STATIC_STAGE_NAMES as STAGES
 
 HEURISTICS = ("r3", "g3", "csgh")
 

@@ -7,9 +7,10 @@ for each parameter in turn, its candidate values (``CANDIDATES``, some relative 
 value it has now) are scored with the others fixed, and the best replaces the incumbent
 if it lowers the score by more than ``--min-gain``; ``--passes`` rounds over all the
 parameters. A point's score is the mean of ``z_final / lb_z`` over the instance sets
-L-2..L-14 and ``--seeds`` training seeds from 10000. The winner and the defaults are then
-scored on ``--check-seeds`` further training seeds (10000 + seeds onwards), which the
-search never used. Benchmarks report seeds 0-4; imitation uses 10000+ of the S sets only.
+L-2..L-14 and ``--seeds`` training seeds from 10000 (``seeds.TUNING``). The winner and the
+defaults are then scored on ``--check-seeds`` further training seeds (10000 + seeds
+onwards), which the search never used. Benchmarks report evaluation seeds 0-4
+(:mod:`olsf.simulator.seeds` lists every range).
 ``alpha`` stays 1: the matching and the fill step depend on ``beta / alpha`` only.
 
 (A random search with local refinement, one seed a point, was tried first: its winner
@@ -33,14 +34,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.policies.csgh_params import CANDIDATES, TUNED, CSGHParams
 from olsf.simulator.instances import expand_names, generate
 from olsf.simulator.profiles import check_trainable, member_for
+from olsf.simulator.seeds import TUNING
 from olsf.simulator.simulation import Simulation, Stall
 
 TRAIN_SETS = expand_names("L-2..L-14")
-SEED_BASE = 10_000
 
 
 @dataclass(frozen=True)
@@ -102,8 +103,8 @@ def main() -> None:
     if args.start not in ("v1", "tuned"):
         parser.error(f"--start must be v1 or tuned, not {args.start!r}")
     started = time.perf_counter()
-    search_seeds = list(range(SEED_BASE, SEED_BASE + args.seeds))
-    check_seeds = list(range(SEED_BASE + args.seeds, SEED_BASE + args.seeds + args.check_seeds))
+    search_seeds = list(TUNING.take(args.seeds))
+    check_seeds = list(TUNING.take(args.check_seeds, offset=args.seeds))
     defaults = TUNED[args.system] if args.start == "tuned" else CSGHParams()
     rows: list[dict] = []
     with ProcessPoolExecutor(args.workers) as pool, tqdm(desc=f"tune {args.system}", unit="ep") as bar:

@@ -21,7 +21,9 @@ from olsf.policies.registry import ON_CHANNELS, REGISTRY, UnknownPolicy, check_n
 from olsf.simulator import instance_io, instances, profiles
 from olsf.simulator.domain import SYSTEMS
 from olsf.simulator.feasibility import InfeasibleDecision
+from olsf.simulator.seeds import EVALUATION, TRAINING, VALIDATION
 from olsf.simulator.simulation import Stall
+from olsf.stages.spec import STAGE_NAMES, STATIC_STAGE_NAMES
 
 BAD_INPUT = 2
 RUN_FAILED = 1
@@ -311,9 +313,10 @@ def cmd_train_imitate(args) -> int:
             raise UsageError(f"--{name} must be >= 1")
     if args.lr <= 0 or args.coupling < 0 or args.max_minutes <= 0 or (args.k is not None and args.k < 1):
         raise UsageError("--lr and --max-minutes must be > 0, --coupling >= 0, --k >= 1")
-    from olsf.training.imitation.train import DATA, SOURCES
+    from olsf.features.spec import features_of
+    from olsf.training.imitation.train import DATA
 
-    source = SOURCES[args.stage]
+    source = features_of(args.stage).expert
     data = args.data or DATA[source]
     first = f"{args.system}/{args.stage}/" + ("train.npz" if source == "online" else "train.jsonl.gz")
     if not (Path(data) / first).is_file():
@@ -403,11 +406,10 @@ def cmd_train_coordination(args) -> int:
 
 
 def cmd_expert(args) -> int:
-    from olsf.stages.solve import STAGES as STATIC_STAGES
-    from olsf.training.expert import TRAIN_SEED_BASE, VAL_SEED_BASE, generate_experts
+    from olsf.training.expert import generate_experts
 
     if args.online:
-        return cmd_expert_online(args, TRAIN_SEED_BASE, VAL_SEED_BASE)
+        return cmd_expert_online(args)
     names = instances.expand_names(args.instances or "S-1..S-9")
     bad = [n for n in names if not n.startswith("S-")]
     if bad:
@@ -418,9 +420,9 @@ def cmd_expert(args) -> int:
         raise UsageError("--per-instance must be >= 1 and --time-limit > 0")
     val = args.per_instance // 3 if args.val_per_instance is None else args.val_per_instance
     stages = tuple(filter(None, (s.strip() for s in args.stages.split(","))))
-    unknown = [s for s in stages if s not in STATIC_STAGES]
+    unknown = [s for s in stages if s not in STATIC_STAGE_NAMES]
     if unknown or not stages:
-        raise UsageError(f"--stages {args.stages!r}: known stages {', '.join(STATIC_STAGES)}")
+        raise UsageError(f"--stages {args.stages!r}: known stages {', '.join(STATIC_STAGE_NAMES)}")
     try:
         profiles.check_trainable(args.profile)
     except ValueError as exc:
@@ -446,7 +448,7 @@ def cmd_expert(args) -> int:
     return 0
 
 
-def cmd_expert_online(args, train_base: int, val_base: int) -> int:
+def cmd_expert_online(args) -> int:
     from olsf.training.imitation.online import generate_online
 
     names = instances.expand_names(args.instances or "L-1..L-8")
@@ -458,8 +460,8 @@ def cmd_expert_online(args, train_base: int, val_base: int) -> int:
     manifest = generate_online(
         args.system,
         names,
-        range(train_base, train_base + per),
-        range(val_base, val_base + val),
+        TRAINING.take(per),
+        VALIDATION.take(val),
         out,
         workers=args.workers or os.cpu_count() or 1,
         progress=not args.quiet,
@@ -568,7 +570,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("solve", help="solve one decision stage of an instance, exactly or with a stage heuristic")
     p.add_argument("instance", metavar="INSTANCE", help="instance set name (S-3) or instance JSON file")
-    p.add_argument("--stage", choices=("order", "tote", "robot"), required=True, help="decision stage (docs/stages.md)")
+    p.add_argument("--stage", choices=STATIC_STAGE_NAMES, required=True, help="decision stage (docs/stages.md)")
     p.add_argument(
         "--method",
         choices=("exact", "r3", "g3", "csgh", "bq"),
@@ -599,17 +601,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--per-instance",
         type=int,
         default=None,
-        help="training instances per set, seeds from 10000 (default 111: ~1,000 in all; --online: 6)",
+        help=f"training instances per set, seeds from {TRAINING.start} (default 111: ~1,000 in all; --online: 6)",
     )
     p.add_argument(
         "--val-per-instance",
         type=int,
         default=None,
-        help="validation instances per set, seeds from 20000 (default a third; --online: 2)",
+        help=f"validation instances per set, seeds from {VALIDATION.start} (default a third; --online: 2)",
     )
     p.add_argument("--time-limit", type=float, default=2.0, help="CP-SAT seconds per stage solve (default 2)")
     p.add_argument(
-        "--stages", default="order,tote,robot", help="static stages to solve, comma list (default order,tote,robot)"
+        "--stages",
+        default=",".join(STATIC_STAGE_NAMES),
+        help=f"static stages to solve, comma list (default {','.join(STATIC_STAGE_NAMES)})",
     )
     p.add_argument(
         "--profile",
@@ -625,7 +629,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("train", help="train policies (imitate: a BQ-NCO head from expert data)")
     train_sub = p.add_subparsers(dest="train_command", required=True, metavar="KIND")
     p = train_sub.add_parser("imitate", help="imitation-learn one stage's policy head and export it to the model store")
-    p.add_argument("--stage", choices=("order", "tote", "hold", "robot"), required=True, help="decision stage")
+    p.add_argument("--stage", choices=STAGE_NAMES, required=True, help="decision stage")
     p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")
     p.add_argument(
         "--data",
@@ -690,7 +694,9 @@ def build_parser() -> argparse.ArgumentParser:
             "--kl-imitation", type=float, default=0.1, help="weight of the KL term to the imitation policy at the start"
         )
         p.add_argument("--val-sets", default="L-1..L-6", help="validation sets (default L-1..L-6)")
-        p.add_argument("--val-seeds", type=int, default=2, help="validation seeds per set, from 20000 (default 2)")
+        p.add_argument(
+            "--val-seeds", type=int, default=2, help=f"validation seeds per set, from {VALIDATION.start} (default 2)"
+        )
         p.add_argument("--eval-every", type=int, default=5, help="validate every N iterations (default 5)")
         p.add_argument("--seed", type=int, default=0, help="seed: sampling, shuffling, instance draws (default 0)")
         p.add_argument("--workers", type=int, default=2, help="rollout worker processes (default 2)")
@@ -712,7 +718,12 @@ def build_parser() -> argparse.ArgumentParser:
         default="default",
         help=PROFILE_HELP,
     )
-    p.add_argument("--seed-base", type=int, default=0, help="first seed (default 0; C-SGH was tuned on seeds >= 1000)")
+    p.add_argument(
+        "--seed-base",
+        type=int,
+        default=EVALUATION.start,
+        help=f"first seed (default {EVALUATION.start}; evaluation seeds end at {EVALUATION.stop - 1})",
+    )
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     p.add_argument(
         "--ray-address",

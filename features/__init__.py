@@ -16,33 +16,24 @@ so far: BQ-NCO's tail recursion), built either from a static stage input (traini
 
 from olsf.features import hold, order, robot, tote
 from olsf.features.hold import HoldSubproblem
-from olsf.features.observation import NO_ACTION, SCHEMA_VERSION, STAGES, Observation
-from olsf.features.order import OrderSubproblem
-from olsf.features.robot import RobotSubproblem
-from olsf.features.tote import ToteSubproblem
+from olsf.features.observation import NO_ACTION, SCHEMA_VERSION, Observation
+from olsf.features.spec import STAGE_FEATURES
 
-#: stage -> its subproblem class (each has ``from_input(static stage input)``); the hold
-#: stage has no static input (its heads learn from online data only)
-SUBPROBLEMS = {"order": OrderSubproblem, "tote": ToteSubproblem, "robot": RobotSubproblem}
-#: stage -> continuous features per row, the candidate bound k the shipped heads use, and
-#: the feature columns the coupling term of the imitation loss compares
-N_FEATURES = {"order": order.N_FEATURES, "tote": tote.N_FEATURES, "hold": hold.N_FEATURES, "robot": robot.N_FEATURES}
-K_DEFAULTS = {"order": order.K_DEFAULT, "tote": tote.K_DEFAULT, "hold": hold.K_DEFAULT, "robot": robot.K_DEFAULT}
-COUPLING = {"order": order.COUPLING, "tote": tote.COUPLING, "hold": hold.COUPLING, "robot": robot.COUPLING}
 #: feature schema a head was trained on -> stage -> how many of today's columns it reads:
 #: each schema's rows are a prefix of the next one's (olsf-features/3 added the order
 #: stage's scale-free and profile columns), so a head of an older schema is still served
-READ_WIDTH = {SCHEMA_VERSION: N_FEATURES, "olsf-features/2": {**N_FEATURES, "order": order.V2_FEATURES}}
+_WIDTH = {name: spec.n_features for name, spec in STAGE_FEATURES.items()}
+READ_WIDTH = {SCHEMA_VERSION: _WIDTH, "olsf-features/2": {**_WIDTH, "order": order.V2_FEATURES}}
 
 __all__ = [
-    "COUPLING",
-    "K_DEFAULTS",
     "NO_ACTION",
-    "N_FEATURES",
     "READ_WIDTH",
     "SCHEMA_VERSION",
-    "STAGES",
-    "SUBPROBLEMS",
+    "STAGE_FEATURES",
     "HoldSubproblem",
     "Observation",
+    "hold",
+    "order",
+    "robot",
+    "tote",
 ]

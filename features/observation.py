@@ -20,7 +20,6 @@ import numpy as np
 #: Bumped whenever a feature's meaning, order or count changes; a stored model carries the
 #: version it was trained on and will not load against another.
 SCHEMA_VERSION = "olsf-features/3"
-STAGES = ("order", "tote", "hold", "robot")
 NO_ACTION = "NO_ACTION"
 N_KINDS = 3  # no action + up to two candidate kinds per stage
 

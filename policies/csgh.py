@@ -24,7 +24,8 @@ At every epoch, in a rolling horizon:
    it delivers.
 
 C-SGH is the epoch pipeline (:mod:`olsf.policies.pipeline`) with the four C-SGH choosers
-below; the task list and its values are the pipeline's. Its parameters and their named
+below (:func:`olsf.policies.compose.csgh` composes them); the task list and its values are
+the pipeline's. Its parameters and their named
 settings are in :mod:`olsf.policies.csgh_params` (docs/baselines.md says how they were
 tuned); benchmarks report seeds the tuning never saw.
 """
@@ -34,9 +35,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
+from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.policies.kept_views import StaleView, checking
-from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove, covering_transfer
+from olsf.policies.pipeline import Demand, Epoch, ScoredMove, covering_transfer
 from olsf.simulator.domain import Instance
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
@@ -265,17 +266,3 @@ class CSGHRobot(_Params):
                 if gain > 0 and (best < 0 or gain > best_gain):
                     best, best_gain = k, gain
         return extra
-
-
-def csgh(params: Preset | None = None, *, name: str = "csgh") -> EpochPipeline:
-    """C-SGH: the pipeline with its four choosers, all on ``params`` (default: the tuned
-    setting of the instance's system; ``V1`` for the first one)."""
-    params = params or TUNED
-    return EpochPipeline(
-        name,
-        order=CSGHOrder(params),
-        tote=CSGHTote(params),
-        hold=CSGHHold(params),
-        robot=CSGHRobot(params),
-        params=params,
-    )

@@ -36,6 +36,7 @@ from olsf.simulator.physics import manhattan_m
 from olsf.simulator.policy_protocol import Cancellable
 from olsf.simulator.routing import place_time_s
 from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState
+from olsf.stages.spec import STAGE_NAMES
 
 
 @dataclass(slots=True)
@@ -195,7 +196,6 @@ class TimedChooser(Protocol):
     heads: object
 
 
-_STAGES = ("order", "tote", "hold", "robot")
 GEOMETRY_CACHE = 1 << 17  # moves remembered (a few MB); cleared when full
 
 
@@ -225,10 +225,10 @@ class EpochPipeline:
         check = checking()
         self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
         # protocol checks cost microseconds each: made once here, not per demand
-        self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(_STAGES, self.choosers)}
+        self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(STAGE_NAMES, self.choosers)}
         self._timed = [c.stage for c in self.choosers if isinstance(c, TimedChooser)]
         self._ahead = {
-            stage: isinstance(c, AsksAhead) and not self._stepped[stage] for stage, c in zip(_STAGES, self.choosers)
+            stage: isinstance(c, AsksAhead) and not self._stepped[stage] for stage, c in zip(STAGE_NAMES, self.choosers)
         }
 
     @property

@@ -43,7 +43,7 @@ def _g3(options: PolicyOptions, system: System | None) -> Policy:
 
 
 def _csgh(options: PolicyOptions, system: System | None) -> Policy:
-    from olsf.policies.csgh import csgh
+    from olsf.policies.compose import csgh
 
     if options.channel in (None, "current"):
         return csgh()
@@ -66,7 +66,7 @@ def _site_params(options: PolicyOptions, system: System | None):
 
 
 def _csgh_v1(options: PolicyOptions, system: System | None) -> Policy:
-    from olsf.policies.csgh import csgh
+    from olsf.policies.compose import csgh
     from olsf.policies.csgh_params import V1
 
     return csgh(V1, name="csgh-v1")
@@ -113,12 +113,12 @@ def _coordinated(trainer: str) -> Callable[[PolicyOptions, System | None], Polic
     pipeline; the stages it did not train (``--stages``) decide as C-SGH does."""
 
     def factory(options: PolicyOptions, system: System | None) -> Policy:
-        from olsf.features import STAGES
         from olsf.policies.learned import model_store
         from olsf.policies.learned.bq import bq
+        from olsf.stages.spec import STAGE_NAMES
 
         # without a system the heads load at reset, all of the channel's stages then
-        stages = model_store.channel_stages(options.model_store, system, trainer) if system else STAGES
+        stages = model_store.channel_stages(options.model_store, system, trainer) if system else STAGE_NAMES
         if not stages:
             model_store.current_version(options.model_store, system, "order", trainer)  # raises: how to train one
         return bq(

@@ -40,6 +40,7 @@ from olsf.simulator import instance_io
 from olsf.simulator.domain import Decision
 from olsf.simulator.events import WmsEvent
 from olsf.simulator.feasibility import InfeasibleDecision, check
+from olsf.stages.spec import STAGE_NAMES
 
 log = logging.getLogger("olsf.service")
 
@@ -423,7 +424,7 @@ class DecisionService:
             finally:
                 self._watchdog.disarm(token)
             stages = policies.primary_timing()
-            for stage in ("order", "tote", "hold", "robot"):
+            for stage in STAGE_NAMES:
                 if stage in stages:
                     timing[stage] = stages[stage]
         timing["policy"] = time.perf_counter() - t

@@ -14,7 +14,7 @@ import logging
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.policies.pipeline import EpochPipeline
 from olsf.policies.registry import PolicyOptions, check_name, make_policy
 from olsf.service.settings import Settings

@@ -12,10 +12,12 @@ from __future__ import annotations
 from olsf.simulator.domain import Instance
 from olsf.stages import order_stage, robot_stage, tote_stage
 from olsf.stages.problems import SolveResult, order_stage_input, robot_stage_input, tote_stage_input
+from olsf.stages.spec import static_stage
 
-STAGES = ("order", "tote", "robot")
 METHODS = ("exact", "r3", "g3", "csgh")
-MODULES = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
+#: each static stage's solvers (``olsf.stages.spec.STATIC_STAGE_NAMES``): ``solve_exact``,
+#: ``METHODS`` (its stage rules by name) and ``solve_csgh``
+SOLVERS = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
 
 
 def stage_input(instance: Instance, stage: str):
@@ -29,19 +31,14 @@ def stage_input(instance: Instance, stage: str):
 
 
 def run_method(stage: str, method: str, inp, time_limit_s: float = 10.0) -> SolveResult:
-    module = MODULES[stage]
+    module = SOLVERS[static_stage(stage).name]
     if method == "exact":
         return module.solve_exact(inp, time_limit_s)
     return module.METHODS[method](inp)
 
 
-def check_stage(stage: str) -> None:
-    if stage not in STAGES:
-        raise ValueError(f"unknown stage {stage!r}; known: {', '.join(STAGES)}")
-
-
 def solve(instance: Instance, stage: str, method: str = "exact", time_limit_s: float = 10.0) -> SolveResult:
-    check_stage(stage)
+    static_stage(stage)  # raises for a stage without a static problem
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     return run_method(stage, method, stage_input(instance, stage), time_limit_s)

@@ -13,16 +13,18 @@ import math
 import numpy as np
 import pytest
 
-from olsf.features import N_FEATURES, NO_ACTION, SUBPROBLEMS
+from olsf.features import NO_ACTION
 from olsf.features.order import CLOSE, OrderSubproblem, expert_in_pairs
 from olsf.features.robot import RobotSubproblem, expert_in_time_order
+from olsf.features.spec import STAGE_FEATURES, subproblem_of
 from olsf.features.tote import ToteSubproblem
 from olsf.stages.problems import RobotTask, check_order, check_tote, evaluate_order, evaluate_robot, evaluate_tote
+from olsf.stages.spec import STATIC_STAGE_NAMES
 from olsf.training.expert import input_from_json, read_records
 from olsf.training.imitation.replay import Samples, replay_record
 
 SYSTEMS = ("hai", "exotec")
-STAGES = ("order", "tote", "robot")
+STAGES = STATIC_STAGE_NAMES
 
 
 def records(system: str, stage: str, n: int = 12) -> list[dict]:
@@ -34,7 +36,7 @@ def records(system: str, stage: str, n: int = 12) -> list[dict]:
 def test_expert_replay_rebuilds_the_expert_solution(system, stage):
     for rec in records(system, stage):
         inp = input_from_json(stage, rec["input"])
-        sub = SUBPROBLEMS[stage].from_input(inp)
+        sub = subproblem_of(stage).from_input(inp)
         steps = rec["steps"]
         if stage == "robot":
             steps = [[k, [k]] for k in expert_in_time_order(sub, steps)]
@@ -67,7 +69,7 @@ def test_observations_are_well_formed(system, stage):
         replay_record(stage, rec, 8, out)
     assert len(out) > 0
     for cont, kind, mask, target in zip(out.cont, out.kind, out.mask, out.target):
-        assert cont.shape == (len(kind), N_FEATURES[stage]) and cont.dtype == np.float32
+        assert cont.shape == (len(kind), STAGE_FEATURES[stage].n_features) and cont.dtype == np.float32
         assert np.isfinite(cont).all()
         assert kind[0] == 0 and (kind[1:] > 0).all()
         assert mask.any() and mask.sum() >= 2  # samples are the steps with a real choice
@@ -156,7 +158,7 @@ def test_robot_stage_moves_the_earliest_robot_and_the_last_one_cannot_quit():
 def test_clones_do_not_share_state():
     for stage in STAGES:
         rec = records("hai", stage, 1)[0]
-        sub = SUBPROBLEMS[stage].from_input(input_from_json(stage, rec["input"]))
+        sub = subproblem_of(stage).from_input(input_from_json(stage, rec["input"]))
         twin = sub.clone()
         obs = twin.observe()
         twin.apply(obs.keys[int(np.flatnonzero(obs.mask)[-1])])

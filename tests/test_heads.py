@@ -19,11 +19,8 @@ ort = pytest.importorskip("onnxruntime")
 from trace_checker import check_trace  # noqa: E402
 
 from olsf.cli.main import main  # noqa: E402
-from olsf.features import (  # noqa: E402
-    N_FEATURES,
-    SCHEMA_VERSION,
-    SUBPROBLEMS,
-)
+from olsf.features import SCHEMA_VERSION  # noqa: E402
+from olsf.features.spec import STAGE_FEATURES, subproblem_of  # noqa: E402
 from olsf.policies.learned import decode, model_store  # noqa: E402
 from olsf.policies.learned.bq import bq  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
@@ -31,6 +28,7 @@ from olsf.policies.learned.stage_solve import solve_bq  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
 from olsf.simulator.policy_protocol import DeadlineExceeded  # noqa: E402
 from olsf.simulator.simulation import Simulation  # noqa: E402
+from olsf.stages.spec import STAGE_NAMES, STATIC_STAGE_NAMES  # noqa: E402
 from olsf.training.expert import input_from_json, read_records  # noqa: E402
 from olsf.training.imitation.export import onnx_bytes  # noqa: E402
 from olsf.training.imitation.network import PolicyHead  # noqa: E402
@@ -38,8 +36,8 @@ from olsf.training.imitation.replay import Samples, replay_record  # noqa: E402
 from olsf.training.imitation.train import TrainConfig, train  # noqa: E402
 
 SYSTEMS = ("hai", "exotec")
-STAGES = ("order", "tote", "hold", "robot")
-STATIC_STAGES = ("order", "tote", "robot")  # the stages with a static input (olsf solve --method bq)
+STAGES = STAGE_NAMES
+STATIC_STAGES = STATIC_STAGE_NAMES  # the stages with a static input (olsf solve --method bq)
 
 
 @pytest.fixture(scope="session")
@@ -64,7 +62,7 @@ def val_inputs(system: str, stage: str, n: int):
 @pytest.mark.parametrize("stage", STATIC_STAGES)
 def test_onnx_matches_pytorch_on_200_states(stage):
     torch.manual_seed(3)
-    model = PolicyHead(N_FEATURES[stage]).eval()
+    model = PolicyHead(STAGE_FEATURES[stage].n_features).eval()
     for layer in model.layers:  # trained models have non-zero residual gates; make the layers count
         layer.alpha.data.uniform_(0.3, 1.0)
     model.mean.uniform_(-1, 1)
@@ -136,7 +134,7 @@ def test_a_batch_of_valid_rows_scores_as_the_whole_observations_do(tiny_store, s
     model = OnnxHead.load(tiny_store, "hai", stage)
     observations = []
     for _rec, inp in val_inputs("hai", stage, 3):
-        sub = SUBPROBLEMS[stage].from_input(inp)
+        sub = subproblem_of(stage).from_input(inp)
         for _ in range(4):  # a few steps into each, so masks and row counts differ
             if sub.done:
                 break
@@ -161,7 +159,7 @@ def test_decoding_is_deterministic(tiny_store):
 def test_a_passed_deadline_stops_decoding(tiny_store):
     model = OnnxHead.load(tiny_store, "hai", "robot")
     _, inp = next(val_inputs("hai", "robot", 1))
-    sub = SUBPROBLEMS["robot"].from_input(inp)
+    sub = subproblem_of("robot").from_input(inp)
     with pytest.raises(DeadlineExceeded):
         decode.greedy(sub, model, deadline=time.monotonic() - 1.0)
 
@@ -278,7 +276,7 @@ def test_questions_asked_ahead_in_one_batch_get_the_answers_asked_one_by_one(tin
     """The tote and hold heads answer an epoch's independent questions (each SKU's first
     demand, the leaving totes) in one batched model run of their valid rows: the same
     decisions as asking each question alone, in fewer model runs, some of several questions."""
-    from olsf.policies.learned.bq import HeadHold, HeadTote
+    from olsf.policies.learned.head_choosers import HeadHold, HeadTote
 
     batches = []
     original = OnnxHead.run

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import pytest
 
-from olsf.policies.csgh import CSGHTote, csgh
+from olsf.policies.compose import csgh
+from olsf.policies.csgh import CSGHTote
 from olsf.policies.csgh_params import CSGHParams
 from olsf.policies.kept_views import CHECK_ENV, StaleView, StationViews, counted_afresh
 from olsf.policies.pipeline import Demand, Epoch, SkuPopularity

@@ -17,13 +17,14 @@ ort = pytest.importorskip("onnxruntime")
 pytest.importorskip("pettingzoo")
 
 from olsf.cli.main import main  # noqa: E402
-from olsf.features import N_FEATURES, STAGES  # noqa: E402
 from olsf.features.observation import pad_rows  # noqa: E402
+from olsf.features.spec import STAGE_FEATURES  # noqa: E402
 from olsf.policies.learned import model_store  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
 from olsf.policies.registry import PolicyOptions, make_policy  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
 from olsf.simulator.simulation import Simulation  # noqa: E402
+from olsf.stages.spec import STAGE_NAMES as STAGES  # noqa: E402
 from olsf.training.imitation.export import head_from_onnx, onnx_bytes  # noqa: E402
 from olsf.training.imitation.network import PolicyHead, masked_log_probs  # noqa: E402
 from olsf.training.imitation.train import TrainConfig  # noqa: E402
@@ -124,7 +125,7 @@ def test_policy_and_value_losses_clip():
 @pytest.mark.parametrize("stage", ("order", "robot"))
 def test_onnx_initializers_map_back_onto_the_torch_head(stage):
     torch.manual_seed(1)
-    head = PolicyHead(N_FEATURES[stage]).eval()
+    head = PolicyHead(STAGE_FEATURES[stage].n_features).eval()
     for layer in head.layers:
         layer.alpha.data.uniform_(0.3, 1.0)
     head.mean.uniform_(-1, 1)
@@ -132,7 +133,7 @@ def test_onnx_initializers_map_back_onto_the_torch_head(stage):
     data = onnx_bytes(head)
     back = head_from_onnx(data, head.config)
     rng = np.random.default_rng(2)
-    cont = rng.normal(size=(3, 7, N_FEATURES[stage])).astype(np.float32)
+    cont = rng.normal(size=(3, 7, STAGE_FEATURES[stage].n_features)).astype(np.float32)
     kind = rng.integers(0, 3, size=(3, 7))
     mask = rng.random((3, 7)) > 0.3
     mask[:, 0] = True

@@ -3,7 +3,8 @@
 import pytest
 from trace_checker import check_trace
 
-from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote, csgh
+from olsf.policies.compose import compose, csgh
+from olsf.policies.csgh import CSGHTote
 from olsf.policies.csgh_params import CSGHParams
 from olsf.policies.pipeline import Demand, EpochPipeline
 from olsf.policies.registry import make_policy
@@ -36,9 +37,7 @@ class RecordingTote:
 
 
 def assembled(**parts) -> EpochPipeline:
-    p = CSGHParams()
-    choosers = {"order": CSGHOrder(p), "tote": CSGHTote(p), "hold": CSGHHold(p), "robot": CSGHRobot(p), **parts}
-    return EpochPipeline("assembled", **choosers, params=p)
+    return compose("assembled", params=CSGHParams(), choosers=parts)
 
 
 def run(policy, name="L-2", system="hai", seed=0):

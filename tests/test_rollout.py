@@ -4,7 +4,7 @@ import dataclasses
 
 import numpy as np
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 from olsf.training.rollout import resample_future, run_probe

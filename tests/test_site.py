@@ -14,7 +14,7 @@ pytest.importorskip("torch")
 pytest.importorskip("ortools")
 
 from olsf.cli.main import main
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.policies.learned import model_store
 from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.instances import generate

@@ -45,18 +45,19 @@ import gymnasium
 import numpy as np
 from pettingzoo import AECEnv
 
-from olsf.features import K_DEFAULTS, N_FEATURES
-from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
-from olsf.policies.csgh_params import TUNED, Preset
-from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
+from olsf.features.spec import STAGE_FEATURES
+from olsf.policies.compose import compose
+from olsf.policies.csgh_params import Preset
 from olsf.policies.pipeline import Ask, EpochPipeline
 from olsf.simulator import instances
 from olsf.simulator.defaults import ROBOT_SPECS
 from olsf.simulator.domain import Instance, System
 from olsf.simulator.simulation import Simulation, Stall
 from olsf.simulator.state import WarehouseState
+from olsf.stages.spec import STAGE_NAMES, check_subset
 
-AGENTS = ("order", "tote", "hold", "robot")
+#: every stage is an agent the env can have
+AGENTS = STAGE_NAMES
 #: the global part of ``state()``, then per station ``STATION_FIELDS``, per robot ``ROBOT_FIELDS``, the asked agent
 GLOBAL_FIELDS = (
     "now_h", "all_arrived", "orders_to_come", "pending", "pending_lines", "pending_units", "pending_skus",
@@ -70,11 +71,7 @@ def env_pipeline(params: Preset | None = None, agents: tuple[str, ...] = AGENTS)
     """The pipeline the env runs: the learned stages' rows for ``agents``, C-SGH's choosers
     for the other stages (as ``bq(stages=agents)``); the pool and task values on C-SGH's
     tuned setting by default."""
-    params = params or TUNED
-    rows = {"order": OrderRows, "tote": ToteRows, "hold": HoldRows, "robot": RobotRows}
-    heuristic = {"order": CSGHOrder, "tote": CSGHTote, "hold": CSGHHold, "robot": CSGHRobot}
-    choosers = {s: rows[s]() if s in agents else heuristic[s](params) for s in AGENTS}
-    return EpochPipeline("env", **choosers, params=params)
+    return compose("env", params=params, rows=agents)
 
 
 def pad(obs, n_features: int, n_rows: int) -> dict[str, np.ndarray]:
@@ -153,13 +150,10 @@ class WarehouseEnv(AECEnv):
         agents: tuple[str, ...] = AGENTS,
     ):
         super().__init__()
-        unknown = set(agents) - set(AGENTS)
-        if unknown or not agents:
-            raise ValueError(f"agents must be a non-empty subset of {', '.join(AGENTS)}; got {', '.join(agents)}")
-        self.learned = tuple(a for a in AGENTS if a in agents)
+        self.learned = check_subset(agents, "agents")
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported; render_modes: []")
-        self.k = {**K_DEFAULTS, **(k or {})}
+        self.k = {**{a: spec.k for a, spec in STAGE_FEATURES.items()}, **(k or {})}
         if min(self.k.values()) < 1 or max_steps < 1:
             raise ValueError("every k and max_steps must be at least 1")
         if instance is None and instance_name not in instances.SIZES:
@@ -177,7 +171,7 @@ class WarehouseEnv(AECEnv):
         # candidates beyond the bound k: a robot's drops (never cut, up to its capacity)
         capacity = (instance.robot_model if instance is not None else ROBOT_SPECS[system]).capacity
         self.rows = {a: self.k[a] + 1 + (capacity if a == "robot" else 0) for a in AGENTS}
-        width = {a: self.rows[a] * (N_FEATURES[a] + 1) for a in AGENTS}
+        width = {a: self.rows[a] * (STAGE_FEATURES[a].n_features + 1) for a in AGENTS}
         self.observation_spaces = {
             a: gymnasium.spaces.Dict(
                 {
@@ -213,7 +207,7 @@ class WarehouseEnv(AECEnv):
         self.terminations = dict.fromkeys(self.agents, False)
         self.truncations = dict.fromkeys(self.agents, False)
         self.infos = {a: {} for a in self.agents}
-        self._padded = {a: pad(None, N_FEATURES[a], self.rows[a]) for a in self.agents}
+        self._padded = {a: pad(None, STAGE_FEATURES[a].n_features, self.rows[a]) for a in self.agents}
         self._run = None
         self._steps = 0
         self.moves_committed = 0
@@ -270,7 +264,8 @@ class WarehouseEnv(AECEnv):
         else:
             self.agent_selection = self.ask.stage
             self._obs = self.ask.sub.observe(self.k[self.ask.stage])
-            self._padded[self.ask.stage] = pad(self._obs, N_FEATURES[self.ask.stage], self.rows[self.ask.stage])
+            stage = self.ask.stage
+            self._padded[stage] = pad(self._obs, STAGE_FEATURES[stage].n_features, self.rows[stage])
         self._accumulate_rewards()
 
     # ------------------------------------------------------------ views

@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from olsf.simulator.instances import generate
 from olsf.simulator.profiles import member_for
+from olsf.simulator.seeds import TRAINING, VALIDATION
 from olsf.stages.problems import (
     OrderStageInput,
     RobotStageInput,
@@ -40,10 +41,9 @@ from olsf.stages.problems import (
     ToteStageInput,
     order_stage_input,
 )
-from olsf.stages.solve import STAGES, run_method, stage_input
+from olsf.stages.solve import run_method, stage_input
+from olsf.stages.spec import STATIC_STAGE_NAMES
 
-TRAIN_SEED_BASE = 10_000
-VAL_SEED_BASE = 20_000
 CLOSE, END = "CLOSE", "END"
 
 
@@ -189,20 +189,18 @@ def generate_experts(
     time_limit_s: float = 2.0,
     progress: bool = True,
     profile: str = "default",
-    stages: tuple[str, ...] = STAGES,
+    stages: tuple[str, ...] = STATIC_STAGE_NAMES,
 ) -> dict:
     """Solve every stage of ``stages`` exactly on ``per_instance`` training and
     ``val_per_instance`` validation instances of each set (disjoint seed ranges), drawn on
     ``profile`` (``family``: one member of the profile family per seed)."""
     jobs = [
-        (n, system, TRAIN_SEED_BASE + i, "train", time_limit_s, profile, stages)
-        for n in names
-        for i in range(per_instance)
+        (n, system, seed, "train", time_limit_s, profile, stages) for n in names for seed in TRAINING.take(per_instance)
     ]
     jobs += [
-        (n, system, VAL_SEED_BASE + i, "val", time_limit_s, profile, stages)
+        (n, system, seed, "val", time_limit_s, profile, stages)
         for n in names
-        for i in range(val_per_instance)
+        for seed in VALIDATION.take(val_per_instance)
     ]
     root = out / system
     files = {}
@@ -231,8 +229,8 @@ def generate_experts(
         "instance_sets": names,
         "profile": profile if profile not in ("family", "holdout") else f"{profile}:SEED (one member per seed)",
         "stages": list(stages),
-        "train_seeds": [TRAIN_SEED_BASE, TRAIN_SEED_BASE + per_instance - 1] if per_instance else [],
-        "val_seeds": [VAL_SEED_BASE, VAL_SEED_BASE + val_per_instance - 1] if val_per_instance else [],
+        "train_seeds": [TRAINING.start, TRAINING.start + per_instance - 1] if per_instance else [],
+        "val_seeds": [VALIDATION.start, VALIDATION.start + val_per_instance - 1] if val_per_instance else [],
         "time_limit_s": time_limit_s,
         "solver": "OR-Tools CP-SAT, 1 worker",
         "counts": counts,

@@ -25,7 +25,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.policies.compose import compose
+from olsf.policies.csgh import CSGHHold, CSGHOrder
 from olsf.policies.csgh_params import TUNED, CSGHParams, Preset, for_system
 from olsf.policies.pipeline import EpochPipeline
 from olsf.simulator.domain import Decision, Instance, Order
@@ -76,9 +77,7 @@ VARIANTS: dict[str, tuple[type, type]] = {
 
 def variant(name: str, params: CSGHParams) -> EpochPipeline:
     order, hold = VARIANTS[name]
-    return EpochPipeline(
-        name, order=order(params), tote=CSGHTote(params), hold=hold(params), robot=CSGHRobot(params), params=params
-    )
+    return compose(name, params=params, choosers={"order": order(params), "hold": hold(params)})
 
 
 def resample_future(sim: Simulation, rng: np.random.Generator) -> None:

@@ -41,15 +41,16 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.policies.csgh_params import CANDIDATES, TUNED, CSGHParams
 from olsf.policies.learned import model_store
 from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.domain import Instance, Order
 from olsf.simulator.instances import robots_on_floor
 from olsf.simulator.metrics import paired_ratios
+from olsf.simulator.seeds import TRAINING, VALIDATION
 from olsf.simulator.simulation import Simulation, Stall
-from olsf.training.expert import TRAIN_SEED_BASE, VAL_SEED_BASE, expert_records
+from olsf.training.expert import expert_records
 from olsf.training.imitation.train import TrainConfig
 from olsf.training.imitation.train import train as imitate
 
@@ -180,8 +181,8 @@ def write_expert_data(gen: SiteGenerator, cfg: SiteConfig, folder: Path, time_li
     root = folder / system / "order"
     root.mkdir(parents=True, exist_ok=True)
     n_val = max(1, cfg.expert_instances // 3)
-    jobs = [("train", TRAIN_SEED_BASE + i) for i in range(cfg.expert_instances)]
-    jobs += [("val", VAL_SEED_BASE + i) for i in range(n_val)]
+    jobs = [("train", seed) for seed in TRAINING.take(cfg.expert_instances)]
+    jobs += [("val", seed) for seed in VALIDATION.take(n_val)]
     counts = {"train": 0, "val": 0}
     with gzip.open(root / "train.jsonl.gz", "wt") as tr, gzip.open(root / "val.jsonl.gz", "wt") as va:
         for split, seed in tqdm(jobs, desc="site experts", unit="inst"):

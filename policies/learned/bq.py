@@ -1,8 +1,10 @@
 """Policy ``bq``: the order, tote, hold and robot heads as choosers of the epoch pipeline.
 
 The pipeline (:mod:`olsf.policies.pipeline`: C-SGH's active order pool, task list and
-values) is shared with ``csgh``; its four choosers are learned heads here, each deciding on
-the remaining subproblem that the shared feature module builds from the draft:
+values) is shared with ``csgh``; its four choosers are learned heads here
+(:mod:`olsf.policies.learned.head_choosers`, over the sessions of :class:`Heads`; composed
+by :func:`olsf.policies.compose.compose`), each deciding on the remaining subproblem that
+the shared feature module builds from the draft:
 
 * order head: which (pool order, station with free slots) pair fills the next slot (a free
   slot is never left idle while orders wait);
@@ -23,25 +25,19 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from functools import partial
 from pathlib import Path
 
 import numpy as np
 
-from olsf.features.actions import drive
-from olsf.features.hold import HOLD
-from olsf.features.observation import NO_ACTION, Observation
-from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.features.observation import Observation
+from olsf.policies.compose import compose
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.onnx_head import OnnxHead
-from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows, transfers_in
-from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove
-from olsf.simulator.domain import Instance
+from olsf.policies.pipeline import Epoch, EpochPipeline
 from olsf.simulator.policy_protocol import DeadlineExceeded
-from olsf.simulator.state import StationState, ToteState
+from olsf.stages.spec import STAGE_NAMES, check_subset
 
-STAGES = ("order", "tote", "hold", "robot")
 MEMO_SIZE = 65_536
 MEMOISED = ("tote", "hold")
 
@@ -54,7 +50,7 @@ class Heads:
         system: str | None = None,
         store: str | Path = DEFAULT_STORE,
         intra_op_threads: int = 1,
-        stages: tuple[str, ...] = STAGES,
+        stages: tuple[str, ...] = STAGE_NAMES,
         channel: str = "current",
     ):
         self.store, self.threads, self.stages, self.channel = store, intra_op_threads, stages, channel
@@ -160,106 +156,12 @@ class Heads:
         return obs.keys[row]
 
 
-class _Learned:
-    """A stepped chooser (``rows``) whose rows a head chooses."""
-
-    def __init__(self, rows, heads: Heads):
-        self.rows, self.heads, self.stage = rows, heads, rows.stage
-
-    def reset(self, instance: Instance, seed: int) -> None:
-        self.rows.reset(instance, seed)
-        self.heads.load(instance.system)
-
-    def cancel(self) -> None:
-        self.heads.cancel()
-
-    def _answered(self, epoch: Epoch, steps):
-        return drive(steps, lambda sub: self.heads.choose(self.stage, sub, epoch))
-
-
-class HeadOrder(_Learned):
-    def __init__(self, heads: Heads):
-        super().__init__(OrderRows(), heads)
-
-    def open_orders(self, epoch: Epoch) -> None:
-        self._answered(epoch, self.rows.steps(epoch))
-
-
-class HeadTote(_Learned):
-    def __init__(self, heads: Heads):
-        super().__init__(ToteRows(), heads)
-        self._ahead: tuple[Epoch | None, dict] = (None, {})  # the epoch whose answers ask_ahead holds
-
-    def pick(self, epoch: Epoch, demand: Demand) -> ToteState | None:
-        ahead_epoch, answers = self._ahead
-        key = (demand.station.id, demand.sku)
-        if ahead_epoch is epoch and key in answers:  # a SKU's first demand: asked ahead
-            tid = answers[key]
-        else:
-            tid = self.heads.remembered(self._inputs(epoch, demand), epoch, lambda: self._chosen_id(epoch, demand))
-        return None if tid is None else epoch.state.totes[tid]
-
-    def ask_ahead(self, epoch: Epoch, demands: list[Demand]) -> None:
-        """Answer ``demands`` (each SKU's first of the epoch: they share no tote) in one model
-        run; :meth:`pick` then finds the answers."""
-        questions = [(self._inputs(epoch, d), partial(self.rows.subproblem, epoch, d)) for d in demands]
-        answers = self.heads.ask_ahead(self.stage, questions, epoch, lambda key: None if key == NO_ACTION else key)
-        self._ahead = (epoch, {(d.station.id, d.sku): tid for d, tid in zip(demands, answers)})
-
-    def _inputs(self, epoch: Epoch, demand: Demand) -> tuple:
-        # The head's observation is a function of these inputs (tote homes and the layout are
-        # fixed), and the same demand is asked every epoch until a robot is free: remembered
-        # on them, a demand asked again skips its features as well as the model run.
-        state = epoch.state
-        return (
-            "tote-inputs",
-            demand.station.id,
-            demand.sku,
-            demand.gap,
-            self.rows.later_units(epoch, demand.sku),
-            tuple((tid, state.totes[tid].qty) for tid in demand.stored),
-            tuple((t.id, t.station, t.qty) for t in transfers_in(demand)),
-        )
-
-    def _chosen_id(self, epoch: Epoch, demand: Demand) -> str | None:
-        tote = self._answered(epoch, self.rows.steps(epoch, demand))
-        return None if tote is None else tote.id
-
-
-class HeadHold(_Learned):
-    def __init__(self, heads: Heads):
-        super().__init__(HoldRows(), heads)
-        self._ahead: tuple[Epoch | None, dict] = (None, {})  # the epoch whose answers ask_ahead holds
-
-    def hold(self, epoch: Epoch, station: StationState, tote: ToteState) -> bool:
-        ahead_epoch, answers = self._ahead
-        if ahead_epoch is epoch and tote.id in answers:
-            return answers[tote.id]
-        return self._answered(epoch, self.rows.steps(epoch, station, tote))
-
-    def ask_ahead(self, epoch: Epoch, leaving: list[tuple[StationState, ToteState]]) -> None:
-        """Answer every leaving tote's question in one model run (no answer changes another's
-        question: the hold stage moves nothing in the draft); :meth:`hold` then finds them."""
-        subs = [self.rows.subproblem(epoch, station, tote) for station, tote in leaving]
-        questions = [((self.stage, sub.inputs()), lambda sub=sub: sub) for sub in subs]
-        answers = self.heads.ask_ahead(self.stage, questions, epoch, lambda key: key)  # as choose() remembers
-        self._ahead = (epoch, {tote.id: key == HOLD for (_, tote), key in zip(leaving, answers)})
-
-
-class HeadRobot(_Learned):
-    def __init__(self, heads: Heads):
-        super().__init__(RobotRows(), heads)
-
-    def assign(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
-        self._answered(epoch, self.rows.steps(epoch, robots, tasks))
-
-
 def bq(
     system: str | None = None,
     *,
     store: str | Path = DEFAULT_STORE,
     intra_op_threads: int = 1,
-    stages: tuple[str, ...] = STAGES,
+    stages: tuple[str, ...] = STAGE_NAMES,
     params: Preset | None = None,
     name: str = "bq",
     channel: str = "current",
@@ -271,16 +173,6 @@ def bq(
 
     ``system`` given, the heads load now (a missing model fails here); else at ``reset``.
     """
-    unknown = set(stages) - set(STAGES)
-    if unknown:
-        raise ValueError(f"unknown stage(s) {', '.join(sorted(unknown))}; known: {', '.join(STAGES)}")
     params = params or TUNED
-    heads = Heads(system, store, intra_op_threads, tuple(s for s in STAGES if s in stages), channel)
-    return EpochPipeline(
-        name,
-        order=HeadOrder(heads) if "order" in stages else CSGHOrder(params),
-        tote=HeadTote(heads) if "tote" in stages else CSGHTote(params),
-        hold=HeadHold(heads) if "hold" in stages else CSGHHold(params),
-        robot=HeadRobot(heads) if "robot" in stages else CSGHRobot(params),
-        params=params,
-    )
+    heads = Heads(system, store, intra_op_threads, check_subset(stages) if stages else (), channel)
+    return compose(name, params=params, heads=heads)

@@ -17,7 +17,8 @@ import os
 import re
 from pathlib import Path
 
-from olsf.features import READ_WIDTH, SCHEMA_VERSION, STAGES
+from olsf.features import READ_WIDTH, SCHEMA_VERSION
+from olsf.stages.spec import STAGE_NAMES
 
 MANIFEST_FORMAT = "olsf-model/1"
 #: ``OLSF_MODEL_STORE`` moves it (a deployment's own models); by default the repository's.
@@ -33,8 +34,8 @@ def sha256(data: bytes) -> str:
 
 
 def stage_dir(store: str | Path, system: str, stage: str) -> Path:
-    if stage not in STAGES:
-        raise ModelStoreError(f"unknown stage {stage!r}; known: {', '.join(STAGES)}")
+    if stage not in STAGE_NAMES:
+        raise ModelStoreError(f"unknown stage {stage!r}; known: {', '.join(STAGE_NAMES)}")
     return Path(store) / system / stage
 
 
@@ -72,7 +73,7 @@ def current_version(store: str | Path, system: str, stage: str, channel: str = "
 def channel_stages(store: str | Path, system: str, channel: str) -> tuple[str, ...]:
     """The stages whose ``channel`` pointer exists (a coordination run may train a subset)."""
     check_channel(channel)
-    return tuple(s for s in STAGES if (Path(store) / system / s / channel).is_file())
+    return tuple(s for s in STAGE_NAMES if (Path(store) / system / s / channel).is_file())
 
 
 def unpoint(store: str | Path, system: str, stage: str, channel: str) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from olsf.features import SUBPROBLEMS
+from olsf.features.spec import subproblem_of
 from olsf.policies.learned import decode
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.onnx_head import OnnxHead
@@ -54,6 +54,6 @@ def solve_bq(
     if model is None:
         model = OnnxHead.load(store, system, stage)
     started = time.perf_counter()
-    sub = decode.beam(SUBPROBLEMS[stage].from_input(inp), model, beam, lambda s: ranking(stage, inp, s))
+    sub = decode.beam(subproblem_of(stage).from_input(inp), model, beam, lambda s: ranking(stage, inp, s))
     objective, solution = solution_of(stage, inp, sub)
     return SolveResult(stage, "bq", "HEURISTIC", objective, None, time.perf_counter() - started, solution)

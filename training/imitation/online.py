@@ -21,10 +21,12 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from olsf.features import K_DEFAULTS, NO_ACTION
+from olsf.features import NO_ACTION
 from olsf.features.actions import drive
 from olsf.features.hold import HOLD, RETURN
-from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.features.spec import STAGE_FEATURES
+from olsf.policies.compose import compose
+from olsf.policies.csgh import CSGHHold, CSGHTote
 from olsf.policies.csgh_params import TUNED, for_system
 from olsf.policies.learned.rows import HoldRows, ToteRows
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline
@@ -34,7 +36,8 @@ from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import StationState, ToteState
 from olsf.training.imitation.replay import Samples
 
-ONLINE_STAGES = ("tote", "hold")
+#: the stages whose imitation samples are C-SGH's own choices online (their spec's ``expert``)
+ONLINE_STAGES = tuple(name for name, spec in STAGE_FEATURES.items() if spec.expert == "online")
 FORMAT = "olsf-online-expert/1"
 
 
@@ -43,7 +46,7 @@ class _Labelling:
 
     def __init__(self, rows, expert, out: Samples):
         self.rows, self.expert, self.out, self.stage = rows, expert, out, rows.stage
-        self.k = K_DEFAULTS[self.stage]
+        self.k = STAGE_FEATURES[self.stage].k
         self.seen: set[tuple] = set()
 
     def reset(self, instance: Instance, seed: int) -> None:
@@ -91,14 +94,11 @@ class LabellingHold(_Labelling):
 def labelling_csgh(system: str, out: dict[str, Samples]) -> EpochPipeline:
     """The tuned ``csgh`` of ``system``, recording its tote and hold choices into ``out``."""
     params = for_system(TUNED, system)
-    return EpochPipeline(
-        "csgh",
-        order=CSGHOrder(params),
-        tote=LabellingTote(ToteRows(), CSGHTote(params), out["tote"]),
-        hold=LabellingHold(HoldRows(), CSGHHold(params), out["hold"]),
-        robot=CSGHRobot(params),
-        params=params,
-    )
+    labelling = {
+        "tote": LabellingTote(ToteRows(), CSGHTote(params), out["tote"]),
+        "hold": LabellingHold(HoldRows(), CSGHHold(params), out["hold"]),
+    }
+    return compose("csgh", params=params, choosers=labelling)
 
 
 def record_episode(job: tuple[str, str, int]) -> dict[str, Samples]:

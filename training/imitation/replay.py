@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from olsf.features import K_DEFAULTS, SUBPROBLEMS, order, robot
+from olsf.features import order, robot
+from olsf.features.spec import features_of, subproblem_of
 from olsf.training.expert import read_records, record_input
 
 
@@ -43,7 +44,7 @@ def _expert_action(stage: str, step):
 
 
 def replay_record(stage: str, record: dict, k: int, out: Samples) -> None:
-    sub = SUBPROBLEMS[stage].from_input(record_input(stage, record))
+    sub = subproblem_of(stage).from_input(record_input(stage, record))
     steps = record["steps"]
     if stage == "robot":  # per-robot routes, rebuilt in the construction's time order
         steps = [[key, [key]] for key in robot.expert_in_time_order(sub, steps)]
@@ -80,5 +81,5 @@ def load_samples(
     for i, record in enumerate(records):
         if limit is not None and i >= limit:
             break
-        replay_record(stage, record, k or K_DEFAULTS[stage], out)
+        replay_record(stage, record, k or features_of(stage).k, out)
     return out

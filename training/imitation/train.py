@@ -27,18 +27,15 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from olsf.features import COUPLING, K_DEFAULTS, N_FEATURES
 from olsf.features.observation import pad_rows
+from olsf.features.spec import features_of
 from olsf.policies.learned import model_store
 from olsf.training.imitation import online
 from olsf.training.imitation.export import head_from_onnx, onnx_bytes
 from olsf.training.imitation.network import PolicyHead
 from olsf.training.imitation.replay import Samples, load_samples
 
-#: where each head's targets come from: exact stage optima replayed (``olsf expert``), or
-#: C-SGH's choices online (``olsf expert --online``; the tote head too, so that it sees
-#: transfers, and because online the fullest tote beats the static optimum's nearest one)
-SOURCES = {"order": "static", "tote": "online", "hold": "online", "robot": "static"}
+#: where each source of targets (a stage's ``StageFeatures.expert``) keeps its samples
 DATA = {"static": "data/expert", "online": "data/online"}
 
 
@@ -46,7 +43,7 @@ DATA = {"static": "data/expert", "online": "data/online"}
 class TrainConfig:
     stage: str
     system: str
-    data: str | None = None  # default: DATA[SOURCES[stage]]
+    data: str | None = None  # default: DATA[the stage's expert source]
     epochs: int = 20
     batch: int = 256
     lr: float = 1e-3
@@ -125,7 +122,7 @@ def evaluate(model: PolicyHead, samples: Samples, cfg: TrainConfig) -> dict:
     ce_sum = cp_sum = acc_sum = 0.0
     with torch.no_grad():
         for batch in batches(samples, 1024, None):
-            ce, cp, correct = loss_terms(model, batch, COUPLING[cfg.stage])
+            ce, cp, correct = loss_terms(model, batch, features_of(cfg.stage).coupling)
             ce_sum, cp_sum, acc_sum = ce_sum + ce.sum().item(), cp_sum + cp.sum().item(), acc_sum + correct.sum().item()
     n = max(len(samples), 1)
     return {"ce": ce_sum / n, "coupling": cp_sum / n, "accuracy": acc_sum / n}
@@ -148,12 +145,13 @@ def train(
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     rng = np.random.default_rng(cfg.seed)
-    k = cfg.k or K_DEFAULTS[cfg.stage]
-    source = SOURCES[cfg.stage]
+    spec = features_of(cfg.stage)
+    k = cfg.k or spec.k
+    source = spec.expert
     data = Path(cfg.data or DATA[source]) / cfg.system
     if source == "online":
-        if k != K_DEFAULTS[cfg.stage]:
-            raise ValueError(f"the {cfg.stage} head's online samples were recorded with k={K_DEFAULTS[cfg.stage]}")
+        if k != spec.k:
+            raise ValueError(f"the {cfg.stage} head's online samples were recorded with k={spec.k}")
         split = {s: data / cfg.stage / f"{s}.npz" for s in ("train", "val")}
         if not all(p.exists() for p in split.values()):
             raise ValueError(f"no online samples in {data / cfg.stage}: run `olsf expert --online` first")
@@ -167,13 +165,13 @@ def train(
         raise ValueError(f"no training samples in {data / cfg.stage}: run `olsf expert` first")
 
     if cfg.init_channel is None:
-        model = PolicyHead(N_FEATURES[cfg.stage])
+        model = PolicyHead(spec.n_features)
         mean, std = standardisation(train_set)
         model.mean.copy_(torch.from_numpy(mean))
         model.std.copy_(torch.from_numpy(std))
     else:  # adapt a trained head (a site's own model, a generalist from a profile's head): its scale kept
         data_bytes, init_manifest = model_store.load(store, cfg.system, cfg.stage, channel=cfg.init_channel)
-        model = widened(head_from_onnx(data_bytes, init_manifest["model"]), N_FEATURES[cfg.stage], train_set).train()
+        model = widened(head_from_onnx(data_bytes, init_manifest["model"]), spec.n_features, train_set).train()
     optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     steps_per_epoch = -(-len(train_set) // cfg.batch)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
@@ -185,7 +183,7 @@ def train(
     for epoch in bar:
         model.train()
         for batch in batches(train_set, cfg.batch, rng):
-            ce, cp, _ = loss_terms(model, batch, COUPLING[cfg.stage])
+            ce, cp, _ = loss_terms(model, batch, features_of(cfg.stage).coupling)
             loss = (ce + cfg.coupling * cp).mean()
             optimiser.zero_grad()
             loss.backward()

@@ -12,13 +12,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from olsf.features import STAGES
 from olsf.policies.learned import model_store
+from olsf.stages.spec import STAGE_NAMES
 from olsf.training.imitation.export import head_from_onnx
 from olsf.training.imitation.network import PolicyHead
 
 
-def load_actors(store: str | Path, system: str, stages=STAGES, version: str | None = None) -> dict[str, PolicyHead]:
+def load_actors(
+    store: str | Path, system: str, stages: tuple[str, ...] = STAGE_NAMES, version: str | None = None
+) -> dict[str, PolicyHead]:
     """stage -> its head, from the store's current (or ``version``) model."""
     actors = {}
     for stage in stages:

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from olsf.features import STAGES
+from olsf.stages.spec import STAGE_NAMES
 from olsf.training.env import WarehouseEnv
 from olsf.training.imitation.network import PolicyHead
 
@@ -29,7 +29,7 @@ from olsf.training.imitation.network import PolicyHead
 class Episode:
     instance: str
     seed: int
-    agent: list[int] = field(default_factory=list)  # index into STAGES
+    agent: list[int] = field(default_factory=list)  # index into STAGE_NAMES
     cont: list[np.ndarray] = field(default_factory=list)
     kind: list[np.ndarray] = field(default_factory=list)
     mask: list[np.ndarray] = field(default_factory=list)
@@ -103,7 +103,7 @@ def collect(job: Job) -> Episode:
             else:
                 action = int(torch.multinomial(logp.exp(), 1, generator=gen))
             now = env.sim.state.now
-            ep.agent.append(STAGES.index(stage))
+            ep.agent.append(STAGE_NAMES.index(stage))
             ep.cont.append(obs.cont)
             ep.kind.append(obs.kind)
             ep.mask.append(obs.mask)

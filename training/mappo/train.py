@@ -8,7 +8,7 @@ Reads top to bottom, as CleanRL's ``ppo.py`` does:
 2. the critic: MAPPO, one centralized critic on the env's global state with a GRU across
    the episode's decisions (:class:`.critics.CentralCritic`); IPPO, one local critic per
    agent on its own observation (:class:`.critics.LocalCritics`);
-3. every iteration: episodes on training instances (seeds from ``TRAIN_SEED_BASE``, never an
+3. every iteration: episodes on training instances (seeds of ``seeds.COORDINATION``, never an
    evaluation or validation seed; the instance sets of the curriculum's current step),
    collected in parallel (:mod:`.rollout`, a process pool or Ray);
 4. values, GAE on de-normalised values, per-agent advantage normalisation;
@@ -40,20 +40,20 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from olsf.features import N_FEATURES, STAGES
 from olsf.features.observation import pad_rows
+from olsf.features.spec import STAGE_FEATURES
 from olsf.policies.learned import model_store
 from olsf.policies.registry import make_policy
 from olsf.simulator import instances
+from olsf.simulator.seeds import COORDINATION, VALIDATION
 from olsf.simulator.simulation import Simulation
+from olsf.stages.spec import STAGE_NAMES, check_subset
 from olsf.training.imitation.export import onnx_bytes
 from olsf.training.mappo import ppo
 from olsf.training.mappo.actors import load_actors
 from olsf.training.mappo.critics import CentralCritic, LocalCritics, pooled
 from olsf.training.mappo.rollout import Episode, Job, actor_weights, collect
 
-TRAIN_SEED_BASE = 30_000  # imitation used 10000+ (C-SGH's tuning too), validation 20000+, benchmarks 0-4
-VAL_SEED_BASE = 20_000
 TRAINERS = ("mappo", "ippo")
 
 
@@ -95,17 +95,14 @@ class CoordinationConfig:
         for name in ("iterations", "episodes", "epochs", "minibatch", "chunk", "val_seeds", "eval_every", "workers"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
-        unknown = set(self.stages) - set(STAGES)
-        if unknown or not self.stages:
-            raise ValueError(f"stages must be a non-empty subset of {', '.join(STAGES)}; got {', '.join(self.stages)}")
-        object.__setattr__(self, "stages", tuple(s for s in STAGES if s in self.stages))  # in pipeline order
+        object.__setattr__(self, "stages", check_subset(self.stages))  # in pipeline order
         for sets in (*self.curriculum, self.val_sets):
             instances.expand_names(sets)  # an unknown set fails here, before any work
 
 
 def run_name(cfg: CoordinationConfig) -> str:
     """``mappo`` for all four agents, ``mappo-order-tote-hold`` for a subset: run folders and versions."""
-    return cfg.trainer if cfg.stages == STAGES else "-".join((cfg.trainer, *cfg.stages))
+    return cfg.trainer if cfg.stages == STAGE_NAMES else "-".join((cfg.trainer, *cfg.stages))
 
 
 # ---------------------------------------------------------------- rollouts in parallel
@@ -165,7 +162,7 @@ def central_values(critic: CentralCritic, ep: Episode) -> tuple[np.ndarray, torc
 
 
 def local_norm_update(critics: LocalCritics, ep: Episode) -> None:
-    for a, stage in enumerate(STAGES):
+    for a, stage in enumerate(STAGE_NAMES):
         idx = [i for i, g in enumerate(ep.agent) if g == a]
         if idx:
             cont, _, mask = pad_rows([ep.cont[i] for i in idx], [ep.kind[i] for i in idx], [ep.mask[i] for i in idx])
@@ -175,7 +172,7 @@ def local_norm_update(critics: LocalCritics, ep: Episode) -> None:
 def local_values(critics: LocalCritics, ep: Episode) -> np.ndarray:
     out = np.zeros(len(ep))
     with torch.no_grad():
-        for a, stage in enumerate(STAGES):
+        for a, stage in enumerate(STAGE_NAMES):
             idx = [i for i, g in enumerate(ep.agent) if g == a]
             if idx:
                 cont, _, mask = pad_rows(
@@ -249,7 +246,7 @@ def train(
         probe = WarehouseEnv(sets_all[0], cfg.system, max_stations=max_stations, max_robots=max_robots)
         critic: torch.nn.Module = CentralCritic(probe.state_space.shape[0])
     else:
-        critic = LocalCritics(dict(N_FEATURES))
+        critic = LocalCritics({s: spec.n_features for s, spec in STAGE_FEATURES.items()})
     critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.lr_critic, eps=1e-5)
     values_norm = ppo.ValueNormaliser()
 
@@ -269,7 +266,7 @@ def train(
         rng = np.random.default_rng(cfg.seed + first_iteration)
 
     val_names = instances.expand_names(cfg.val_sets)
-    val_seeds = range(VAL_SEED_BASE, VAL_SEED_BASE + cfg.val_seeds)
+    val_seeds = VALIDATION.take(cfg.val_seeds)
     reference = validation_reference(cfg.system, val_names, val_seeds)
     pool = Pool(cfg.workers, cfg.ray_address)
     warm_start = validate(pool, actors, cfg, reference, max_stations, max_robots) if first_iteration == 0 else None
@@ -299,7 +296,7 @@ def train(
                     weights,
                     cfg.system,
                     names[int(rng.integers(len(names)))],
-                    TRAIN_SEED_BASE + it * cfg.episodes + e,
+                    COORDINATION.start + it * cfg.episodes + e,
                     int(rng.integers(2**31)),
                     max_stations=max_stations,
                     max_robots=max_robots,
@@ -346,7 +343,7 @@ def train(
             stats: dict[str, list[float]] = {
                 k: [] for k in ("approx_kl", "clip_fraction", "value_loss", "kl_imitation")
             }
-            entropy_by_agent: dict[str, list[float]] = {s: [] for s in STAGES}
+            entropy_by_agent: dict[str, list[float]] = {s: [] for s in STAGE_NAMES}
             stopped = False
             for _epoch in range(cfg.epochs):
                 # critic
@@ -361,7 +358,7 @@ def train(
                     continue
                 # actors: minibatches within one agent (one head per batch)
                 for stage in cfg.stages:
-                    idx = np.flatnonzero(agents == STAGES.index(stage))
+                    idx = np.flatnonzero(agents == STAGE_NAMES.index(stage))
                     rng.shuffle(idx)
                     for start in range(0, len(idx), cfg.minibatch):
                         mb = idx[start : start + cfg.minibatch]
@@ -471,7 +468,7 @@ def critic_losses(cfg, critic, episodes, hidden_all, targets_n, old_values_n, rn
     cont = [c for ep in episodes for c in ep.cont]
     mask = [m for ep in episodes for m in ep.mask]
     agents = np.concatenate([np.array(ep.agent) for ep in episodes])
-    for a, stage in enumerate(STAGES):
+    for a, stage in enumerate(STAGE_NAMES):
         idx = np.flatnonzero(agents == a)
         rng.shuffle(idx)
         for start in range(0, len(idx), cfg.minibatch):
@@ -517,7 +514,7 @@ def write_curves(history: list[dict], folder: Path) -> None:
     panels = [
         ("validation tote moves / C-SGH", ["val_ratio_to_csgh"]),
         ("mean return (= -tote moves)", ["return_mean"]),
-        ("entropy per agent", [f"entropy_{s}" for s in STAGES]),
+        ("entropy per agent", [f"entropy_{s}" for s in STAGE_NAMES]),
         ("approx KL, clip fraction", ["approx_kl", "clip_fraction"]),
         ("value loss", ["value_loss"]),
         ("explained variance", ["explained_variance"]),
@@ -562,8 +559,8 @@ def export(
             "model": head.config,
             "warm_start": model_store.current_version(cfg.store, cfg.system, stage),
             "seeds": {
-                "training_from": TRAIN_SEED_BASE,
-                "validation": [VAL_SEED_BASE, VAL_SEED_BASE + cfg.val_seeds - 1],
+                "training_from": COORDINATION.start,
+                "validation": [VALIDATION.start, VALIDATION.start + cfg.val_seeds - 1],
                 "trainer": cfg.seed,
             },
             "iterations": len(history),
@@ -579,7 +576,7 @@ def export(
                 cfg.store, cfg.system, stage, onnx_bytes(head.eval()), manifest, version, channel=cfg.trainer
             )
         )
-    for stage in set(STAGES) - set(cfg.stages):  # the policy serves C-SGH's chooser there
+    for stage in set(STAGE_NAMES) - set(cfg.stages):  # the policy serves C-SGH's chooser there
         model_store.unpoint(cfg.store, cfg.system, stage, cfg.trainer)
     (folder / "result.json").write_text(
         json.dumps(

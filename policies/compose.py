@@ -1,0 +1,99 @@
+"""Each stage's choosers, once, and the one ``compose`` that builds every epoch pipeline from them.
+
+A :class:`StageParts` extends a stage's features spec (:mod:`olsf.features.spec`, itself
+on :mod:`olsf.stages.spec`) with the three choosers the stage can have in the pipeline:
+
+* ``csgh``: C-SGH's rule on its parameters (:mod:`olsf.policies.csgh`);
+* ``rows``: the stepped chooser whose rows whoever drives the pipeline chooses (the RL
+  env's agents, :mod:`olsf.policies.learned.rows`);
+* ``head``: those rows chosen by an ONNX head (:mod:`olsf.policies.learned.head_choosers`).
+
+:func:`compose` picks one of them per stage (or a chooser the caller brings) and builds the
+:class:`~olsf.policies.pipeline.EpochPipeline`: ``csgh``, ``bq`` and its partial mixes, the
+env's pipeline and the trainers' variants are all ``compose`` with other parts.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Collection, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import TYPE_CHECKING
+
+from olsf.features.spec import STAGE_FEATURES, StageFeatures
+from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.policies.csgh_params import TUNED, Preset
+from olsf.policies.learned.head_choosers import HeadHold, HeadOrder, HeadRobot, HeadTote
+from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
+from olsf.policies.pipeline import Chooser, EpochPipeline, SteppedChooser
+from olsf.stages.spec import STAGE_NAMES, check_subset
+
+if TYPE_CHECKING:
+    from olsf.policies.learned.bq import Heads
+
+
+@dataclass(frozen=True, slots=True)
+class StageParts:
+    """One stage's features spec and the choosers it can have in the pipeline (module docstring)."""
+
+    features: StageFeatures
+    #: C-SGH's chooser on a parameter setting
+    csgh: Callable[[Preset], Chooser]
+    #: the stepped chooser: rows for an agent to choose
+    rows: Callable[[], SteppedChooser]
+    #: the rows chosen by the stage's head, one of the shared heads
+    head: Callable[[Heads], Chooser]
+
+    @property
+    def name(self) -> str:
+        return self.features.name
+
+
+_ALL = (
+    StageParts(STAGE_FEATURES["order"], CSGHOrder, OrderRows, HeadOrder),
+    StageParts(STAGE_FEATURES["tote"], CSGHTote, ToteRows, HeadTote),
+    StageParts(STAGE_FEATURES["hold"], CSGHHold, HoldRows, HeadHold),
+    StageParts(STAGE_FEATURES["robot"], CSGHRobot, RobotRows, HeadRobot),
+)
+#: stage name -> its parts, in pipeline order (one per stage: tests/test_stage_spec.py)
+STAGE_PARTS: Mapping[str, StageParts] = MappingProxyType({p.name: p for p in _ALL})
+
+
+def compose(
+    name: str,
+    *,
+    params: Preset | None = None,
+    heads: Heads | None = None,
+    rows: Collection[str] = (),
+    choosers: Mapping[str, Chooser] | None = None,
+    tote_stations: int | None = None,
+) -> EpochPipeline:
+    """The epoch pipeline ``name``, each stage's chooser the first that applies of: the one
+    ``choosers`` gives it, its stepped rows (a stage in ``rows``), its head (a stage of
+    ``heads.stages``), C-SGH's on ``params``. The pool and task values are on ``params``
+    too (default: C-SGH's tuned setting of the instance's system)."""
+    params = params or TUNED
+    given = dict(choosers or {})
+    head_stages = heads.stages if heads is not None else ()
+    for what, stages in (("choosers", tuple(given)), ("rows", tuple(rows)), ("heads", tuple(head_stages))):
+        if stages:
+            check_subset(stages, what)
+    parts: dict[str, Chooser] = {}
+    for stage in STAGE_NAMES:
+        spec = STAGE_PARTS[stage]
+        if stage in given:
+            parts[stage] = given[stage]
+        elif stage in rows:
+            parts[stage] = spec.rows()
+        elif stage in head_stages:
+            assert heads is not None
+            parts[stage] = spec.head(heads)
+        else:
+            parts[stage] = spec.csgh(params)
+    return EpochPipeline(name, **parts, params=params, tote_stations=tote_stations)
+
+
+def csgh(params: Preset | None = None, *, name: str = "csgh") -> EpochPipeline:
+    """C-SGH: the pipeline with its four choosers, all on ``params`` (default: the tuned
+    setting of the instance's system; ``V1`` for the first one)."""
+    return compose(name, params=params)
