@@ -24,6 +24,7 @@ from olsf.policies.learned.rows import OrderRows
 from olsf.policies.pipeline import Epoch, EpochPipeline
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
+from olsf.stages.spec import STAGE_NAMES
 
 #: column -> the stages decided by learned heads
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -32,7 +33,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "tote head": ("tote",),
     "hold head": ("hold",),
     "robot head": ("robot",),
-    "bq": ("order", "tote", "hold", "robot"),
+    "bq": STAGE_NAMES,
 }
 
 

@@ -35,8 +35,9 @@ from olsf.policies.registry import make_policy
 from olsf.simulator.feasibility import check
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
+from olsf.stages.spec import STAGE_NAMES
 
-STAGES = ("order", "tote", "hold", "robot", "feasibility", "simulator core")
+STAGES = (*STAGE_NAMES, "feasibility", "simulator core")
 _CHOOSER_CALLS = {"order": "open_orders", "tote": "pick", "hold": "hold", "robot": "assign"}
 
 

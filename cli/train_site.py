@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import shlex
 from pathlib import Path
 
-from olsf.cli.options import UsageError, add_options, from_options
+from olsf.cli.options import DefaultsHelp, UsageError, add_options, from_options
 from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.simulator.domain import SYSTEMS
 
@@ -19,7 +18,7 @@ def add_parser(train_sub) -> None:
         "site",
         help="a site's own model from its order history: split, fit a generator, adapt the generalist, "
         "tune C-SGH on the site, evaluate both on the held-out fifth, write the channel NAME",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=DefaultsHelp,
     )
     p.add_argument("--name", required=True, help="the channel to write (served as bq-order@NAME, csgh@NAME)")
     p.add_argument("--instance", default=None, help="an instance file (olsf-instance/1) as the history")

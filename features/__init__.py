@@ -10,7 +10,7 @@ service) turns a stage state into an :class:`Observation` here and nowhere else:
 
 Each module holds a small mutable *subproblem* (the remaining problem after the actions
 so far: BQ-NCO's tail recursion), built either from a static stage input (training,
-``olsf solve --method bq``) or from a live :class:`~olsf.simulator.draft.DecisionDraft`
+``olsf solve --method bq-head``) or from a live :class:`~olsf.simulator.draft.DecisionDraft`
 (the online policy), an ``observe`` that lists candidates and features, and an ``apply``.
 """
 

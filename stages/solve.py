@@ -9,12 +9,14 @@ problem. The learned heads' method (``bq``) runs on the same input, one layer up
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from olsf.simulator.domain import Instance
 from olsf.stages import order_stage, robot_stage, tote_stage
 from olsf.stages.problems import SolveResult, order_stage_input, robot_stage_input, tote_stage_input
-from olsf.stages.spec import static_stage
+from olsf.stages.spec import RENAMED_METHODS, SOLVE_METHODS, static_stage
 
-METHODS = ("exact", "r3", "g3", "csgh")
+METHODS = SOLVE_METHODS
 #: each static stage's solvers (``olsf.stages.spec.STATIC_STAGE_NAMES``): ``solve_exact``,
 #: ``METHODS`` (its stage rules by name) and ``solve_csgh``
 SOLVERS = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
@@ -31,14 +33,18 @@ def stage_input(instance: Instance, stage: str):
 
 
 def run_method(stage: str, method: str, inp, time_limit_s: float = 10.0) -> SolveResult:
+    """``method`` (``exact``, a stage rule, or the stage module's own key for it: ``r3``) on ``inp``."""
     module = SOLVERS[static_stage(stage).name]
     if method == "exact":
         return module.solve_exact(inp, time_limit_s)
-    return module.METHODS[method](inp)
+    return module.METHODS[method.removesuffix("-rule")](inp)
 
 
 def solve(instance: Instance, stage: str, method: str = "exact", time_limit_s: float = 10.0) -> SolveResult:
+    """``method`` of :data:`METHODS` (a deprecated spelling, ``r3``, as its new name) on
+    ``stage`` of ``instance``; the result names the method as :data:`METHODS` does."""
     static_stage(stage)  # raises for a stage without a static problem
+    method = RENAMED_METHODS.get(method, method)
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
-    return run_method(stage, method, stage_input(instance, stage), time_limit_s)
+    return replace(run_method(stage, method, stage_input(instance, stage), time_limit_s), method=method)

@@ -44,6 +44,16 @@ STAGE_NAMES: tuple[StageName, ...] = tuple(s.name for s in STAGES)
 STATIC_STAGE_NAMES: tuple[StageName, ...] = tuple(s.name for s in STAGES if s.static)
 
 
+#: how ``olsf solve`` solves a static stage: ``exact`` (CP-SAT), or a static stage rule, the
+#: stage's part of the online policy of the same base name run once on the static input
+#: (``--method r3-rule`` on the order stage is R³'s order rule alone; ``--policy r3`` is R³
+#: online, every stage)
+SOLVE_METHODS = ("exact", "r3-rule", "g3-rule", "csgh-rule")
+#: the rules' spellings before they were named apart from the online policies: deprecated
+#: aliases, still accepted (with a warning by the CLI)
+RENAMED_METHODS = {"r3": "r3-rule", "g3": "g3-rule", "csgh": "csgh-rule"}
+
+
 def stage(name: str) -> Stage:
     """The stage called ``name``; ValueError naming the known ones otherwise."""
     for s in STAGES:

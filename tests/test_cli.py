@@ -5,6 +5,7 @@ import json
 import subprocess
 import sys
 
+import pytest
 from trace_checker import check_trace
 
 
@@ -108,3 +109,50 @@ def test_expert_command_writes_data_and_manifest(tmp_path):
         assert (tmp_path / "exotec" / stage / "train.jsonl.gz").stat().st_size > 0
     proc = olsf("expert", "--instances", "L-1", "--system", "hai", "--out", tmp_path, ok=False)
     assert proc.returncode == 2 and "small sets" in proc.stderr
+
+
+BLOCKED = """
+import sys
+
+class Blocked:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("torch", "onnx", "pettingzoo", "gymnasium", "ortools"):
+            raise ImportError(f"no {name} here")
+
+sys.meta_path.insert(0, Blocked())
+from olsf.cli.main import main
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_commands_parse_without_the_training_and_solver_extras(tmp_path):
+    """The service image has neither torch nor OR-Tools: ``olsf serve`` must not need them
+    to build its parser, and a trainer without its extras says which it needs (exit 2)."""
+    run = lambda *a: subprocess.run([sys.executable, "-c", BLOCKED, *a], capture_output=True, text=True, timeout=300)
+    proc = run("serve", "--help")
+    assert proc.returncode == 0 and "--grpc-port" in proc.stdout, proc.stderr
+    proc = run("train", "mappo", "--system", "hai")
+    assert proc.returncode == 2 and "needs the train,env extras" in proc.stderr
+    proc = run("train", "imitate", "--stage", "order", "--system", "hai")
+    assert proc.returncode == 2 and "needs the train,solve extras" in proc.stderr
+
+
+def test_trainer_options_come_from_their_configs():
+    """A trainer's option defaults are its config dataclass's (one source for each)."""
+    pytest.importorskip("torch")
+    pytest.importorskip("pettingzoo")
+    from olsf.cli.main import build_parser
+    from olsf.training.imitation.train import TrainConfig
+    from olsf.training.mappo.train import CoordinationConfig
+
+    parser = build_parser(["train"])
+    mappo = parser.parse_args(["train", "mappo", "--system", "hai"])
+    default = CoordinationConfig("mappo", "hai")
+    assert (mappo.iterations, mappo.lr_actor, mappo.epochs) == (default.iterations, default.lr_actor, default.epochs)
+    assert (mappo.stages, mappo.curriculum) == (default.stages, default.curriculum)
+    imitate = parser.parse_args(["train", "imitate", "--stage", "tote", "--system", "hai", "--no-proven-only"])
+    assert (imitate.epochs, imitate.lr, imitate.k) == (
+        TrainConfig("tote", "hai").epochs,
+        TrainConfig("tote", "hai").lr,
+        None,
+    )

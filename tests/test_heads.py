@@ -37,7 +37,7 @@ from olsf.training.imitation.train import TrainConfig, train  # noqa: E402
 
 SYSTEMS = ("hai", "exotec")
 STAGES = STAGE_NAMES
-STATIC_STAGES = STATIC_STAGE_NAMES  # the stages with a static input (olsf solve --method bq)
+STATIC_STAGES = STATIC_STAGE_NAMES  # the stages with a static input (olsf solve --method bq-head)
 
 
 @pytest.fixture(scope="session")
@@ -212,12 +212,16 @@ def test_train_imitate_bad_input_names_the_option(tmp_path, capsys):
     assert "--data" in capsys.readouterr().err
 
 
-def test_solve_method_bq_from_the_command_line(tiny_store, capsys):
-    assert main(["solve", "S-3", "--stage", "order", "--method", "bq", "--store", str(tiny_store), "--json"]) == 0
+def test_solve_method_bq_head_from_the_command_line(tiny_store, capsys):
+    args = ["solve", "S-3", "--stage", "order", "--store", str(tiny_store), "--json"]
+    assert main([*args, "--method", "bq-head"]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["method"] == "bq" and out["objective"] > 0
-    assert main(["solve", "S-3", "--stage", "order", "--method", "bq", "--beam", "0"]) == 2
-    assert main(["solve", "S-3", "--stage", "robot", "--method", "bq", "--store", "/nonexistent"]) == 2
+    assert out["method"] == "bq-head" and out["objective"] > 0
+    assert main([*args, "--method", "bq"]) == 0  # the deprecated spelling: the same head, and a warning
+    old = capsys.readouterr()
+    assert json.loads(old.out)["objective"] == out["objective"] and "--method bq-head" in old.err
+    assert main(["solve", "S-3", "--stage", "order", "--method", "bq-head", "--beam", "0"]) == 2
+    assert main(["solve", "S-3", "--stage", "robot", "--method", "bq-head", "--store", "/nonexistent"]) == 2
     assert "olsf train imitate" in capsys.readouterr().err
 
 

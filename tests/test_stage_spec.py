@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import get_args
+
 import pytest
 
 from olsf.features import hold, order, robot, tote
@@ -10,11 +12,11 @@ from olsf.policies.compose import STAGE_PARTS, compose, csgh
 from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import CSGHParams
 from olsf.policies.learned.rows import HoldRows, RobotRows, ToteRows
-from olsf.stages.spec import STAGE_NAMES, STAGES, STATIC_STAGE_NAMES, check_subset, stage, static_stage
+from olsf.stages.spec import STAGE_NAMES, STAGES, STATIC_STAGE_NAMES, StageName, check_subset, stage, static_stage
 
 
 def test_each_layer_has_one_spec_per_stage_in_pipeline_order():
-    assert STAGE_NAMES == ("order", "tote", "hold", "robot")
+    assert STAGE_NAMES == ("order", "tote", "hold", "robot") == get_args(StageName)
     assert tuple(STAGE_FEATURES) == STAGE_NAMES
     assert tuple(STAGE_PARTS) == STAGE_NAMES
     assert [p.features for p in STAGE_PARTS.values()] == list(STAGE_FEATURES.values())

@@ -173,8 +173,13 @@ def test_cli_solve_json_and_bad_limit():
     assert {"objective", "status", "bound", "gap", "solution"} <= set(out)
     assert isinstance(out["solve_s"], float)  # reported, never compared with a clock
     assert out["status"] == "OPTIMAL"
-    proc = run("S-2", "--stage", "robot", "--method", "g3")
-    assert proc.returncode == 0 and "HEURISTIC" in proc.stdout
+    proc = run("S-2", "--stage", "robot", "--method", "g3-rule")
+    assert proc.returncode == 0 and "robot stage, g3-rule: HEURISTIC" in proc.stdout and not proc.stderr
+    proc = run("S-2", "--stage", "robot", "--method", "g3")  # the deprecated spelling: the same rule, a warning
+    assert proc.returncode == 0 and "robot stage, g3-rule: HEURISTIC" in proc.stdout
+    assert "--method g3 is deprecated, use --method g3-rule" in proc.stderr
+    proc = run("S-2", "--stage", "robot", "--method", "r3", "--json")
+    assert json.loads(proc.stdout)["method"] == "r3-rule"
     proc = run("S-2", "--stage", "order", "--time-limit", "0")
     assert proc.returncode == 2 and "--time-limit" in proc.stderr
 

@@ -42,19 +42,37 @@ DATA = {"static": "data/expert", "online": "data/online"}
 @dataclass(frozen=True)
 class TrainConfig:
     stage: str
+    """decision stage"""
     system: str
-    data: str | None = None  # default: DATA[the stage's expert source]
+    """robot system"""
+    data: str | None = None
+    """expert data folder (default: data/expert for a stage learning from static solutions, data/online for one
+    learning from C-SGH's choices online; features/spec.py says which)"""
     epochs: int = 20
+    """epochs"""
     batch: int = 256
+    """batch size"""
     lr: float = 1e-3
-    coupling: float = 0.1  # lambda_k
-    k: int | None = None  # candidate bound (None: the feature module's default)
+    """peak learning rate, one-cycle schedule"""
+    coupling: float = 0.1
+    """lambda_k, the weight of the soft coupling term"""
+    k: int | None = None
+    """candidate bound (default: the stage's, as the shipped heads; tote and hold: fixed, their online samples
+    were recorded with it)"""
     seed: int = 0
+    """seed of initialisation and shuffling"""
     threads: int = 2
+    """torch threads"""
     max_minutes: float = 30.0
-    limit: int | None = None  # records per split (tests, quick looks)
-    proven_only: bool = False  # static targets: only the records CP-SAT proved optimal (its incumbents teach worse)
-    init_channel: str | None = None  # warm start from this channel's head (its scale kept; widened); None: fresh
+    """stop after the epoch that passes this"""
+    limit: int | None = None
+    """use only the first N records of each split (tests, quick runs)"""
+    proven_only: bool = False
+    """static targets: train on the records CP-SAT proved optimal only (its incumbents teach worse; validation
+    keeps them all)"""
+    init_channel: str | None = None
+    """warm start from this channel's head (its feature scale kept; a head of an older feature schema is widened,
+    the new columns starting at zero weight); default: a fresh head"""
 
 
 def batches(samples: Samples, size: int, rng: np.random.Generator | None):

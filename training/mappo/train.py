@@ -7,7 +7,9 @@ Reads top to bottom, as CleanRL's ``ppo.py`` does:
    term keeps the actors near;
 2. the critic: MAPPO, one centralized critic on the env's global state with a GRU across
    the episode's decisions (:class:`.critics.CentralCritic`); IPPO, one local critic per
-   agent on its own observation (:class:`.critics.LocalCritics`);
+   agent on its own observation (:class:`.critics.LocalCritics`); either behind the one
+   :class:`.values.Critic` protocol, chosen when it is built, so the loop has no branch per
+   trainer;
 3. every iteration: episodes on training instances (seeds of ``seeds.COORDINATION``, never an
    evaluation or validation seed; the instance sets of the curriculum's current step),
    collected in parallel (:mod:`.rollout`, a process pool or Ray);
@@ -33,7 +35,7 @@ import json
 import platform
 import subprocess
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -41,53 +43,81 @@ import torch
 from tqdm import tqdm
 
 from olsf.features.observation import pad_rows
-from olsf.features.spec import STAGE_FEATURES
 from olsf.policies.learned import model_store
 from olsf.policies.registry import make_policy
 from olsf.simulator import instances
 from olsf.simulator.seeds import COORDINATION, VALIDATION
 from olsf.simulator.simulation import Simulation
 from olsf.stages.spec import STAGE_NAMES, check_subset
+from olsf.training.env import WarehouseEnv
 from olsf.training.imitation.export import onnx_bytes
+from olsf.training.imitation.network import PolicyHead
 from olsf.training.mappo import ppo
 from olsf.training.mappo.actors import load_actors
-from olsf.training.mappo.critics import CentralCritic, LocalCritics, pooled
 from olsf.training.mappo.rollout import Episode, Job, actor_weights, collect
+from olsf.training.mappo.values import Critic, make_critic
 
 TRAINERS = ("mappo", "ippo")
 
 
 @dataclass(frozen=True)
 class CoordinationConfig:
-    trainer: str  # mappo | ippo
+    trainer: str
+    """mappo | ippo"""
     system: str
-    # the agents trained; the other stages decide as C-SGH does. The robot stage's default is
-    # C-SGH's matching: its imitation head costs 8-17% on hai (BENCHMARKS.md, "Which head does what")
+    """robot system"""
     stages: tuple[str, ...] = ("order", "tote", "hold")
-    curriculum: tuple[str, ...] = ("L-1,L-2", "L-1..L-4", "L-1..L-6")  # equal shares of the iterations
+    """the agents trained, comma list of the stages; the others decide as C-SGH does (the robot stage's default is
+    C-SGH's matching: its imitation head costs 8-17% on hai, BENCHMARKS.md "Which head does what")"""
+    curriculum: tuple[str, ...] = field(default=("L-1,L-2", "L-1..L-4", "L-1..L-6"), metadata={"sep": ";"})
+    """instance sets per curriculum step, ';' between steps, each an equal share of the iterations (keep to L-10
+    and below: L-11..L-15 are scored only)"""
     iterations: int = 30
-    episodes: int = 8  # per iteration
+    """PPO iterations"""
+    episodes: int = 8
+    """episodes per iteration"""
     epochs: int = 4
+    """PPO epochs per iteration"""
     minibatch: int = 256
-    lr_actor: float = 3e-5  # warm-started actors: small steps
+    """samples per PPO minibatch"""
+    lr_actor: float = 3e-5
+    """actors' learning rate (warm-started actors: small steps)"""
     lr_critic: float = 1e-3
+    """critic's learning rate"""
     gamma: float = 0.999
+    """discount per decision"""
     lam: float = 0.95
+    """GAE lambda"""
     clip: float = 0.1
+    """PPO's clip of the probability ratio"""
     value_clip: float = 0.2
+    """clip of the value loss"""
     entropy: float = 1e-3
-    kl_imitation: float = 0.1  # the KL term's weight at the start, decaying linearly to 0
+    """entropy bonus weight"""
+    kl_imitation: float = 0.1
+    """weight of the KL term to the imitation policy at the start, decaying linearly to 0"""
     target_kl: float = 0.02
-    critic_warmup: int = 2  # iterations with frozen actors
-    chunk: int = 64  # truncated BPTT length of the central critic
+    """no more actor epochs in an iteration once the approximate KL of its last minibatches passes 1.5x this"""
+    critic_warmup: int = 2
+    """first iterations that train the critic alone (frozen actors)"""
+    chunk: int = 64
+    """truncated BPTT length of the central critic"""
     val_sets: str = "L-1..L-6"
+    """validation sets"""
     val_seeds: int = 2
+    """validation seeds per set, from the validation range's first (simulator/seeds.py)"""
     eval_every: int = 5
+    """validate every N iterations"""
     seed: int = 0
+    """seed: sampling, shuffling, instance draws"""
     workers: int = 2
+    """rollout worker processes"""
     ray_address: str | None = None
+    """run rollouts on this Ray cluster ('local': start one here)"""
     max_minutes: float = 60.0
+    """wall-clock budget"""
     store: str = str(model_store.DEFAULT_STORE)
+    """model store to warm-start from and export to"""
 
     def __post_init__(self):
         if self.trainer not in TRAINERS:
@@ -145,41 +175,7 @@ class Pool:
             self.pool.shutdown()
 
 
-# ---------------------------------------------------------------- values and advantages
-
-
-def stack_states(ep: Episode) -> tuple[torch.Tensor, torch.Tensor]:
-    return torch.from_numpy(np.stack(ep.state)), torch.tensor(ep.dt, dtype=torch.float32) / 60.0
-
-
-def central_values(critic: CentralCritic, ep: Episode) -> tuple[np.ndarray, torch.Tensor]:
-    """Normalised values of every sample, and the GRU's hidden state *before* each one."""
-    state, dt = stack_states(ep)
-    with torch.no_grad():
-        values, hidden = critic(state[None], dt[None], torch.zeros(1, critic.hidden))
-    before = torch.cat([torch.zeros(1, critic.hidden), hidden[0, :-1]])
-    return values[0].numpy(), before
-
-
-def local_norm_update(critics: LocalCritics, ep: Episode) -> None:
-    for a, stage in enumerate(STAGE_NAMES):
-        idx = [i for i, g in enumerate(ep.agent) if g == a]
-        if idx:
-            cont, _, mask = pad_rows([ep.cont[i] for i in idx], [ep.kind[i] for i in idx], [ep.mask[i] for i in idx])
-            critics.norm[stage].update(pooled(torch.from_numpy(cont), torch.from_numpy(mask)))
-
-
-def local_values(critics: LocalCritics, ep: Episode) -> np.ndarray:
-    out = np.zeros(len(ep))
-    with torch.no_grad():
-        for a, stage in enumerate(STAGE_NAMES):
-            idx = [i for i, g in enumerate(ep.agent) if g == a]
-            if idx:
-                cont, _, mask = pad_rows(
-                    [ep.cont[i] for i in idx], [ep.kind[i] for i in idx], [ep.mask[i] for i in idx]
-                )
-                out[idx] = critics(stage, torch.from_numpy(cont), torch.from_numpy(mask)).numpy()
-    return out
+# ---------------------------------------------------------------- values
 
 
 def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
@@ -212,6 +208,241 @@ def git_commit() -> str | None:
 # ---------------------------------------------------------------- the trainer
 
 
+@dataclass
+class Learners:
+    """What the trainer trains and checkpoints: the actors (and the frozen imitation policy
+    the KL term keeps them near), the critic, their optimisers, the value normaliser."""
+
+    actors: dict[str, PolicyHead]
+    imitation: dict[str, PolicyHead]
+    critic: Critic
+    actor_opt: torch.optim.Optimizer
+    critic_opt: torch.optim.Optimizer
+    values_norm: ppo.ValueNormaliser
+
+    def checkpoint(self) -> dict:
+        return {
+            "actors": {s: a.state_dict() for s, a in self.actors.items()},
+            "critic": self.critic.module.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "values_norm": self.values_norm.state_dict(),
+        }
+
+    def restore(self, saved: dict, stages: tuple[str, ...]) -> None:
+        for s in stages:
+            self.actors[s].load_state_dict(saved["actors"][s])
+        self.critic.module.load_state_dict(saved["critic"])
+        self.actor_opt.load_state_dict(saved["actor_opt"])
+        self.critic_opt.load_state_dict(saved["critic_opt"])
+        self.values_norm.load_state_dict(saved["values_norm"])
+
+    def kept(self, iteration: int, score: float) -> dict:
+        """The actors as they are now, as the best so far."""
+        return {
+            "iteration": iteration,
+            "val_ratio_to_csgh": score,
+            "actors": {s: copy.deepcopy(a.state_dict()) for s, a in self.actors.items()},
+        }
+
+
+@dataclass(frozen=True)
+class Batch:
+    """One iteration's samples, flat, with their advantages and value targets."""
+
+    agents: np.ndarray
+    cont: list[np.ndarray]
+    kind: list[np.ndarray]
+    mask: list[np.ndarray]
+    action: torch.Tensor
+    old_logp: torch.Tensor
+    advantages: torch.Tensor
+    old_values: np.ndarray  # de-normalised
+    targets_n: np.ndarray
+    old_values_n: np.ndarray
+
+
+def run_sets(cfg: CoordinationConfig) -> list[str]:
+    """Every instance set the run trains or validates on, sorted."""
+    return sorted(
+        {n for sets in cfg.curriculum for n in instances.expand_names(sets)} | set(instances.expand_names(cfg.val_sets))
+    )
+
+
+def padding(cfg: CoordinationConfig) -> tuple[int, int]:
+    """Stations and robots the global state is padded to: the most of any set of the run."""
+    sets_all = run_sets(cfg)
+    return max(instances.SIZES[n].stations for n in sets_all), max(instances.SIZES[n].robots for n in sets_all)
+
+
+def build_learners(cfg: CoordinationConfig, max_stations: int, max_robots: int) -> Learners:
+    """1. the actors, warm-started, and the imitation policy, frozen; 2. the critic."""
+    actors = load_actors(cfg.store, cfg.system, cfg.stages)
+    imitation = {s: copy.deepcopy(a).eval() for s, a in actors.items()}
+    for head in imitation.values():
+        head.requires_grad_(False)
+    actor_opt = torch.optim.Adam([p for a in actors.values() for p in a.parameters()], lr=cfg.lr_actor, eps=1e-5)
+    probe = WarehouseEnv(run_sets(cfg)[0], cfg.system, max_stations=max_stations, max_robots=max_robots)
+    critic = make_critic(
+        cfg.trainer,
+        state_size=probe.state_space.shape[0],
+        chunk=cfg.chunk,
+        minibatch=cfg.minibatch,
+        value_clip=cfg.value_clip,
+    )
+    critic_opt = torch.optim.Adam(critic.module.parameters(), lr=cfg.lr_critic, eps=1e-5)
+    return Learners(actors, imitation, critic, actor_opt, critic_opt, ppo.ValueNormaliser())
+
+
+def rollouts(
+    cfg: CoordinationConfig,
+    it: int,
+    names: list[str],
+    learners: Learners,
+    pool: Pool,
+    rng: np.random.Generator,
+    sizes: tuple[int, int],
+) -> list[Episode]:
+    """3. episodes on the curriculum step's sets, training seeds only (empty ones dropped)."""
+    weights = actor_weights(learners.actors)
+    jobs = [
+        Job(
+            weights,
+            cfg.system,
+            names[int(rng.integers(len(names)))],
+            COORDINATION.start + it * cfg.episodes + e,
+            int(rng.integers(2**31)),
+            max_stations=sizes[0],
+            max_robots=sizes[1],
+        )
+        for e in range(cfg.episodes)
+    ]
+    return [ep for ep in pool.map(jobs) if len(ep)]
+
+
+def advantages(cfg: CoordinationConfig, learners: Learners, episodes: list[Episode]) -> Batch:
+    """4. values, GAE on de-normalised values, per-agent advantage normalisation."""
+    values_norm = learners.values_norm
+    adv_all, ret_all, old_v_all = [], [], []
+    for ep, v_norm in zip(episodes, learners.critic.values(episodes)):
+        v = values_norm.denormalise(v_norm)
+        adv, ret = ppo.gae(np.array(ep.reward), v, 0.0, np.eye(len(ep))[-1].astype(bool), cfg.gamma, cfg.lam)
+        adv_all.append(adv)
+        ret_all.append(ret)
+        old_v_all.append(v)
+    returns = np.concatenate(ret_all)
+    old_values = np.concatenate(old_v_all)
+    values_norm.update(returns)
+    agents = np.concatenate([np.array(ep.agent) for ep in episodes])
+    return Batch(
+        agents=agents,
+        cont=[c for ep in episodes for c in ep.cont],
+        kind=[k for ep in episodes for k in ep.kind],
+        mask=[m for ep in episodes for m in ep.mask],
+        action=torch.tensor([a for ep in episodes for a in ep.action]),
+        old_logp=torch.tensor([p for ep in episodes for p in ep.logp], dtype=torch.float32),
+        advantages=torch.tensor(ppo.normalise_per_agent(np.concatenate(adv_all), agents), dtype=torch.float32),
+        old_values=old_values,
+        targets_n=values_norm.normalise(returns),
+        old_values_n=values_norm.normalise(old_values),
+    )
+
+
+def ppo_epochs(
+    cfg: CoordinationConfig,
+    learners: Learners,
+    episodes: list[Episode],
+    batch: Batch,
+    it: int,
+    rng: np.random.Generator,
+) -> dict[str, list[float]]:
+    """5. PPO epochs: the critic's value losses, then (after the warm-up) the actors' clipped
+    surrogate with entropy and the KL term, until the target-KL early stop."""
+    kl_weight = cfg.kl_imitation * max(0.0, 1.0 - it / max(cfg.iterations - 1, 1))
+    train_actors = it >= cfg.critic_warmup
+    stats: dict[str, list[float]] = {k: [] for k in ("approx_kl", "clip_fraction", "value_loss", "kl_imitation")}
+    stats.update({f"entropy_{s}": [] for s in STAGE_NAMES})
+    critic = learners.critic
+    stopped = False
+    for _epoch in range(cfg.epochs):
+        critic.module.train()
+        for value_loss in critic.losses(episodes, batch.targets_n, batch.old_values_n, rng):
+            learners.critic_opt.zero_grad()
+            value_loss.backward()
+            torch.nn.utils.clip_grad_norm_(critic.module.parameters(), 0.5)
+            learners.critic_opt.step()
+            stats["value_loss"].append(float(value_loss.detach()))
+        if not train_actors or stopped:
+            continue
+        for stage in cfg.stages:  # minibatches within one agent (one head per batch)
+            idx = np.flatnonzero(batch.agents == STAGE_NAMES.index(stage))
+            rng.shuffle(idx)
+            for start in range(0, len(idx), cfg.minibatch):
+                actor_step(cfg, learners, batch, stage, idx[start : start + cfg.minibatch], kl_weight, stats)
+        if stats["approx_kl"] and np.mean(stats["approx_kl"][-4:]) > 1.5 * cfg.target_kl:
+            stopped = True  # target-KL early stop: no more actor epochs this iteration
+    return stats
+
+
+def actor_step(
+    cfg: CoordinationConfig,
+    learners: Learners,
+    batch: Batch,
+    stage: str,
+    mb: np.ndarray,
+    kl_weight: float,
+    stats: dict[str, list[float]],
+) -> None:
+    """One minibatch of one agent: the clipped surrogate, entropy and the KL term to the imitation policy."""
+    c, k, m = pad_rows([batch.cont[i] for i in mb], [batch.kind[i] for i in mb], [batch.mask[i] for i in mb])
+    c, k, m = torch.from_numpy(c), torch.from_numpy(k), torch.from_numpy(m)
+    actor = learners.actors[stage]
+    logp_all = actor(c, k, m)
+    new_logp = logp_all.gather(1, batch.action[mb][:, None]).squeeze(1)
+    losses = ppo.policy_loss(new_logp, batch.old_logp[mb], batch.advantages[mb], cfg.clip)
+    entropy = ppo.masked_entropy(logp_all, m)
+    with torch.no_grad():
+        il_logp = learners.imitation[stage](c, k, m)
+    kl_il = torch.where(m, logp_all.exp() * (logp_all - il_logp), torch.zeros_like(logp_all)).sum(-1)
+    loss = losses["loss"].mean() - cfg.entropy * entropy.mean() + kl_weight * kl_il.mean()
+    learners.actor_opt.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(actor.parameters(), 0.5)
+    learners.actor_opt.step()
+    stats["approx_kl"].append(float(losses["approx_kl"]))
+    stats["clip_fraction"].append(float(losses["clip_fraction"]))
+    stats["kl_imitation"].append(float(kl_il.mean().detach()))
+    stats[f"entropy_{stage}"].append(float(entropy.mean().detach()))
+
+
+def iteration_row(
+    it: int,
+    minutes: float,
+    sets: str,
+    episodes: list[Episode],
+    batch: Batch,
+    stats: dict[str, list[float]],
+    values_norm: ppo.ValueNormaliser,
+) -> dict:
+    """The iteration's line of the curves (validation filled in when it runs)."""
+    return {
+        "iteration": it,
+        "minutes": minutes,
+        "sets": sets,
+        "episodes": len(episodes),
+        "samples": len(batch.action),
+        "train_z_mean": float(np.mean([ep.z_final for ep in episodes])),
+        "return_mean": float(np.mean([sum(ep.reward) for ep in episodes])),
+        "value_loss": _mean(stats["value_loss"]),
+        "explained_variance": explained_variance(values_norm.normalise(batch.old_values), batch.targets_n),
+        "approx_kl": _mean(stats["approx_kl"]),
+        "clip_fraction": _mean(stats["clip_fraction"]),
+        "kl_imitation": _mean(stats["kl_imitation"]),
+        **{f"entropy_{s}": _mean(stats[f"entropy_{s}"]) for s in STAGE_NAMES},
+        "val_ratio_to_csgh": float("nan"),
+    }
+
+
 def train(
     cfg: CoordinationConfig,
     *,
@@ -226,58 +457,26 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     folder = Path(out) / cfg.system / f"{run_name(cfg)}-seed{cfg.seed}"
     folder.mkdir(parents=True, exist_ok=True)
-
-    # 1. actors, warm-started; the imitation policy, frozen
-    actors = load_actors(cfg.store, cfg.system, cfg.stages)
-    imitation = {s: copy.deepcopy(a).eval() for s, a in actors.items()}
-    for head in imitation.values():
-        head.requires_grad_(False)
-    actor_opt = torch.optim.Adam([p for a in actors.values() for p in a.parameters()], lr=cfg.lr_actor, eps=1e-5)
-
-    # 2. the critic: centralized with a GRU (MAPPO) or local per agent (IPPO)
-    sets_all = sorted(
-        {n for sets in cfg.curriculum for n in instances.expand_names(sets)} | set(instances.expand_names(cfg.val_sets))
-    )
-    max_stations = max(instances.SIZES[n].stations for n in sets_all)
-    max_robots = max(instances.SIZES[n].robots for n in sets_all)
-    if cfg.trainer == "mappo":
-        from olsf.training.env import WarehouseEnv
-
-        probe = WarehouseEnv(sets_all[0], cfg.system, max_stations=max_stations, max_robots=max_robots)
-        critic: torch.nn.Module = CentralCritic(probe.state_space.shape[0])
-    else:
-        critic = LocalCritics({s: spec.n_features for s, spec in STAGE_FEATURES.items()})
-    critic_opt = torch.optim.Adam(critic.parameters(), lr=cfg.lr_critic, eps=1e-5)
-    values_norm = ppo.ValueNormaliser()
+    sizes = padding(cfg)
+    learners = build_learners(cfg, *sizes)  # 1. actors, 2. critic
 
     history: list[dict] = []
     best: dict | None = None
     first_iteration = 0
     ckpt = folder / "checkpoint.pt"
-    if resume and ckpt.exists():
-        saved = torch.load(ckpt, weights_only=False)
-        for s in cfg.stages:
-            actors[s].load_state_dict(saved["actors"][s])
-        critic.load_state_dict(saved["critic"])
-        actor_opt.load_state_dict(saved["actor_opt"])
-        critic_opt.load_state_dict(saved["critic_opt"])
-        values_norm.load_state_dict(saved["values_norm"])
+    saved = torch.load(ckpt, weights_only=False) if resume and ckpt.exists() else None
+    if saved is not None:
+        learners.restore(saved, cfg.stages)
         history, best, first_iteration = saved["history"], saved["best"], saved["iteration"] + 1
         rng = np.random.default_rng(cfg.seed + first_iteration)
 
-    val_names = instances.expand_names(cfg.val_sets)
-    val_seeds = VALIDATION.take(cfg.val_seeds)
-    reference = validation_reference(cfg.system, val_names, val_seeds)
+    reference = validation_reference(cfg.system, instances.expand_names(cfg.val_sets), VALIDATION.take(cfg.val_seeds))
     pool = Pool(cfg.workers, cfg.ray_address)
-    warm_start = validate(pool, actors, cfg, reference, max_stations, max_robots) if first_iteration == 0 else None
-    if warm_start is None and resume and ckpt.exists():
+    warm_start = validate(pool, learners.actors, cfg, reference, *sizes) if first_iteration == 0 else None
+    if warm_start is None and saved is not None:
         warm_start = saved.get("warm_start")
     if best is None and warm_start is not None:  # training must beat the warm start to replace it
-        best = {
-            "iteration": -1,
-            "val_ratio_to_csgh": warm_start,
-            "actors": {s: copy.deepcopy(a.state_dict()) for s, a in actors.items()},
-        }
+        best = learners.kept(-1, warm_start)
     bar = tqdm(
         range(first_iteration, cfg.iterations),
         desc=f"{cfg.trainer} {cfg.system}",
@@ -287,148 +486,22 @@ def train(
     )
     try:
         for it in bar:
-            # 3. rollouts on the curriculum's current sets, training seeds only
             step = min(it * len(cfg.curriculum) // cfg.iterations, len(cfg.curriculum) - 1)
-            names = instances.expand_names(cfg.curriculum[step])
-            weights = actor_weights(actors)
-            jobs = [
-                Job(
-                    weights,
-                    cfg.system,
-                    names[int(rng.integers(len(names)))],
-                    COORDINATION.start + it * cfg.episodes + e,
-                    int(rng.integers(2**31)),
-                    max_stations=max_stations,
-                    max_robots=max_robots,
-                )
-                for e in range(cfg.episodes)
-            ]
-            episodes = [ep for ep in pool.map(jobs) if len(ep)]
-
-            # 4. values, GAE on de-normalised values, per-agent advantage normalisation
-            adv_all, ret_all, old_v_all, hidden_all = [], [], [], []
-            for ep in episodes:
-                if cfg.trainer == "mappo":
-                    critic.norm.update(critic.inputs(*stack_states(ep)))
-                    v_norm, hidden = central_values(critic, ep)
-                    hidden_all.append(hidden)
-                else:
-                    local_norm_update(critic, ep)
-                    v_norm = local_values(critic, ep)
-                v = values_norm.denormalise(v_norm)
-                adv, ret = ppo.gae(np.array(ep.reward), v, 0.0, np.eye(len(ep))[-1].astype(bool), cfg.gamma, cfg.lam)
-                adv_all.append(adv)
-                ret_all.append(ret)
-                old_v_all.append(v)
-            returns = np.concatenate(ret_all)
-            old_values = np.concatenate(old_v_all)
-            values_norm.update(returns)
-            agents = np.concatenate([np.array(ep.agent) for ep in episodes])
-            advantages = ppo.normalise_per_agent(np.concatenate(adv_all), agents)
-            targets_n = values_norm.normalise(returns)
-            old_values_n = values_norm.normalise(old_values)
-
-            # the samples, flat
-            cont = [c for ep in episodes for c in ep.cont]
-            kind = [k for ep in episodes for k in ep.kind]
-            mask = [m for ep in episodes for m in ep.mask]
-            action = torch.tensor([a for ep in episodes for a in ep.action])
-            old_logp = torch.tensor([p for ep in episodes for p in ep.logp], dtype=torch.float32)
-            adv_t = torch.tensor(advantages, dtype=torch.float32)
-            n = len(action)
-
-            # 5. PPO epochs
-            kl_weight = cfg.kl_imitation * max(0.0, 1.0 - it / max(cfg.iterations - 1, 1))
-            train_actors = it >= cfg.critic_warmup
-            stats: dict[str, list[float]] = {
-                k: [] for k in ("approx_kl", "clip_fraction", "value_loss", "kl_imitation")
-            }
-            entropy_by_agent: dict[str, list[float]] = {s: [] for s in STAGE_NAMES}
-            stopped = False
-            for _epoch in range(cfg.epochs):
-                # critic
-                critic.train()
-                for value_loss in critic_losses(cfg, critic, episodes, hidden_all, targets_n, old_values_n, rng):
-                    critic_opt.zero_grad()
-                    value_loss.backward()
-                    torch.nn.utils.clip_grad_norm_(critic.parameters(), 0.5)
-                    critic_opt.step()
-                    stats["value_loss"].append(float(value_loss.detach()))
-                if not train_actors or stopped:
-                    continue
-                # actors: minibatches within one agent (one head per batch)
-                for stage in cfg.stages:
-                    idx = np.flatnonzero(agents == STAGE_NAMES.index(stage))
-                    rng.shuffle(idx)
-                    for start in range(0, len(idx), cfg.minibatch):
-                        mb = idx[start : start + cfg.minibatch]
-                        c, k, m = pad_rows([cont[i] for i in mb], [kind[i] for i in mb], [mask[i] for i in mb])
-                        c, k, m = torch.from_numpy(c), torch.from_numpy(k), torch.from_numpy(m)
-                        logp_all = actors[stage](c, k, m)
-                        new_logp = logp_all.gather(1, action[mb][:, None]).squeeze(1)
-                        losses = ppo.policy_loss(new_logp, old_logp[mb], adv_t[mb], cfg.clip)
-                        entropy = ppo.masked_entropy(logp_all, m)
-                        with torch.no_grad():
-                            il_logp = imitation[stage](c, k, m)
-                        kl_il = torch.where(m, logp_all.exp() * (logp_all - il_logp), torch.zeros_like(logp_all)).sum(
-                            -1
-                        )
-                        loss = losses["loss"].mean() - cfg.entropy * entropy.mean() + kl_weight * kl_il.mean()
-                        actor_opt.zero_grad()
-                        loss.backward()
-                        torch.nn.utils.clip_grad_norm_(actors[stage].parameters(), 0.5)
-                        actor_opt.step()
-                        stats["approx_kl"].append(float(losses["approx_kl"]))
-                        stats["clip_fraction"].append(float(losses["clip_fraction"]))
-                        stats["kl_imitation"].append(float(kl_il.mean().detach()))
-                        entropy_by_agent[stage].append(float(entropy.mean().detach()))
-                if stats["approx_kl"] and np.mean(stats["approx_kl"][-4:]) > 1.5 * cfg.target_kl:
-                    stopped = True  # target-KL early stop: no more actor epochs this iteration
-
+            episodes = rollouts(cfg, it, instances.expand_names(cfg.curriculum[step]), learners, pool, rng, sizes)
+            batch = advantages(cfg, learners, episodes)
+            stats = ppo_epochs(cfg, learners, episodes, batch, it, rng)
             # 6. validation now and then (greedy), the best actors kept
-            row = {
-                "iteration": it,
-                "minutes": round((time.perf_counter() - started) / 60, 2),
-                "sets": cfg.curriculum[step],
-                "episodes": len(episodes),
-                "samples": n,
-                "train_z_mean": float(np.mean([ep.z_final for ep in episodes])),
-                "return_mean": float(np.mean([sum(ep.reward) for ep in episodes])),
-                "value_loss": _mean(stats["value_loss"]),
-                "explained_variance": explained_variance(values_norm.normalise(old_values), targets_n),
-                "approx_kl": _mean(stats["approx_kl"]),
-                "clip_fraction": _mean(stats["clip_fraction"]),
-                "kl_imitation": _mean(stats["kl_imitation"]),
-                **{f"entropy_{s}": _mean(v) for s, v in entropy_by_agent.items()},
-                "val_ratio_to_csgh": float("nan"),
-            }
+            minutes = round((time.perf_counter() - started) / 60, 2)
+            row = iteration_row(it, minutes, cfg.curriculum[step], episodes, batch, stats, learners.values_norm)
             if it % cfg.eval_every == cfg.eval_every - 1 or it == cfg.iterations - 1:
-                row["val_ratio_to_csgh"] = validate(pool, actors, cfg, reference, max_stations, max_robots)
+                row["val_ratio_to_csgh"] = validate(pool, learners.actors, cfg, reference, *sizes)
                 if best is None or row["val_ratio_to_csgh"] < best["val_ratio_to_csgh"]:
-                    best = {
-                        "iteration": it,
-                        "val_ratio_to_csgh": row["val_ratio_to_csgh"],
-                        "actors": {s: copy.deepcopy(a.state_dict()) for s, a in actors.items()},
-                    }
+                    best = learners.kept(it, row["val_ratio_to_csgh"])
                 bar.set_postfix(val_vs_csgh=f"{row['val_ratio_to_csgh']:.4f}")
             history.append(row)
-
             # 7. checkpoint and curves
-            torch.save(
-                {
-                    "actors": {s: a.state_dict() for s, a in actors.items()},
-                    "critic": critic.state_dict(),
-                    "actor_opt": actor_opt.state_dict(),
-                    "critic_opt": critic_opt.state_dict(),
-                    "values_norm": values_norm.state_dict(),
-                    "history": history,
-                    "best": best,
-                    "iteration": it,
-                    "config": asdict(cfg),
-                    "warm_start": warm_start,
-                },
-                ckpt,
-            )
+            state = {"history": history, "best": best, "iteration": it, "config": asdict(cfg), "warm_start": warm_start}
+            torch.save({**learners.checkpoint(), **state}, ckpt)
             write_curves(history, folder)
             if (time.perf_counter() - started) / 60 > cfg.max_minutes:
                 break  # the wall-clock budget: export what is best so far
@@ -438,48 +511,10 @@ def train(
     if best is None:  # no validation ran yet: score the actors as they are
         best = {
             "iteration": history[-1]["iteration"],
-            "val_ratio_to_csgh": validate(Pool(1, None), actors, cfg, reference, max_stations, max_robots),
-            "actors": {s: a.state_dict() for s, a in actors.items()},
+            "val_ratio_to_csgh": validate(Pool(1, None), learners.actors, cfg, reference, *sizes),
+            "actors": {s: a.state_dict() for s, a in learners.actors.items()},
         }
     return export(cfg, best, history, folder, command, started, warm_start)
-
-
-def critic_losses(cfg, critic, episodes, hidden_all, targets_n, old_values_n, rng):
-    """Minibatch value losses: MAPPO on BPTT chunks from their stored hidden states, IPPO per agent."""
-    offsets = np.cumsum([0] + [len(ep) for ep in episodes])
-    if cfg.trainer == "mappo":
-        chunks = [(e, s) for e, ep in enumerate(episodes) for s in range(0, len(ep), cfg.chunk)]
-        rng.shuffle(chunks)
-        per_batch = max(1, cfg.minibatch // cfg.chunk)
-        for start in range(0, len(chunks), per_batch):
-            loss = 0.0
-            count = 0
-            for e, s in chunks[start : start + per_batch]:
-                ep = episodes[e]
-                state, dt = stack_states(ep)
-                sl = slice(s, min(s + cfg.chunk, len(ep)))
-                values, _ = critic(state[None, sl], dt[None, sl], hidden_all[e][s][None])
-                g = slice(offsets[e] + sl.start, offsets[e] + sl.stop)
-                old, target = (torch.tensor(x[g], dtype=torch.float32) for x in (old_values_n, targets_n))
-                loss = loss + ppo.value_loss(values[0], old, target, cfg.value_clip).sum()
-                count += sl.stop - sl.start
-            yield loss / count
-        return
-    cont = [c for ep in episodes for c in ep.cont]
-    mask = [m for ep in episodes for m in ep.mask]
-    agents = np.concatenate([np.array(ep.agent) for ep in episodes])
-    for a, stage in enumerate(STAGE_NAMES):
-        idx = np.flatnonzero(agents == a)
-        rng.shuffle(idx)
-        for start in range(0, len(idx), cfg.minibatch):
-            mb = idx[start : start + cfg.minibatch]
-            c, _, m = pad_rows(
-                [cont[i] for i in mb], [np.zeros(len(cont[i]), np.int64) for i in mb], [mask[i] for i in mb]
-            )
-            c, m = torch.from_numpy(c), torch.from_numpy(m)
-            values = critic(stage, c, m)
-            old, target = (torch.tensor(x[mb], dtype=torch.float32) for x in (old_values_n, targets_n))
-            yield ppo.value_loss(values, old, target, cfg.value_clip).mean()
 
 
 def validate(pool: Pool, actors, cfg: CoordinationConfig, reference: dict, max_stations: int, max_robots: int) -> float:
