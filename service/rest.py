@@ -2,6 +2,11 @@
 
 The decision function is synchronous (it holds a warehouse's lock and runs the model);
 each call runs in a worker thread, off the event loop.
+
+One router per resource (the warehouses; health and metrics), the service injected into
+every route as a dependency (``ServiceDep``, from the app's state), and what all routes
+share declared once: authorisation and request counting as dependencies, the size limit
+and the key check as middleware, the error bodies as exception handlers.
 """
 
 from __future__ import annotations
@@ -9,10 +14,10 @@ from __future__ import annotations
 import hmac
 import logging
 import time
-from typing import Annotated
+from typing import Annotated, Any
 
 from anyio import to_thread
-from fastapi import Depends, FastAPI, Path, Query, Request
+from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.security import APIKeyHeader
@@ -174,9 +179,252 @@ async def _parsed(request: Request, model):
     return await to_thread.run_sync(parse)
 
 
+# ---------------------------------------------------------------- dependencies
+
+
+def get_service(request: Request) -> DecisionService:
+    """The service the app was created for (``create_app``), injected into every route."""
+    return request.app.state.service
+
+
+ServiceDep = Annotated[DecisionService, Depends(get_service)]
+
+
+def authorized(request: Request, x_api_key: Annotated[str | None, Depends(API_KEY)] = None) -> None:
+    """A mutating call carries the app's API key, when it has one (``KeyFirst`` has already
+    refused a call without it; this is the operation's declared security, and a second check)."""
+    api_key = request.app.state.api_key
+    if api_key is not None and not key_matches(x_api_key, api_key):
+        raise Unauthenticated("this call needs a valid X-API-Key header")
+
+
+def view_authorized(
+    warehouse_id: WarehouseIdParam,
+    request: Request,
+    x_api_key: Annotated[str | None, Depends(API_KEY)] = None,
+    key: Annotated[str | None, Query(description="the API key, for a browser that cannot send the header")] = None,
+) -> None:
+    """The live view: the key in the header, or as ``?key=`` for a browser that cannot send one
+    (after the warehouse id passed validation: a bad id is a 422, as for any route)."""
+    api_key = request.app.state.api_key
+    if api_key is not None and not (key_matches(x_api_key, api_key) or key_matches(key, api_key)):
+        raise Unauthenticated("the view needs a valid X-API-Key header or ?key=")
+
+
+def counted(operation: str) -> Any:
+    """The dependency that counts a request as ``operation`` (the requests metric's label),
+    once the route's dependencies before it (its authorisation) and its warehouse id passed."""
+
+    def count(warehouse_id: WarehouseIdParam, service: ServiceDep) -> None:
+        service.metrics.requests.labels(TRANSPORT, operation).inc()
+
+    return Depends(count)
+
+
+AUTH = Depends(authorized)
+
+
+# ---------------------------------------------------------------- routes: warehouses
+
+
+def warehouses_router(api_key: str | None) -> APIRouter:
+    """Register, report, assign (mutating: the key when there is one), the summary and the live view."""
+    router = APIRouter()
+
+    # The mutating operations read their body as bytes and validate it in a worker thread
+    # (``parse_body``), so a registration of megabytes does not hold the event loop and every
+    # other request with it. ``_documented`` gives the same operations to the OpenAPI
+    # document with their body models.
+
+    @router.put(WAREHOUSE, dependencies=[AUTH, counted("register")], include_in_schema=False)
+    async def register(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
+        body = await _parsed(request, schemas.RegisterRequest)
+        return _json(await to_thread.run_sync(service.register, warehouse_id, body))
+
+    @router.post(WAREHOUSE + "/events", dependencies=[AUTH, counted("events")], include_in_schema=False)
+    async def report(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
+        body = await _parsed(request, schemas.EventsRequest)
+        return _json(await to_thread.run_sync(service.report, warehouse_id, body))
+
+    @router.post(WAREHOUSE + ":assign", dependencies=[AUTH, counted("assign")], include_in_schema=False)
+    async def assign(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
+        body = await _parsed(request, schemas.AssignRequest)
+        t0 = time.perf_counter()  # the histogram: from the request parsed to the response serialised
+        response = await to_thread.run_sync(service.assign, warehouse_id, body)
+        out = _json(response)
+        service.metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
+        return out
+
+    for operation in DOCUMENTED:
+        _documented(router, *operation)
+
+    @router.get(
+        WAREHOUSE, response_model=schemas.WarehouseSummary, responses=READ_ERRORS, dependencies=[counted("summary")]
+    )
+    async def summary(warehouse_id: WarehouseIdParam, service: ServiceDep):
+        return await to_thread.run_sync(service.summary, warehouse_id)
+
+    @router.get(
+        WAREHOUSE + "/view",
+        responses={
+            200: {"content": {"text/html": {"schema": {"type": "string"}}}, "description": "the replay page"},
+            401: ERRORS[401],
+            **READ_ERRORS,
+        },
+        openapi_extra={"security": [{"APIKeyHeader": []}]} if api_key is not None else None,
+        dependencies=[Depends(view_authorized), counted("view")],
+    )
+    async def view(warehouse_id: WarehouseIdParam, service: ServiceDep):
+        """The shift so far as a replay page that reloads itself (viewer/replay.py): robots, totes, charts."""
+        return HTMLResponse(await to_thread.run_sync(service.view, warehouse_id), headers=live_view.headers())
+
+    return router
+
+
+#: (method, path, name, body model, response model, summary) of the mutating operations
+DOCUMENTED = (
+    (
+        "PUT",
+        WAREHOUSE,
+        "register",
+        schemas.RegisterRequest,
+        schemas.RegisterResponse,
+        "Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far.",
+    ),
+    (
+        "POST",
+        WAREHOUSE + "/events",
+        "report",
+        schemas.EventsRequest,
+        schemas.EventsResponse,
+        "Report what happened, in order; all or nothing.",
+    ),
+    (
+        "POST",
+        WAREHOUSE + ":assign",
+        "assign",
+        schemas.AssignRequest,
+        schemas.AssignResponse,
+        "Apply the events given, then decide: orders to open, tote moves, robot plans.",
+    ),
+)
+
+
+def _documented(router: APIRouter, method: str, path: str, name: str, body_model, response_model, summary: str) -> None:
+    """The operation as the OpenAPI document gives it, its body as ``body_model``. Routes
+    match in the order they were added, so the route added before answers every request;
+    this one (the same models, validated on the event loop) is never reached."""
+
+    async def endpoint(warehouse_id, body):
+        raise RuntimeError(f"{method} {path} is answered by the route added before this one")
+
+    endpoint.__annotations__ = {"warehouse_id": WarehouseIdParam, "body": body_model}
+    endpoint.__doc__ = summary
+    router.add_api_route(
+        path,
+        endpoint,
+        methods=[method],
+        name=name,
+        response_model=response_model,
+        responses=ERRORS,
+        dependencies=[AUTH],
+    )
+
+
+# ---------------------------------------------------------------- routes: health and metrics
+
+
+health_router = APIRouter()
+
+
+@health_router.get("/healthz")
+async def healthz():
+    """The process is up."""
+    return {"status": "ok"}
+
+
+@health_router.get("/readyz", responses={503: {"model": schemas.ErrorBody}})
+async def readyz(service: ServiceDep):
+    """Recovered and the store answers."""
+    if not service.ready:
+        return _error(503, "unavailable", "recovering warehouses from the store", None)
+    await to_thread.run_sync(service.store.ping)
+    return {"status": "ready", "warehouses": len(service.warehouses), "durable": service.store.durable}
+
+
+@health_router.get("/metrics", response_class=PlainTextResponse)
+async def prometheus(service: ServiceDep):
+    """Prometheus metrics, in its text exposition format (docs/service.md)."""
+    return Response(service.metrics.exposition(), media_type=CONTENT_TYPE)
+
+
+# ---------------------------------------------------------------- errors, once for every route
+
+
+def _count_error(request: Request, code: str) -> None:
+    request.app.state.service.metrics.errors.labels(TRANSPORT, code).inc()
+
+
+async def _service_error(request: Request, exc: ServiceError):
+    _count_error(request, exc.code)
+    if exc.http_status >= 500:
+        log.error("%s %s: %s", request.method, request.url.path, exc.message)
+    return _error(exc.http_status, exc.code, exc.message, exc.field)
+
+
+async def _http(request: Request, exc: HTTPException):  # routing's 404/405, Starlette's 400: the same shape
+    codes = {400: "validation_error", 404: "not_found", 405: "method_not_allowed"}
+    code = codes.get(exc.status_code, "http_error")
+    _count_error(request, code)
+    message = {404: f"no route {request.url.path}", 405: f"{request.method} is not allowed on {request.url.path}"}
+    response = _error(exc.status_code, code, message.get(exc.status_code, str(exc.detail)), None)
+    for name, value in (exc.headers or {}).items():
+        response.headers[name] = value
+    if exc.status_code == 405:  # every method of the path, not only the first route's
+        allowed = {
+            m
+            for route in _routes(request.app.routes)
+            if getattr(route, "methods", None) and route.path_regex.fullmatch(request.url.path)
+            for m in route.methods
+        }
+        response.headers["allow"] = ", ".join(sorted(allowed))
+    return response
+
+
+def _routes(routes: list) -> list:
+    """Every route, those of the included routers too (FastAPI keeps an included router as one
+    entry, its routes under ``original_router``; the routers have no prefix)."""
+    out = []
+    for route in routes:
+        nested = getattr(route, "original_router", None)
+        out += _routes(nested.routes) if nested is not None else [route]
+    return out
+
+
+async def _invalid(request: Request, exc: RequestValidationError):
+    _count_error(request, "validation_error")
+    first = exc.errors()[0]
+    field = field_path(first.get("loc", ())) or None
+    message = first.get("msg", "invalid request")
+    if first.get("type") == "json_invalid":
+        message = "the body is not valid JSON"
+    return _error(422, "validation_error", f"{field}: {message}" if field else message, field)
+
+
+async def _internal(request: Request, exc: Exception):
+    _count_error(request, "internal")
+    log.exception("%s %s failed", request.method, request.url.path)
+    return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
+
+
+# ---------------------------------------------------------------- the app
+
+
 def create_app(
     service: DecisionService, api_key: str | None = None, *, max_body_bytes: int = MAX_BODY_BYTES
 ) -> FastAPI:
+    """The REST app over ``service``: its routers, the service injected into them, the
+    middleware and error handlers that every route shares."""
     app = FastAPI(
         title="OLSF decision service",
         version="1",
@@ -185,8 +433,8 @@ def create_app(
         license_info={"name": "Apache-2.0", "identifier": "Apache-2.0"},
         generate_unique_id_function=lambda route: route.name,  # operationIds a generated client names its calls by
     )
+    app.state.service, app.state.api_key = service, api_key
     metrics = service.metrics
-
     app.add_middleware(
         BodyLimit, limit=max_body_bytes, on_reject=lambda: metrics.errors.labels(TRANSPORT, "validation_error").inc()
     )
@@ -194,170 +442,12 @@ def create_app(
         app.add_middleware(
             KeyFirst, api_key=api_key, on_reject=lambda: metrics.errors.labels(TRANSPORT, "unauthenticated").inc()
         )
-
-    def authorized(x_api_key: Annotated[str | None, Depends(API_KEY)] = None) -> None:
-        if api_key is not None and not key_matches(x_api_key, api_key):
-            raise Unauthenticated("this call needs a valid X-API-Key header")
-
-    auth = [Depends(authorized)]
-
-    @app.exception_handler(ServiceError)
-    async def _service_error(request: Request, exc: ServiceError):
-        metrics.errors.labels(TRANSPORT, exc.code).inc()
-        if exc.http_status >= 500:
-            log.error("%s %s: %s", request.method, request.url.path, exc.message)
-        return _error(exc.http_status, exc.code, exc.message, exc.field)
-
-    @app.exception_handler(HTTPException)
-    async def _http(request: Request, exc: HTTPException):  # routing's 404/405, Starlette's 400: the same shape
-        codes = {400: "validation_error", 404: "not_found", 405: "method_not_allowed"}
-        code = codes.get(exc.status_code, "http_error")
-        metrics.errors.labels(TRANSPORT, code).inc()
-        message = {404: f"no route {request.url.path}", 405: f"{request.method} is not allowed on {request.url.path}"}
-        response = _error(exc.status_code, code, message.get(exc.status_code, str(exc.detail)), None)
-        for name, value in (exc.headers or {}).items():
-            response.headers[name] = value
-        if exc.status_code == 405:  # every method of the path, not only the first route's
-            allowed = {
-                m
-                for route in app.routes
-                if getattr(route, "methods", None) and route.path_regex.fullmatch(request.url.path)
-                for m in route.methods
-            }
-            response.headers["allow"] = ", ".join(sorted(allowed))
-        return response
-
-    @app.exception_handler(RequestValidationError)
-    async def _invalid(request: Request, exc: RequestValidationError):
-        metrics.errors.labels(TRANSPORT, "validation_error").inc()
-        first = exc.errors()[0]
-        field = field_path(first.get("loc", ())) or None
-        message = first.get("msg", "invalid request")
-        if first.get("type") == "json_invalid":
-            message = "the body is not valid JSON"
-        return _error(422, "validation_error", f"{field}: {message}" if field else message, field)
-
-    @app.exception_handler(Exception)
-    async def _internal(request: Request, exc: Exception):
-        metrics.errors.labels(TRANSPORT, "internal").inc()
-        log.exception("%s %s failed", request.method, request.url.path)
-        return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
-
-    # The mutating operations read their body as bytes and validate it in a worker thread
-    # (``parse_body``), so a registration of megabytes does not hold the event loop and every
-    # other request with it. ``documented`` below gives the same operations to the OpenAPI
-    # document with their body models.
-
-    @app.put(WAREHOUSE, dependencies=auth, include_in_schema=False)
-    async def register(warehouse_id: WarehouseIdParam, request: Request):
-        metrics.requests.labels(TRANSPORT, "register").inc()
-        body = await _parsed(request, schemas.RegisterRequest)
-        return _json(await to_thread.run_sync(service.register, warehouse_id, body))
-
-    @app.post(WAREHOUSE + "/events", dependencies=auth, include_in_schema=False)
-    async def report(warehouse_id: WarehouseIdParam, request: Request):
-        metrics.requests.labels(TRANSPORT, "events").inc()
-        body = await _parsed(request, schemas.EventsRequest)
-        return _json(await to_thread.run_sync(service.report, warehouse_id, body))
-
-    @app.post(WAREHOUSE + ":assign", dependencies=auth, include_in_schema=False)
-    async def assign(warehouse_id: WarehouseIdParam, request: Request):
-        metrics.requests.labels(TRANSPORT, "assign").inc()
-        body = await _parsed(request, schemas.AssignRequest)
-        t0 = time.perf_counter()  # the histogram: from the request parsed to the response serialised
-        response = await to_thread.run_sync(service.assign, warehouse_id, body)
-        out = _json(response)
-        metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
-        return out
-
-    def documented(method: str, path: str, name: str, body_model, response_model, summary: str) -> None:
-        """The operation as the OpenAPI document gives it, its body as ``body_model``. Routes
-        match in the order they were added, so the route above answers every request; this one
-        (the same models, validated on the event loop) is never reached."""
-
-        async def endpoint(warehouse_id, body):
-            raise RuntimeError(f"{method} {path} is answered by the route added before this one")
-
-        endpoint.__annotations__ = {"warehouse_id": WarehouseIdParam, "body": body_model}
-        endpoint.__doc__ = summary
-        app.add_api_route(
-            path,
-            endpoint,
-            methods=[method],
-            name=name,
-            response_model=response_model,
-            responses=ERRORS,
-            dependencies=auth,
-        )
-
-    documented(
-        "PUT",
-        WAREHOUSE,
-        "register",
-        schemas.RegisterRequest,
-        schemas.RegisterResponse,
-        "Register a warehouse, or replace it: layout, models, robots, totes, and the orders known so far.",
-    )
-    documented(
-        "POST",
-        WAREHOUSE + "/events",
-        "report",
-        schemas.EventsRequest,
-        schemas.EventsResponse,
-        "Report what happened, in order; all or nothing.",
-    )
-    documented(
-        "POST",
-        WAREHOUSE + ":assign",
-        "assign",
-        schemas.AssignRequest,
-        schemas.AssignResponse,
-        "Apply the events given, then decide: orders to open, tote moves, robot plans.",
-    )
-
-    @app.get(WAREHOUSE, response_model=schemas.WarehouseSummary, responses=READ_ERRORS)
-    async def summary(warehouse_id: WarehouseIdParam):
-        metrics.requests.labels(TRANSPORT, "summary").inc()
-        return await to_thread.run_sync(service.summary, warehouse_id)
-
-    @app.get(
-        WAREHOUSE + "/view",
-        responses={
-            200: {"content": {"text/html": {"schema": {"type": "string"}}}, "description": "the replay page"},
-            401: ERRORS[401],
-            **READ_ERRORS,
-        },
-        openapi_extra={"security": [{"APIKeyHeader": []}]} if api_key is not None else None,
-    )
-    async def view(
-        warehouse_id: WarehouseIdParam,
-        x_api_key: Annotated[str | None, Depends(API_KEY)] = None,
-        key: Annotated[str | None, Query(description="the API key, for a browser that cannot send the header")] = None,
-    ):
-        """The shift so far as a replay page that reloads itself (viewer/replay.py): robots, totes, charts."""
-        if api_key is not None and not (key_matches(x_api_key, api_key) or key_matches(key, api_key)):
-            raise Unauthenticated("the view needs a valid X-API-Key header or ?key=")
-        metrics.requests.labels(TRANSPORT, "view").inc()
-        return HTMLResponse(await to_thread.run_sync(service.view, warehouse_id), headers=live_view.headers())
-
-    @app.get("/healthz")
-    async def healthz():
-        """The process is up."""
-        return {"status": "ok"}
-
-    @app.get("/readyz", responses={503: {"model": schemas.ErrorBody}})
-    async def readyz():
-        """Recovered and the store answers."""
-        if not service.ready:
-            return _error(503, "unavailable", "recovering warehouses from the store", None)
-        await to_thread.run_sync(service.store.ping)
-        return {"status": "ready", "warehouses": len(service.warehouses), "durable": service.store.durable}
-
-    @app.get("/metrics", response_class=PlainTextResponse)
-    async def prometheus():
-        """Prometheus metrics, in its text exposition format (docs/service.md)."""
-        return Response(metrics.exposition(), media_type=CONTENT_TYPE)
-
+    app.add_exception_handler(ServiceError, _service_error)
+    app.add_exception_handler(HTTPException, _http)
+    app.add_exception_handler(RequestValidationError, _invalid)
+    app.add_exception_handler(Exception, _internal)
+    app.include_router(warehouses_router(api_key))
+    app.include_router(health_router)
     default_openapi = app.openapi
 
     def openapi():

@@ -264,3 +264,18 @@ def test_every_field_of_the_published_schema_is_described():
     assert undescribed == []
     assert "(s)" in components["ToteStoredBody"]["properties"]["t"]["description"]
     assert "(m/s)" in components["RobotModelBody"]["properties"]["v_floor_mps"]["description"]
+
+
+def test_requests_are_counted_once_past_their_key_and_their_id():
+    """Request counting is declared once for the routes (a dependency after authorisation):
+    a view refused for its key, or a read of a malformed id, is not counted."""
+    c = client(Settings(policy="csgh", api_key="s3cret"))
+    body = {"request_id": "r", "instance": instance_json()}
+    assert c.put("/v1/warehouses/w1", json=body, headers={"x-api-key": "s3cret"}).status_code == 200
+    assert c.get("/v1/warehouses/w1/view?key=wrong").status_code == 401
+    assert c.get("/v1/warehouses/w1/view?key=s3cret").status_code == 200
+    assert c.get("/v1/warehouses/w1").status_code == 200
+    assert c.get("/v1/warehouses/bad id!").status_code == 422
+    text = c.get("/metrics").text
+    for operation, n in (("register", 1), ("view", 1), ("summary", 1)):
+        assert f'olsf_requests_total{{operation="{operation}",transport="rest"}} {n}.0' in text, operation
