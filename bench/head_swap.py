@@ -17,13 +17,14 @@ import sys
 
 from olsf.features.actions import drive
 from olsf.features.order import K_DEFAULT
-from olsf.policies.csgh import CSGHHold, CSGHRobot, CSGHTote, csgh
+from olsf.policies.compose import compose, csgh
 from olsf.policies.csgh_params import TUNED
 from olsf.policies.learned.bq import bq
 from olsf.policies.learned.rows import OrderRows
 from olsf.policies.pipeline import Epoch, EpochPipeline
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
+from olsf.stages.spec import STAGE_NAMES
 
 #: column -> the stages decided by learned heads
 VARIANTS: dict[str, tuple[str, ...]] = {
@@ -32,7 +33,7 @@ VARIANTS: dict[str, tuple[str, ...]] = {
     "tote head": ("tote",),
     "hold head": ("hold",),
     "robot head": ("robot",),
-    "bq": ("order", "tote", "hold", "robot"),
+    "bq": STAGE_NAMES,
 }
 
 
@@ -50,14 +51,7 @@ class FewestNewOrder:
 
 
 def fewest_new_rule() -> EpochPipeline:
-    return EpochPipeline(
-        "fewest-new",
-        order=FewestNewOrder(),
-        tote=CSGHTote(TUNED),
-        hold=CSGHHold(TUNED),
-        robot=CSGHRobot(TUNED),
-        params=TUNED,
-    )
+    return compose("fewest-new", params=TUNED, choosers={"order": FewestNewOrder()})
 
 
 def policy(stages: tuple[str, ...]):

@@ -9,6 +9,8 @@ problem. The learned heads' method (``bq``) runs on the same input, one layer up
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from olsf.simulator.domain import Instance
 from olsf.stages import order_stage, robot_stage, tote_stage
 from olsf.stages.problems import (
@@ -20,10 +22,12 @@ from olsf.stages.problems import (
     robot_stage_input,
     tote_stage_input,
 )
+from olsf.stages.spec import RENAMED_METHODS, SOLVE_METHODS, static_stage
 
-STAGES = ("order", "tote", "robot")
-METHODS = ("exact", "r3", "g3", "csgh")
-MODULES = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
+METHODS = SOLVE_METHODS
+#: each static stage's solvers (``olsf.stages.spec.STATIC_STAGE_NAMES``): ``solve_exact``,
+#: ``METHODS`` (its stage rules by name) and ``solve_csgh``
+SOLVERS = {"order": order_stage, "tote": tote_stage, "robot": robot_stage}
 
 
 def stage_input(instance: Instance, stage: str) -> OrderStageInput | ToteStageInput | RobotStageInput:
@@ -37,19 +41,18 @@ def stage_input(instance: Instance, stage: str) -> OrderStageInput | ToteStageIn
 
 
 def run_method(stage: str, method: str, inp, time_limit_s: float = 10.0) -> SolveResult:
-    module = MODULES[stage]
+    """``method`` (``exact``, a stage rule, or the stage module's own key for it: ``r3``) on ``inp``."""
+    module = SOLVERS[static_stage(stage).name]
     if method == "exact":
         return module.solve_exact(inp, time_limit_s)
-    return module.METHODS[method](inp)
-
-
-def check_stage(stage: str) -> None:
-    if stage not in STAGES:
-        raise ValueError(f"unknown stage {stage!r}; known: {', '.join(STAGES)}")
+    return module.METHODS[method.removesuffix("-rule")](inp)
 
 
 def solve(instance: Instance, stage: str, method: str = "exact", time_limit_s: float = 10.0) -> SolveResult:
-    check_stage(stage)
+    """``method`` of :data:`METHODS` (a deprecated spelling, ``r3``, as its new name) on
+    ``stage`` of ``instance``; the result names the method as :data:`METHODS` does."""
+    static_stage(stage)  # raises for a stage without a static problem
+    method = RENAMED_METHODS.get(method, method)
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
-    return run_method(stage, method, stage_input(instance, stage), time_limit_s)
+    return replace(run_method(stage, method, stage_input(instance, stage), time_limit_s), method=method)

@@ -8,7 +8,7 @@ the head answers is fixed, whatever the machine's load."""
 import pytest
 
 from olsf.policies.learned import bq as bq_module
-from olsf.policies.learned import onnx_head
+from olsf.policies.learned import head_choosers, onnx_head
 from olsf.policies.registry import make_policy
 from olsf.simulator import transitions
 from olsf.simulator.feasibility import check
@@ -44,9 +44,9 @@ def first_state():
 def _opened(instance, state, name, deadline=None, clock=None, monkeypatch=None):
     policy = make_policy(name, system=instance.system)
     policy.reset(instance, instance.seed)
-    if clock is not None:  # the heads' clock, and the model runs' (they check the deadline too)
-        monkeypatch.setattr(bq_module, "time", clock)
-        monkeypatch.setattr(onnx_head, "time", clock)
+    if clock is not None:  # the order head's clock, the heads', and the model runs' (they check the deadline too)
+        for module in (head_choosers, bq_module, onnx_head):
+            monkeypatch.setattr(module, "time", clock)
     decision = policy.decide(state, None if clock is None else clock.now + deadline)
     check(state, decision)
     return decision, policy.last_timing
@@ -74,7 +74,7 @@ def test_past_its_share_the_rule_opens_the_rest(first_state, monkeypatch):
 def test_with_no_share_left_the_order_stage_is_c_sghs(first_state, monkeypatch):
     """The share spent before the first question: every slot is the rule's, as C-SGH opens it."""
     instance, state = first_state
-    monkeypatch.setattr(bq_module, "ORDER_SHARE", 0.0)
+    monkeypatch.setattr(head_choosers, "ORDER_SHARE", 0.0)
     cut, timing = _opened(instance, state, "bq-order", deadline=1e6, clock=FakeClock(), monkeypatch=monkeypatch)
     csgh, _ = _opened(instance, state, "csgh")
     assert "order_rule" in timing

@@ -301,9 +301,9 @@ def test_a_first_decision_the_state_moved_past_is_dropped_and_its_memory_put_bac
 def test_an_order_head_past_its_share_is_completed_by_the_rule_and_says_so(monkeypatch):
     """The order head out of its share of the budget: C-SGH's rule opens the slots left, the
     decision is the primary's (no fallback), and its order part says both."""
-    from olsf.policies.learned import bq as bq_module
+    from olsf.policies.learned import head_choosers
 
-    monkeypatch.setattr(bq_module, "ORDER_SHARE", 0.0)
+    monkeypatch.setattr(head_choosers, "ORDER_SHARE", 0.0)
     service = _bq_service(deadline_ms=30_000)
     _register_direct(service, name="L-1", closed=False, orders=False)  # the orders come as events
     at_start = [o for o in instance_json(name="L-1")["orders"] if o["arrival_s"] == 0.0]
