@@ -38,12 +38,8 @@ class LiveState(WarehouseState):
         for order in instance.orders:  # registered orders have arrived
             for line in order.lines:
                 stock[line.sku] -= line.qty
-            transitions.arrive(self, order.id)
+            transitions.arrive(self, order)
         self.uncommitted = stock  # SKU -> units that no known order claims yet
-
-    @property
-    def all_arrived(self) -> bool:
-        return self.order_book_closed
 
 
 # ------------------------------------------------------------------ events
@@ -129,8 +125,7 @@ def _arrive(state: LiveState, order: Order, field: str) -> None:
             )
     for line in order.lines:
         state.uncommitted[line.sku] -= line.qty
-    state.orders[order.id] = OrderState(order)
-    transitions.arrive(state, order.id)
+    transitions.arrive(state, order)
 
 
 def _load(state: LiveState, event, field: str) -> None:

@@ -152,24 +152,19 @@ def connect(url: str, api_key: str | None = None, timeout_s: float = 30.0):
 
 class WmsOutbox:
     """The simulator as a WMS: the instance registered without its orders (they arrive as
-    events), the events since the last call as JSON, the order book closed after the last
-    order arrived."""
+    events, the order book closed after the last: the simulator says when), the events
+    since the last call as JSON."""
 
     def __init__(self, instance: Instance):
-        self.expected, self.arrived = len(instance.orders), 0
         self.events: list[dict[str, Any]] = []
         self.instance = instance
 
     def registration(self, request_id: str) -> dict[str, Any]:
         bare = instance_io.to_json(dataclasses.replace(self.instance, orders=()))
-        return {"request_id": request_id, "instance": bare, "order_book_closed": self.expected == 0}
+        return {"request_id": request_id, "instance": bare, "order_book_closed": False}
 
     def observe(self, event: ev.WmsEvent) -> None:
         self.events.append(codec.event_to_json(event))
-        if isinstance(event, ev.OrderArrived):
-            self.arrived += 1
-            if self.arrived == self.expected:
-                self.events.append(codec.event_to_json(ev.OrderBookClosed(event.t)))
 
     def take(self) -> list[dict[str, Any]]:
         """The events since the last take."""

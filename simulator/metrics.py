@@ -31,8 +31,8 @@ def lb_z(instance: Instance) -> int:
     return 2 * total
 
 
-def summarize(state: WarehouseState, recorder: Recorder) -> dict:
-    inst = state.instance
+def summarize(state: WarehouseState, recorder: Recorder, inst: Instance) -> dict:
+    """The episode's figures (``inst``: the whole instance, every order in it)."""
     j = recorder.journeys
     z = j["retrieval"] + j["return"] + j["transfer"]
     lb = lb_z(inst)

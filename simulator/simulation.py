@@ -19,7 +19,7 @@ from olsf.simulator.feasibility import check
 from olsf.simulator.metrics import summarize
 from olsf.simulator.policy_protocol import Policy
 from olsf.simulator.recorder import Recorder
-from olsf.simulator.state import OrderState, RobotState, StationState, ToteState, WarehouseState
+from olsf.simulator.state import RobotState, StationState, ToteState, WarehouseState, known_at_start
 
 
 class Stall(RuntimeError):
@@ -46,7 +46,10 @@ class Simulation:
         self.policy = policy
         self.seed = seed
         self.engine = Engine()
-        self.state = WarehouseState(instance)
+        # the policy's view: no order before its arrival, in the instance or the state
+        self.state = WarehouseState(known_at_start(instance))
+        self._future: dict[str, Order] = {o.id: o for o in instance.orders}  # not yet arrived
+        self.state.order_book_closed = not self._future
         self.recorder = Recorder(trace=trace)
         self.max_epochs = max_epochs
         self._observer = observer
@@ -56,7 +59,9 @@ class Simulation:
         self._layout = instance.layout
         self._stations_model = instance.station_model
         if policy is not None:
-            policy.reset(instance, seed)
+            policy.reset(self.state.instance, seed)
+        if self.state.order_book_closed and observer is not None:  # a shift without orders
+            observer(events.OrderBookClosed(0.0))
         for order in instance.orders:
             self.engine.schedule(order.arrival_s, self._arrive, order.id)
         self._wake()  # robots start idle: let the policy act at t = 0 even before arrivals
@@ -70,7 +75,7 @@ class Simulation:
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=len(self.state.orders), desc=f"{self.instance.name} orders done", unit="order")
+            bar = tqdm(total=len(self.instance.orders), desc=f"{self.instance.name} orders done", unit="order")
         step = 0
         while not self.state.finished:
             if not len(self.engine):
@@ -110,22 +115,27 @@ class Simulation:
         """Nothing is scheduled: without a decision now, the episode would stall."""
         return not len(self.engine) and not self.state.finished
 
+    def orders_to_come(self) -> list[Order]:
+        """The orders not yet arrived, in the instance's order: the simulator's knowledge,
+        not a policy's (a lookahead's what-if futures take their places)."""
+        return list(self._future.values())
+
     def replace_future_orders(self, orders: list[Order]) -> None:
         """What-if futures (a lookahead's resampled demand): each of ``orders`` takes the place
         of the not yet arrived order with its id, contents and arrival time alike."""
         new = {o.id: o for o in orders}
         for oid in new:
-            if oid not in self.state.orders or self.state.orders[oid].status != "future":
+            if oid not in self._future:
                 raise ValueError(f"order {oid!r} is not one still to come")
             if new[oid].arrival_s < self.engine.now:
                 raise ValueError(f"order {oid!r}: arrival {new[oid].arrival_s} is in the past")
-            self.state.orders[oid] = OrderState(new[oid])
+            self._future[oid] = new[oid]
         self.engine.retime(
             lambda callback, args: new[args[0]].arrival_s if callback == self._arrive and args[0] in new else None
         )
 
     def summary(self) -> dict:
-        return summarize(self.state, self.recorder)
+        return summarize(self.state, self.recorder, self.instance)
 
     def write_trace(self, path, *, wall_clock: bool = False) -> None:
         name = self.policy.name if self.policy is not None else "external"
@@ -184,9 +194,12 @@ class Simulation:
     # ------------------------------------------------------------ orders
 
     def _arrive(self, order_id: str) -> None:
-        transitions.arrive(self.state, order_id)
+        transitions.arrive(self.state, self._future.pop(order_id))
+        self.state.order_book_closed = not self._future
         if self._observer is not None:
             self._observer(events.OrderArrived(self.engine.now, self.state.orders[order_id].order))
+            if self.state.order_book_closed:  # the WMS knows its order book is complete
+                self._observer(events.OrderBookClosed(self.engine.now))
         self._wake()
 
     # ------------------------------------------------------------ robots

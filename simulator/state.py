@@ -8,6 +8,7 @@ them mean the same thing by "an order's demand is covered".
 
 from __future__ import annotations
 
+import dataclasses
 from collections import deque
 from functools import cached_property
 from typing import Literal
@@ -100,6 +101,12 @@ class RobotState:
         return not self.plan
 
 
+def known_at_start(instance: Instance) -> Instance:
+    """``instance`` as a policy may know it when a shift starts: without its orders, which
+    come one by one as they arrive."""
+    return dataclasses.replace(instance, orders=())
+
+
 class WarehouseState:
     @cached_property
     def mean_tote_units(self) -> float:
@@ -107,10 +114,15 @@ class WarehouseState:
         return mean_tote_units(self.instance)
 
     def __init__(self, instance: Instance):
+        """``instance``: what a policy knows from the start (the layout, the stock, the robots;
+        the simulator hands it :func:`known_at_start`). An order is in ``orders`` from its
+        arrival on (:func:`~olsf.simulator.transitions.arrive`), never before: a policy given
+        the state cannot read an order still to come (tests/test_lookahead.py)."""
         self.instance = instance
         self.now = 0.0
         self.totes: dict[str, ToteState] = {t.id: ToteState(t.id, t.sku, t.qty, t.loc) for t in instance.totes}
-        self.orders: dict[str, OrderState] = {o.id: OrderState(o) for o in instance.orders}
+        self.orders: dict[str, OrderState] = {}  # the orders arrived so far
+        self.order_book_closed = False  # no order arrives after those in ``orders``
         self.stations: dict[str, StationState] = {s.id: StationState(s) for s in instance.layout.stations}
         self.robots: dict[str, RobotState] = {r.id: RobotState(r.id, r.point) for r in instance.robots}
         self.pending: dict[str, OrderState] = {}  # arrived, not opened; in arrival order
@@ -136,11 +148,16 @@ class WarehouseState:
     @property
     def all_arrived(self) -> bool:
         """No more orders will come (the shift's order book is complete)."""
-        return self.orders_arrived == len(self.orders)
+        return self.order_book_closed
 
     @property
     def finished(self) -> bool:
-        return self.orders_done == len(self.orders) and self.totes_away == 0 and not self.unassigned
+        return (
+            self.order_book_closed
+            and self.orders_done == len(self.orders)
+            and self.totes_away == 0
+            and not self.unassigned
+        )
 
     def first_pending(self, n: int) -> list[OrderState]:
         """The first ``n`` pending orders, first come first served: ``sorted(pending,

@@ -11,18 +11,19 @@ from __future__ import annotations
 import bisect
 from collections import deque
 
-from olsf.simulator.domain import STORAGE, OrderOpen, Point, RobotPlan, Stop, ToteMove
+from olsf.simulator.domain import STORAGE, Order, OrderOpen, Point, RobotPlan, Stop, ToteMove
 from olsf.simulator.state import OrderState, RobotState, StationState, ToteState, WarehouseState, fcfs_key
 
 # ------------------------------------------------------------------ orders
 
 
-def arrive(state: WarehouseState, order_id: str) -> None:
-    order = state.orders[order_id]
+def arrive(state: WarehouseState, arrived: Order) -> None:
+    """``arrived`` joins the state (it holds no order before its arrival) and waits in line."""
+    order = state.orders[arrived.id] = OrderState(arrived)
     order.status = "pending"
     state.orders_arrived += 1
-    state.pending[order_id] = order
-    state.arrivals.append(order_id)
+    state.pending[arrived.id] = order
+    state.arrivals.append(arrived.id)
     bisect.insort(state.pending_line, fcfs_key(order))
 
 

@@ -89,7 +89,7 @@ def test_a_change_no_transition_counted_is_caught(tiny):
     transitions' back leaves a stale view, which the check reports."""
     state = WarehouseState(tiny)
     for order in tiny.orders:
-        transitions.arrive(state, order.id)
+        transitions.arrive(state, order)
     transitions.open_order(state, OrderOpen("O0", "W0"), 0.0)
     kept, checked = StationViews(check=False), StationViews(check=True)
 
@@ -127,7 +127,7 @@ def test_c_sghs_remembered_tote_choice_is_checked(tiny):
     """The stored tote chosen for a demand is remembered until the SKU's stored totes change
     (``stock_version``); changed behind the transitions' back, the check reports it."""
     state = WarehouseState(tiny)
-    transitions.arrive(state, "O0")
+    transitions.arrive(state, next(o for o in tiny.orders if o.id == "O0"))
     transitions.open_order(state, OrderOpen("O0", "W0"), 0.0)
     kept, checked = CSGHTote(CSGHParams()), CSGHTote(CSGHParams())
     checked.check = True

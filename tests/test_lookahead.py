@@ -1,8 +1,9 @@
 """No policy reads the future: the orders that arrive after a time T change no decision made
-before T, for every registered policy on both systems. A policy that peeks (at the
-instance it is reset with, or at the state's orders not yet arrived) is caught: the guard
-can fail.
+before T, for every registered policy on both systems. A policy given the future by other means is
+caught: the guard can fail.
 
+The view (``simulator.state.known_at_start``, and a state that holds an order from its
+arrival on) gives a policy nothing of the future to read; the guard checks what it decides.
 The future is changed where a peeking policy would notice: every order arriving after T
 asks for other SKUs (the lines of another seed's orders) and comes at another time."""
 
@@ -14,7 +15,7 @@ import dataclasses
 import pytest
 from ortools.sat.python import cp_model
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.policies.registry import REGISTRY, PolicyOptions, make_policy
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.instances import generate
@@ -84,46 +85,55 @@ def _keep_back(decision: Decision, signal: int) -> Decision:
     return dataclasses.replace(decision, open_orders=opened[:i] + opened[i + 1 :])
 
 
-class PeeksAtTheInstance:
-    """C-SGH, keeping back an opening chosen by the units the shift's later orders ask for,
-    read off the instance it is reset with."""
+class GivenTheFuture:
+    """C-SGH, keeping back an opening chosen by the units the shift's later orders ask for:
+    a policy that reads the future outside its view (the instance file, say), as no
+    registered policy can through the instance and state it is handed."""
 
-    name = "peeks-at-the-instance"
+    name = "given-the-future"
 
-    def __init__(self):
+    def __init__(self, instance: Instance):
         self.inner = csgh()
+        self.signal = _units(o for o in instance.orders if o.arrival_s > 0)
 
     def reset(self, instance, seed):
         self.inner.reset(instance, seed)
-        self.signal = _units(o for o in instance.orders if o.arrival_s > 0)
 
     def decide(self, state, deadline=None):
         return _keep_back(self.inner.decide(state, deadline), self.signal)
 
 
-class PeeksAtTheState:
-    """C-SGH, keeping back an opening chosen by the units the orders still to come ask for,
-    read off the state."""
+class ReadsTheState:
+    """C-SGH, keeping back an opening chosen by the units of the orders in the state not yet
+    arrived, as a policy would that read the future off the state: the state holds none."""
 
-    name = "peeks-at-the-state"
+    name = "reads-the-state"
 
-    def __init__(self):
+    def __init__(self, instance: Instance):
         self.inner = csgh()
+        self.views: list[tuple[int, bool]] = []  # per decision: orders in the reset instance, all arrived
 
     def reset(self, instance, seed):
         self.inner.reset(instance, seed)
+        self.in_instance = len(instance.orders)
 
     def decide(self, state, deadline=None):
-        future = [o.order for o in state.orders.values() if o.status == "future"]
+        future = [o.order for o in state.orders.values() if o.order.arrival_s > state.now]
+        self.views.append((self.in_instance, not future))
         return _keep_back(self.inner.decide(state, deadline), _units(future))
 
 
 def _guarded(policy_factory, system: str) -> tuple[list, list]:
+    """The decisions before T on an L-1 shift and on the same shift with another future;
+    ``policy_factory(instance)`` builds the policy for each."""
     instance = generate("L-1", system, 0)
     t_cut = _cut(instance)
     changed = _other_future(instance, t_cut)
     assert changed.orders != instance.orders
-    return decisions_before(policy_factory(), instance, t_cut), decisions_before(policy_factory(), changed, t_cut)
+    return (
+        decisions_before(policy_factory(instance), instance, t_cut),
+        decisions_before(policy_factory(changed), changed, t_cut),
+    )
 
 
 def _solve_on_deterministic_time(model, time_limit_s, started, *, workers=1, seed=0, core=False):
@@ -145,13 +155,28 @@ def test_no_registered_policy_reads_the_future(name, system, monkeypatch):
     if name == "cpsat-rh":
         monkeypatch.setattr(cpsat, "solve", _solve_on_deterministic_time)
         options = PolicyOptions(time_limit_s=60.0)
-    before, after = _guarded(lambda: make_policy(name, options, system=system), system)
+    before, after = _guarded(lambda _: make_policy(name, options, system=system), system)
     assert len(before) > 5  # decisions were made before T
     assert before == after
 
 
-@pytest.mark.parametrize("leaky", [PeeksAtTheInstance, PeeksAtTheState])
-def test_a_policy_that_peeks_is_caught(leaky):
+def test_a_policy_given_the_future_is_caught():
     for system in ("hai", "exotec"):
-        before, after = _guarded(leaky, system)
+        before, after = _guarded(GivenTheFuture, system)
         assert before != after, system
+
+
+def test_the_policy_view_holds_no_order_still_to_come():
+    """The simulator hands a policy the instance without its orders and a state that holds
+    an order from its arrival on: a policy reading the state for the future finds none,
+    and decides as the guard wants."""
+    made: list[ReadsTheState] = []
+
+    def reads_the_state(instance):
+        made.append(ReadsTheState(instance))
+        return made[-1]
+
+    before, after = _guarded(reads_the_state, "hai")
+    assert before == after and len(before) > 5
+    views = [v for policy in made for v in policy.views]
+    assert views and all(v == (0, True) for v in views)

@@ -37,7 +37,7 @@ def first_state():
     state = WarehouseState(instance)
     for order in instance.orders:
         if order.arrival_s == 0.0:
-            transitions.arrive(state, order.id)
+            transitions.arrive(state, order)
     return instance, state
 
 

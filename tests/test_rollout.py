@@ -23,12 +23,12 @@ def test_resampled_futures_come_from_arrived_orders_only():
     while sim.state.orders_arrived < 12:
         assert sim.next_epoch()
         sim.submit(policy.decide(sim.state))
-    arrived = {o.id: o.order.lines for o in sim.state.orders.values() if o.status != "future"}
-    future = [o.id for o in sim.state.orders.values() if o.status == "future"]
-    assert future
+    arrived = {o.id: o.order.lines for o in sim.state.orders.values()}
+    future = [o.id for o in sim.orders_to_come()]
+    assert future and not set(future) & set(arrived)
     resample_future(sim, np.random.default_rng(0))
-    for oid in future:
-        order = sim.state.orders[oid].order
+    assert [o.id for o in sim.orders_to_come()] == future
+    for order in sim.orders_to_come():
         assert order.lines in arrived.values()  # the lines of an order that has arrived
         assert order.arrival_s >= sim.state.now
     # the arrival events moved with them: the copy runs to the end on its new future
@@ -51,9 +51,9 @@ def test_only_orders_still_to_come_can_be_replaced():
     sim = Simulation(instance, None, seed=0)
     while sim.state.orders_arrived < 5:
         assert sim.next_epoch()
-    arrived = next(o.order for o in sim.state.orders.values() if o.status != "future")
+    arrived = next(o.order for o in sim.state.orders.values())
     with pytest.raises(ValueError, match="not one still to come"):
         sim.replace_future_orders([arrived])
-    future = next(o.order for o in sim.state.orders.values() if o.status == "future")
+    future = sim.orders_to_come()[0]
     with pytest.raises(ValueError, match="in the past"):
         sim.replace_future_orders([dataclasses.replace(future, arrival_s=-1.0)])

@@ -88,8 +88,10 @@ def pad(obs, n_features: int, n_rows: int) -> dict[str, np.ndarray]:
     return {"observation": rows.reshape(-1), "action_mask": mask}
 
 
-def global_state(state: WarehouseState, max_stations: int, max_robots: int) -> np.ndarray:
-    """The critic's view (module docstring): global figures, then stations and robots by id, padded."""
+def global_state(state: WarehouseState, orders_total: int, max_stations: int, max_robots: int) -> np.ndarray:
+    """The critic's view (module docstring): global figures, then stations and robots by id,
+    padded. ``orders_total``: the shift's orders, arrived or not (a critic trains centrally
+    and may know how many are to come; no actor, and no policy, sees it)."""
     pending = list(state.pending.values())
     skus = {sku for o in pending for sku in o.remaining}
     stations = sorted(state.stations.values(), key=lambda s: s.id)
@@ -97,7 +99,7 @@ def global_state(state: WarehouseState, max_stations: int, max_robots: int) -> n
     head = [
         state.now / 3600.0,
         float(state.all_arrived),
-        len(state.orders) - state.orders_arrived,
+        orders_total - state.orders_arrived,
         len(pending),
         sum(len(o.remaining) for o in pending),
         sum(sum(o.remaining.values()) for o in pending),
@@ -282,7 +284,9 @@ class WarehouseEnv(AECEnv):
         asked = np.zeros(len(AGENTS), np.float32)
         if self.ask is not None:
             asked[AGENTS.index(self.ask.stage)] = 1.0
-        return np.concatenate([global_state(self.sim.state, self.max_stations, self.max_robots), asked])
+        return np.concatenate(
+            [global_state(self.sim.state, len(self.sim.instance.orders), self.max_stations, self.max_robots), asked]
+        )
 
     @property
     def z(self) -> int:

@@ -83,8 +83,9 @@ def variant(name: str, params: CSGHParams) -> EpochPipeline:
 def resample_future(sim: Simulation, rng: np.random.Generator) -> None:
     """Give every order still to come new lines (from an arrived order) and a new arrival time."""
     state = sim.state
-    arrived = [o.order for o in state.orders.values() if o.status != "future"]
-    future = [o.id for o in state.orders.values() if o.status == "future"]
+    in_instance = {o.id: i for i, o in enumerate(sim.instance.orders)}  # (the order they were drawn from)
+    arrived = sorted((o.order for o in state.orders.values()), key=lambda o: in_instance[o.id])
+    future = [o.id for o in sim.orders_to_come()]
     if not future or not arrived:
         return
     now = state.now
