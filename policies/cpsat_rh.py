@@ -165,7 +165,7 @@ class CpSatRollingPolicy:
         if len(tasks) == 1 and len(robots) == 1:
             result = robot_stage.solve_csgh(inp)
         else:
-            result = robot_stage.solve_exact(inp, self.time_limit_s)
+            result = robot_stage.solve_circuit(inp, self.time_limit_s)  # the model its golden trace was recorded with
         for rid, route in result.solution.items():
             if route:
                 stops = [

@@ -1,9 +1,13 @@
 """Robot stage: assign and sequence tote tasks under the capacity limit, least makespan.
 
-``exact`` is a CP-SAT pickup-and-delivery model: one circuit per robot over its start and
-the task nodes (a node a robot skips carries a self-loop), times and loads propagated
-along the chosen arcs, every drop-off after its pickup, never more than ``capacity`` on
-board (docs/stages.md). The best heuristic schedule seeds it as a hint, so a time-limited run
+``exact`` (:func:`solve_exact`) is :mod:`olsf.stages.robot_exact`: CP-SAT models in which
+a robot's finishing time is linear in the decisions (a flow of whole tasks over the
+stations with capacity 1, one circuit per robot above), with an assignment bound.
+:func:`solve_circuit` is the first model, kept for ``cpsat-rh``, whose recorded traces it
+made, and for the stage table's comparison: one circuit per robot over its start and the
+task nodes (a node a robot skips carries a self-loop), times and loads propagated along
+the chosen arcs, every drop-off after its pickup, never more than ``capacity`` on board
+(docs/stages.md). The best heuristic schedule seeds both as a hint, so a time-limited run
 is never worse than the heuristics; the status says whether the optimum was proven.
 
 Heuristics, list scheduling in the spirit of each policy: the robot free earliest takes a
@@ -22,7 +26,7 @@ import numpy as np
 from ortools.sat.python import cp_model
 from scipy.optimize import linear_sum_assignment
 
-from olsf.stages import cpsat
+from olsf.stages import cpsat, robot_exact
 from olsf.stages.problems import RobotStageInput, SolveResult, evaluate_robot
 
 Route = list[tuple[str, int]]  # ("P" | "D", task index)
@@ -167,6 +171,19 @@ METHODS = {"r3": solve_r3, "g3": solve_g3, "csgh": solve_csgh}
 
 
 def solve_exact(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: int = 1) -> SolveResult:
+    """The stage's exact method: :func:`olsf.stages.robot_exact.solve`, hinted with the best heuristic."""
+    started = time.perf_counter()
+    if not inp.robots:
+        return SolveResult("robot", "exact", "INFEASIBLE", None, None, 0.0, reason="no robots to carry the tasks")
+    if not inp.tasks:
+        return SolveResult("robot", "exact", "OPTIMAL", 0.0, 0.0, 0.0, {rid: [] for rid, _ in inp.robots})
+    hint = min((method(inp) for method in METHODS.values()), key=lambda r: r.objective)
+    return robot_exact.solve(inp, time_limit_s, hint, lower_bound(inp), started=started, workers=workers)
+
+
+def solve_circuit(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: int = 1) -> SolveResult:
+    """The first exact model (one circuit per robot, times tied to the makespan by enforced
+    inequalities): ``cpsat-rh`` plans with it, and the stage table compares against it."""
     started = time.perf_counter()
     if not inp.robots:
         return SolveResult("robot", "exact", "INFEASIBLE", None, None, 0.0, reason="no robots to carry the tasks")
