@@ -28,7 +28,10 @@ and :func:`assignment_bound`, every stop given its own predecessor (a robot's st
 another stop, each used at most once) at least cost, split over the robots, computed
 before the search by the Hungarian method. Times are integers in the coarsest unit in
 which every cost is exact (:func:`time_unit`), so an ``OPTIMAL`` is the optimum of the
-stage's own makespan, not of a rounding of it.
+stage's own makespan, not of a rounding of it; and they count grains, the greatest common
+divisor of all costs (0.3 s on some exotec inputs, 1/30 s on hai ones): every makespan is
+a whole number of grains, so every bound rounds up to the next one. That rounding is what
+closes many of the last gaps, where the LP bound is within a grain of the schedule.
 
 CP-SAT runs on one worker with a fixed seed (``cpsat.solve``). The caller passes the best
 heuristic schedule: the hint, the horizon, and what stands if the search finds nothing better.
@@ -64,13 +67,25 @@ def time_unit(costs_s: list[float]) -> int:
     return UNITS_PER_S[0]
 
 
+def _integer_costs(cost_s: dict) -> tuple[dict, int, int]:
+    """The costs as integers of one grain: ``(costs, units per second, units per grain)``.
+
+    The grain is the greatest common divisor of the costs in :func:`time_unit`; every
+    finishing time is a whole number of grains, so a bound rounds up to the next grain."""
+    units = time_unit(list(cost_s.values()))
+    exact = {key: round(c * units) for key, c in cost_s.items()}
+    grain = math.gcd(*exact.values()) or 1
+    return {key: c // grain for key, c in exact.items()}, units, grain
+
+
 @dataclass(slots=True)
 class _Built:
     """A model ready to solve and how to read a schedule back from its solution."""
 
     model: cp_model.CpModel
     makespan: cp_model.IntVar
-    units: int
+    units: int  # per second
+    grain: int  # units per grain, the model's own time step
     read: Callable[[cp_model.CpSolver], dict[str, Route]]
 
 
@@ -90,18 +105,18 @@ def solve(
     ``solve_model`` runs the model (default :func:`olsf.stages.cpsat.solve`, looked up at call time)."""
     started = time.perf_counter() if started is None else started
     built = _single_model(inp, hint) if inp.capacity == 1 else _circuit_model(inp, hint)
-    units, m = built.units, built.model
-    known = max(simple_bound, assignment_bound(inp, units) / units)
-    m.Add(built.makespan >= math.ceil(known * units - 1e-6))
+    m, per_s = built.model, built.units / built.grain
+    known = max(math.ceil(simple_bound * per_s - 1e-6), -(-assignment_bound(inp, built.units) // built.grain))
+    m.Add(built.makespan >= known)
     m.Minimize(built.makespan)
     solver, status = (solve_model or cpsat.solve)(m, time_limit_s, started, workers=workers)
     elapsed = time.perf_counter() - started
     if status == "INFEASIBLE":  # cannot happen with a valid hint; kept so a model bug shows
         return SolveResult("robot", "exact", status, None, None, elapsed, reason="the model has no schedule")
     try:
-        bound = max(solver.BestObjectiveBound() / units, known)
+        bound = max(solver.BestObjectiveBound(), known) / per_s
     except RuntimeError:  # the solver never ran (the model took the budget)
-        bound = known
+        bound = known / per_s
     reason = ""
     if status in ("OPTIMAL", "FEASIBLE"):
         routes = built.read(solver)
@@ -132,9 +147,8 @@ def _single_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
         for k in range(n)
         for loc in range(s_count + 1)
     }
-    units = time_unit(list(cost_s.values()))
-    cost = {key: round(c * units) for key, c in cost_s.items()}
-    horizon = math.ceil(hint.objective * units) + 1
+    cost, units, grain = _integer_costs(cost_s)
+    horizon = math.ceil(hint.objective * units / grain) + 1
 
     m = cp_model.CpModel()
     makespan = m.NewIntVar(0, horizon, "makespan")
@@ -204,7 +218,7 @@ def _single_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
             for rid, _ in inp.robots
         }
 
-    return _Built(m, makespan, units, read)
+    return _Built(m, makespan, units, grain, read)
 
 
 def _whole_task_s(inp: RobotStageInput, here: Point, k: int) -> float:
@@ -270,9 +284,8 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
     n = 2 * len(inp.tasks)
     pairs = [(i, j) for i in range(n + 1) for j in range(n + 1) if _arc_possible(i, j)]
     cost_s = {(rid, i, j): _arc_s(inp, i, j, start) for rid, start in inp.robots for i, j in pairs}
-    units = time_unit(list(cost_s.values()))
-    cost = {key: round(c * units) for key, c in cost_s.items()}
-    horizon = math.ceil(hint.objective * units) + 1
+    cost, units, grain = _integer_costs(cost_s)
+    horizon = math.ceil(hint.objective * units / grain) + 1
 
     m = cp_model.CpModel()
     makespan = m.NewIntVar(0, horizon, "makespan")
@@ -314,7 +327,7 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
                 m.Add(t[j] >= t[i] + cost[rid, i, j]).OnlyEnforceIf(lit)
                 m.Add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).OnlyEnforceIf(lit)
     for k, task in enumerate(inp.tasks):
-        ride = round((inp.travel_s(task.pickup, task.dropoff) + task.dropoff_s) * units)
+        ride = round((inp.travel_s(task.pickup, task.dropoff) + task.dropoff_s) * units) // grain
         m.Add(t[2 + 2 * k] >= t[1 + 2 * k] + min(ride, horizon))
 
     for rid, arcs in arcs_of.items():
@@ -340,7 +353,7 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
             routes[rid] = route
         return routes
 
-    return _Built(m, makespan, units, read)
+    return _Built(m, makespan, units, grain, read)
 
 
 # ------------------------------------------------------------------ shared
@@ -395,3 +408,78 @@ def assignment_matrix(inp: RobotStageInput, units: int) -> np.ndarray:
             elif not whole and _arc_possible(1 + i, 1 + j):
                 c[m_count + i, j] = round(_arc_s(inp, 1 + i, 1 + j, inp.robots[0][1]) * units)
     return c
+
+
+# ------------------------------------------------------------------ a hint for the search
+
+
+def insertion_schedule(inp: RobotStageInput) -> dict[str, Route]:
+    """A balanced schedule to seed the search: the longest tasks first, each put where the
+    makespan grows least (every pickup and drop-off position of every robot tried, under
+    the capacity), then tasks moved off the robot that finishes last while that shortens
+    it. The list heuristics fill a robot before the next; this one spreads the work."""
+    starts = dict(inp.robots)
+    routes: dict[str, Route] = {rid: [] for rid, _ in inp.robots}
+    span = {rid: 0.0 for rid, _ in inp.robots}
+    order = sorted(range(len(inp.tasks)), key=lambda k: (-_whole_task_s(inp, inp.tasks[k].pickup, k), k))
+    for k in order:
+        best = None
+        for rid, _ in inp.robots:
+            placed = _cheapest_insertion(inp, starts[rid], routes[rid], k)
+            if placed is None:
+                continue
+            seconds, route = placed
+            key = (max([seconds] + [span[r] for r in span if r != rid]), seconds, rid)
+            if best is None or key < best[0]:
+                best = (key, rid, route, seconds)
+        _, rid, route, seconds = best
+        routes[rid], span[rid] = route, seconds
+    for _ in range(4 * len(inp.tasks)):  # move tasks off the last robot while it helps
+        last = max(span, key=lambda r: (span[r], r))
+        moved = False
+        for k in sorted({k for _, k in routes[last]}):
+            rest = [stop for stop in routes[last] if stop[1] != k]
+            rest_s = _route_s(inp, starts[last], rest)
+            for rid, _ in inp.robots:
+                if rid == last:
+                    continue
+                placed = _cheapest_insertion(inp, starts[rid], routes[rid], k)
+                if placed is not None and max(placed[0], rest_s) < span[last] - 1e-9:
+                    routes[rid], span[rid] = placed[1], placed[0]
+                    routes[last], span[last] = rest, rest_s
+                    moved = True
+                    break
+            if moved:
+                break
+        if not moved:
+            break
+    return routes
+
+
+def _route_s(inp: RobotStageInput, start: Point, route: Route) -> float:
+    here, t = start, 0.0
+    for action, k in route:
+        task = inp.tasks[k]
+        point, handling = (task.pickup, task.pickup_s) if action == "P" else (task.dropoff, task.dropoff_s)
+        t += inp.travel_s(here, point) + handling
+        here = point
+    return t
+
+
+def _cheapest_insertion(inp: RobotStageInput, start: Point, route: Route, k: int) -> tuple[float, Route] | None:
+    """The shortest route with task ``k``'s pickup and drop-off inserted, within capacity."""
+    best: tuple[float, Route] | None = None
+    loads = [0]
+    for action, _ in route:
+        loads.append(loads[-1] + (1 if action == "P" else -1))
+    for i in range(len(route) + 1):
+        if loads[i] + 1 > inp.capacity:
+            continue
+        for j in range(i, len(route) + 1):
+            if j > i and loads[j] + 1 > inp.capacity:
+                break  # the tote would be on board past a point already full
+            candidate = route[:i] + [("P", k)] + route[i:j] + [("D", k)] + route[j:]
+            seconds = _route_s(inp, start, candidate)
+            if best is None or seconds < best[0] - 1e-9:
+                best = (seconds, candidate)
+    return best

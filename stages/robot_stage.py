@@ -171,13 +171,16 @@ METHODS = {"r3": solve_r3, "g3": solve_g3, "csgh": solve_csgh}
 
 
 def solve_exact(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: int = 1) -> SolveResult:
-    """The stage's exact method: :func:`olsf.stages.robot_exact.solve`, hinted with the best heuristic."""
+    """The stage's exact method: :func:`olsf.stages.robot_exact.solve`, hinted with the best of
+    the heuristics and :func:`olsf.stages.robot_exact.insertion_schedule`."""
     started = time.perf_counter()
     if not inp.robots:
         return SolveResult("robot", "exact", "INFEASIBLE", None, None, 0.0, reason="no robots to carry the tasks")
     if not inp.tasks:
         return SolveResult("robot", "exact", "OPTIMAL", 0.0, 0.0, 0.0, {rid: [] for rid, _ in inp.robots})
-    hint = min((method(inp) for method in METHODS.values()), key=lambda r: r.objective)
+    routes = robot_exact.insertion_schedule(inp)
+    spread = SolveResult("robot", "insertion", "HEURISTIC", evaluate_robot(inp, routes), None, 0.0, routes)
+    hint = min([method(inp) for method in METHODS.values()] + [spread], key=lambda r: r.objective)
     return robot_exact.solve(inp, time_limit_s, hint, lower_bound(inp), started=started, workers=workers)
 
 
