@@ -298,14 +298,17 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
             visit[rid, i] = m.NewBoolVar(f"v{rid}_{i}")
             arcs.append((i, i, visit[rid, i].Not()))
         useful = [(i, j) for i, j in pairs if cost[rid, i, j] <= horizon]
-        lits = {(i, j): m.NewBoolVar(f"a{rid}_{i}_{j}") for i, j in useful}
+        lits = {(i, j): m.new_bool_var(f"a{rid}_{i}_{j}") for i, j in useful}
         arcs += [(i, j, lit) for (i, j), lit in lits.items()]
         m.AddCircuit(arcs)
         arcs_of[rid] = arcs
         finish[rid] = cp_model.LinearExpr.WeightedSum(list(lits.values()), [cost[rid, i, j] for i, j in lits])
         m.Add(makespan >= finish[rid])
-        cheapest = [min(cost[rid, i, j] for i, jj in useful if jj == j) for j in range(1, n + 1)]
-        m.Add(makespan >= cp_model.LinearExpr.WeightedSum([visit[rid, j] for j in range(1, n + 1)], cheapest))
+        cheapest = dict.fromkeys(range(1, n + 1), horizon)
+        for i, j in useful:
+            if j:
+                cheapest[j] = min(cheapest[j], cost[rid, i, j])
+        m.Add(makespan >= cp_model.LinearExpr.WeightedSum([visit[rid, j] for j in cheapest], list(cheapest.values())))
         for k in range(len(inp.tasks)):
             m.Add(visit[rid, 1 + 2 * k] == visit[rid, 2 + 2 * k])
     for i in range(1, n + 1):
@@ -321,11 +324,24 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
             m.Add(load[i] >= 1)
         else:
             m.Add(load[i] <= inp.capacity - 1)
+    # Between two stops an arc costs the same on every robot: one literal for "some robot
+    # takes it" carries the time and the load (a stop is entered once), not one per robot.
+    taken: dict[tuple[int, int], list[cp_model.IntVar]] = {}
     for rid, arcs in arcs_of.items():
         for i, j, lit in arcs:
             if i != j and j != 0:
-                m.Add(t[j] >= t[i] + cost[rid, i, j]).OnlyEnforceIf(lit)
-                m.Add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).OnlyEnforceIf(lit)
+                if i == 0:
+                    m.add(t[j] >= cost[rid, i, j]).only_enforce_if(lit)
+                    m.add(load[j] == 1).only_enforce_if(lit)
+                else:
+                    taken.setdefault((i, j), []).append(lit)
+    for (i, j), lits in taken.items():
+        some = lits[0] if len(lits) == 1 else m.new_bool_var(f"some{i}_{j}")
+        if len(lits) > 1:
+            m.add(some == sum(lits))
+        step = cost[inp.robots[0][0], i, j]
+        m.add(t[j] >= t[i] + step).only_enforce_if(some)
+        m.add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).only_enforce_if(some)
     for k, task in enumerate(inp.tasks):
         ride = round((inp.travel_s(task.pickup, task.dropoff) + task.dropoff_s) * units) // grain
         m.Add(t[2 + 2 * k] >= t[1 + 2 * k] + min(ride, horizon))
@@ -335,11 +351,11 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
         chosen = set(zip([0] + seq, seq + [0]))
         for i, j, lit in arcs:
             if i != j:
-                m.AddHint(lit, (i, j) in chosen)
+                m.add_hint(lit, (i, j) in chosen)
             elif i == 0:
-                m.AddHint(lit, not seq)
+                m.add_hint(lit, not seq)
         for i in range(1, n + 1):
-            m.AddHint(visit[rid, i], i in seq)
+            m.add_hint(visit[rid, i], i in seq)
 
     def read(solver: cp_model.CpSolver) -> dict[str, Route]:
         routes = {}
