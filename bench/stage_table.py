@@ -24,7 +24,7 @@ from tqdm import tqdm
 
 from olsf.simulator.instances import expand_names, generate
 from olsf.stages import robot_stage
-from olsf.stages.problems import SolveResult
+from olsf.stages.problems import OrderStageInput, RobotStageInput, SolveResult, ToteStageInput
 from olsf.stages.solve import STAGES, run_method, stage_input
 
 HEURISTICS = ("r3", "g3", "csgh")
@@ -61,10 +61,17 @@ def job(args: tuple[str, str, int, dict[str, float], tuple[str, ...], bool]) -> 
     return rows
 
 
-def _solve(stage: str, method: str, inp: object, exact: SolveResult, limit_s: float) -> SolveResult:
+def _solve(
+    stage: str,
+    method: str,
+    inp: OrderStageInput | ToteStageInput | RobotStageInput,
+    exact: SolveResult,
+    limit_s: float,
+) -> SolveResult:
     if method == "exact":
         return exact
     if method == "circuit":
+        assert isinstance(inp, RobotStageInput)
         return robot_stage.solve_circuit(inp, limit_s)
     return run_method(stage, method, inp)
 

@@ -29,7 +29,7 @@ another stop, each used at most once) at least cost, split over the robots, comp
 before the search by the Hungarian method. Times are integers in the coarsest unit in
 which every cost is exact (:func:`time_unit`), so an ``OPTIMAL`` is the optimum of the
 stage's own makespan, not of a rounding of it; and they count grains, the greatest common
-divisor of all costs (0.3 s on some exotec inputs, 1/30 s on hai ones): every makespan is
+divisor of all costs (0.3 s on some exotec inputs, 0.02-0.033 s on hai ones): every makespan is
 a whole number of grains, so every bound rounds up to the next one. That rounding is what
 closes many of the last gaps, where the LP bound is within a grain of the schedule.
 
@@ -43,6 +43,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 from ortools.sat.python import cp_model
@@ -56,6 +57,7 @@ Route = list[tuple[str, int]]  # ("P" | "D", task index)
 Arc = tuple[int, int, cp_model.IntVar]  # (from node, to node, literal)
 SolveModel = Callable[..., tuple[cp_model.CpSolver, str]]
 UNITS_PER_S = (1000, 3000, 6000, 30000, 60000)  # candidate time units; the coarsest exact one is used
+Key = TypeVar("Key")
 NO_ARC = 1 << 40  # cost of an arc the assignment bound may not use
 
 
@@ -67,7 +69,7 @@ def time_unit(costs_s: list[float]) -> int:
     return UNITS_PER_S[0]
 
 
-def _integer_costs(cost_s: dict) -> tuple[dict, int, int]:
+def _integer_costs(cost_s: dict[Key, float]) -> tuple[dict[Key, int], int, int]:
     """The costs as integers of one grain: ``(costs, units per second, units per grain)``.
 
     The grain is the greatest common divisor of the costs in :func:`time_unit`; every
