@@ -21,11 +21,12 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnxruntime")
 
 from olsf.policies.learned import model_store  # noqa: E402
-from olsf.policies.learned.bq import STAGES, bq  # noqa: E402
+from olsf.policies.learned.bq import bq  # noqa: E402
 from olsf.policies.learned.model_store import DEFAULT_STORE  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
 from olsf.simulator.simulation import Simulation, Stall  # noqa: E402
+from olsf.stages.spec import STAGE_NAMES  # noqa: E402
 from olsf.training.imitation.export import head_from_onnx  # noqa: E402
 
 pytestmark = pytest.mark.slow  # every shipped head over the first epochs of a shift
@@ -37,7 +38,7 @@ TOLERANCE = 1e-4
 
 
 def _stages(system: str, channel: str) -> tuple[str, ...]:
-    return tuple(s for s in STAGES if (DEFAULT_STORE / system / s / channel).is_file())
+    return tuple(s for s in STAGE_NAMES if (DEFAULT_STORE / system / s / channel).is_file())
 
 
 @pytest.mark.parametrize("channel", CHANNELS)
