@@ -15,6 +15,7 @@ import time
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import Unavailable
 from olsf.service.fallback import default_factory
+from olsf.service.ownership import ASGIApp, handover
 from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore, RedisStore, Store
@@ -24,7 +25,7 @@ log = logging.getLogger("olsf.service")
 
 def build_store(settings: Settings) -> Store:
     if settings.redis_url:
-        return RedisStore(settings.redis_url, ttl_s=settings.idempotency_ttl_s)
+        return RedisStore(settings.redis_url, ttl_s=settings.idempotency_ttl_s, owner_lease_s=settings.owner_lease_s)
     log.warning("no OLSF_REDIS_URL: warehouses live in this process only and are lost when it stops (not durable)")
     return MemoryStore(ttl_s=settings.idempotency_ttl_s)
 
@@ -101,6 +102,26 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
+#: how long a request forwarded to its warehouse's owner may take before it is served here instead
+#: (a decision may queue behind others for a decision slot: far more than one deadline)
+FORWARD_TIMEOUT_S = 60.0
+
+
+def owned_app(app: ASGIApp, service: DecisionService, settings: Settings) -> tuple[ASGIApp, socket.socket | None]:
+    """The REST app behind the owner proxy (service/ownership.py) and the loopback socket the
+    other processes forward to, its address advertised in this process's owner leases; the
+    app as it is and no socket where the store has no owners (in-process store)."""
+    from olsf.service.ownership import OwnerProxy
+
+    owners = service.store.owners
+    if owners is None:
+        return app, None
+    internal = bind_socket("127.0.0.1", 0)
+    owners.address = f"http://127.0.0.1:{internal.getsockname()[1]}"
+    proxy = OwnerProxy(app, owners, max_body_bytes=settings.max_request_bytes, timeout_s=FORWARD_TIMEOUT_S)
+    return proxy, internal
+
+
 def _child_env(settings: Settings) -> dict[str, str]:
     """The settings as the OLSF_* variables a worker process reads them from."""
     env = dict(os.environ)
@@ -115,11 +136,17 @@ def _child_env(settings: Settings) -> dict[str, str]:
     return env
 
 
+#: a worker killed after running this long is started again; one killed sooner (a crash at
+#: start) stops the service, as a worker that exits with an error does
+RESPAWN_AFTER_S = 10.0
+
+
 def supervise(settings: Settings) -> int:
     """``--workers N``: N service processes over one Redis, sharing the REST socket (the
     kernel hands each connection to one of them); worker ``i`` serves gRPC on
     ``grpc_port + i``. Ends when interrupted (passed on to the workers) or when a worker
-    fails (the others are stopped); returns the exit code."""
+    fails (the others are stopped); a worker killed by a signal once running is started
+    again instead. Returns the exit code."""
     logging.basicConfig(level=settings.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     check_policy(settings)
     store = build_store(settings)
@@ -131,14 +158,16 @@ def supervise(settings: Settings) -> int:
         raise OSError(f"cannot listen for REST on {settings.host}:{settings.port}: {exc.strerror or exc}") from None
     fd = rest_socket.fileno()
     env = _child_env(settings)
-    workers = [
-        subprocess.Popen(
+
+    def start(i: int) -> subprocess.Popen:
+        return subprocess.Popen(
             [sys.executable, "-m", "olsf.cli", "serve", "--worker-index", str(i), "--rest-fd", str(fd)],
             pass_fds=[fd],
             env=env,
         )
-        for i in range(settings.workers)
-    ]
+
+    workers = [start(i) for i in range(settings.workers)]
+    started = [time.monotonic()] * settings.workers
     log.info("%d workers, REST on %s:%d", settings.workers, settings.host, rest_socket.getsockname()[1])
     stopping = threading.Event()
 
@@ -152,9 +181,16 @@ def supervise(settings: Settings) -> int:
     try:
         code = 0
         while any(w.poll() is None for w in workers):
-            failed = [w for w in workers if w.poll() not in (None, 0)]
-            if failed and not stopping.is_set():
-                log.error("a worker exited with %d: stopping the others", failed[0].returncode)
+            for i, w in enumerate(workers):
+                if stopping.is_set() or w.poll() in (None, 0):
+                    continue
+                if w.returncode < 0 and time.monotonic() - started[i] > RESPAWN_AFTER_S:
+                    # killed (kill -9, the OOM killer): its warehouses pass to the others within
+                    # the owner lease (service/ownership.py); a new worker takes its place
+                    log.error("worker %d was killed (signal %d): starting it again", i, -w.returncode)
+                    workers[i], started[i] = start(i), time.monotonic()
+                    continue
+                log.error("a worker exited with %d: stopping the others", w.returncode)
                 code = 1
                 stop(None, None)
             time.sleep(0.2)
@@ -181,6 +217,11 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     # recovery in the background: /healthz answers at once, /readyz once it is done, and a
     # request for a warehouse not yet rebuilt rebuilds that one first
     threading.Thread(target=service.recover, name="olsf-recovery", daemon=True).start()
+    # the owner proxy's socket first: a warehouse claimed from the first request on (gRPC
+    # included) is claimed with the address the other processes forward to
+    app, internal = owned_app(
+        create_app(service, api_key(settings), max_body_bytes=settings.max_request_bytes), service, settings
+    )
     grpc_port = settings.grpc_port + worker if worker and settings.grpc_port else settings.grpc_port
     grpc_server, grpc_port = start_grpc(
         service,
@@ -194,6 +235,8 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
         rest_socket = bind_socket(settings.host, settings.port) if rest_fd is None else socket.socket(fileno=rest_fd)
     except OSError as exc:
         grpc_server.stop(grace=0).wait()
+        if internal is not None:
+            internal.close()
         raise OSError(f"cannot listen for REST on {settings.host}:{settings.port}: {exc.strerror or exc}") from None
     log.info(
         "gRPC on %s:%d, REST on %s:%d, policy %s",
@@ -204,7 +247,7 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
         settings.policy,
     )
     config = uvicorn.Config(
-        create_app(service, api_key(settings), max_body_bytes=settings.max_request_bytes),
+        app,
         host=settings.host,
         port=settings.port,
         log_level=settings.log_level,
@@ -214,9 +257,11 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     # handler it found; make that one a no-op, so that gRPC is stopped too and the exit is clean.
     previous = {sig: signal.signal(sig, lambda signum, frame: None) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        asyncio.run(uvicorn.Server(config).serve(sockets=[rest_socket]))
+        asyncio.run(uvicorn.Server(config).serve(sockets=[rest_socket] + ([internal] if internal else [])))
     finally:
         grpc_server.stop(grace=2).wait()
+        if service.store.owners is not None:  # drained: the other processes take its warehouses at once
+            handover(service, service.store.owners)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     log.info("stopped")

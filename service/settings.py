@@ -53,6 +53,13 @@ class Settings(BaseSettings):
     workers: int = Field(
         1, ge=1, le=64, description="service processes over one Redis, sharing the REST port (docs/service.md)"
     )
+    owner_lease_s: float = Field(
+        5.0,
+        ge=0.2,
+        le=300,
+        description="with --workers: how long a warehouse stays its owner process's after its last heartbeat "
+        "(a killed owner's warehouses are taken over within it; docs/service.md)",
+    )
     snapshot_every: int = Field(
         500,
         ge=0,

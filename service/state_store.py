@@ -27,9 +27,12 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
 from olsf.service.errors import Unavailable
+
+if TYPE_CHECKING:
+    from olsf.service.ownership import OwnerLeases
 
 
 def new_generation() -> str:
@@ -78,6 +81,7 @@ class StoredWarehouse:
 
 class Store(Protocol):
     durable: bool
+    owners: OwnerLeases | None  # which process serves each warehouse (None: this one, always)
 
     def ping(self) -> None: ...
 
@@ -132,6 +136,7 @@ class MemoryStore:
     bounded by age and by their total size (``max_record_bytes``), oldest first."""
 
     durable = False
+    owners = None  # one process owns every warehouse
 
     def __init__(
         self,
@@ -262,6 +267,9 @@ class RedisStore:
     (a list of JSON entries), ``{prefix}wh:{id}:snapshot`` (a hash: generation, length,
     data) and the expiring records, ``{prefix}req:{id}:reg:{request_id}`` for a registration,
     ``{prefix}req:{id}:gen:{len(generation)}:{generation}:{request_id}`` for the calls under it.
+    Beside them the leases: ``{prefix}wh:{id}:lease`` (one request's, against the other
+    processes) and ``{prefix}wh:{id}:owner`` (the process that serves the warehouse,
+    ``service/ownership.py``).
 
     ``durable`` is what Redis says of itself (``INFO persistence``: AOF on), read at every
     ``ping``; without AOF a restart loses the warehouses, and the checked append finds out.
@@ -276,8 +284,11 @@ class RedisStore:
         socket_timeout_s: float = 5.0,
         lease_ms: int = 10_000,
         lease_wait_s: float = 10.0,
+        owner_lease_s: float = 5.0,
     ):
         import redis
+
+        from olsf.service.ownership import OwnerLeases
 
         self._redis_errors = (redis.RedisError, OSError)
         self._r = redis.Redis.from_url(url, socket_timeout=socket_timeout_s, socket_connect_timeout=5)
@@ -296,6 +307,10 @@ class RedisStore:
         self.durable = False
         self.lease_ms = lease_ms  # a process that dies holding a lease holds it this long at most
         self.lease_wait_s = lease_wait_s
+        # which process serves each warehouse (service/ownership.py): taken with the first lease
+        self.owners = OwnerLeases(
+            self._r, prefix=prefix, token=self._token, lease_s=owner_lease_s, errors=self._redis_errors
+        )
 
     def _call(self, fn):
         try:
@@ -367,6 +382,7 @@ class RedisStore:
         return [json.loads(x) for x in raw]
 
     def lease(self, warehouse_id: str) -> object:
+        self._call(lambda: self.owners.claim(warehouse_id))  # the owner's own: no Redis call
         token, key = self._token, self._key(warehouse_id, "lease")
         waited, pause = 0.0, 0.0005
         while not self._call(lambda: self._lease(keys=[key], args=[token, self.lease_ms])):

@@ -1,0 +1,357 @@
+"""Warehouse affinity for ``--workers N``: each warehouse has one owner process.
+
+Several processes over one Redis could each serve any warehouse (the per-request store lease
+and the checked append keep that safe, ``service/state_store.py``), but a process that serves
+a warehouse after another did must first replay the log's tail the other wrote, its policies
+remembering each decision there; a policy that cannot replay (not ``Replayable``) decides
+again to do so. With an owner per warehouse that catch-up is never needed:
+
+- the **owner lease** ``{prefix}wh:{id}:owner`` holds ``"<token> <address>"``: the owner
+  process's token and the loopback address where it takes forwarded requests. It is taken by
+  the first process that serves the warehouse while no live process owns it, and expires
+  ``lease_s`` after its last renewal; a heartbeat thread renews every lease the process owns
+  three times per lease, so an owner alive keeps its warehouses, and one killed (kill -9)
+  loses them within ``lease_s``. It is handed over only then, or on drain (:func:`handover`:
+  a snapshot at the log's end, then the leases deleted, so the next owner starts at once and
+  replays nothing it can restore);
+- the kernel hands a REST connection to any worker, so a request for a warehouse another
+  live process owns is **forwarded** to the owner as it came (:class:`OwnerProxy`, an ASGI
+  middleware outside the app): the owner's answer, status and body, goes back unchanged. A
+  WMS sees one service. When the owner cannot be reached (killed, its lease not expired yet)
+  the request is served here by the safe path (store lease, catch-up, checked append); a
+  forward whose outcome is unknown (the owner took it and did not answer) is settled the same
+  way, since every mutating request carries a request_id: if the owner applied it, the
+  idempotency record answers its first response.
+
+The owner lease is about affinity, never about safety: two processes that both believe they
+own a warehouse (an owner frozen past its lease) still cannot hand out a decision twice,
+because every request also takes the store lease and every append is checked.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import re
+import threading
+import time
+from collections.abc import Awaitable, Callable, MutableMapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import httpx
+    import redis
+
+    from olsf.service.decision_service import DecisionService
+
+log = logging.getLogger("olsf.service")
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+#: a request forwarded by another process carries it (with the owner's token it was sent to),
+#: and is served where it arrives: never forwarded twice
+FORWARDED = "x-olsf-forwarded"
+
+#: take the owner lease if it is free or already ours (renewing it): KEYS owner; ARGV value, ms, token.
+#: Returns the value held after the call.
+CLAIM_SCRIPT = """
+local held = redis.call('GET', KEYS[1])
+if held and string.sub(held, 1, string.len(ARGV[3]) + 1) ~= ARGV[3] .. ' ' then return held end
+redis.call('SET', KEYS[1], ARGV[1], 'PX', tonumber(ARGV[2]))
+return ARGV[1]
+"""
+
+#: renew the leases still ours: KEYS owners; ARGV value, ms. Returns 1 per key renewed, 0 per key lost.
+RENEW_SCRIPT = """
+local out = {}
+for i, key in ipairs(KEYS) do
+  if redis.call('GET', key) == ARGV[1] then
+    redis.call('PEXPIRE', key, tonumber(ARGV[2]))
+    out[i] = 1
+  else
+    out[i] = 0
+  end
+end
+return out
+"""
+
+#: delete the leases still ours: KEYS owners; ARGV value
+RELEASE_SCRIPT = """
+local n = 0
+for _, key in ipairs(KEYS) do
+  if redis.call('GET', key) == ARGV[1] then n = n + redis.call('DEL', key) end
+end
+return n
+"""
+
+
+@dataclass(frozen=True, slots=True)
+class Owner:
+    """Who owns a warehouse: a process's token and where it takes forwarded requests
+    (``None``: it takes none, so requests for it are served where they arrive)."""
+
+    token: str
+    address: str | None
+
+    @staticmethod
+    def parse(value: str) -> Owner:
+        token, _, address = value.partition(" ")
+        return Owner(token, None if address in ("", "-") else address)
+
+
+class OwnerLeases:
+    """This process's owner leases in Redis, renewed by a heartbeat thread while it runs.
+
+    ``address`` is set once the process listens for forwarded requests, before it serves
+    any; until then (and in a process that never listens) it owns warehouses that nobody
+    forwards to. ``claim`` costs no Redis call for a warehouse owned and renewed within the
+    lease."""
+
+    def __init__(
+        self,
+        client: redis.Redis,
+        *,
+        prefix: str,
+        token: str,
+        lease_s: float,
+        errors: tuple[type[BaseException], ...],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._r = client
+        self._p = prefix
+        self.token = token
+        self.lease_s = lease_s
+        self.address: str | None = None
+        self.errors = errors  # what the Redis client raises
+        self._clock = clock
+        self._claim = client.register_script(CLAIM_SCRIPT)
+        self._renew = client.register_script(RENEW_SCRIPT)
+        self._release = client.register_script(RELEASE_SCRIPT)
+        self._owned: dict[str, float] = {}  # warehouse -> when its lease was last set (clock)
+        self._lock = threading.Lock()
+        self._closed = threading.Event()
+        self._heartbeat: threading.Thread | None = None
+
+    def key(self, warehouse_id: str) -> str:
+        return f"{self._p}wh:{warehouse_id}:owner"
+
+    @property
+    def value(self) -> str:
+        return f"{self.token} {self.address or '-'}"
+
+    def mine(self, warehouse_id: str) -> bool:
+        """Owned here and renewed within the lease (a process frozen past it asks Redis again)."""
+        with self._lock:
+            renewed = self._owned.get(warehouse_id)
+        return renewed is not None and self._clock() - renewed < self.lease_s
+
+    def owned(self) -> list[str]:
+        with self._lock:
+            return sorted(self._owned)
+
+    def claim(self, warehouse_id: str) -> Owner:
+        """The warehouse's owner, this process if none is live (the lease is taken then)."""
+        if self.mine(warehouse_id):
+            return Owner(self.token, self.address)
+        if self._closed.is_set():  # draining: takes no warehouse, serves what reaches it
+            return Owner(self.token, None)
+        t = self._clock()
+        held = self._claim(keys=[self.key(warehouse_id)], args=[self.value, int(self.lease_s * 1000), self.token])
+        owner = Owner.parse(held.decode() if isinstance(held, bytes) else held)
+        if owner.token == self.token:
+            with self._lock:
+                self._owned[warehouse_id] = t
+            self._start_heartbeat()
+        return owner
+
+    def _start_heartbeat(self) -> None:
+        with self._lock:
+            if self._heartbeat is not None:
+                return
+            self._heartbeat = threading.Thread(target=self._beat, name="olsf-owner-leases", daemon=True)
+        self._heartbeat.start()
+
+    def _beat(self) -> None:
+        while not self._closed.wait(self.lease_s / 3):
+            try:
+                self.renew()
+            except self.errors as exc:  # Redis away: the leases run out, and the store says so to requests
+                log.warning("owner leases not renewed: %s", exc)
+
+    def renew(self) -> None:
+        """Renew every lease still ours; forget the ones another process took (we were frozen past them)."""
+        ids = self.owned()
+        if not ids:
+            return
+        t = self._clock()
+        kept = self._renew(keys=[self.key(w) for w in ids], args=[self.value, int(self.lease_s * 1000)])
+        with self._lock:
+            for wid, ok in zip(ids, kept, strict=True):
+                if ok:
+                    self._owned[wid] = t
+                else:
+                    self._owned.pop(wid, None)
+                    log.warning("warehouse %s is owned by another process now", wid)
+
+    def release_all(self) -> list[str]:
+        """Drain: delete the leases still ours and take no more; returns the warehouses given up."""
+        self._closed.set()
+        with self._lock:
+            ids, self._owned = sorted(self._owned), {}
+        if ids:
+            try:
+                self._release(keys=[self.key(w) for w in ids], args=[self.value])
+            except self.errors as exc:
+                log.warning("owner leases not released (they expire within %g s): %s", self.lease_s, exc)
+        return ids
+
+    def abandon(self) -> None:
+        """Stop renewing without releasing: what a killed process leaves behind (tests)."""
+        self._closed.set()
+        with self._lock:
+            self._owned = {}
+
+
+def handover(service: DecisionService, owners: OwnerLeases) -> list[str]:
+    """Drain: save a snapshot of every owned warehouse at its log's end, then release the
+    leases, so that the next owner starts from the snapshot with no log after it to replay.
+    Called once the process has stopped taking requests."""
+    for wid in owners.owned():
+        warehouse = service.warehouses.get(wid)
+        if warehouse is None or not warehouse.policies.snapshottable:
+            continue
+        try:
+            with warehouse.lock:
+                if warehouse.uncertain or not warehouse.tail or service.warehouses.get(wid) is not warehouse:
+                    continue
+                base = warehouse.take_snapshot()
+                service.store.save_snapshot(wid, base.data, generation=warehouse.generation, length=base.length)
+        except Exception as exc:  # a snapshot saves the next owner time; the log stays the truth
+            log.warning("snapshot of warehouse %s not saved on drain: %s", wid, exc)
+    given = owners.release_all()
+    if given:
+        log.info("released %d warehouses to the other processes", len(given))
+    return given
+
+
+_WAREHOUSE_PATH = re.compile(r"^/v1/warehouses/([^/:]+)(?:$|/|:)")
+
+
+def warehouse_of(path: str) -> str | None:
+    """The warehouse a REST path is about (``None``: not a warehouse's, served here)."""
+    match = _WAREHOUSE_PATH.match(path)
+    return match.group(1) if match else None
+
+
+_HOP_BY_HOP = frozenset({b"host", b"connection", b"keep-alive", b"transfer-encoding", b"content-length", b"upgrade"})
+
+
+class OwnerProxy:
+    """ASGI middleware: a request for a warehouse another live process owns goes to it.
+
+    ``max_body_bytes``: a body larger than the app takes is not forwarded; the app here
+    answers it (413). ``timeout_s``: how long a forwarded request may take; past it, or
+    when the owner cannot be reached, the request is served here (see the module's docstring
+    for why that is safe)."""
+
+    def __init__(self, app: ASGIApp, owners: OwnerLeases, *, max_body_bytes: int, timeout_s: float) -> None:
+        self.app = app
+        self.owners = owners
+        self.max_body_bytes = max_body_bytes
+        self.timeout_s = timeout_s
+        self._client: httpx.AsyncClient | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self.forwarded = 0  # requests answered by their owner (tests, metrics)
+        self.served_for_owner = 0  # requests served here because their owner could not be reached
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        wid = warehouse_of(scope["path"]) if scope["type"] == "http" else None
+        if wid is None or any(name == FORWARDED.encode() for name, _ in scope["headers"]):
+            return await self.app(scope, receive, send)
+        owner = await self._owner(wid)
+        if owner is None or owner.token == self.owners.token or owner.address is None:
+            return await self.app(scope, receive, send)
+        body, complete = await _read_body(receive, self.max_body_bytes)
+        if complete:
+            if await self._forward(scope, body, owner, send):
+                return
+            self.served_for_owner += 1
+        await self.app(scope, _replay(body, complete, receive), send)
+
+    async def _owner(self, wid: str) -> Owner | None:
+        if self.owners.mine(wid):
+            return None
+        from anyio import to_thread
+
+        try:
+            return await to_thread.run_sync(self.owners.claim, wid)
+        except self.owners.errors:  # the store is away: the app answers that (503) as it does without owners
+            return None
+
+    def _http(self) -> httpx.AsyncClient:
+        import httpx
+
+        loop = asyncio.get_running_loop()
+        if self._client is None or self._loop is not loop:
+            limits = httpx.Limits(max_connections=256, max_keepalive_connections=64)
+            self._client = httpx.AsyncClient(timeout=httpx.Timeout(self.timeout_s, connect=1.0), limits=limits)
+            self._loop = loop
+        return self._client
+
+    async def _forward(self, scope: Scope, body: bytes, owner: Owner, send: Send) -> bool:
+        """Send the request to its owner and its answer back; False: no answer, serve it here."""
+        import httpx
+
+        headers = [(k, v) for k, v in scope["headers"] if k.lower() not in _HOP_BY_HOP]
+        headers.append((FORWARDED.encode(), owner.token.encode()))
+        url = owner.address + scope["raw_path"].decode("latin-1")
+        if scope.get("query_string"):
+            url += "?" + scope["query_string"].decode("latin-1")
+        try:
+            response = await self._http().request(scope["method"], url, content=body, headers=headers)
+        except httpx.HTTPError as exc:
+            log.warning("the owner of a warehouse (%s) did not answer (%s): served here", owner.address, exc)
+            return False
+        out = [(k.encode("latin-1"), v.encode("latin-1")) for k, v in response.headers.items()]
+        out = [(k, v) for k, v in out if k.lower() not in _HOP_BY_HOP]
+        out.append((b"content-length", str(len(response.content)).encode()))
+        self.forwarded += 1  # (before the answer goes out: whoever reads it may read this next)
+        await send({"type": "http.response.start", "status": response.status_code, "headers": out})
+        await send({"type": "http.response.body", "body": response.content})
+        return True
+
+
+async def _read_body(receive: Receive, limit: int) -> tuple[bytes, bool]:
+    """The request's body, and whether it is all there (False: it passed ``limit``, the rest unread)."""
+    chunks: list[bytes] = []
+    size = 0
+    while True:
+        message = await receive()
+        if message["type"] != "http.request":  # the client went away
+            return b"".join(chunks), False
+        chunk = message.get("body", b"")
+        chunks.append(chunk)
+        size += len(chunk)
+        if size > limit:
+            return b"".join(chunks), False
+        if not message.get("more_body", False):
+            return b"".join(chunks), True
+
+
+def _replay(body: bytes, complete: bool, receive: Receive) -> Receive:
+    """A ``receive`` that gives the body read so far again, then goes on with the client's."""
+    sent = False
+
+    async def again() -> Message:
+        nonlocal sent
+        if sent:
+            return await receive()
+        sent = True
+        return {"type": "http.request", "body": body, "more_body": not complete}
+
+    return again

@@ -1,0 +1,262 @@
+"""Warehouse affinity (``--workers N``, service/ownership.py): one process owns a warehouse
+and decides for it whichever process a request reaches; its policies never replay to catch
+up. A drained owner hands over at once with nothing to replay; a killed one is taken over
+after its owner lease, by a replay of the store's log (the one case): in each case the
+shift's decisions are the single-process ones, none lost, none given twice.
+
+Each "process" here is a service as ``olsf serve`` builds it, with its own Redis store (and
+so its own token), the owner proxy and its loopback socket, in this test process, so that
+the calls of each one's policies can be counted.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from dataclasses import dataclass
+
+import httpx
+import pytest
+import redis
+import uvicorn
+from redis_fixture import redis_url  # noqa: F401  (the fixture)
+from service_helpers import Driven, Recording
+
+from olsf.policies.registry import make_policy
+from olsf.service.ownership import Owner, OwnerLeases, handover, warehouse_of
+from olsf.service.remote import RemotePolicy
+from olsf.service.rest import create_app
+from olsf.service.server import bind_socket, build_service, build_store, owned_app
+from olsf.service.settings import Settings
+from olsf.service.state_store import RedisStore
+from olsf.simulator import instance_io
+from olsf.simulator.domain import Decision, Instance
+from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
+from olsf.simulator.state import WarehouseState
+
+
+@dataclass
+class Calls:
+    """What one process's primary policies were asked: decisions to answer a request (with
+    a deadline), decisions to catch up on a log (a replay: no deadline), policies built."""
+
+    decided: int = 0
+    replayed: int = 0
+    built: int = 0
+
+
+class Counting:
+    """C-SGH, counting its calls; it cannot replay (no ``replay``), so a catch-up shows as a
+    ``decide`` without a deadline, and it can be snapshotted (``memory``/``restore``)."""
+
+    def __init__(self, calls: Calls) -> None:
+        self.inner = make_policy("csgh")
+        self.name = self.inner.name
+        self.calls = calls
+        calls.built += 1
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self.inner.reset(instance, seed)
+
+    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+        if deadline is None:
+            self.calls.replayed += 1
+        else:
+            self.calls.decided += 1
+        return self.inner.decide(state, deadline)
+
+    def memory(self) -> object:
+        return self.inner.memory()
+
+    def restore(self, memory: object) -> None:
+        self.inner.restore(memory)
+
+
+class Worker:
+    """One service process of ``olsf serve --workers N``, in this test process."""
+
+    def __init__(self, settings: Settings) -> None:
+        self.calls = Calls()
+        self.store = build_store(settings)
+        assert isinstance(self.store, RedisStore)
+        self.service = build_service(settings, store=self.store, policy_factory=lambda _: Counting(self.calls))
+        self.app, internal = owned_app(create_app(self.service), self.service, settings)
+        assert internal is not None
+        public = bind_socket("127.0.0.1", 0)
+        self.rest_url = f"http://127.0.0.1:{public.getsockname()[1]}"
+        self._server = uvicorn.Server(uvicorn.Config(self.app, log_level="warning", access_log=False))
+        sockets = [public, internal]
+        self._thread = threading.Thread(target=lambda: asyncio.run(self._server.serve(sockets=sockets)), daemon=True)
+        self._thread.start()
+        deadline = time.monotonic() + 10
+        while not self._server.started:
+            assert time.monotonic() < deadline, "the REST server did not start"
+            time.sleep(0.01)
+
+    @property
+    def token(self) -> str:
+        return self.owners.token
+
+    @property
+    def owners(self) -> OwnerLeases:
+        assert self.store.owners is not None
+        return self.store.owners
+
+    def _stop(self) -> None:
+        self._server.should_exit = True
+        self._thread.join(timeout=10)
+
+    def drain(self) -> list[str]:
+        """SIGTERM: stop taking requests, then hand the warehouses over (as ``serve`` does)."""
+        self._stop()
+        return handover(self.service, self.owners)
+
+    def kill(self) -> None:
+        """kill -9: it stops answering and renewing, and releases nothing."""
+        self.owners.abandon()
+        self._stop()
+
+
+def _settings(url: str) -> Settings:
+    return Settings(policy="csgh", redis_url=url, deadline_ms=30_000, owner_lease_s=0.5)
+
+
+@pytest.fixture
+def two(redis_url):  # noqa: F811
+    redis.Redis.from_url(redis_url).flushdb()
+    a, b = Worker(_settings(redis_url)), Worker(_settings(redis_url))
+    yield a, b
+    for w in (a, b):
+        w.owners.abandon()
+        w._stop()
+
+
+def _reference(instance: Instance) -> tuple[list[Decision], float]:
+    local = Recording(make_policy("csgh"))
+    return local.decisions, Simulation(instance, local).run()["z_final"]
+
+
+def test_the_owner_decides_every_request_and_never_catches_up(two):
+    """Requests alternate between the processes (as the kernel spreads connections): the one
+    that took the registration decides every one, the other forwards, and nobody replays."""
+    a, b = two
+    instance = generate("L-1", "hai", 5)
+    decisions, z_final = _reference(instance)
+    remote = RemotePolicy(a.rest_url, "aff")  # registered through a: a owns it
+    driven = Driven(remote, lambda n: remote.switch((a, b)[n % 2].rest_url))
+    summary = Simulation(instance, driven, observer=remote.observe).run()
+    assert driven.got == decisions and summary["z_final"] == z_final
+    assert a.owners.owned() == ["aff"] and b.owners.owned() == []
+    assert a.calls.replayed == 0 and a.calls.decided >= len(decisions)
+    assert b.calls == Calls()  # b never built the warehouse, so never decided nor replayed for it
+    assert b.app.forwarded >= len(decisions) // 2 and a.app.forwarded == 0
+    assert b.app.served_for_owner == 0
+    with httpx.Client() as c:  # a read through the other process is the owner's answer
+        assert c.get(f"{b.rest_url}/v1/warehouses/aff").json()["decisions"] == len(decisions)
+
+
+def test_a_drained_owner_hands_over_at_once_with_nothing_to_replay(two):
+    """Drained mid-shift: its leases are released after a snapshot at the log's end, so the
+    other process owns the warehouse from its next request and starts from the snapshot."""
+    a, b = two
+    instance = generate("L-1", "hai", 5)
+    decisions, z_final = _reference(instance)
+    remote = RemotePolicy(a.rest_url, "drain")
+    released: list[list[str]] = []
+
+    def before(n: int) -> None:
+        if n == 20:
+            released.append(a.drain())
+            remote.switch(b.rest_url)
+        elif n < 20:
+            remote.switch((a, b)[n % 2].rest_url)
+
+    driven = Driven(remote, before)
+    summary = Simulation(instance, driven, observer=remote.observe).run()
+    assert released == [["drain"]]
+    assert driven.got == decisions and summary["z_final"] == z_final  # none lost, none twice
+    assert b.owners.owned() == ["drain"]
+    assert a.calls.replayed == 0 and b.calls.replayed == 0  # b restored the snapshot: no decision again
+    assert b.calls.decided >= len(decisions) - 20
+
+
+def _wait_for_lease_to_run_out(url: str, killed: Worker, wid: str) -> None:
+    r = redis.Redis.from_url(url)
+    deadline = time.monotonic() + 30  # a guard against a hang, not a timing under test
+    while (held := r.get(killed.owners.key(wid))) is not None and Owner.parse(held.decode()).token == killed.token:
+        assert time.monotonic() < deadline, "the killed owner's lease never ran out"
+        time.sleep(0.05)
+
+
+def test_a_killed_owner_is_taken_over_after_its_lease_by_one_replay(two, redis_url):  # noqa: F811
+    """Killed mid-shift (no release): until its lease runs out the other process serves the
+    warehouse by the safe path (the store lease, the checked append), then owns it; the
+    log the killed owner wrote is replayed once, there, and never by the owner."""
+    a, b = two
+    instance = generate("L-1", "hai", 5)
+    decisions, z_final = _reference(instance)
+    remote = RemotePolicy(a.rest_url, "kill")
+
+    def before(n: int) -> None:
+        if n == 20:
+            a.kill()
+            remote.switch(b.rest_url)
+        elif n < 20:
+            remote.switch((a, b)[n % 2].rest_url)
+        elif n == 30:
+            _wait_for_lease_to_run_out(redis_url, a, "kill")
+
+    driven = Driven(remote, before)
+    summary = Simulation(instance, driven, observer=remote.observe).run()
+    assert driven.got == decisions and summary["z_final"] == z_final  # none lost, none twice
+    assert b.owners.owned() == ["kill"]  # taken once a's lease ran out
+    assert a.calls.replayed == 0
+    assert b.calls.replayed == 20  # what a decided, once (b decided every entry after it)
+
+
+def test_a_request_the_killed_owner_answered_is_answered_the_same_by_its_successor(two, redis_url):  # noqa: F811
+    """The WMS sent an assign, the owner decided it, and the WMS retries it (the answer
+    was lost) through another process after the owner was killed: the first answer, and
+    no second decision."""
+    a, b = two
+    body = {"request_id": "reg", "instance": instance_io.to_json(generate("S-2", "hai", 0)), "order_book_closed": True}
+    with httpx.Client(timeout=60) as c:
+        assert c.put(f"{a.rest_url}/v1/warehouses/retry", json=body).status_code == 200
+        first = c.post(f"{b.rest_url}/v1/warehouses/retry:assign", json={"request_id": "x1"})
+        assert first.status_code == 200 and b.app.forwarded == 1  # decided by a, its owner
+        a.kill()
+        _wait_for_lease_to_run_out(redis_url, a, "retry")
+        again = c.post(f"{b.rest_url}/v1/warehouses/retry:assign", json={"request_id": "x1"})
+        assert again.status_code == 200 and again.json() == first.json()
+        assert b.owners.owned() == ["retry"]
+        summary = c.get(f"{b.rest_url}/v1/warehouses/retry").json()
+        assert summary["decisions"] == 1
+        after = c.post(f"{b.rest_url}/v1/warehouses/retry:assign", json={"request_id": "x2"}).json()
+        assert after["epoch"] == 2
+    assert b.calls.replayed == 1 and a.calls.replayed == 0  # a's one decision, remembered by b once
+
+
+def test_owner_leases_claim_renew_release(redis_url):  # noqa: F811
+    """The lease's rules, on their own: the first claim owns, a second process sees the
+    owner and its address; a release hands over at once; a lease another process took
+    while this one was frozen is forgotten at the next renewal."""
+    r = redis.Redis.from_url(redis_url)
+    r.flushdb()
+    errors = (redis.RedisError, OSError)
+    one = OwnerLeases(r, prefix="t:", token="one", lease_s=30, errors=errors)
+    two_ = OwnerLeases(r, prefix="t:", token="two", lease_s=30, errors=errors)
+    one.address = "http://127.0.0.1:1"
+    assert one.claim("w") == Owner("one", "http://127.0.0.1:1") and one.mine("w")
+    assert two_.claim("w") == Owner("one", "http://127.0.0.1:1") and not two_.mine("w")
+    assert two_.claim("v") == Owner("two", None)  # no address: served wherever it arrives
+    assert one.release_all() == ["w"] and not one.mine("w")
+    assert one.claim("x") == Owner("one", None)  # drained: takes nothing more
+    assert r.get(one.key("x")) is None
+    assert two_.claim("w") == Owner("two", None) and two_.owned() == ["v", "w"]
+    r.set(two_.key("v"), "three -")  # as if two was frozen past its lease and three took v
+    two_.renew()
+    assert two_.owned() == ["w"]
+    assert warehouse_of("/v1/warehouses/w1:assign") == "w1" and warehouse_of("/v1/warehouses/w1/view") == "w1"
+    assert warehouse_of("/v1/warehouses/w1") == "w1" and warehouse_of("/healthz") is None
