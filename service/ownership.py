@@ -6,8 +6,9 @@ a warehouse after another did must first replay the log's tail the other wrote, 
 remembering each decision there; a policy that cannot replay (not ``Replayable``) decides
 again to do so. With an owner per warehouse that catch-up is never needed:
 
-- the **owner lease** ``{prefix}wh:{id}:owner`` holds ``"<token> <address>"``: the owner
-  process's token and the loopback address where it takes forwarded requests. It is taken by
+- the **owner lease** ``{prefix}wh:{id}:owner`` holds ``"<token> <host> <address>"``: the
+  owner process's token, its host's name and the loopback address where it takes forwarded
+  requests (good on that host only: a process elsewhere serves by the safe path). It is taken by
   the first process that serves the warehouse while no live process owns it, and expires
   ``lease_s`` after its last renewal; a heartbeat thread renews every lease the process owns
   three times per lease, so an owner alive keeps its warehouses, and one killed (kill -9)
@@ -33,6 +34,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import re
+import socket
 import threading
 import time
 from collections.abc import Awaitable, Callable, MutableMapping
@@ -92,16 +94,22 @@ return n
 
 @dataclass(frozen=True, slots=True)
 class Owner:
-    """Who owns a warehouse: a process's token and where it takes forwarded requests
-    (``None``: it takes none, so requests for it are served where they arrive)."""
+    """Who owns a warehouse: a process's token, its host's name, and the loopback address
+    where it takes forwarded requests (``None``: it takes none, so requests for it are served
+    where they arrive; a process on another host serves them too, since the address is only
+    good on the owner's host)."""
 
     token: str
+    host: str
     address: str | None
+
+    def __str__(self) -> str:
+        return f"{self.token} {self.host} {self.address or '-'}"
 
     @staticmethod
     def parse(value: str) -> Owner:
-        token, _, address = value.partition(" ")
-        return Owner(token, None if address in ("", "-") else address)
+        token, host, address = (value.split(" ", 2) + ["", ""])[:3]
+        return Owner(token, host, None if address in ("", "-") else address)
 
 
 class OwnerLeases:
@@ -127,6 +135,7 @@ class OwnerLeases:
         self.token = token
         self.lease_s = lease_s
         self.address: str | None = None
+        self.host = socket.gethostname()
         self.errors = errors  # what the Redis client raises
         self._clock = clock
         self._claim = client.register_script(CLAIM_SCRIPT)
@@ -141,8 +150,12 @@ class OwnerLeases:
         return f"{self._p}wh:{warehouse_id}:owner"
 
     @property
+    def me(self) -> Owner:
+        return Owner(self.token, self.host, self.address)
+
+    @property
     def value(self) -> str:
-        return f"{self.token} {self.address or '-'}"
+        return str(self.me)
 
     def mine(self, warehouse_id: str) -> bool:
         """Owned here and renewed within the lease (a process frozen past it asks Redis again)."""
@@ -157,9 +170,9 @@ class OwnerLeases:
     def claim(self, warehouse_id: str) -> Owner:
         """The warehouse's owner, this process if none is live (the lease is taken then)."""
         if self.mine(warehouse_id):
-            return Owner(self.token, self.address)
+            return self.me
         if self._closed.is_set():  # draining: takes no warehouse, serves what reaches it
-            return Owner(self.token, None)
+            return Owner(self.token, self.host, None)
         t = self._clock()
         held = self._claim(keys=[self.key(warehouse_id)], args=[self.value, int(self.lease_s * 1000), self.token])
         owner = Owner.parse(held.decode() if isinstance(held, bytes) else held)
@@ -274,7 +287,8 @@ class OwnerProxy:
         if wid is None or any(name == FORWARDED.encode() for name, _ in scope["headers"]):
             return await self.app(scope, receive, send)
         owner = await self._owner(wid)
-        if owner is None or owner.token == self.owners.token or owner.address is None:
+        here = owner is None or owner.token == self.owners.token or owner.address is None
+        if here or owner.host != self.owners.host:
             return await self.app(scope, receive, send)
         body, complete = await _read_body(receive, self.max_body_bytes)
         if complete:

@@ -12,6 +12,7 @@ the calls of each one's policies can be counted.
 from __future__ import annotations
 
 import asyncio
+import socket
 import threading
 import time
 from dataclasses import dataclass
@@ -157,6 +158,19 @@ def test_the_owner_decides_every_request_and_never_catches_up(two):
         assert c.get(f"{b.rest_url}/v1/warehouses/aff").json()["decisions"] == len(decisions)
 
 
+def test_an_owner_on_another_host_is_not_forwarded_to(two):
+    """Its loopback address is good on its own host only: a request for its warehouse is
+    served here, by the safe path, and the owner keeps the warehouse."""
+    a, b = two
+    a.owners.host = "elsewhere"  # (claimed from here on with that name)
+    body = {"request_id": "reg", "instance": instance_io.to_json(generate("S-2", "hai", 0)), "order_book_closed": True}
+    with httpx.Client(timeout=60) as c:
+        assert c.put(f"{a.rest_url}/v1/warehouses/far", json=body).status_code == 200
+        assert c.post(f"{b.rest_url}/v1/warehouses/far:assign", json={"request_id": "x1"}).json()["epoch"] == 1
+    assert b.app.forwarded == 0 and b.calls.built == 1 and b.calls.decided == 1
+    assert a.owners.owned() == ["far"] and b.owners.owned() == []
+
+
 def test_a_drained_owner_hands_over_at_once_with_nothing_to_replay(two):
     """Drained mid-shift: its leases are released after a snapshot at the log's end, so the
     other process owns the warehouse from its next request and starts from the snapshot."""
@@ -247,15 +261,15 @@ def test_owner_leases_claim_renew_release(redis_url):  # noqa: F811
     errors = (redis.RedisError, OSError)
     one = OwnerLeases(r, prefix="t:", token="one", lease_s=30, errors=errors)
     two_ = OwnerLeases(r, prefix="t:", token="two", lease_s=30, errors=errors)
-    one.address = "http://127.0.0.1:1"
-    assert one.claim("w") == Owner("one", "http://127.0.0.1:1") and one.mine("w")
-    assert two_.claim("w") == Owner("one", "http://127.0.0.1:1") and not two_.mine("w")
-    assert two_.claim("v") == Owner("two", None)  # no address: served wherever it arrives
+    one.address, host = "http://127.0.0.1:1", socket.gethostname()
+    assert one.claim("w") == Owner("one", host, "http://127.0.0.1:1") and one.mine("w")
+    assert two_.claim("w") == Owner("one", host, "http://127.0.0.1:1") and not two_.mine("w")
+    assert two_.claim("v") == Owner("two", host, None)  # no address: served wherever it arrives
     assert one.release_all() == ["w"] and not one.mine("w")
-    assert one.claim("x") == Owner("one", None)  # drained: takes nothing more
+    assert one.claim("x") == Owner("one", host, None)  # drained: takes nothing more
     assert r.get(one.key("x")) is None
-    assert two_.claim("w") == Owner("two", None) and two_.owned() == ["v", "w"]
-    r.set(two_.key("v"), "three -")  # as if two was frozen past its lease and three took v
+    assert two_.claim("w") == Owner("two", host, None) and two_.owned() == ["v", "w"]
+    r.set(two_.key("v"), "three elsewhere -")  # as if two was frozen past its lease and three took v
     two_.renew()
     assert two_.owned() == ["w"]
     assert warehouse_of("/v1/warehouses/w1:assign") == "w1" and warehouse_of("/v1/warehouses/w1/view") == "w1"
