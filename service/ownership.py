@@ -42,7 +42,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    import httpx
     import redis
 
     from olsf.service.decision_service import DecisionService
@@ -277,10 +276,11 @@ class OwnerProxy:
         self.owners = owners
         self.max_body_bytes = max_body_bytes
         self.timeout_s = timeout_s
-        self._client: httpx.AsyncClient | None = None
+        self._upstreams: dict[str, _Upstream] = {}  # owner's address -> connections to it
         self._loop: asyncio.AbstractEventLoop | None = None
         self.forwarded = 0  # requests answered by their owner (tests, metrics)
         self.served_for_owner = 0  # requests served here because their owner could not be reached
+        self._known: dict[str, tuple[Owner, float]] = {}  # warehouse -> another process's ownership, until when
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         wid = warehouse_of(scope["path"]) if scope["type"] == "http" else None
@@ -294,50 +294,127 @@ class OwnerProxy:
         if complete:
             if await self._forward(scope, body, owner, send):
                 return
+            self._known.pop(wid, None)  # asked again next time: its lease may have run out
             self.served_for_owner += 1
         await self.app(scope, _replay(body, complete, receive), send)
 
     async def _owner(self, wid: str) -> Owner | None:
+        """The warehouse's owner (``None``: this process, or the store cannot say). Another
+        process's is remembered for a third of the lease: a forward that fails forgets it."""
         if self.owners.mine(wid):
             return None
+        now = time.monotonic()
+        known = self._known.get(wid)
+        if known is not None and known[1] > now:
+            return known[0]
         from anyio import to_thread
 
         try:
-            return await to_thread.run_sync(self.owners.claim, wid)
+            owner = await to_thread.run_sync(self.owners.claim, wid)
         except self.owners.errors:  # the store is away: the app answers that (503) as it does without owners
             return None
+        if owner.token != self.owners.token:
+            if len(self._known) > 65_536:  # (bounded: a client may name any number of warehouses)
+                self._known.clear()
+            self._known[wid] = (owner, now + self.owners.lease_s / 3)
+        return owner
 
-    def _http(self) -> httpx.AsyncClient:
-        import httpx
-
+    def _upstream(self, address: str) -> _Upstream:
         loop = asyncio.get_running_loop()
-        if self._client is None or self._loop is not loop:
-            limits = httpx.Limits(max_connections=256, max_keepalive_connections=64)
-            self._client = httpx.AsyncClient(timeout=httpx.Timeout(self.timeout_s, connect=1.0), limits=limits)
-            self._loop = loop
-        return self._client
+        if self._loop is not loop:  # (a new event loop: the connections of the old one are no use)
+            self._upstreams, self._loop = {}, loop
+        upstream = self._upstreams.get(address)
+        if upstream is None:
+            upstream = self._upstreams[address] = _Upstream(address)
+        return upstream
 
     async def _forward(self, scope: Scope, body: bytes, owner: Owner, send: Send) -> bool:
         """Send the request to its owner and its answer back; False: no answer, serve it here."""
-        import httpx
-
-        headers = [(k, v) for k, v in scope["headers"] if k.lower() not in _HOP_BY_HOP]
-        headers.append((FORWARDED.encode(), owner.token.encode()))
-        url = owner.address + scope["raw_path"].decode("latin-1")
-        if scope.get("query_string"):
-            url += "?" + scope["query_string"].decode("latin-1")
+        target = scope["raw_path"] + (b"?" + scope["query_string"] if scope.get("query_string") else b"")
+        head = [scope["method"].encode() + b" " + target + b" HTTP/1.1", b"host: olsf-owner"]
+        head += [k + b": " + v for k, v in scope["headers"] if k.lower() not in _HOP_BY_HOP]
+        head += [f"content-length: {len(body)}".encode(), FORWARDED.encode() + b": " + owner.token.encode()]
+        request = b"\r\n".join(head) + b"\r\n\r\n" + body
         try:
-            response = await self._http().request(scope["method"], url, content=body, headers=headers)
-        except httpx.HTTPError as exc:
-            log.warning("the owner of a warehouse (%s) did not answer (%s): served here", owner.address, exc)
+            status, headers, content = await asyncio.wait_for(
+                self._upstream(owner.address).exchange(request), self.timeout_s
+            )
+        except (OSError, EOFError, ValueError, TimeoutError, asyncio.LimitOverrunError) as exc:
+            log.warning("the owner of a warehouse (%s) did not answer (%r): served here", owner.address, exc)
             return False
-        out = [(k.encode("latin-1"), v.encode("latin-1")) for k, v in response.headers.items()]
-        out = [(k, v) for k, v in out if k.lower() not in _HOP_BY_HOP]
-        out.append((b"content-length", str(len(response.content)).encode()))
+        out = [(k, v) for k, v in headers if k not in _HOP_BY_HOP]
+        out.append((b"content-length", str(len(content)).encode()))
         self.forwarded += 1  # (before the answer goes out: whoever reads it may read this next)
-        await send({"type": "http.response.start", "status": response.status_code, "headers": out})
-        await send({"type": "http.response.body", "body": response.content})
+        await send({"type": "http.response.start", "status": status, "headers": out})
+        await send({"type": "http.response.body", "body": content})
         return True
+
+
+class _Upstream:
+    """Kept-alive HTTP/1.1 connections to one owner's loopback socket, one request at a time
+    each. Plain asyncio streams: a forward costs a write and a read, far less than a general
+    HTTP client's machinery (which cost about as much CPU as the owner's own handling)."""
+
+    def __init__(self, address: str) -> None:
+        host, _, port = address.removeprefix("http://").rpartition(":")
+        self.host, self.port = host, int(port)
+        self.idle: list[tuple[asyncio.StreamReader, asyncio.StreamWriter]] = []
+
+    async def exchange(self, request: bytes) -> tuple[int, list[tuple[bytes, bytes]], bytes]:
+        while self.idle:  # a kept connection the owner may have closed since (its keep-alive timeout)
+            reader, writer = self.idle.pop()
+            try:
+                return await self._once(reader, writer, request)
+            except BaseException as exc:
+                writer.close()
+                closed = isinstance(exc, ConnectionError) or (
+                    isinstance(exc, asyncio.IncompleteReadError) and not exc.partial
+                )
+                if not closed:
+                    raise  # not an idle connection the owner had closed: this request's own failure
+        reader, writer = await asyncio.open_connection(self.host, self.port)
+        try:
+            return await self._once(reader, writer, request)
+        except BaseException:
+            writer.close()
+            raise
+
+    async def _once(
+        self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, request: bytes
+    ) -> tuple[int, list[tuple[bytes, bytes]], bytes]:
+        writer.write(request)
+        await writer.drain()
+        head = await reader.readuntil(b"\r\n\r\n")
+        lines = head[:-4].split(b"\r\n")
+        status = int(lines[0].split(b" ", 2)[1])
+        headers = []
+        for line in lines[1:]:
+            name, _, value = line.partition(b":")
+            headers.append((name.strip().lower(), value.strip()))
+        fields = dict(headers)
+        if b"content-length" in fields:
+            content = await reader.readexactly(int(fields[b"content-length"]))
+        elif fields.get(b"transfer-encoding", b"").lower() == b"chunked":
+            content = await _dechunk(reader)
+        else:  # to the end of the connection
+            content = await reader.read()
+            fields[b"connection"] = b"close"
+        if fields.get(b"connection", b"").lower() == b"close":
+            writer.close()
+        else:
+            self.idle.append((reader, writer))
+        return status, headers, content
+
+
+async def _dechunk(reader: asyncio.StreamReader) -> bytes:
+    parts = []
+    while True:
+        size = int((await reader.readuntil(b"\r\n")).split(b";")[0], 16)
+        if size == 0:
+            await reader.readuntil(b"\r\n")  # (no trailers are sent by the owner's app)
+            return b"".join(parts)
+        parts.append(await reader.readexactly(size))
+        await reader.readexactly(2)
 
 
 async def _read_body(receive: Receive, limit: int) -> tuple[bytes, bool]:

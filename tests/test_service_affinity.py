@@ -12,17 +12,23 @@ the calls of each one's policies can be counted.
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import os
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import httpx
 import pytest
 import redis
 import uvicorn
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
-from service_helpers import Driven, Recording
+from service_helpers import Driven, Recording, free_port
 
 from olsf.policies.registry import make_policy
 from olsf.service.ownership import Owner, OwnerLeases, handover, warehouse_of
@@ -36,6 +42,8 @@ from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import WarehouseState
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @dataclass
@@ -274,3 +282,86 @@ def test_owner_leases_claim_renew_release(redis_url):  # noqa: F811
     assert two_.owned() == ["w"]
     assert warehouse_of("/v1/warehouses/w1:assign") == "w1" and warehouse_of("/v1/warehouses/w1/view") == "w1"
     assert warehouse_of("/v1/warehouses/w1") == "w1" and warehouse_of("/healthz") is None
+
+
+def _listener_pid(pids: list[int], port: int) -> int:
+    """Which of ``pids`` listens on loopback ``port`` (from /proc: the socket's inode)."""
+    inodes = set()
+    for line in Path("/proc/net/tcp").read_text().splitlines()[1:]:
+        fields = line.split()
+        if fields[1].endswith(f":{port:04X}") and fields[3] == "0A":  # LISTEN
+            inodes.add(fields[9])
+    for pid in pids:
+        for fd in Path(f"/proc/{pid}/fd").iterdir():
+            with contextlib.suppress(OSError):
+                if os.readlink(fd).removeprefix("socket:[").removesuffix("]") in inodes:
+                    return pid
+    raise AssertionError(f"nobody listens on {port}")
+
+
+def _workers(pid: int) -> list[int]:
+    out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True, check=False).stdout
+    return sorted(int(p) for p in out.split())
+
+
+def test_serve_goes_on_when_the_owner_worker_is_killed(redis_url):  # noqa: F811
+    """``olsf serve --workers 2``, the worker that owns a warehouse killed with SIGKILL
+    between two assigns: every later assign through the shared port succeeds, the epochs go
+    on one by one (none lost, none twice), the other worker owns the warehouse once the
+    lease ran out, and the supervisor has started a new worker in the killed one's place."""
+    r = redis.Redis.from_url(redis_url)
+    r.flushdb()
+    port = free_port()
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_LOG_LEVEL="warning", OLSF_OWNER_LEASE_S="1")
+    server = subprocess.Popen(
+        [sys.executable, "-m", "olsf.cli", "serve", "--workers", "2", "--redis-url", redis_url]
+        + ["--port", str(port), "--grpc-port", "0", "--policy", "csgh"],
+        cwd=ROOT,
+        env=env,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    started = time.monotonic()
+    url = f"http://127.0.0.1:{port}"
+    body = {"request_id": "reg", "instance": instance_io.to_json(generate("S-2", "hai", 0)), "order_book_closed": True}
+
+    def assign(k: int) -> dict:
+        with httpx.Client(timeout=60) as c:  # a connection each: the kernel picks the worker
+            response = c.post(f"{url}/v1/warehouses/k:assign", json={"request_id": f"a{k}"})
+        assert response.status_code == 200, response.text
+        return response.json()
+
+    try:
+        guard = time.monotonic() + 600  # a hang guard, not a speed check
+        while len(_workers(server.pid)) < 2 or not _ready(url):
+            assert server.poll() is None and time.monotonic() < guard, "olsf serve did not start"
+            time.sleep(0.1)
+        assert httpx.put(f"{url}/v1/warehouses/k", json=body, timeout=60).status_code == 200
+        epochs = [assign(k)["epoch"] for k in range(5)]
+        owner = Owner.parse(r.get("olsf:wh:k:owner").decode())
+        workers = _workers(server.pid)
+        killed = _listener_pid(workers, int(owner.address.rsplit(":", 1)[1]))
+        time.sleep(max(0.0, started + 11 - time.monotonic()))  # past RESPAWN_AFTER_S: a kill, not a crash at start
+        os.kill(killed, signal.SIGKILL)
+        epochs += [assign(k)["epoch"] for k in range(5, 15)]
+        while (held := r.get("olsf:wh:k:owner")) is not None and Owner.parse(held.decode()).token == owner.token:
+            assert time.monotonic() < guard, "the killed owner's lease never ran out"
+            time.sleep(0.05)
+        epochs.append(assign(15)["epoch"])
+        assert epochs == list(range(1, 17))
+        assert Owner.parse(r.get("olsf:wh:k:owner").decode()).token != owner.token
+        while len(now := _workers(server.pid)) < 2:
+            assert server.poll() is None and time.monotonic() < guard, "the killed worker was not started again"
+            time.sleep(0.1)
+        assert killed not in now
+    finally:
+        server.send_signal(signal.SIGTERM)
+        _, err = server.communicate(timeout=60)
+    assert server.returncode == 0 and "starting it again" in err, err
+
+
+def _ready(url: str) -> bool:
+    try:
+        return httpx.get(f"{url}/readyz", timeout=5).status_code == 200
+    except httpx.HTTPError:
+        return False
