@@ -263,6 +263,10 @@ def warehouse_of(path: str) -> str | None:
 _HOP_BY_HOP = frozenset({b"host", b"connection", b"keep-alive", b"transfer-encoding", b"content-length", b"upgrade"})
 
 
+#: what the server here adds to every answer itself: the owner's copy would be a second one
+_OWN_HEADERS = frozenset({b"date", b"server"})
+
+
 class OwnerProxy:
     """ASGI middleware: a request for a warehouse another live process owns goes to it.
 
@@ -342,7 +346,7 @@ class OwnerProxy:
         except (OSError, EOFError, ValueError, TimeoutError, asyncio.LimitOverrunError) as exc:
             log.warning("the owner of a warehouse (%s) did not answer (%r): served here", owner.address, exc)
             return False
-        out = [(k, v) for k, v in headers if k not in _HOP_BY_HOP]
+        out = [(k, v) for k, v in headers if k not in _HOP_BY_HOP and k not in _OWN_HEADERS]
         out.append((b"content-length", str(len(content)).encode()))
         self.forwarded += 1  # (before the answer goes out: whoever reads it may read this next)
         await send({"type": "http.response.start", "status": status, "headers": out})
