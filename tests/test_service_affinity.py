@@ -321,13 +321,20 @@ def test_serve_goes_on_when_the_owner_worker_is_killed(redis_url):  # noqa: F811
         stderr=subprocess.PIPE,
         text=True,
     )
-    started = time.monotonic()
     url = f"http://127.0.0.1:{port}"
     body = {"request_id": "reg", "instance": instance_io.to_json(generate("S-2", "hai", 0)), "order_book_closed": True}
 
     def assign(k: int) -> dict:
-        with httpx.Client(timeout=60) as c:  # a connection each: the kernel picks the worker
-            response = c.post(f"{url}/v1/warehouses/k:assign", json={"request_id": f"a{k}"})
+        # a connection each: the kernel picks the worker. One it handed to the killed worker
+        # as it died is reset; a WMS sends the request again with its request_id, as here
+        # (the same id: decided at most once)
+        for _ in range(5):
+            try:
+                with httpx.Client(timeout=60) as c:
+                    response = c.post(f"{url}/v1/warehouses/k:assign", json={"request_id": f"a{k}"})
+                break
+            except httpx.TransportError:
+                time.sleep(0.2)
         assert response.status_code == 200, response.text
         return response.json()
 
@@ -336,12 +343,15 @@ def test_serve_goes_on_when_the_owner_worker_is_killed(redis_url):  # noqa: F811
         while len(_workers(server.pid)) < 2 or not _ready(url):
             assert server.poll() is None and time.monotonic() < guard, "olsf serve did not start"
             time.sleep(0.1)
+        ready = time.monotonic()  # both workers run since before this
         assert httpx.put(f"{url}/v1/warehouses/k", json=body, timeout=60).status_code == 200
         epochs = [assign(k)["epoch"] for k in range(5)]
         owner = Owner.parse(r.get("olsf:wh:k:owner").decode())
         workers = _workers(server.pid)
         killed = _listener_pid(workers, int(owner.address.rsplit(":", 1)[1]))
-        time.sleep(max(0.0, started + 11 - time.monotonic()))  # past RESPAWN_AFTER_S: a kill, not a crash at start
+        # past RESPAWN_AFTER_S of the worker's own age (a loaded machine starts workers late):
+        # a kill, not a crash at start, which stops the service
+        time.sleep(max(0.0, ready + 11 - time.monotonic()))
         os.kill(killed, signal.SIGKILL)
         epochs += [assign(k)["epoch"] for k in range(5, 15)]
         while (held := r.get("olsf:wh:k:owner")) is not None and Owner.parse(held.decode()).token == owner.token:
