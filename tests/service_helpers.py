@@ -28,6 +28,26 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def free_ports_in_a_row(n: int) -> int:
+    """The first of ``n`` consecutive free ports (``--workers n`` serves gRPC on port + i):
+    each bound at once, so that none is another's at the time."""
+    for _ in range(100):
+        first = free_port()
+        held = []
+        try:
+            for port in range(first, first + n):
+                s = socket.socket()
+                held.append(s)
+                s.bind(("127.0.0.1", port))
+            return first
+        except OSError:
+            continue
+        finally:
+            for s in held:
+                s.close()
+    raise RuntimeError(f"no {n} consecutive free ports")
+
+
 class LiveService:
     def __init__(self, settings: Settings, *, policy_factory=None, store=None):
         self.service = build_service(settings, store=store, policy_factory=policy_factory)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
-from service_helpers import free_port
+from service_helpers import free_port, free_ports_in_a_row
 
 from olsf.cli.main import main
 
@@ -200,7 +200,7 @@ def test_serve_with_two_workers_over_redis(redis_url):  # noqa: F811
     redis.Redis.from_url(redis_url).flushdb()
     refused = olsf("serve", "--workers", "2")
     assert refused.returncode == 2 and "OLSF_REDIS_URL" in refused.stderr
-    port, grpc_port = free_port(), free_port()
+    port, grpc_port = free_port(), free_ports_in_a_row(2)  # (worker 1's gRPC port is grpc_port + 1)
     server = subprocess.Popen(
         [sys.executable, "-m", "olsf.cli", "serve", "--workers", "2", "--redis-url", redis_url]
         + ["--port", str(port), "--grpc-port", str(grpc_port), "--policy", "csgh"],
