@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import shlex
+from typing import Any, TypeVar, overload
 
 from olsf.cli.options import UsageError
 from olsf.policies.learned import model_store
@@ -43,7 +44,16 @@ def member(args: argparse.Namespace) -> str:
     return profiles.member_for(profile(args), args.seed)
 
 
-def csv_items(text: str, known: tuple[str, ...] | None, what: str) -> list[str]:
+_Known = TypeVar("_Known", bound=str)
+
+
+@overload
+def csv_items(text: str, known: tuple[_Known, ...], what: str) -> list[_Known]: ...
+@overload
+def csv_items(text: str, known: None, what: str) -> list[str]: ...
+
+
+def csv_items(text: str, known: tuple[str, ...] | None, what: str) -> list[Any]:  # the items, each checked in known
     """A comma list, each item in ``known`` (None: a policy name, by the registry's rule)."""
     items = [x.strip() for x in text.split(",") if x.strip()]
     for item in items:

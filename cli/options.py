@@ -39,7 +39,9 @@ class DefaultsHelp(argparse.HelpFormatter):
 
 def field_docs(cls: type) -> dict[str, str]:
     """field name -> the string literal written right after it in the class body."""
-    body = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0].body
+    definition = ast.parse(textwrap.dedent(inspect.getsource(cls))).body[0]
+    assert isinstance(definition, ast.ClassDef), cls
+    body = definition.body
     docs = {}
     for node, after in itertools.pairwise(body):
         if (

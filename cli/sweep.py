@@ -18,6 +18,7 @@ from pathlib import Path
 from tqdm import tqdm
 
 from olsf.policies.registry import PolicyOptions, make_policy
+from olsf.simulator.domain import System
 from olsf.simulator.instances import generate
 from olsf.simulator.metrics import paired_ratios
 from olsf.simulator.profiles import member_for
@@ -33,7 +34,7 @@ COLUMNS = (
 @dataclass(frozen=True, slots=True)
 class Job:
     instance: str
-    system: str
+    system: System
     policy: str
     seed: int
     time_limit_s: float | None = None
@@ -99,13 +100,13 @@ def _on_ray(jobs: list[Job], workers: int, address: str, bar) -> list[dict]:
         task = ray.remote(run_job)
         pending = [task.remote(job) for job in jobs]
         order = {ref: i for i, ref in enumerate(pending)}
-        rows: list[dict | None] = [None] * len(jobs)
+        rows: dict[int, dict] = {}  # job index -> its row, in the order they finish
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
             for ref in done:
                 rows[order[ref]] = ray.get(ref)
                 bar.update()
-        return rows
+        return [rows[i] for i in range(len(jobs))]
     finally:
         ray.shutdown()
 

@@ -18,7 +18,8 @@ both make exactly the same decisions for the same choices.
 
 from __future__ import annotations
 
-from collections.abc import Generator
+from collections.abc import Callable, Generator
+from typing import Any, TypeVar
 
 from olsf.features.hold import HOLD, HoldSubproblem
 from olsf.features.observation import NO_ACTION
@@ -93,7 +94,11 @@ def robot_steps(
         draft.plan(rid, stops)
 
 
-def drive(steps: Generator, answer) -> object:
+S = TypeVar("S")
+R = TypeVar("R")
+
+
+def drive(steps: Generator[S, Any, R], answer: Callable[[S], object]) -> R:
     """Run ``steps`` to its end, answering each subproblem with ``answer(sub)``; its return value."""
     try:
         sub = next(steps)

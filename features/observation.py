@@ -14,7 +14,7 @@ the model: 0 no action, then a stage's candidate types (see each stage's ``KINDS
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
@@ -38,6 +38,12 @@ class Observation:
 
     def index(self, key) -> int:
         return self.keys.index(key)
+
+
+class Observable(Protocol):
+    """A stage subproblem as a head or an agent sees it: its observation for ``k`` candidates."""
+
+    def observe(self, k: int) -> Observation: ...
 
 
 def build(

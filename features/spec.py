@@ -22,6 +22,8 @@ from olsf.features.tote import ToteSubproblem
 from olsf.stages.spec import Stage, StageName, stage
 
 ExpertSource = Literal["static", "online"]
+#: the subproblem classes built from a static stage input (each has ``from_input(inp)``)
+StaticSubproblem = OrderSubproblem | ToteSubproblem | RobotSubproblem
 
 
 @dataclass(frozen=True, slots=True)
@@ -43,7 +45,7 @@ class StageFeatures:
     expert: ExpertSource
     #: the subproblem class built from a static stage input (``from_input``); None for a
     #: stage without a static problem (hold)
-    subproblem: type | None = None
+    subproblem: type[StaticSubproblem] | None = None
 
     @property
     def name(self) -> StageName:
@@ -67,7 +69,7 @@ def features_of(name: str) -> StageFeatures:
     return STAGE_FEATURES[name]
 
 
-def subproblem_of(name: str) -> type:
+def subproblem_of(name: str) -> type[StaticSubproblem]:
     """The static-input subproblem class of the stage ``name`` (ValueError for the hold stage)."""
     sub = features_of(name).subproblem
     if sub is None:

@@ -18,46 +18,67 @@ from __future__ import annotations
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Generic, TypeVar, cast
 
 from olsf.features.spec import STAGE_FEATURES, StageFeatures
 from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.head_choosers import HeadHold, HeadOrder, HeadRobot, HeadTote
 from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
-from olsf.policies.pipeline import Chooser, EpochPipeline, SteppedChooser
-from olsf.stages.spec import STAGE_NAMES, check_subset
+from olsf.policies.pipeline import (
+    Chooser,
+    EpochPipeline,
+    HoldChooser,
+    OrderChooser,
+    RobotChooser,
+    SteppedChooser,
+    ToteChooser,
+)
+from olsf.stages.spec import check_subset
 
 if TYPE_CHECKING:
     from olsf.policies.learned.bq import Heads
 
 
+#: the protocol of a stage's own chooser (OrderChooser, ToteChooser, HoldChooser, RobotChooser)
+C = TypeVar("C", bound=Chooser)
+
+
 @dataclass(frozen=True, slots=True)
-class StageParts:
+class StageParts(Generic[C]):
     """One stage's features spec and the choosers it can have in the pipeline (module docstring)."""
 
     features: StageFeatures
     #: C-SGH's chooser on a parameter setting
-    csgh: Callable[[Preset], Chooser]
+    csgh: Callable[[Preset], C]
     #: the stepped chooser: rows for an agent to choose
     rows: Callable[[], SteppedChooser]
     #: the rows chosen by the stage's head, one of the shared heads (C-SGH's rule on the
     #: parameters beside it where the head may run out of time: the order stage)
-    head: Callable[[Heads, Preset], Chooser]
+    head: Callable[[Heads, Preset], C]
 
     @property
     def name(self) -> str:
         return self.features.name
 
 
-_ALL = (
-    StageParts(STAGE_FEATURES["order"], CSGHOrder, OrderRows, lambda heads, p: HeadOrder(heads, CSGHOrder(p))),
-    StageParts(STAGE_FEATURES["tote"], CSGHTote, ToteRows, lambda heads, _: HeadTote(heads)),
-    StageParts(STAGE_FEATURES["hold"], CSGHHold, HoldRows, lambda heads, _: HeadHold(heads)),
-    StageParts(STAGE_FEATURES["robot"], CSGHRobot, RobotRows, lambda heads, _: HeadRobot(heads)),
+_ORDER: StageParts[OrderChooser] = StageParts(
+    STAGE_FEATURES["order"], CSGHOrder, OrderRows, lambda heads, p: HeadOrder(heads, CSGHOrder(p))
 )
+_TOTE: StageParts[ToteChooser] = StageParts(
+    STAGE_FEATURES["tote"], CSGHTote, ToteRows, lambda heads, _: HeadTote(heads)
+)
+_HOLD: StageParts[HoldChooser] = StageParts(
+    STAGE_FEATURES["hold"], CSGHHold, HoldRows, lambda heads, _: HeadHold(heads)
+)
+_ROBOT: StageParts[RobotChooser] = StageParts(
+    STAGE_FEATURES["robot"], CSGHRobot, RobotRows, lambda heads, _: HeadRobot(heads)
+)
+# (annotated, not subscripted: StageParts[X](...) sets __orig_class__, which a frozen slotted
+# dataclass refuses)
+_ALL = (_ORDER, _TOTE, _HOLD, _ROBOT)
 #: stage name -> its parts, in pipeline order (one per stage: tests/test_stage_spec.py)
-STAGE_PARTS: Mapping[str, StageParts] = MappingProxyType({p.name: p for p in _ALL})
+STAGE_PARTS: Mapping[str, StageParts[Any]] = MappingProxyType({p.name: p for p in _ALL})
 
 
 def compose(
@@ -79,19 +100,30 @@ def compose(
     for what, stages in (("choosers", tuple(given)), ("rows", tuple(rows)), ("heads", tuple(head_stages))):
         if stages:
             check_subset(stages, what)
-    parts: dict[str, Chooser] = {}
-    for stage in STAGE_NAMES:
-        spec = STAGE_PARTS[stage]
-        if stage in given:
-            parts[stage] = given[stage]
-        elif stage in rows:
-            parts[stage] = spec.rows()
-        elif stage in head_stages:
+    setting: Preset = params  # as narrowed here, for part()
+
+    def part(spec: StageParts[C]) -> C | SteppedChooser:
+        stage = spec.name
+        if stage in given:  # the caller's chooser, given by stage name: the stage's kind (or stepped rows)
+            return cast("C | SteppedChooser", given[stage])
+        if stage in rows:
+            return spec.rows()
+        if stage in head_stages:
             assert heads is not None
-            parts[stage] = spec.head(heads, params)
-        else:
-            parts[stage] = spec.csgh(params)
-    return EpochPipeline(name, **parts, params=params, tote_stations=tote_stations)
+            return spec.head(heads, setting)
+        return spec.csgh(setting)
+
+    # in pipeline order (STAGE_PARTS)
+    order, tote, hold, robot = part(_ORDER), part(_TOTE), part(_HOLD), part(_ROBOT)
+    return EpochPipeline(
+        name,
+        order=order,
+        tote=tote,
+        hold=hold,
+        robot=robot,
+        params=params,
+        tote_stations=tote_stations,
+    )
 
 
 def csgh(params: Preset | None = None, *, name: str = "csgh") -> EpochPipeline:

@@ -28,6 +28,7 @@ from collections.abc import Generator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol, cast, runtime_checkable
 
+from olsf.features.observation import Observable
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.policies.kept_views import PoolDemand, StationView, StationViews, StoredTotes, checking
 from olsf.simulator.domain import STORAGE, Decision, Instance, Loc, Point
@@ -149,14 +150,14 @@ class RobotChooser(Chooser, Protocol):
 
 
 @runtime_checkable
-class SteppedChooser(Protocol):
+class SteppedChooser(Chooser, Protocol):
     """A chooser that does not answer itself: its stage is a sequence of subproblem rows
     (:mod:`olsf.features.actions`), each answered by whoever drives :meth:`EpochPipeline.run`
     (the RL env's agent). ``steps`` takes the arguments of the stage's direct method."""
 
     stage: str
 
-    def steps(self, epoch: Epoch, *args) -> Generator[object, Any, Any]: ...
+    def steps(self, epoch: Epoch, *args) -> Generator[Observable, Any, Any]: ...
 
 
 @dataclass(frozen=True, slots=True)
@@ -164,11 +165,11 @@ class Ask:
     """The pipeline waits for the row an agent chooses on ``sub`` (a features subproblem)."""
 
     stage: str
-    sub: object
+    sub: Observable
     epoch: Epoch
 
 
-def _asked(stage: str, epoch: Epoch, steps: Generator[object, Any, Any]) -> Generator[Ask, Any, Any]:
+def _asked(stage: str, epoch: Epoch, steps: Generator[Observable, Any, Any]) -> Generator[Ask, Any, Any]:
     """Forward a stage's steps as :class:`Ask` requests; the steps' return value."""
     try:
         sub = next(steps)
@@ -208,10 +209,10 @@ class EpochPipeline:
         self,
         name: str,
         *,
-        order: OrderChooser,
-        tote: ToteChooser,
-        hold: HoldChooser,
-        robot: RobotChooser,
+        order: OrderChooser | SteppedChooser,
+        tote: ToteChooser | SteppedChooser,
+        hold: HoldChooser | SteppedChooser,
+        robot: RobotChooser | SteppedChooser,
         params: Preset | None = None,
         tote_stations: int | None = None,
     ):
@@ -291,7 +292,7 @@ class EpochPipeline:
         if self._stepped["order"]:
             yield from _asked("order", epoch, cast(SteppedChooser, self.order).steps(epoch))
         else:
-            self.order.open_orders(epoch)
+            cast(OrderChooser, self.order).open_orders(epoch)
         epoch.pool_demand = self._pool_demand.update(state, epoch.pool)
         robots = draft.idle_robots()
         if robots:  # totes are sent only when a robot can start now; later epochs see fresher demand
@@ -300,7 +301,7 @@ class EpochPipeline:
                 if self._stepped["robot"]:
                     yield from _asked("robot", epoch, cast(SteppedChooser, self.robot).steps(epoch, robots, tasks))
                 else:
-                    self.robot.assign(epoch, robots, tasks)
+                    cast(RobotChooser, self.robot).assign(epoch, robots, tasks)
         self.last_timing = epoch.timing
         return draft.decision()
 
@@ -347,7 +348,7 @@ class EpochPipeline:
             if stepped:
                 tote = yield from _asked("tote", epoch, cast(SteppedChooser, self.tote).steps(epoch, demand))
             else:
-                tote = self.tote.pick(epoch, demand)
+                tote = cast(ToteChooser, self.tote).pick(epoch, demand)
             if tote is None:
                 continue
             used.add(tote.id)
@@ -362,7 +363,7 @@ class EpochPipeline:
             if stepped:
                 keep = yield from _asked("hold", epoch, cast(SteppedChooser, hold).steps(epoch, station, tote))
             else:
-                keep = hold.hold(epoch, station, tote)
+                keep = cast(HoldChooser, hold).hold(epoch, station, tote)
             if keep:
                 continue
             pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer

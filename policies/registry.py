@@ -119,9 +119,11 @@ def _coordinated(trainer: str) -> Callable[[PolicyOptions, System | None], Polic
         from olsf.stages.spec import STAGE_NAMES
 
         # without a system the heads load at reset, all of the channel's stages then
-        stages = model_store.channel_stages(options.model_store, system, trainer) if system else STAGE_NAMES
-        if not stages:
-            model_store.current_version(options.model_store, system, "order", trainer)  # raises: how to train one
+        stages: tuple[str, ...] = STAGE_NAMES
+        if system is not None:
+            stages = model_store.channel_stages(options.model_store, system, trainer)
+            if not stages:
+                model_store.current_version(options.model_store, system, "order", trainer)  # raises: how to train one
         return bq(
             system,
             store=options.model_store,

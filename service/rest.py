@@ -34,7 +34,7 @@ from olsf.service.prometheus import CONTENT_TYPE
 log = logging.getLogger("olsf.service")
 TRANSPORT = "rest"
 MAX_BODY_BYTES = schemas.MAX_REQUEST_BYTES
-ERRORS = {
+ERRORS: dict[int | str, dict[str, Any]] = {
     400: {"model": schemas.ErrorBody, "description": "the body cannot be read (say, not UTF-8)"},
     401: {"model": schemas.ErrorBody, "description": "an API key is set and the call lacks it"},
     404: {"model": schemas.ErrorBody, "description": "no such warehouse"},
@@ -44,7 +44,7 @@ ERRORS = {
     500: {"model": schemas.ErrorBody, "description": "a bug; the request may be retried with the same request_id"},
     503: {"model": schemas.ErrorBody, "description": "the store cannot be reached; nothing changed"},
 }
-READ_ERRORS = {k: ERRORS[k] for k in (404, 422, 500, 503)}
+READ_ERRORS: dict[int | str, dict[str, Any]] = {k: ERRORS[k] for k in (404, 422, 500, 503)}
 
 
 class WarehouseIdConvertor(StringConvertor):
@@ -365,14 +365,16 @@ def _count_error(request: Request, code: str) -> None:
     request.app.state.service.metrics.errors.labels(TRANSPORT, code).inc()
 
 
-async def _service_error(request: Request, exc: ServiceError):
+async def _service_error(request: Request, exc: Exception):
+    assert isinstance(exc, ServiceError)  # the handler of ServiceError (create_app)
     _count_error(request, exc.code)
     if exc.http_status >= 500:
         log.error("%s %s: %s", request.method, request.url.path, exc.message)
     return _error(exc.http_status, exc.code, exc.message, exc.field)
 
 
-async def _http(request: Request, exc: HTTPException):  # routing's 404/405, Starlette's 400: the same shape
+async def _http(request: Request, exc: Exception):  # routing's 404/405, Starlette's 400: the same shape
+    assert isinstance(exc, HTTPException)  # the handler of HTTPException (create_app)
     codes = {400: "validation_error", 404: "not_found", 405: "method_not_allowed"}
     code = codes.get(exc.status_code, "http_error")
     _count_error(request, code)
@@ -401,7 +403,8 @@ def _routes(routes: list) -> list:
     return out
 
 
-async def _invalid(request: Request, exc: RequestValidationError):
+async def _invalid(request: Request, exc: Exception):
+    assert isinstance(exc, RequestValidationError)  # the handler of RequestValidationError (create_app)
     _count_error(request, "validation_error")
     first = exc.errors()[0]
     field = field_path(first.get("loc", ())) or None
@@ -464,5 +467,5 @@ def create_app(
             schemas.describe(schema.get("components", {}).get("schemas", {}))
         return app.openapi_schema
 
-    app.openapi = openapi
+    app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema
     return app

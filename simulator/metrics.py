@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import defaultdict
+from typing import TypedDict
 
 import numpy as np
 
@@ -68,7 +69,19 @@ def summarize(state: WarehouseState, recorder: Recorder) -> dict:
     }
 
 
-def paired_ratios(rows: list[dict], system: str, policy: str, reference: str) -> dict | None:
+class PairedRatios(TypedDict):
+    """:func:`paired_ratios`' answer."""
+
+    runs: int
+    total_ratio: float
+    mean_ratio: float
+    ci95: tuple[float, float]
+    wins: int
+    ties: int
+    losses: int
+
+
+def paired_ratios(rows: list[dict], system: str, policy: str, reference: str) -> PairedRatios | None:
     """``policy`` against ``reference`` over the runs both made (same instance and seed):
     total-moves ratio, mean per-run ratio with its 95% t-interval, and wins/ties/losses."""
     import statistics

@@ -39,7 +39,8 @@ simulator's trace (``env.sim.write_trace``).
 
 from __future__ import annotations
 
-from typing import ClassVar
+from collections.abc import Generator
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -51,7 +52,7 @@ from olsf.policies.csgh_params import Preset
 from olsf.policies.pipeline import Ask, EpochPipeline
 from olsf.simulator import instances
 from olsf.simulator.defaults import ROBOT_SPECS
-from olsf.simulator.domain import Instance, System
+from olsf.simulator.domain import Decision, Instance, System
 from olsf.simulator.simulation import Simulation, Stall
 from olsf.simulator.state import WarehouseState
 from olsf.stages.spec import STAGE_NAMES, check_subset
@@ -159,9 +160,12 @@ class WarehouseEnv(AECEnv):
         if instance is None and instance_name not in instances.SIZES:
             raise ValueError(f"unknown instance set {instance_name!r}; known: {instances.KNOWN}")
         self.instance_name, self.system, self.fixed_instance = instance_name, system, instance
-        size = instances.SIZES[instance_name] if instance is None else None
-        self.max_stations = max_stations or (size.stations if size else len(instance.layout.stations))
-        self.max_robots = max_robots or (size.robots if size else len(instance.robots))
+        if instance is None:
+            size = instances.SIZES[instance_name]
+            self.max_stations, self.max_robots = max_stations or size.stations, max_robots or size.robots
+        else:
+            self.max_stations = max_stations or len(instance.layout.stations)
+            self.max_robots = max_robots or len(instance.robots)
         self.params = params
         self.max_steps = max_steps
         self.trace = trace
@@ -170,9 +174,9 @@ class WarehouseEnv(AECEnv):
         self.agents: list[str] = []
         # candidates beyond the bound k: a robot's drops (never cut, up to its capacity)
         capacity = (instance.robot_model if instance is not None else ROBOT_SPECS[system]).capacity
-        self.rows = {a: self.k[a] + 1 + (capacity if a == "robot" else 0) for a in AGENTS}
+        self.rows: dict[str, int] = {a: self.k[a] + 1 + (capacity if a == "robot" else 0) for a in AGENTS}
         width = {a: self.rows[a] * (STAGE_FEATURES[a].n_features + 1) for a in AGENTS}
-        self.observation_spaces = {
+        self.observation_spaces: dict[str, gymnasium.spaces.Dict] = {
             a: gymnasium.spaces.Dict(
                 {
                     "observation": _unbounded(width[a]),
@@ -181,7 +185,9 @@ class WarehouseEnv(AECEnv):
             )
             for a in AGENTS
         }
-        self.action_spaces = {a: gymnasium.spaces.Discrete(self.rows[a]) for a in AGENTS}
+        self.action_spaces: dict[str, gymnasium.spaces.Discrete] = {
+            a: gymnasium.spaces.Discrete(self.rows[a]) for a in AGENTS
+        }
         n_state = len(GLOBAL_FIELDS) + self.max_stations * len(STATION_FIELDS) + self.max_robots * len(ROBOT_FIELDS)
         self.state_space = _unbounded(n_state + len(AGENTS))
         self.sim: Simulation | None = None
@@ -206,9 +212,9 @@ class WarehouseEnv(AECEnv):
         self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
         self.terminations = dict.fromkeys(self.agents, False)
         self.truncations = dict.fromkeys(self.agents, False)
-        self.infos = {a: {} for a in self.agents}
+        self.infos: dict[str, dict[str, Any]] = {a: {} for a in self.agents}
         self._padded = {a: pad(None, STAGE_FEATURES[a].n_features, self.rows[a]) for a in self.agents}
-        self._run = None
+        self._run: Generator[Ask, object, Decision] | None = None
         self._steps = 0
         self.moves_committed = 0
         self.agent_selection = self.agents[0]
@@ -236,13 +242,13 @@ class WarehouseEnv(AECEnv):
         while True:
             if self._run is None:
                 try:
-                    if not self.sim.next_epoch():
+                    if not self.simulation.next_epoch():
                         ended = True
                         break
                 except Stall:
                     truncated = True
                     break
-                self._run = self.pipeline.run(self.sim.state)
+                self._run = self.pipeline.run(self.simulation.state)
                 key = None
             try:
                 self.ask = self._run.send(key)
@@ -252,19 +258,21 @@ class WarehouseEnv(AECEnv):
                 decision = done.value
                 reward -= len(decision.tote_moves)
                 self.moves_committed += len(decision.tote_moves)
-                self.sim.submit(decision)
+                self.simulation.submit(decision)
         truncated = truncated or (not ended and self._steps >= self.max_steps)
         for a in self.agents:
             self.rewards[a] = reward
-            self.infos[a] = {"sim_time": self.sim.state.now, "moves": self.moves_committed, "steps": self._steps}
+            self.infos[a] = {"sim_time": self.simulation.state.now, "moves": self.moves_committed, "steps": self._steps}
         if ended or truncated:
             self.ask = None
             self.terminations = dict.fromkeys(self.agents, ended)
             self.truncations = dict.fromkeys(self.agents, truncated)
         else:
-            self.agent_selection = self.ask.stage
-            self._obs = self.ask.sub.observe(self.k[self.ask.stage])
-            stage = self.ask.stage
+            ask = self.ask
+            assert ask is not None  # the loop above ends at an ask unless the episode ended
+            self.agent_selection = ask.stage
+            self._obs = ask.sub.observe(self.k[ask.stage])
+            stage = ask.stage
             self._padded[stage] = pad(self._obs, STAGE_FEATURES[stage].n_features, self.rows[stage])
         self._accumulate_rewards()
 
@@ -282,15 +290,22 @@ class WarehouseEnv(AECEnv):
         asked = np.zeros(len(AGENTS), np.float32)
         if self.ask is not None:
             asked[AGENTS.index(self.ask.stage)] = 1.0
-        return np.concatenate([global_state(self.sim.state, self.max_stations, self.max_robots), asked])
+        return np.concatenate([global_state(self.simulation.state, self.max_stations, self.max_robots), asked])
 
     @property
     def z(self) -> int:
         """Tote journeys completed so far."""
-        return self.sim.recorder.z
+        return self.simulation.recorder.z
 
     def render(self) -> None:
         return None
+
+    @property
+    def simulation(self) -> Simulation:
+        """The episode's simulation (from ``reset`` to ``close``)."""
+        if self.sim is None:
+            raise RuntimeError("no episode: reset() starts one")
+        return self.sim
 
     def close(self) -> None:
         self.sim = None

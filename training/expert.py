@@ -30,6 +30,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+from olsf.simulator.domain import System
 from olsf.simulator.instances import generate
 from olsf.simulator.profiles import member_for
 from olsf.simulator.seeds import TRAINING, VALIDATION
@@ -130,7 +131,7 @@ def tote_steps(inp: ToteStageInput, uses: list) -> list:
 
 
 def robot_steps(inp: RobotStageInput, routes: dict) -> list:
-    steps = []
+    steps: list[list] = []
     for rid, _ in inp.robots:
         for action, k in routes.get(rid, []):
             steps.append([[action, k], [[action, k]]])
@@ -145,7 +146,7 @@ STEPS = {
 }
 
 
-def expert_job(job: tuple[str, str, int, str, float, str, tuple[str, ...]]) -> list[dict]:
+def expert_job(job: tuple[str, System, int, str, float, str, tuple[str, ...]]) -> list[dict]:
     name, system, seed, split, time_limit_s, profile, stages = job
     instance = generate(name, system, seed, member_for(profile, seed))
     return expert_records(instance, stages, time_limit_s, profile=member_for(profile, seed), split=split)
@@ -180,7 +181,7 @@ def expert_records(instance, stages: tuple[str, ...], time_limit_s: float, **met
 
 def generate_experts(
     names: list[str],
-    system: str,
+    system: System,
     per_instance: int,
     val_per_instance: int,
     out: Path,

@@ -190,7 +190,12 @@ def write_expert_data(gen: SiteGenerator, cfg: SiteConfig, folder: Path, time_li
             for rec in expert_records(replace(inst, seed=seed), ("order",), time_limit_s, split=split):
                 (tr if split == "train" else va).write(json.dumps(rec, separators=(",", ":")) + "\n")
                 counts[split] += 1
-    manifest = {"format": "olsf-expert/1", "system": system, "site": gen.site.name, "stages": ["order"]}
+    manifest: dict[str, object] = {
+        "format": "olsf-expert/1",
+        "system": system,
+        "site": gen.site.name,
+        "stages": ["order"],
+    }
     manifest |= {"records": counts, "time_limit_s": time_limit_s, "seed": cfg.seed}
     (folder / system / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
@@ -252,6 +257,7 @@ def paired(z: dict[str, list[int]], against: str) -> dict[str, dict]:
     out = {}
     for policy, moves in z.items():
         c = paired_ratios(rows, "site", policy, against)
+        assert c is not None  # every policy ran every copy
         out[policy] = {
             "tote_moves": sum(moves),
             "ratio": round(c["mean_ratio"], 4),

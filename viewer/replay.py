@@ -25,6 +25,7 @@ import hashlib
 import json
 import re
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -113,7 +114,7 @@ def replay_data(trace: dict[str, Any], label: str) -> dict[str, Any]:
     }
 
 
-def write_replay(traces: list[str | Path], out: str | Path) -> Path:
+def write_replay(traces: Sequence[str | Path], out: str | Path) -> Path:
     if not 1 <= len(traces) <= 2:
         raise TraceError("give one trace, or two of the same instance to compare")
     loaded = [read_trace(t) for t in traces]

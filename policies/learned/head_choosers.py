@@ -11,7 +11,7 @@ from __future__ import annotations
 import time
 from collections.abc import Generator
 from functools import partial
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 from olsf.features.actions import drive
 from olsf.features.hold import HOLD
@@ -27,10 +27,16 @@ if TYPE_CHECKING:
     from olsf.policies.learned.bq import Heads
 
 
-class _Learned:
+_Rows = TypeVar("_Rows", OrderRows, ToteRows, HoldRows, RobotRows)
+_Answer = TypeVar("_Answer")
+
+
+class _Learned(Generic[_Rows]):
     """A stepped chooser (``rows``) whose rows a head chooses."""
 
-    def __init__(self, rows: OrderRows | ToteRows | HoldRows | RobotRows, heads: Heads):
+    rows: _Rows
+
+    def __init__(self, rows: _Rows, heads: Heads):
         self.rows, self.heads, self.stage = rows, heads, rows.stage
 
     def reset(self, instance: Instance, seed: int) -> None:
@@ -40,7 +46,7 @@ class _Learned:
     def cancel(self) -> None:
         self.heads.cancel()
 
-    def _answered(self, epoch: Epoch, steps: Generator) -> Any:
+    def _answered(self, epoch: Epoch, steps: Generator[Any, Any, _Answer]) -> _Answer:
         return drive(steps, lambda sub: self.heads.choose(self.stage, sub, epoch))
 
 
@@ -48,7 +54,7 @@ class _Learned:
 ORDER_SHARE = 0.5
 
 
-class HeadOrder(_Learned):
+class HeadOrder(_Learned[OrderRows]):
     """The order head, slot by slot. Under a deadline it may spend ``ORDER_SHARE`` of the
     time left; the slots still free then are opened by C-SGH's rule (``rest``), so that the
     stages after it get their time: the first decision of an L-15 shift opens 64 slots, a
@@ -84,7 +90,7 @@ class HeadOrder(_Learned):
             epoch.deadline = due
 
 
-class HeadTote(_Learned):
+class HeadTote(_Learned[ToteRows]):
     def __init__(self, heads: Heads):
         super().__init__(ToteRows(), heads)
         self._ahead: tuple[Epoch | None, dict] = (None, {})  # the epoch whose answers ask_ahead holds
@@ -125,7 +131,7 @@ class HeadTote(_Learned):
         return None if tote is None else tote.id
 
 
-class HeadHold(_Learned):
+class HeadHold(_Learned[HoldRows]):
     def __init__(self, heads: Heads):
         super().__init__(HoldRows(), heads)
         self._ahead: tuple[Epoch | None, dict] = (None, {})  # the epoch whose answers ask_ahead holds
@@ -145,7 +151,7 @@ class HeadHold(_Learned):
         self._ahead = (epoch, {tote.id: key == HOLD for (_, tote), key in zip(leaving, answers)})
 
 
-class HeadRobot(_Learned):
+class HeadRobot(_Learned[RobotRows]):
     def __init__(self, heads: Heads):
         super().__init__(RobotRows(), heads)
 

@@ -28,7 +28,7 @@ def onnx_bytes(model: PolicyHead) -> bytes:
         torch.onnx.export(
             model,
             example,
-            buffer,
+            buffer,  # type: ignore[arg-type]  # dynamo=False (TorchScript) writes to a file object; torch hints paths only
             input_names=list(INPUTS),
             output_names=[OUTPUT],
             dynamic_axes=axes,

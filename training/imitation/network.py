@@ -46,6 +46,10 @@ class ReZeroLayer(nn.Module):
 
 
 class PolicyHead(nn.Module):
+    # buffers (register_buffer), typed for the checker
+    mean: torch.Tensor
+    std: torch.Tensor
+
     def __init__(
         self,
         n_features: int,

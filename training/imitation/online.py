@@ -30,7 +30,7 @@ from olsf.policies.csgh import CSGHHold, CSGHTote
 from olsf.policies.csgh_params import TUNED, for_system
 from olsf.policies.learned.rows import HoldRows, ToteRows
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline
-from olsf.simulator.domain import Instance
+from olsf.simulator.domain import Instance, System
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import StationState, ToteState
@@ -91,7 +91,7 @@ class LabellingHold(_Labelling):
         return keep
 
 
-def labelling_csgh(system: str, out: dict[str, Samples]) -> EpochPipeline:
+def labelling_csgh(system: System, out: dict[str, Samples]) -> EpochPipeline:
     """The tuned ``csgh`` of ``system``, recording its tote and hold choices into ``out``."""
     params = for_system(TUNED, system)
     labelling = {
@@ -101,7 +101,7 @@ def labelling_csgh(system: str, out: dict[str, Samples]) -> EpochPipeline:
     return compose("csgh", params=params, choosers=labelling)
 
 
-def record_episode(job: tuple[str, str, int]) -> dict[str, Samples]:
+def record_episode(job: tuple[System, str, int]) -> dict[str, Samples]:
     """One C-SGH episode of (system, instance set, seed); its tote and hold samples."""
     system, name, seed = job
     out = {stage: Samples() for stage in ONLINE_STAGES}
@@ -154,7 +154,7 @@ def load_samples(path: str | Path, limit: int | None = None) -> Samples:
 
 
 def generate_online(
-    system: str,
+    system: System,
     sets: list[str],
     train_seeds: range,
     val_seeds: range,

@@ -16,6 +16,7 @@ import numpy as np
 
 from olsf.features import order, robot
 from olsf.features.spec import features_of, subproblem_of
+from olsf.features.tote import ToteSubproblem
 from olsf.training.expert import read_records, record_input
 
 
@@ -46,9 +47,10 @@ def _expert_action(stage: str, step):
 def replay_record(stage: str, record: dict, k: int, out: Samples) -> None:
     sub = subproblem_of(stage).from_input(record_input(stage, record))
     steps = record["steps"]
-    if stage == "robot":  # per-robot routes, rebuilt in the construction's time order
+    # (the subproblem's class is the stage's: the checks below are the stage's name)
+    if isinstance(sub, robot.RobotSubproblem):  # per-robot routes, rebuilt in the construction's time order
         steps = [[key, [key]] for key in robot.expert_in_time_order(sub, steps)]
-    elif stage == "order":  # the expert's bins, mapped onto stations as the replay goes
+    elif isinstance(sub, order.OrderSubproblem):  # the expert's bins, mapped onto stations as the replay goes
         steps = order.expert_in_pairs(sub, steps)
     for step in steps:
         action, best = _expert_action(stage, step)
@@ -66,7 +68,7 @@ def replay_record(stage: str, record: dict, k: int, out: Samples) -> None:
             out.kind.append(obs.kind)
             out.mask.append(obs.mask)
             out.target.append(target)
-        if stage == "tote":
+        if isinstance(sub, ToteSubproblem):
             sub.apply(action[0], action[1])
         else:
             sub.apply(action)

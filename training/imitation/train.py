@@ -223,6 +223,7 @@ def train(
         if (time.perf_counter() - started) / 60 > cfg.max_minutes:
             break  # the time budget: keep the best epoch so far
 
+    assert best is not None, "at least one epoch runs"
     model.load_state_dict(best[2])
     final = {"train": evaluate(model, train_set, cfg), "val": evaluate(model, val_set, cfg)}
     data_manifest_path = data / "manifest.json"

@@ -19,6 +19,11 @@ from torch import nn
 class RunningNorm(nn.Module):
     """Feature standardisation with statistics updated from rollouts (kept in the state dict)."""
 
+    # buffers (register_buffer), typed for the checker
+    mean: torch.Tensor
+    var: torch.Tensor
+    count: torch.Tensor
+
     def __init__(self, size: int):
         super().__init__()
         self.register_buffer("mean", torch.zeros(size))

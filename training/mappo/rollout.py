@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from olsf.simulator.domain import System
 from olsf.stages.spec import STAGE_NAMES
 from olsf.training.env import WarehouseEnv
 from olsf.training.imitation.network import PolicyHead
@@ -51,7 +52,7 @@ class Job:
     """One episode to run: the actors' weights, where, and how to choose."""
 
     weights: dict  # stage -> {"config": ..., "state": {name: np.ndarray}}; stages without one decide as C-SGH
-    system: str
+    system: System
     instance: str
     seed: int  # the instance's seed (and the simulator's)
     sample_seed: int  # the actors' sampling
@@ -85,7 +86,7 @@ def collect(job: Job) -> Episode:
     env.reset(seed=job.seed)
     gen = torch.Generator().manual_seed(job.sample_seed)
     ep = Episode(job.instance, job.seed)
-    pending, last_time = 0.0, env.sim.state.now
+    pending, last_time = 0.0, env.simulation.state.now
     while env.ask is not None:
         stage = env.ask.stage
         obs = env.asked_observation
@@ -102,7 +103,7 @@ def collect(job: Job) -> Episode:
                 action = int(torch.argmax(logp))
             else:
                 action = int(torch.multinomial(logp.exp(), 1, generator=gen))
-            now = env.sim.state.now
+            now = env.simulation.state.now
             ep.agent.append(STAGE_NAMES.index(stage))
             ep.cont.append(obs.cont)
             ep.kind.append(obs.kind)
@@ -120,5 +121,5 @@ def collect(job: Job) -> Episode:
         else:
             pending += r
     ep.z_final = env.z
-    ep.finished = env.sim.state.finished
+    ep.finished = env.simulation.state.finished
     return ep

@@ -37,6 +37,7 @@ import subprocess
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -46,6 +47,7 @@ from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
 from olsf.policies.registry import make_policy
 from olsf.simulator import instances
+from olsf.simulator.domain import System
 from olsf.simulator.seeds import COORDINATION, VALIDATION
 from olsf.simulator.simulation import Simulation
 from olsf.stages.spec import STAGE_NAMES, check_subset
@@ -57,6 +59,9 @@ from olsf.training.mappo.actors import load_actors
 from olsf.training.mappo.rollout import Episode, Job, actor_weights, collect
 from olsf.training.mappo.values import Critic, make_critic
 
+if TYPE_CHECKING:
+    from concurrent.futures import Executor
+
 TRAINERS = ("mappo", "ippo")
 
 
@@ -64,7 +69,7 @@ TRAINERS = ("mappo", "ippo")
 class CoordinationConfig:
     trainer: str
     """mappo | ippo"""
-    system: str
+    system: System
     """robot system"""
     stages: tuple[str, ...] = ("order", "tote", "hold")
     """the agents trained, comma list of the stages; the others decide as C-SGH does (the robot stage's default is
@@ -143,6 +148,7 @@ class Pool:
 
     def __init__(self, workers: int, ray_address: str | None):
         self.ray = None
+        self.pool: Executor | None = None
         if ray_address is not None:
             import ray
 
@@ -158,8 +164,6 @@ class Pool:
             from multiprocessing import get_context
 
             self.pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"))
-        else:
-            self.pool = None
 
     def map(self, jobs: list[Job]) -> list[Episode]:
         if self.ray is not None:
@@ -186,7 +190,7 @@ def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
 # ---------------------------------------------------------------- validation
 
 
-def validation_reference(system: str, names: list[str], seeds: range) -> dict[tuple[str, int], int]:
+def validation_reference(system: System, names: list[str], seeds: range) -> dict[tuple[str, int], int]:
     """C-SGH's tote moves on each validation instance (the figure the actors are scored against)."""
     return {
         (name, seed): Simulation(
@@ -394,8 +398,10 @@ def actor_step(
     stats: dict[str, list[float]],
 ) -> None:
     """One minibatch of one agent: the clipped surrogate, entropy and the KL term to the imitation policy."""
-    c, k, m = pad_rows([batch.cont[i] for i in mb], [batch.kind[i] for i in mb], [batch.mask[i] for i in mb])
-    c, k, m = torch.from_numpy(c), torch.from_numpy(k), torch.from_numpy(m)
+    c_rows, k_rows, m_rows = pad_rows(
+        [batch.cont[i] for i in mb], [batch.kind[i] for i in mb], [batch.mask[i] for i in mb]
+    )
+    c, k, m = torch.from_numpy(c_rows), torch.from_numpy(k_rows), torch.from_numpy(m_rows)
     actor = learners.actors[stage]
     logp_all = actor(c, k, m)
     new_logp = logp_all.gather(1, batch.action[mb][:, None]).squeeze(1)

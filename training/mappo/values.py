@@ -14,7 +14,7 @@ values and for its value losses; which critic it is was chosen once, when it was
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Protocol
+from typing import Protocol, cast
 
 import numpy as np
 import torch
@@ -23,13 +23,15 @@ from olsf.features.observation import pad_rows
 from olsf.features.spec import STAGE_FEATURES
 from olsf.stages.spec import STAGE_NAMES
 from olsf.training.mappo import ppo
-from olsf.training.mappo.critics import CentralCritic, LocalCritics, pooled
+from olsf.training.mappo.critics import CentralCritic, LocalCritics, RunningNorm, pooled
 from olsf.training.mappo.rollout import Episode
 
 
 class Critic(Protocol):
-    #: the network the critic's optimiser trains and the checkpoint saves
-    module: torch.nn.Module
+    @property
+    def module(self) -> torch.nn.Module:
+        """The network the critic's optimiser trains and the checkpoint saves."""
+        ...
 
     def values(self, episodes: list[Episode]) -> list[np.ndarray]:
         """Each episode's normalised values, the input statistics updated from it first (in
@@ -76,7 +78,7 @@ class Central:
         rng.shuffle(chunks)
         per_batch = max(1, self.minibatch // self.chunk)
         for start in range(0, len(chunks), per_batch):
-            loss = 0.0
+            loss: torch.Tensor | float = 0.0
             count = 0
             for e, s in chunks[start : start + per_batch]:
                 ep = episodes[e]
@@ -87,6 +89,7 @@ class Central:
                 old, target = (torch.tensor(x[g], dtype=torch.float32) for x in (old_values_n, targets_n))
                 loss = loss + ppo.value_loss(values[0], old, target, self.value_clip).sum()
                 count += sl.stop - sl.start
+            assert isinstance(loss, torch.Tensor)  # a minibatch has at least one chunk
             yield loss / count
 
 
@@ -104,7 +107,9 @@ class Local:
             for stage, idx in rows.items():
                 if idx:
                     cont, _, mask = _padded(ep, idx)
-                    critics.norm[stage].update(pooled(torch.from_numpy(cont), torch.from_numpy(mask)))
+                    cast(RunningNorm, critics.norm[stage]).update(
+                        pooled(torch.from_numpy(cont), torch.from_numpy(mask))
+                    )
             v = np.zeros(len(ep))
             with torch.no_grad():
                 for stage, idx in rows.items():
@@ -126,10 +131,10 @@ class Local:
             rng.shuffle(idx)
             for start in range(0, len(idx), self.minibatch):
                 mb = idx[start : start + self.minibatch]
-                c, _, m = pad_rows(
+                c_rows, _, m_rows = pad_rows(
                     [cont[i] for i in mb], [np.zeros(len(cont[i]), np.int64) for i in mb], [mask[i] for i in mb]
                 )
-                c, m = torch.from_numpy(c), torch.from_numpy(m)
+                c, m = torch.from_numpy(c_rows), torch.from_numpy(m_rows)
                 values = self.module(stage, c, m)
                 old, target = (torch.tensor(x[mb], dtype=torch.float32) for x in (old_values_n, targets_n))
                 yield ppo.value_loss(values, old, target, self.value_clip).mean()
