@@ -62,6 +62,8 @@ class StageParts(Generic[C]):
         return self.features.name
 
 
+# (annotated, not subscripted: StageParts[X](...) sets __orig_class__ on the instance, which a
+# frozen slotted dataclass refuses with a TypeError)
 _ORDER: StageParts[OrderChooser] = StageParts(
     STAGE_FEATURES["order"], CSGHOrder, OrderRows, lambda heads, p: HeadOrder(heads, CSGHOrder(p))
 )
@@ -74,8 +76,6 @@ _HOLD: StageParts[HoldChooser] = StageParts(
 _ROBOT: StageParts[RobotChooser] = StageParts(
     STAGE_FEATURES["robot"], CSGHRobot, RobotRows, lambda heads, _: HeadRobot(heads)
 )
-# (annotated, not subscripted: StageParts[X](...) sets __orig_class__, which a frozen slotted
-# dataclass refuses)
 _ALL = (_ORDER, _TOTE, _HOLD, _ROBOT)
 #: stage name -> its parts, in pipeline order (one per stage: tests/test_stage_spec.py)
 STAGE_PARTS: Mapping[str, StageParts[Any]] = MappingProxyType({p.name: p for p in _ALL})
