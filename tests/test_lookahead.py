@@ -14,7 +14,7 @@ import dataclasses
 import pytest
 from ortools.sat.python import cp_model
 
-from olsf.policies.csgh import csgh
+from olsf.policies.compose import csgh
 from olsf.policies.registry import REGISTRY, PolicyOptions, make_policy
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.instances import generate

@@ -21,11 +21,12 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("onnxruntime")
 
 from olsf.policies.learned import model_store  # noqa: E402
-from olsf.policies.learned.bq import STAGES, bq  # noqa: E402
+from olsf.policies.learned.bq import bq  # noqa: E402
 from olsf.policies.learned.model_store import DEFAULT_STORE  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
 from olsf.simulator.simulation import Simulation, Stall  # noqa: E402
+from olsf.stages.spec import STAGE_NAMES as STAGES  # noqa: E402
 from olsf.training.imitation.export import head_from_onnx  # noqa: E402
 
 pytestmark = pytest.mark.slow  # every shipped head over the first epochs of a shift
