@@ -27,16 +27,16 @@ if TYPE_CHECKING:
     from olsf.policies.learned.bq import Heads
 
 
-_Rows = TypeVar("_Rows", OrderRows, ToteRows, HoldRows, RobotRows)
+_RowsT = TypeVar("_RowsT", OrderRows, ToteRows, HoldRows, RobotRows)
 _Answer = TypeVar("_Answer")
 
 
-class _Learned(Generic[_Rows]):
+class _Learned(Generic[_RowsT]):
     """A stepped chooser (``rows``) whose rows a head chooses."""
 
-    rows: _Rows
+    rows: _RowsT
 
-    def __init__(self, rows: _Rows, heads: Heads):
+    def __init__(self, rows: _RowsT, heads: Heads):
         self.rows, self.heads, self.stage = rows, heads, rows.stage
 
     def reset(self, instance: Instance, seed: int) -> None:
