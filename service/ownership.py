@@ -291,8 +291,7 @@ class OwnerProxy:
         if wid is None or any(name == FORWARDED.encode() for name, _ in scope["headers"]):
             return await self.app(scope, receive, send)
         owner = await self._owner(wid)
-        here = owner is None or owner.token == self.owners.token or owner.address is None
-        if here or owner.host != self.owners.host:
+        if owner is None or owner.token == self.owners.token or owner.address is None or owner.host != self.owners.host:
             return await self.app(scope, receive, send)
         body, complete = await _read_body(receive, self.max_body_bytes)
         if complete:
@@ -339,6 +338,7 @@ class OwnerProxy:
         head += [k + b": " + v for k, v in scope["headers"] if k.lower() not in _HOP_BY_HOP]
         head += [f"content-length: {len(body)}".encode(), FORWARDED.encode() + b": " + owner.token.encode()]
         request = b"\r\n".join(head) + b"\r\n\r\n" + body
+        assert owner.address is not None  # (__call__ forwards only to an owner with one)
         try:
             status, headers, content = await asyncio.wait_for(
                 self._upstream(owner.address).exchange(request), self.timeout_s
@@ -411,7 +411,7 @@ class _Upstream:
 
 
 async def _dechunk(reader: asyncio.StreamReader) -> bytes:
-    parts = []
+    parts: list[bytes] = []
     while True:
         size = int((await reader.readuntil(b"\r\n")).split(b";")[0], 16)
         if size == 0:

@@ -81,7 +81,10 @@ class StoredWarehouse:
 
 class Store(Protocol):
     durable: bool
-    owners: OwnerLeases | None  # which process serves each warehouse (None: this one, always)
+
+    @property
+    def owners(self) -> OwnerLeases | None:
+        """Which process serves each warehouse (None: this one, always)."""
 
     def ping(self) -> None: ...
 

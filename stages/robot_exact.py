@@ -43,7 +43,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar
+from typing import TypeVar, cast
 
 import numpy as np
 from ortools.sat.python import cp_model
@@ -54,7 +54,7 @@ from olsf.stages import cpsat
 from olsf.stages.problems import RobotStageInput, SolveResult, evaluate_robot
 
 Route = list[tuple[str, int]]  # ("P" | "D", task index)
-Arc = tuple[int, int, cp_model.IntVar]  # (from node, to node, literal)
+Arc = tuple[int, int, cp_model.IntVar]  # (from node, to node, literal: a variable or its negation)
 SolveModel = Callable[..., tuple[cp_model.CpSolver, str]]
 UNITS_PER_S = (1000, 3000, 6000, 30000, 60000)  # candidate time units; the coarsest exact one is used
 Key = TypeVar("Key")
@@ -109,23 +109,23 @@ def solve(
     built = _single_model(inp, hint) if inp.capacity == 1 else _circuit_model(inp, hint)
     m, per_s = built.model, built.units / built.grain
     known = max(math.ceil(simple_bound * per_s - 1e-6), -(-assignment_bound(inp, built.units) // built.grain))
-    m.Add(built.makespan >= known)
-    m.Minimize(built.makespan)
+    m.add(built.makespan >= known)
+    m.minimize(built.makespan)
     solver, status = (solve_model or cpsat.solve)(m, time_limit_s, started, workers=workers)
     elapsed = time.perf_counter() - started
     if status == "INFEASIBLE":  # cannot happen with a valid hint; kept so a model bug shows
         return SolveResult("robot", "exact", status, None, None, elapsed, reason="the model has no schedule")
     try:
-        bound = max(solver.BestObjectiveBound(), known) / per_s
+        bound = max(solver.best_objective_bound, known) / per_s
     except RuntimeError:  # the solver never ran (the model took the budget)
         bound = known / per_s
     reason = ""
     if status in ("OPTIMAL", "FEASIBLE"):
         routes = built.read(solver)
         objective = evaluate_robot(inp, routes)
-    if status not in ("OPTIMAL", "FEASIBLE") or objective > hint.objective:
+    if status not in ("OPTIMAL", "FEASIBLE") or objective > hint.value:
         # No schedule of its own in time: the hint stands.
-        routes, objective, status = hint.solution, hint.objective, "FEASIBLE"
+        routes, objective, status = hint.solution, hint.value, "FEASIBLE"
         reason = f"CP-SAT improved on no heuristic schedule in the time limit; {hint.method}'s stands"
     if status == "OPTIMAL":
         bound = objective
@@ -150,54 +150,54 @@ def _single_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
         for loc in range(s_count + 1)
     }
     cost, units, grain = _integer_costs(cost_s)
-    horizon = math.ceil(hint.objective * units / grain) + 1
+    horizon = math.ceil(hint.value * units / grain) + 1
 
     m = cp_model.CpModel()
-    makespan = m.NewIntVar(0, horizon, "makespan")
+    makespan = m.new_int_var(0, horizon, "makespan")
     y: dict[tuple[str, int, int], cp_model.IntVar] = {}
     x: dict[tuple[str, int], cp_model.IntVar] = {}
     finish: dict[str, cp_model.LinearExprT] = {}
     for rid, _ in inp.robots:
-        used = m.NewBoolVar(f"used{rid}")
+        used = m.new_bool_var(f"used{rid}")
         for k in range(n):
-            x[rid, k] = m.NewBoolVar(f"x{rid}_{k}")
+            x[rid, k] = m.new_bool_var(f"x{rid}_{k}")
             for loc in range(s_count + 1):
-                y[rid, k, loc] = m.NewBoolVar(f"y{rid}_{k}_{loc}")
-            m.Add(sum(y[rid, k, loc] for loc in range(s_count + 1)) == x[rid, k])
-            m.AddImplication(x[rid, k], used)
-        m.Add(sum(y[rid, k, start_loc] for k in range(n)) == used)  # one task leaves the start
-        ends = [m.NewBoolVar(f"end{rid}_{s}") for s in range(s_count)]
-        m.Add(sum(ends) == used)
-        reached = [m.NewBoolVar(f"reached{rid}_{s}") for s in range(s_count)]
+                y[rid, k, loc] = m.new_bool_var(f"y{rid}_{k}_{loc}")
+            m.add(sum(y[rid, k, loc] for loc in range(s_count + 1)) == x[rid, k])
+            m.add_implication(x[rid, k], used)
+        m.add(sum(y[rid, k, start_loc] for k in range(n)) == used)  # one task leaves the start
+        ends = [m.new_bool_var(f"end{rid}_{s}") for s in range(s_count)]
+        m.add(sum(ends) == used)
+        reached = [m.new_bool_var(f"reached{rid}_{s}") for s in range(s_count)]
         flow = {
-            (a, s): m.NewIntVar(0, s_count, f"flow{rid}_{a}_{s}")
+            (a, s): m.new_int_var(0, s_count, f"flow{rid}_{a}_{s}")
             for a in range(s_count + 1)
             for s in range(s_count)
             if a != s
         }
         for s in range(s_count):
             into = [x[rid, k] for k in range(n) if dest[k] == s]
-            m.Add(sum(into) - sum(y[rid, k, s] for k in range(n)) == ends[s])  # a trail: in = out, but at its end
+            m.add(sum(into) - sum(y[rid, k, s] for k in range(n)) == ends[s])  # a trail: in = out, but at its end
             for v in into:
-                m.AddImplication(v, reached[s])
-            m.Add(sum(into) >= reached[s])
-            m.Add(
+                m.add_implication(v, reached[s])
+            m.add(sum(into) >= reached[s])
+            m.add(
                 sum(flow[a, s] for a in range(s_count + 1) if a != s)
                 - sum(flow[s, b] for b in range(s_count) if b != s)
                 == reached[s]
             )
             for a in range(s_count + 1):
                 if a != s:  # flow from a to s only along a task done from a that ends at s
-                    m.Add(flow[a, s] <= s_count * sum(y[rid, k, a] for k in range(n) if dest[k] == s))
+                    m.add(flow[a, s] <= s_count * sum(y[rid, k, a] for k in range(n) if dest[k] == s))
         keys = [(k, loc) for k in range(n) for loc in range(s_count + 1)]
-        finish[rid] = cp_model.LinearExpr.WeightedSum(
+        finish[rid] = cp_model.LinearExpr.weighted_sum(
             [y[rid, k, loc] for k, loc in keys], [cost[rid, k, loc] for k, loc in keys]
         )
-        m.Add(makespan >= finish[rid])
+        m.add(makespan >= finish[rid])
         cheapest = [min(cost[rid, k, loc] for loc in range(s_count + 1)) for k in range(n)]
-        m.Add(makespan >= cp_model.LinearExpr.WeightedSum([x[rid, k] for k in range(n)], cheapest))
+        m.add(makespan >= cp_model.LinearExpr.weighted_sum([x[rid, k] for k in range(n)], cheapest))
     for k in range(n):
-        m.AddExactlyOne(x[rid, k] for rid, _ in inp.robots)
+        m.add_exactly_one(x[rid, k] for rid, _ in inp.robots)
     _common(m, inp, makespan, finish)
     for rid, route in hint.solution.items():
         came_from, here = {}, start_loc
@@ -206,14 +206,14 @@ def _single_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
                 came_from[k] = here
                 here = dest[k]
         for k in range(n):
-            m.AddHint(x[rid, k], k in came_from)
+            m.add_hint(x[rid, k], k in came_from)
             for loc in range(s_count + 1):
-                m.AddHint(y[rid, k, loc], came_from.get(k) == loc)
+                m.add_hint(y[rid, k, loc], came_from.get(k) == loc)
 
     def read(solver: cp_model.CpSolver) -> dict[str, Route]:
         return {
             rid: _trail(
-                [(loc, k) for k in range(n) for loc in range(s_count + 1) if solver.Value(y[rid, k, loc])],
+                [(loc, k) for k in range(n) for loc in range(s_count + 1) if solver.value(y[rid, k, loc])],
                 dest,
                 start_loc,
             )
@@ -287,45 +287,45 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
     pairs = [(i, j) for i in range(n + 1) for j in range(n + 1) if _arc_possible(i, j)]
     cost_s = {(rid, i, j): _arc_s(inp, i, j, start) for rid, start in inp.robots for i, j in pairs}
     cost, units, grain = _integer_costs(cost_s)
-    horizon = math.ceil(hint.objective * units / grain) + 1
+    horizon = math.ceil(hint.value * units / grain) + 1
 
     m = cp_model.CpModel()
-    makespan = m.NewIntVar(0, horizon, "makespan")
+    makespan = m.new_int_var(0, horizon, "makespan")
     visit: dict[tuple[str, int], cp_model.IntVar] = {}
     arcs_of: dict[str, list[Arc]] = {}
     finish: dict[str, cp_model.LinearExprT] = {}
     for rid, _ in inp.robots:
-        arcs: list[Arc] = [(0, 0, m.NewBoolVar(f"idle{rid}"))]
+        arcs: list[Arc] = [(0, 0, m.new_bool_var(f"idle{rid}"))]
         for i in range(1, n + 1):
-            visit[rid, i] = m.NewBoolVar(f"v{rid}_{i}")
-            arcs.append((i, i, visit[rid, i].Not()))
+            visit[rid, i] = m.new_bool_var(f"v{rid}_{i}")
+            arcs.append((i, i, cast(cp_model.IntVar, visit[rid, i].negated())))  # (typed as a literal)
         useful = [(i, j) for i, j in pairs if cost[rid, i, j] <= horizon]
         lits = {(i, j): m.new_bool_var(f"a{rid}_{i}_{j}") for i, j in useful}
         arcs += [(i, j, lit) for (i, j), lit in lits.items()]
-        m.AddCircuit(arcs)
+        m.add_circuit(arcs)
         arcs_of[rid] = arcs
-        finish[rid] = cp_model.LinearExpr.WeightedSum(list(lits.values()), [cost[rid, i, j] for i, j in lits])
-        m.Add(makespan >= finish[rid])
+        finish[rid] = cp_model.LinearExpr.weighted_sum(list(lits.values()), [cost[rid, i, j] for i, j in lits])
+        m.add(makespan >= finish[rid])
         cheapest = dict.fromkeys(range(1, n + 1), horizon)
         for i, j in useful:
             if j:
                 cheapest[j] = min(cheapest[j], cost[rid, i, j])
-        m.Add(makespan >= cp_model.LinearExpr.WeightedSum([visit[rid, j] for j in cheapest], list(cheapest.values())))
+        m.add(makespan >= cp_model.LinearExpr.weighted_sum([visit[rid, j] for j in cheapest], list(cheapest.values())))
         for k in range(len(inp.tasks)):
-            m.Add(visit[rid, 1 + 2 * k] == visit[rid, 2 + 2 * k])
+            m.add(visit[rid, 1 + 2 * k] == visit[rid, 2 + 2 * k])
     for i in range(1, n + 1):
-        m.AddExactlyOne(visit[rid, i] for rid, _ in inp.robots)
+        m.add_exactly_one(visit[rid, i] for rid, _ in inp.robots)
     _common(m, inp, makespan, finish)
 
     # Capacity and pickup before drop-off, along the chosen arcs; a stop is on one robot
     # only, so its time and its load are one variable each.
-    t = [m.NewConstant(0)] + [m.NewIntVar(0, horizon, f"t{i}") for i in range(1, n + 1)]
-    load = [m.NewConstant(0)] + [m.NewIntVar(0, inp.capacity, f"l{i}") for i in range(1, n + 1)]
+    t = [m.new_constant(0)] + [m.new_int_var(0, horizon, f"t{i}") for i in range(1, n + 1)]
+    load = [m.new_constant(0)] + [m.new_int_var(0, inp.capacity, f"l{i}") for i in range(1, n + 1)]
     for i in range(1, n + 1):
         if i % 2 == 1:
-            m.Add(load[i] >= 1)
+            m.add(load[i] >= 1)
         else:
-            m.Add(load[i] <= inp.capacity - 1)
+            m.add(load[i] <= inp.capacity - 1)
     # Between two stops an arc costs the same on every robot: one literal for "some robot
     # takes it" carries the time and the load (a stop is entered once), not one per robot.
     taken: dict[tuple[int, int], list[cp_model.IntVar]] = {}
@@ -337,16 +337,16 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
                     m.add(load[j] == 1).only_enforce_if(lit)
                 else:
                     taken.setdefault((i, j), []).append(lit)
-    for (i, j), lits in taken.items():
-        some = lits[0] if len(lits) == 1 else m.new_bool_var(f"some{i}_{j}")
-        if len(lits) > 1:
-            m.add(some == sum(lits))
+    for (i, j), robots_arcs in taken.items():
+        some = robots_arcs[0] if len(robots_arcs) == 1 else m.new_bool_var(f"some{i}_{j}")
+        if len(robots_arcs) > 1:
+            m.add(some == cp_model.LinearExpr.sum(robots_arcs))
         step = cost[inp.robots[0][0], i, j]
         m.add(t[j] >= t[i] + step).only_enforce_if(some)
         m.add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).only_enforce_if(some)
     for k, task in enumerate(inp.tasks):
         ride = round((inp.travel_s(task.pickup, task.dropoff) + task.dropoff_s) * units) // grain
-        m.Add(t[2 + 2 * k] >= t[1 + 2 * k] + min(ride, horizon))
+        m.add(t[2 + 2 * k] >= t[1 + 2 * k] + min(ride, horizon))
 
     for rid, arcs in arcs_of.items():
         seq = [1 + 2 * k if a == "P" else 2 + 2 * k for a, k in hint.solution.get(rid, [])]
@@ -362,7 +362,7 @@ def _circuit_model(inp: RobotStageInput, hint: SolveResult) -> _Built:
     def read(solver: cp_model.CpSolver) -> dict[str, Route]:
         routes = {}
         for rid, arcs in arcs_of.items():
-            nxt = {i: j for i, j, lit in arcs if i != j and solver.Value(lit)}
+            nxt = {i: j for i, j, lit in arcs if i != j and solver.value(lit)}
             route: Route = []
             node = nxt.get(0)
             while node not in (None, 0):
@@ -381,10 +381,10 @@ def _common(
     m: cp_model.CpModel, inp: RobotStageInput, makespan: cp_model.IntVar, finish: dict[str, cp_model.LinearExprT]
 ) -> None:
     """The total work split evenly, and no permutations of robots that start at one point."""
-    m.Add(len(inp.robots) * makespan >= sum(finish.values()))
+    m.add(len(inp.robots) * makespan >= sum(finish.values()))
     for (a, start_a), (b, start_b) in zip(inp.robots, inp.robots[1:]):
         if start_a == start_b:
-            m.Add(finish[a] >= finish[b])
+            m.add(finish[a] >= finish[b])
 
 
 def assignment_bound(inp: RobotStageInput, units: int) -> int:
@@ -450,6 +450,7 @@ def insertion_schedule(inp: RobotStageInput) -> dict[str, Route]:
             key = (max([seconds] + [span[r] for r in span if r != rid]), seconds, rid)
             if best is None or key < best[0]:
                 best = (key, rid, route, seconds)
+        assert best is not None  # every robot can take any task: some insertion exists
         _, rid, route, seconds = best
         routes[rid], span[rid] = route, seconds
     for _ in range(4 * len(inp.tasks)):  # move tasks off the last robot while it helps

@@ -182,7 +182,7 @@ def solve_exact(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: in
         return SolveResult("robot", "exact", "OPTIMAL", 0.0, 0.0, 0.0, {rid: [] for rid, _ in inp.robots})
     routes = robot_exact.insertion_schedule(inp)
     spread = SolveResult("robot", "insertion", "HEURISTIC", evaluate_robot(inp, routes), None, 0.0, routes)
-    hint = min([method(inp) for method in METHODS.values()] + [spread], key=lambda r: r.objective)
+    hint = min([method(inp) for method in METHODS.values()] + [spread], key=lambda r: r.value)
     return robot_exact.solve(inp, time_limit_s, hint, lower_bound(inp), started=started, workers=workers)
 
 
@@ -218,7 +218,7 @@ def solve_circuit(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: 
         arcs: list[tuple[int, int, cp_model.BoolVarT]] = [(0, 0, m.new_bool_var(f"idle{rid}"))]
         for i in range(1, n + 1):
             visit[rid, i] = m.new_bool_var(f"v{rid}_{i}")
-            arcs.append((i, i, visit[rid, i].Not()))
+            arcs.append((i, i, visit[rid, i].negated()))
         for i in range(n + 1):
             for j in range(1, n + 1):
                 if i == j or not _arc_possible(i, j, inp.capacity):
@@ -226,8 +226,8 @@ def solve_circuit(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: 
                 lit = m.new_bool_var(f"a{rid}_{i}_{j}")
                 arcs.append((i, j, lit))
                 step = round((inp.travel_s(point(i, start), point(j, start)) + handle(j)) * MS)
-                m.add(t[j] >= t[i] + step).OnlyEnforceIf(lit)
-                m.add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).OnlyEnforceIf(lit)
+                m.add(t[j] >= t[i] + step).only_enforce_if(lit)
+                m.add(load[j] == load[i] + (1 if j % 2 == 1 else -1)).only_enforce_if(lit)
             if i > 0 and i % 2 == 0:  # a drop-off may end the route
                 arcs.append((i, 0, m.new_bool_var(f"e{rid}_{i}")))
         m.add_circuit(arcs)
@@ -248,7 +248,7 @@ def solve_circuit(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: 
     if status == "INFEASIBLE":  # cannot happen with a valid hint; kept so a model bug shows
         return SolveResult("robot", "exact", status, None, None, elapsed, reason="the model has no schedule")
     try:
-        bound = max(solver.BestObjectiveBound() / MS, simple_bound)
+        bound = max(solver.best_objective_bound / MS, simple_bound)
     except RuntimeError:  # the solver never ran (the model took the budget)
         bound = simple_bound
     reason = ""
@@ -288,7 +288,7 @@ def _arc_possible(i: int, j: int, capacity: int) -> bool:
 
 
 def _route_from(solver, arcs, n: int) -> Route:
-    nxt = {i: j for i, j, lit in arcs if i != j and solver.Value(lit)}
+    nxt = {i: j for i, j, lit in arcs if i != j and solver.value(lit)}
     route, node = [], nxt.get(0)
     while node not in (None, 0):
         route.append(("P" if node % 2 == 1 else "D", (node - 1) // 2))
