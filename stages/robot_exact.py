@@ -39,6 +39,7 @@ heuristic schedule: the hint, the horizon, and what stands if the search finds n
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Callable
@@ -119,18 +120,26 @@ def solve(
         bound = max(solver.best_objective_bound, known) / per_s
     except RuntimeError:  # the solver never ran (the model took the budget)
         bound = known / per_s
+    routes = built.read(solver) if status in ("OPTIMAL", "FEASIBLE") else {}
+    result = settled(inp, status, routes, bound, hint, elapsed)
+    if result.status != "OPTIMAL" and bound >= result.value - 5e-4:  # the bound alone meets the schedule
+        return dataclasses.replace(result, status="OPTIMAL")  # (to evaluate_robot's rounding)
+    return result
+
+
+def settled(
+    inp: RobotStageInput, status: str, routes: dict[str, list], bound: float, hint: SolveResult, elapsed: float
+) -> SolveResult:
+    """An exact model's result: its own schedule (``routes``, where ``status`` found one), or
+    the hint where it found none in time or a worse one (millisecond rounding); the bound is
+    the schedule's own where it is proven."""
     reason = ""
-    if status in ("OPTIMAL", "FEASIBLE"):
-        routes = built.read(solver)
-        objective = evaluate_robot(inp, routes)
-    if status not in ("OPTIMAL", "FEASIBLE") or objective > hint.value:
-        # No schedule of its own in time: the hint stands.
+    objective = evaluate_robot(inp, routes) if status in ("OPTIMAL", "FEASIBLE") else None
+    if objective is None or objective > hint.value:
         routes, objective, status = hint.solution, hint.value, "FEASIBLE"
         reason = f"CP-SAT improved on no heuristic schedule in the time limit; {hint.method}'s stands"
     if status == "OPTIMAL":
         bound = objective
-    elif bound >= objective - 5e-4:  # the bound alone meets the schedule (to evaluate_robot's rounding)
-        status = "OPTIMAL"
     return SolveResult("robot", "exact", status, objective, round(min(bound, objective), 3), elapsed, routes, reason)
 
 

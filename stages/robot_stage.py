@@ -251,17 +251,9 @@ def solve_circuit(inp: RobotStageInput, time_limit_s: float = 10.0, *, workers: 
         bound = max(solver.best_objective_bound / MS, simple_bound)
     except RuntimeError:  # the solver never ran (the model took the budget)
         bound = simple_bound
-    reason = ""
-    if status in ("OPTIMAL", "FEASIBLE"):
-        routes = {rid: _route_from(solver, arcs_of[rid], n) for rid, _ in inp.robots}
-        objective = evaluate_robot(inp, routes)
-    if status not in ("OPTIMAL", "FEASIBLE") or objective > hint.value:
-        # No schedule of its own in time (or one worse by millisecond rounding): the hint stands.
-        routes, objective, status = hint.solution, hint.value, "FEASIBLE"
-        reason = f"CP-SAT improved on no heuristic schedule in the time limit; {hint.method}'s stands"
-    if status == "OPTIMAL":
-        bound = objective
-    return SolveResult("robot", "exact", status, objective, round(min(bound, objective), 3), elapsed, routes, reason)
+    found = status in ("OPTIMAL", "FEASIBLE")
+    routes = {rid: _route_from(solver, arcs_of[rid], n) for rid, _ in inp.robots} if found else {}
+    return robot_exact.settled(inp, status, routes, bound, hint, elapsed)
 
 
 def lower_bound(inp: RobotStageInput) -> float:
