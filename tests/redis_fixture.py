@@ -9,11 +9,11 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import time
 
 import pytest
 import redis
 from service_helpers import free_port
+from waiting import wait_until
 
 
 def redis_exe() -> str:
@@ -36,16 +36,18 @@ def start_redis(workdir, port: int | None = None, *, appendonly: bool = False) -
     )
     url = f"redis://127.0.0.1:{port}/0"
     client = redis.Redis.from_url(url)
-    deadline = time.monotonic() + 10
-    while True:
+
+    def answers() -> bool:
         try:
-            client.ping()
-            break
+            return bool(client.ping())
         except redis.ConnectionError:
-            if time.monotonic() > deadline or proc.poll() is not None:
-                proc.kill()
-                pytest.fail("redis-server did not start")
-            time.sleep(0.02)
+            return False
+
+    try:
+        wait_until(answers, "redis-server starts", alive=lambda: proc.poll() is None, poll_s=0.02)
+    except AssertionError as exc:
+        proc.kill()
+        pytest.fail(str(exc))
     client.close()
     return proc, url
 

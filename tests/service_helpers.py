@@ -9,10 +9,10 @@ import asyncio
 import contextlib
 import socket
 import threading
-import time
 
 import uvicorn
 from fastapi.testclient import TestClient
+from waiting import wait_until
 
 from olsf.service.grpc_server import start_grpc
 from olsf.service.rest import create_app
@@ -60,11 +60,7 @@ class LiveService:
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(target=lambda: asyncio.run(self._server.serve()), daemon=True)
         self._thread.start()
-        deadline = time.monotonic() + 10
-        while not self._server.started:
-            if time.monotonic() > deadline:
-                raise RuntimeError("the REST server did not start")
-            time.sleep(0.01)
+        wait_until(lambda: self._server.started, "the REST server starts", alive=self._thread.is_alive, poll_s=0.01)
         self.rest_url = f"http://127.0.0.1:{port}"
         self.grpc_url = f"grpc://127.0.0.1:{grpc_port}"
 

@@ -29,6 +29,7 @@ import redis
 import uvicorn
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import Driven, Recording, free_port
+from waiting import wait_until
 
 from olsf.policies.registry import make_policy
 from olsf.service.ownership import Owner, OwnerLeases, handover, warehouse_of
@@ -99,10 +100,7 @@ class Worker:
         sockets = [public, internal]
         self._thread = threading.Thread(target=lambda: asyncio.run(self._server.serve(sockets=sockets)), daemon=True)
         self._thread.start()
-        deadline = time.monotonic() + 10
-        while not self._server.started:
-            assert time.monotonic() < deadline, "the REST server did not start"
-            time.sleep(0.01)
+        wait_until(lambda: self._server.started, "the REST server starts", alive=self._thread.is_alive, poll_s=0.01)
 
     @property
     def token(self) -> str:
@@ -206,10 +204,12 @@ def test_a_drained_owner_hands_over_at_once_with_nothing_to_replay(two):
 
 def _wait_for_lease_to_run_out(url: str, killed: Worker, wid: str) -> None:
     r = redis.Redis.from_url(url)
-    deadline = time.monotonic() + 30  # a guard against a hang, not a timing under test
-    while (held := r.get(killed.owners.key(wid))) is not None and Owner.parse(held.decode()).token == killed.token:
-        assert time.monotonic() < deadline, "the killed owner's lease never ran out"
-        time.sleep(0.05)
+
+    def run_out() -> bool:
+        held = r.get(killed.owners.key(wid))
+        return held is None or Owner.parse(held.decode()).token != killed.token
+
+    wait_until(run_out, "the killed owner's lease runs out")
 
 
 def test_a_killed_owner_is_taken_over_after_its_lease_by_one_replay(two, redis_url):  # noqa: F811
@@ -339,10 +339,8 @@ def test_serve_goes_on_when_the_owner_worker_is_killed(redis_url):  # noqa: F811
         return response.json()
 
     try:
-        guard = time.monotonic() + 600  # a hang guard, not a speed check
-        while len(_workers(server.pid)) < 2 or not _ready(url):
-            assert server.poll() is None and time.monotonic() < guard, "olsf serve did not start"
-            time.sleep(0.1)
+        serving = lambda: server.poll() is None
+        wait_until(lambda: len(_workers(server.pid)) == 2 and _ready(url), "olsf serve starts", alive=serving)
         ready = time.monotonic()  # both workers run since before this
         assert httpx.put(f"{url}/v1/warehouses/k", json=body, timeout=60).status_code == 200
         epochs = [assign(k)["epoch"] for k in range(5)]
@@ -354,16 +352,17 @@ def test_serve_goes_on_when_the_owner_worker_is_killed(redis_url):  # noqa: F811
         time.sleep(max(0.0, ready + 11 - time.monotonic()))
         os.kill(killed, signal.SIGKILL)
         epochs += [assign(k)["epoch"] for k in range(5, 15)]
-        while (held := r.get("olsf:wh:k:owner")) is not None and Owner.parse(held.decode()).token == owner.token:
-            assert time.monotonic() < guard, "the killed owner's lease never ran out"
-            time.sleep(0.05)
+
+        def run_out() -> bool:
+            held = r.get("olsf:wh:k:owner")
+            return held is None or Owner.parse(held.decode()).token != owner.token
+
+        wait_until(run_out, "the killed owner's lease runs out", alive=serving)
         epochs.append(assign(15)["epoch"])
         assert epochs == list(range(1, 17))
         assert Owner.parse(r.get("olsf:wh:k:owner").decode()).token != owner.token
-        while len(now := _workers(server.pid)) < 2:
-            assert server.poll() is None and time.monotonic() < guard, "the killed worker was not started again"
-            time.sleep(0.1)
-        assert killed not in now
+        wait_until(lambda: len(_workers(server.pid)) == 2, "the killed worker is started again", alive=serving)
+        assert killed not in _workers(server.pid)
     finally:
         server.send_signal(signal.SIGTERM)
         _, err = server.communicate(timeout=60)

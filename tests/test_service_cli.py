@@ -6,13 +6,13 @@ import os
 import signal
 import subprocess
 import sys
-import time
 import urllib.request
 from pathlib import Path
 
 import pytest
 from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import free_port, free_ports_in_a_row
+from waiting import wait_until
 
 from olsf.cli.main import main
 
@@ -46,19 +46,20 @@ def _get(url: str) -> str:
 
 
 def _wait_ready(server: subprocess.Popen, port: int) -> None:
-    """Until the server answers ready. A server that exits fails at once, with its stderr; the
-    only clock is a hang guard far above any start-up (10 min), so that a broken build
-    cannot hang CI: not a speed check."""
-    guard = time.monotonic() + 600
-    while time.monotonic() < guard:
-        if server.poll() is not None:
-            raise AssertionError(f"olsf serve exited with {server.returncode}: {server.stderr.read()}")
+    """Until the server answers ready (tests/waiting.py); a server that exits fails at once, with its stderr."""
+
+    def ready() -> bool:
         try:
-            if json.loads(_get(f"http://127.0.0.1:{port}/readyz"))["status"] == "ready":
-                return
+            return json.loads(_get(f"http://127.0.0.1:{port}/readyz"))["status"] == "ready"
         except OSError:
-            time.sleep(0.1)
-    raise AssertionError("olsf serve neither answered nor exited in 10 minutes")
+            return False
+
+    try:
+        wait_until(ready, "olsf serve answers ready", alive=lambda: server.poll() is None, poll_s=0.1)
+    except AssertionError as exc:
+        if server.poll() is not None:
+            raise AssertionError(f"olsf serve exited with {server.returncode}: {server.stderr.read()}") from None
+        raise exc
 
 
 def test_serve_simulate_metrics_stop(capsys):
