@@ -320,14 +320,13 @@ class DecisionService:
             state.now = request.now_s
         timing["events"] = time.perf_counter() - t
         budget_ms = min(request.deadline_ms or self.deadline_ms, self.deadline_ms)
-        ahead, warehouse.ahead = warehouse.ahead, None
+        ahead = warehouse.ahead
         if ahead is not None and ahead.fits(warehouse.length, state.now, len(events)):
+            warehouse.ahead = None
             timing.update(ahead.stage_seconds, ahead=ahead.seconds, queue=0.0, policy=0.0)
             self.metrics.decided_ahead.labels("used").inc()
             return self._applied(warehouse, request, events, ahead.decision, "primary", None, timing, t0)
-        if ahead is not None:
-            put_back(warehouse.policies, ahead)
-            self.metrics.decided_ahead.labels("dropped").inc()
+        self._drop_ahead(warehouse)
         t = time.perf_counter()
         with self._deciding:
             # the deadline rule (docs/service.md): the budget is the decision's own, from here, once
