@@ -10,6 +10,16 @@ seeds 10000-10001 over L-2..L-14, checked on seeds 10002-10004:
     python bench/tune_csgh.py --system exotec --workers 1 --out runs/tune_csgh
 
 (commit 2c696b2; ``runs/tune_csgh/<system>/best.json``, copied to docs/results/).
+
+``FAMILY_TUNED`` (the preset ``csgh-family``) is the same search started from ``TUNED`` on
+shifts drawn from the order-profile family (one member per training seed, the held-out
+corner excluded), the C-SGH a policy trained on the family is compared with:
+
+    python bench/tune_csgh.py --system hai|exotec --profile family --start tuned --workers 1 --out runs/tune_csgh_family
+
+(commit 2275c42; ``docs/results/tune_csgh/<system>-family-best.json``). A winner replaces
+the starting point only if it is better on the check seeds too: on ``exotec`` it was not,
+and ``FAMILY_TUNED`` is ``TUNED`` there.
 """
 
 from __future__ import annotations
@@ -40,6 +50,12 @@ V1 = CSGHParams()
 TUNED: dict[str, CSGHParams] = {
     "hai": CSGHParams(beta=16.0, window=64, pool_weight=0.0, transfer_bonus=4.0, hold_reserve=1),
     "exotec": CSGHParams(beta=4.0, return_utility=0.0, priority_weight=0.0, hold_reserve=1, hold_share=0.02),
+}
+
+#: the family search's winners (module docstring); the fields not named are V1's
+FAMILY_TUNED: dict[str, CSGHParams] = {
+    "hai": CSGHParams(beta=32.0, window=256, pool_weight=0.0, transfer_bonus=4.0, return_utility=2.0, hold_reserve=1),
+    "exotec": TUNED["exotec"],  # the search's one change (pool_weight 2) was worse on the check seeds: not taken
 }
 
 #: a setting for every system, or one for all

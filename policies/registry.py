@@ -73,6 +73,13 @@ def _csgh_v1(options: PolicyOptions, system: System | None) -> Policy:
     return csgh(V1, name="csgh-v1")
 
 
+def _csgh_family(options: PolicyOptions, system: System | None) -> Policy:
+    from olsf.policies.compose import csgh
+    from olsf.policies.csgh_params import FAMILY_TUNED
+
+    return csgh(FAMILY_TUNED, name="csgh-family")
+
+
 def _cpsat_rh(options: PolicyOptions, system: System | None) -> Policy:
     from olsf.policies.cpsat_rh import CpSatRollingPolicy
 
@@ -143,6 +150,7 @@ REGISTRY: dict[str, Callable[[PolicyOptions, System | None], Policy]] = {
     "g3": _g3,
     "csgh": _csgh,
     "csgh-v1": _csgh_v1,
+    "csgh-family": _csgh_family,  # C-SGH tuned on the order-profile family, the reference of the family-trained heads
     "cpsat-rh": _cpsat_rh,
     "bq": _bq,
     "bq-order": _bq_order,  # the learned order head alone, C-SGH's tote, hold and robot choosers

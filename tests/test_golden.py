@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from olsf.policies.csgh_params import TUNED
+from olsf.policies.csgh_params import FAMILY_TUNED, TUNED
 from olsf.policies.registry import make_policy
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
@@ -61,3 +61,14 @@ def test_the_tuned_preset_is_the_recorded_tuning_result(system):
     recorded = json.loads((ROOT / "docs/results/tune_csgh" / f"{system}-best.json").read_text())
     assert asdict(TUNED[system]) == recorded["params"]
     assert recorded["search_seeds"][0] >= 10_000 and min(recorded["check_seeds"]) >= 10_000  # training seeds only
+
+
+@pytest.mark.parametrize("system", ["hai", "exotec"])
+def test_the_family_preset_is_the_family_search_where_it_held(system):
+    """csgh-family is what bench/tune_csgh.py --profile family wrote where its winner beat the
+    start (TUNED) on the check seeds as well, and TUNED itself where it did not."""
+    recorded = json.loads((ROOT / "docs/results/tune_csgh" / f"{system}-family-best.json").read_text())
+    assert recorded["profile"] == "family" and "--start tuned" in recorded["command"]
+    assert min(recorded["search_seeds"] + recorded["check_seeds"]) >= 10_000  # training seeds only
+    held = recorded["check_score"] < recorded["default_check_score"]
+    assert asdict(FAMILY_TUNED[system]) == (recorded["params"] if held else asdict(TUNED[system]))
