@@ -19,8 +19,9 @@ from olsf.service.live_state import LiveState
 from olsf.simulator.domain import Instance
 from olsf.simulator.state import ToteState
 
-#: 2: the state keeps the transitions' indexes (per-station versions, open SKUs, the pending line)
-FORMAT = "olsf-snapshot/2"
+#: 2: the state keeps the transitions' indexes (per-station versions, open SKUs, the pending line);
+#: 3: and the count of stored totes being fetched (an older snapshot is not used: the log is replayed)
+FORMAT = "olsf-snapshot/3"
 
 #: a tote's fields, in the order of a snapshot's rows (thousands of totes: rows of plain
 #: values pickle about ten times faster than the objects)

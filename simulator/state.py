@@ -142,6 +142,9 @@ class WarehouseState:
         self.orders_done = 0
         self.orders_arrived = 0
         self.totes_away = 0  # totes not stored (reserved-in-storage counts as stored)
+        # stored totes a decided move reserved and no robot has loaded yet: the shift is not
+        # over while a robot is on its way to one (a stale move after the last order finished)
+        self.fetches_under_way = 0
 
     # ------------------------------------------------------------ queries
 
@@ -156,6 +159,7 @@ class WarehouseState:
             self.order_book_closed
             and self.orders_done == len(self.orders)
             and self.totes_away == 0
+            and self.fetches_under_way == 0
             and not self.unassigned
         )
 

@@ -54,6 +54,7 @@ def reserve(state: WarehouseState, move: ToteMove) -> None:
     tote = state.totes[move.tote]
     tote.move = move
     if tote.where == "storage":
+        state.fetches_under_way += 1
         state.available[tote.sku].pop(tote.id, None)  # an empty tote is never listed
         state.stock_version[tote.sku] += 1
     elif tote.where == "station":
@@ -107,6 +108,7 @@ def finish_stop(state: WarehouseState, robot: RobotState) -> tuple[Stop, ToteSta
             tote.loaded_from = tote.station
         else:
             tote.loaded_from = STORAGE
+            state.fetches_under_way -= 1
             state.totes_away += 1
         tote.where, tote.station, tote.status = "robot", None, "carried"
         robot.onboard.append(tote.id)
