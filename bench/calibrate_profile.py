@@ -47,7 +47,7 @@ def main() -> None:
         for name in args.sets.split(","):
             t = time.perf_counter()
             zs = [
-                Simulation(generate(name, system, s, profile), make_policy("r3"), seed=s).run()["z_final"]
+                Simulation(generate(name, system, s, profile), make_policy("r3"), seed=s).run().z_final
                 for s in range(args.seeds)
             ]
             z = sum(zs) / len(zs)

@@ -38,7 +38,7 @@ def setting(spec: str, system: str) -> CSGHParams:
 def episode(job: tuple[CSGHParams, str, str, int]) -> tuple[int, float]:
     params, name, system, seed = job
     summary = Simulation(generate(name, system, seed), csgh(params), seed=seed).run()
-    return summary["z_final"], summary["z_final"] / summary["lb_z"]
+    return summary.z_final, summary.z_final / summary.lb_z
 
 
 def main() -> int:

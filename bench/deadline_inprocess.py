@@ -67,7 +67,7 @@ def main() -> None:
         total = sorted(r.timing_ms["total"] for r in wms.responses)
         reasons = collections.Counter(r.fallback_reason for r in wms.responses if r.fallback_reason)
         print(
-            f"| {run} | {len(total)} | {summary['z_final']} | {total[int(0.99 * (len(total) - 1))]:.2f} | "
+            f"| {run} | {len(total)} | {summary.z_final} | {total[int(0.99 * (len(total) - 1))]:.2f} | "
             f"{total[-1]:.2f} | {sum(reasons.values())} {dict(reasons)} |",
             flush=True,
         )

@@ -49,7 +49,7 @@ def main() -> None:
     for seed in range(args.seed, args.seed + args.seeds):
         timed.epochs = []
         summary = Simulation(generate(args.instance, args.system, seed), timed, seed=seed).run()
-        report(f"{args.policy} {args.instance} {args.system} seed {seed}: z_final {summary['z_final']}", timed.epochs)
+        report(f"{args.policy} {args.instance} {args.system} seed {seed}: z_final {summary.z_final}", timed.epochs)
         pooled += timed.epochs
     if args.seeds > 1:
         report(f"{args.policy} {args.instance} {args.system} seeds {args.seed}..{seed} pooled", pooled)

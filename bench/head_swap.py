@@ -69,8 +69,8 @@ def main() -> int:
     for name in args.instances.split(","):
         for system in args.systems.split(","):
             inst = generate(name, system, args.seed)
-            z = [Simulation(inst, policy(s), seed=args.seed).run()["z_final"] for s in VARIANTS.values()]
-            z.append(Simulation(inst, fewest_new_rule(), seed=args.seed).run()["z_final"])
+            z = [Simulation(inst, policy(s), seed=args.seed).run().z_final for s in VARIANTS.values()]
+            z.append(Simulation(inst, fewest_new_rule(), seed=args.seed).run().z_final)
             print(f"| {name} | {system} | " + " | ".join(str(v) for v in z) + " |")
     return 0
 

@@ -29,9 +29,9 @@ def job(args: tuple[str, str, int, int, bool]) -> dict:
     instance = generate(name, system, seed)
     base = Simulation(instance, csgh(), seed=seed).run()
     probe = run_probe(instance, seed=seed, samples=samples, oracle=oracle)
-    row = {"instance": name, "system": system, "seed": seed, "csgh": base["z_final"], "probe": probe["z_final"]}
-    row.update(rollouts=probe["rollouts"], runtime_s=round(probe["runtime_s"], 1))
-    row.update({f"chose_{k}": v for k, v in probe["chosen"].items()})
+    row = {"instance": name, "system": system, "seed": seed, "csgh": base.z_final, "probe": probe.summary.z_final}
+    row.update(rollouts=probe.rollouts, runtime_s=round(probe.runtime_s, 1))
+    row.update({f"chose_{k}": v for k, v in probe.chosen.items()})
     return row
 
 

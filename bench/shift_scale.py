@@ -45,7 +45,7 @@ sim = Simulation(inst, policy, seed=0)
 t0 = time.perf_counter()
 try:
     s = sim.run(progress=True)
-    row = {"epochs": s["epochs"], "z_final": s["z_final"], "orders_done": s["orders_done"], "finished": True}
+    row = {"epochs": s.epochs, "z_final": s.z_final, "orders_done": s.orders_done, "finished": True}
 except OutOfTime:
     st = policy.state
     row = {"epochs": None, "z_final": None, "orders_done": st.orders_done, "finished": False, "sim_s": st.now}

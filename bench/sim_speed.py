@@ -35,6 +35,7 @@ from olsf.policies.registry import make_policy
 from olsf.simulator.feasibility import check
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
+from olsf.simulator.summary import Summary
 from olsf.stages.spec import STAGE_NAMES
 
 STAGES = (*STAGE_NAMES, "feasibility", "simulator core")
@@ -99,13 +100,13 @@ def episode(name: str, system: str, profile: str, policy_name: str, seed: int, p
     return _figures(wall, cpu, summary, {stage: clock[stage] for stage in STAGES})
 
 
-def _figures(wall: float, cpu: float, summary: dict, stages: dict | None) -> dict:
+def _figures(wall: float, cpu: float, summary: Summary, stages: dict | None) -> dict:
     return {
         "wall_s": wall,
         "cpu_s": cpu,
-        "epochs": summary["epochs"],
-        "decision_ms_mean": summary["decision_ms_mean"],
-        "z_final": summary["z_final"],
+        "epochs": summary.epochs,
+        "decision_ms_mean": summary.decision_ms_mean,
+        "z_final": summary.z_final,
         "stages": stages,
     }
 

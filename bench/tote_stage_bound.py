@@ -35,7 +35,7 @@ def main() -> None:
         started = time.perf_counter()
         summary = Simulation(instance, policy, seed=args.seed).run()
         wall = time.perf_counter() - started
-        print(f"| {bound} | {wall:.1f} | {summary['epochs']} | {summary['z_final']} |", flush=True)
+        print(f"| {bound} | {wall:.1f} | {summary.epochs} | {summary.z_final} |", flush=True)
 
 
 if __name__ == "__main__":

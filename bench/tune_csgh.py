@@ -76,7 +76,7 @@ def episode(job: tuple[CSGHParams, str, str, int, str]) -> float:
         summary = Simulation(generate(name, system, seed, member_for(profile, seed)), csgh(params), seed=seed).run()
     except Stall:
         return STALLED
-    return summary["z_final"] / summary["lb_z"]
+    return summary.z_final / summary.lb_z
 
 
 def score(pool, points: list[CSGHParams], system: str, seeds: list[int], bar, profile: str) -> list[float]:

@@ -8,6 +8,7 @@ from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator import instance_io, instances
 from olsf.simulator.domain import Instance, System
 from olsf.simulator.simulation import Simulation
+from olsf.simulator.summary import Summary
 
 
 def load_instance(spec: str, *, system: System | None = None, seed: int = 0, profile: str = "default") -> Instance:
@@ -37,7 +38,7 @@ def simulate(
     time_limit_s: float | None = None,
     progress: bool = False,
     channel: str | None = None,
-) -> dict:
+) -> Summary:
     sim = Simulation(
         instance,
         make_policy(policy_name, PolicyOptions(time_limit_s=time_limit_s, channel=channel), system=instance.system),
@@ -47,5 +48,4 @@ def simulate(
     summary = sim.run(progress=progress)
     if trace_path is not None:
         sim.write_trace(trace_path)
-    summary["policy"] = policy_name
     return summary

@@ -83,4 +83,4 @@ def _describe(inst: Instance, profile: OrderProfile | None) -> None:
     for key, value in measure(inst).items():
         print(f"  {key:22s} {value}")
     summary = Simulation(inst, make_policy("r3"), seed=inst.seed).run()
-    print(f"  {'r3_tote_moves_per_order':22s} {summary['z_final'] / max(len(inst.orders), 1):.3f}")
+    print(f"  {'r3_tote_moves_per_order':22s} {summary.z_final / max(len(inst.orders), 1):.3f}")

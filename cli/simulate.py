@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import sys
+from typing import Any
 
 from olsf.cli.common import RUN_FAILED, add_profile, channel, member
 from olsf.cli.options import UsageError
@@ -63,7 +64,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         progress=args.progress,
         channel=channel(args),
     )
-    return _print_summary(summary, args)
+    return _print_summary({**summary.as_dict(), "policy": args.policy}, args)
 
 
 def _simulate_remote(args: argparse.Namespace) -> int:
@@ -83,16 +84,17 @@ def _simulate_remote(args: argparse.Namespace) -> int:
     inst = load_instance(args.instance, system=args.system, seed=args.seed, profile=member(args))
     api_key = os.environ.get("OLSF_API_KEY") or None
     try:
-        summary = simulate_remote(
+        run = simulate_remote(
             inst, args.url, seed=args.seed, warehouse_id=args.warehouse, api_key=api_key, trace_path=args.trace
         )
     except RemoteError as exc:
         print(f"olsf: the service failed: {exc}", file=sys.stderr)
         return RUN_FAILED
-    return _print_summary(summary, args)
+    return _print_summary(run.as_dict(), args)
 
 
-def _print_summary(summary: dict, args: argparse.Namespace) -> int:
+def _print_summary(summary: dict[str, Any], args: argparse.Namespace) -> int:
+    """``summary``: a summary's JSON form (``Summary.as_dict``) and what the run adds, in print order."""
     if args.json:
         print(json.dumps(summary))
     else:

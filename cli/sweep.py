@@ -50,11 +50,11 @@ def run_job(job: Job) -> dict:
     t0 = time.perf_counter()
     sim = Simulation(instance, policy, seed=job.seed, trace=job.trace is not None)
     summary = sim.run()
-    summary["runtime_s"] = round(time.perf_counter() - t0, 4)
+    runtime_s = round(time.perf_counter() - t0, 4)
     if job.trace is not None:
         sim.write_trace(job.trace)
-    summary.update(policy=job.policy, seed=job.seed)
-    return {k: summary[k] for k in COLUMNS}
+    row = {**summary.as_dict(), "runtime_s": runtime_s, "policy": job.policy, "seed": job.seed}
+    return {k: row[k] for k in COLUMNS}
 
 
 #: the columns that hold wall-clock figures: they differ from run to run, the others never

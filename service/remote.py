@@ -29,6 +29,7 @@ from olsf.simulator import instance_io
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import WarehouseState
+from olsf.simulator.summary import Summary
 
 RETRIES = 3
 
@@ -218,6 +219,28 @@ class RemotePolicy:
         self._client.close()
 
 
+@dataclasses.dataclass(frozen=True, slots=True)
+class RemoteRun:
+    """One episode with a service deciding: the simulator's summary and what the service did."""
+
+    summary: Summary
+    policy: str
+    """``remote:`` and the robot-stage policies that answered, sorted and joined by commas."""
+    fallbacks: int
+    """Decisions the service's fallback answered."""
+    warehouse_id: str
+    """The warehouse the episode was registered as."""
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON form (``olsf simulate --policy remote --json``): the summary's keys, then these."""
+        return {
+            **self.summary.as_dict(),
+            "policy": self.policy,
+            "fallbacks": self.fallbacks,
+            "warehouse_id": self.warehouse_id,
+        }
+
+
 def simulate_remote(
     instance: Instance,
     url: str,
@@ -226,8 +249,8 @@ def simulate_remote(
     warehouse_id: str | None = None,
     api_key: str | None = None,
     trace_path: str | Path | None = None,
-) -> dict[str, Any]:
-    """One episode with the service at ``url`` deciding; returns the simulator's summary plus the fallback count."""
+) -> RemoteRun:
+    """One episode with the service at ``url`` deciding: the simulator's summary plus the fallback count."""
     wid = warehouse_id or re.sub(r"[^A-Za-z0-9._-]", "_", f"sim-{instance.name}-{instance.system}-{seed}")
     policy = RemotePolicy(url, wid, api_key=api_key)
     try:
@@ -238,12 +261,14 @@ def simulate_remote(
     finally:
         policy.close()
     served_by = {r["policy"]["robot"] for r in policy.responses}
-    summary["policy"] = "remote:" + ",".join(sorted(served_by))
-    summary["fallbacks"] = sum(
-        1 for r in policy.responses if r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED")
+    return RemoteRun(
+        summary=summary,
+        policy="remote:" + ",".join(sorted(served_by)),
+        fallbacks=sum(
+            1 for r in policy.responses if r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED")
+        ),
+        warehouse_id=wid,
     )
-    summary["warehouse_id"] = wid
-    return summary
 
 
 class _Recorded(Exception):

@@ -10,6 +10,7 @@ import numpy as np
 from olsf.simulator.domain import Instance
 from olsf.simulator.recorder import Recorder
 from olsf.simulator.state import WarehouseState
+from olsf.simulator.summary import Summary
 
 
 def lb_z(instance: Instance) -> int:
@@ -32,7 +33,7 @@ def lb_z(instance: Instance) -> int:
     return 2 * total
 
 
-def summarize(state: WarehouseState, recorder: Recorder, inst: Instance) -> dict:
+def summarize(state: WarehouseState, recorder: Recorder, inst: Instance) -> Summary:
     """The episode's figures (``inst``: the whole instance, every order in it)."""
     j = recorder.journeys
     z = j["retrieval"] + j["return"] + j["transfer"]
@@ -43,30 +44,30 @@ def summarize(state: WarehouseState, recorder: Recorder, inst: Instance) -> dict
     cycle = np.array([done_s - arrival_s for done_s, arrival_s in done]) if done else np.zeros(1)
     decision_ms = np.array(recorder.decision_s) * 1e3 if recorder.decision_s else np.zeros(1)
     span = max(end, 1e-9)
-    return {
-        "instance": inst.name,
-        "system": inst.system,
-        "z_final": z,
-        "retrievals": j["retrieval"],
-        "returns": j["return"],
-        "transfers": j["transfer"],
-        "lb_z": lb,
-        "z_over_lb": round(z / lb, 4) if lb else None,
-        "orders": len(inst.orders),
-        "orders_done": len(done),
-        "makespan_s": round(makespan, 3),
-        "end_s": round(end, 3),
-        "throughput_oph": round(len(done) / makespan * 3600, 2) if makespan > 0 else 0.0,
-        "cycle_p50_s": round(float(np.percentile(cycle, 50)), 3),
-        "cycle_p95_s": round(float(np.percentile(cycle, 95)), 3),
-        "robot_travel_m": round(sum(r.travel_m for r in state.robots.values()), 3),
-        "robot_utilisation": round(sum(r.busy_s for r in state.robots.values()) / (span * len(state.robots)), 4),
-        "station_utilisation": round(sum(s.busy_s for s in state.stations.values()) / (span * len(state.stations)), 4),
-        "epochs": recorder.epochs,
-        "decision_ms_p50": round(float(np.percentile(decision_ms, 50)), 4),
-        "decision_ms_p99": round(float(np.percentile(decision_ms, 99)), 4),
-        "decision_ms_mean": round(float(decision_ms.mean()), 4),
-    }
+    return Summary(
+        instance=inst.name,
+        system=inst.system,
+        z_final=z,
+        retrievals=j["retrieval"],
+        returns=j["return"],
+        transfers=j["transfer"],
+        lb_z=lb,
+        z_over_lb=round(z / lb, 4) if lb else None,
+        orders=len(inst.orders),
+        orders_done=len(done),
+        makespan_s=round(makespan, 3),
+        end_s=round(end, 3),
+        throughput_oph=round(len(done) / makespan * 3600, 2) if makespan > 0 else 0.0,
+        cycle_p50_s=round(float(np.percentile(cycle, 50)), 3),
+        cycle_p95_s=round(float(np.percentile(cycle, 95)), 3),
+        robot_travel_m=round(sum(r.travel_m for r in state.robots.values()), 3),
+        robot_utilisation=round(sum(r.busy_s for r in state.robots.values()) / (span * len(state.robots)), 4),
+        station_utilisation=round(sum(s.busy_s for s in state.stations.values()) / (span * len(state.stations)), 4),
+        epochs=recorder.epochs,
+        decision_ms_p50=round(float(np.percentile(decision_ms, 50)), 4),
+        decision_ms_p99=round(float(np.percentile(decision_ms, 99)), 4),
+        decision_ms_mean=round(float(decision_ms.mean()), 4),
+    )
 
 
 class PairedRatios(TypedDict):

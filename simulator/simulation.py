@@ -20,6 +20,7 @@ from olsf.simulator.metrics import summarize
 from olsf.simulator.policy_protocol import Policy
 from olsf.simulator.recorder import Recorder
 from olsf.simulator.state import RobotState, StationState, ToteState, WarehouseState, known_at_start
+from olsf.simulator.summary import Summary
 
 
 class Stall(RuntimeError):
@@ -68,8 +69,8 @@ class Simulation:
 
     # ------------------------------------------------------------ running
 
-    def run(self, *, progress: bool = False) -> dict:
-        """Run the episode to its end; returns the summary of docs/problem.md section 4.
+    def run(self, *, progress: bool = False) -> Summary:
+        """Run the episode to its end; returns its summary (docs/problem.md section 4).
         ``progress``: a bar of orders done (on stderr), for shift-scale runs."""
         bar = None
         if progress:
@@ -134,12 +135,12 @@ class Simulation:
             lambda callback, args: new[args[0]].arrival_s if callback == self._arrive and args[0] in new else None
         )
 
-    def summary(self) -> dict:
+    def summary(self) -> Summary:
         return summarize(self.state, self.recorder, self.instance)
 
     def write_trace(self, path, *, wall_clock: bool = False) -> None:
         name = self.policy.name if self.policy is not None else "external"
-        self.recorder.write_trace(path, self.instance, name, self.seed, self.summary(), wall_clock=wall_clock)
+        self.recorder.write_trace(path, self.instance, name, self.seed, self.summary().as_dict(), wall_clock=wall_clock)
 
     def _stall_reason(self) -> str:
         s = self.state

@@ -8,6 +8,8 @@ import sys
 import pytest
 from trace_checker import check_trace
 
+from olsf.simulator.summary import Summary
+
 
 def olsf(*args, ok=True):
     proc = subprocess.run(
@@ -24,12 +26,8 @@ def test_instance_then_simulate_a_file_with_trace(tmp_path):
     out = olsf("instance", "S-2", "--system", "exotec", "--seed", 3, "--out", inst)
     assert "12 orders" in out.stdout and json.loads(inst.read_text())["system"] == "exotec"
     out = olsf("simulate", inst, "--policy", "g3", "--json", "--trace", trace)
-    summary = json.loads(out.stdout)
-    for key in ("z_final", "retrievals", "returns", "transfers", "lb_z", "makespan_s", "throughput_oph",
-                "cycle_p50_s", "cycle_p95_s", "robot_travel_m", "robot_utilisation", "station_utilisation",
-                "epochs", "decision_ms_p50", "decision_ms_p99"):  # fmt: skip
-        assert key in summary
-    assert check_trace(trace)["z_final"] == summary["z_final"]
+    summary = Summary.from_json(json.loads(out.stdout))  # every field is there
+    assert check_trace(trace)["z_final"] == summary.z_final
 
 
 def test_simulate_a_set_name_prints_a_readable_summary():

@@ -51,9 +51,9 @@ def test_one_retrieval_pick_and_return_are_timed_as_the_contract_says():
         ("unload", 26.0, 31.0),
     ]
     summary = sim.summary()
-    assert (summary["z_final"], summary["retrievals"], summary["returns"]) == (2, 1, 1)
-    assert summary["makespan_s"] == 19.0 and summary["end_s"] == 31.0
-    assert summary["robot_travel_m"] == pytest.approx(6.0)
+    assert (summary.z_final, summary.retrievals, summary.returns) == (2, 1, 1)
+    assert summary.makespan_s == 19.0 and summary.end_s == 31.0
+    assert summary.robot_travel_m == pytest.approx(6.0)
     assert sim.state.totes["T0"].qty == 3
 
 

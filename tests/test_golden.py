@@ -52,7 +52,7 @@ GOLDEN = {  # (set, system, policy): (z_final, makespan_s), seed 0
 def test_golden_figures(key):
     name, system, policy = key
     summary = Simulation(generate(name, system, 0), make_policy(policy, system=system)).run()
-    assert (summary["z_final"], summary["makespan_s"]) == GOLDEN[key]
+    assert (summary.z_final, summary.makespan_s) == GOLDEN[key]
 
 
 @pytest.mark.parametrize("system", ["hai", "exotec"])

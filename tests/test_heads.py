@@ -172,9 +172,9 @@ def test_bq_policy_runs_episodes_that_pass_the_trace_checker(tiny_store, tmp_pat
         summary = sim.run()
         path = tmp_path / f"{name}-{system}.jsonl"
         sim.write_trace(path)
-        assert check_trace(path)["z_final"] == summary["z_final"]
+        assert check_trace(path)["z_final"] == summary.z_final
         again = Simulation(generate(name, system, 5), bq(store=tiny_store), seed=5).run()
-        assert again["z_final"] == summary["z_final"] and again["makespan_s"] == summary["makespan_s"]
+        assert again.z_final == summary.z_final and again.makespan_s == summary.makespan_s
 
 
 def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):

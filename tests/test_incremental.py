@@ -81,7 +81,7 @@ def test_kept_views_hold_with_a_bounded_tote_stage(monkeypatch):
     policy = csgh()
     policy.tote_stations = 2
     summary = Simulation(generate("L-5", "exotec", 0, "paper"), policy).run()
-    assert summary["orders_done"] == summary["orders"]
+    assert summary.orders_done == summary.orders
 
 
 def test_a_change_no_transition_counted_is_caught(tiny):

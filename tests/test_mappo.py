@@ -162,7 +162,7 @@ def test_greedy_rollout_is_bq_on_the_same_heads(tiny_store):
     from olsf.policies.learned.bq import bq
 
     summary = Simulation(generate("S-4", "hai", 2), bq(store=tiny_store), seed=2).run()
-    assert ep.z_final == summary["z_final"]
+    assert ep.z_final == summary.z_final
 
 
 # ---------------------------------------------------------------- the trainer
@@ -213,7 +213,7 @@ def test_one_iteration_changes_the_weights_exports_and_serves(tiny_store, tmp_pa
             assert np.abs(got - want)[m].max() < 1e-4
     served = make_policy(trainer, PolicyOptions(model_store=str(store)), system="hai")
     assert {m.manifest["version"] for m in served.order.heads.models.values()} == {f"{trainer}-0"}
-    assert Simulation(generate("S-2", "hai", 0), served, seed=0).run()["orders_done"] > 0
+    assert Simulation(generate("S-2", "hai", 0), served, seed=0).run().orders_done > 0
     curves = (folder / "curves.csv").read_text().splitlines()
     assert len(curves) == 2 and "val_ratio_to_csgh" in curves[0]
 

@@ -54,7 +54,7 @@ def test_csgh_from_its_parts_is_csgh(tmp_path):
     """The registry's csgh-v1 and a pipeline assembled from the C-SGH choosers decide alike."""
     a, sim_a = run(make_policy("csgh-v1"))
     b, sim_b = run(assembled())
-    assert a["z_final"] == b["z_final"] and a["makespan_s"] == b["makespan_s"]
+    assert a.z_final == b.z_final and a.makespan_s == b.makespan_s
     assert trace(sim_a, tmp_path / "a.jsonl")[1:] == trace(sim_b, tmp_path / "b.jsonl")[1:]  # all but the header
 
 
@@ -66,7 +66,7 @@ def test_a_swapped_hold_chooser_takes_effect_and_stays_feasible(system, tmp_path
     # summaries do, so comparing those would hold even with the swap undone)
     assert trace(sim, tmp_path / "t.jsonl")[1:] != trace(base, tmp_path / "base.jsonl")[1:]
     figures = check_trace(trace(sim, tmp_path / "t.jsonl"))
-    assert figures["z_final"] == never["z_final"]
+    assert figures["z_final"] == never.z_final
 
 
 def test_the_tote_chooser_sees_untaken_candidates_only():
@@ -119,6 +119,6 @@ def test_a_bounded_tote_stage_serves_the_stations_with_most_room(tmp_path):
     policy.tote_stations = 2
     bounded, sim = run(policy, name="L-2")  # 5 stations
     assert tote.demands and len({d.station.id for d in tote.demands}) > 2  # every station is served in turn
-    assert check_trace(trace(sim, tmp_path / "t.jsonl"))["z_final"] == bounded["z_final"]
+    assert check_trace(trace(sim, tmp_path / "t.jsonl"))["z_final"] == bounded.z_final
     _, unbounded = run(assembled())
     assert trace(sim, tmp_path / "t.jsonl")[1:] != trace(unbounded, tmp_path / "u.jsonl")[1:]  # the bound took effect

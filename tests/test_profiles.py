@@ -126,4 +126,4 @@ def test_bench_draws_one_member_per_seed(tmp_path):
     from olsf.simulator.simulation import Simulation
 
     alone = Simulation(generate("S-1", "hai", 1, "family:1"), make_policy("r3"), seed=1).run()
-    assert int(seed_one.split(",")[4]) == alone["z_final"]
+    assert int(seed_one.split(",")[4]) == alone.z_final

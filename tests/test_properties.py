@@ -71,9 +71,9 @@ def test_every_policy_finishes_feasibly(tmp_path_factory, policy, instance):
     state = sim.state
     assert all(o.status == "done" for o in state.orders.values())
     assert all(t.where == "storage" and t.move is None for t in state.totes.values())
-    assert summary["z_final"] >= summary["lb_z"] == lb_z(instance)
+    assert summary.z_final >= summary.lb_z == lb_z(instance)
     path = tmp_path_factory.mktemp("trace") / "t.jsonl"
     sim.write_trace(path)
     counts = check_trace(path)
-    assert counts["z_final"] == summary["z_final"]
+    assert counts["z_final"] == summary.z_final
     assert counts["orders_done"] == len(instance.orders)

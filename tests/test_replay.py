@@ -133,7 +133,7 @@ def test_the_live_view_of_a_served_warehouse_in_a_browser(tmp_path):
     from olsf.simulator.instances import generate
 
     with live_service(Settings(policy="csgh", deadline_ms=30_000, api_key="k3y")) as svc:
-        summary = simulate_remote(generate("L-2", "hai", 0), svc.rest_url, warehouse_id="live", api_key="k3y")
+        summary = simulate_remote(generate("L-2", "hai", 0), svc.rest_url, warehouse_id="live", api_key="k3y").summary
         url = f"{svc.rest_url}/v1/warehouses/live/view"
         with pytest.raises(urllib.error.HTTPError) as e:
             urllib.request.urlopen(url, timeout=30)
@@ -144,8 +144,8 @@ def test_the_live_view_of_a_served_warehouse_in_a_browser(tmp_path):
         logged = [e["type"] for entry in svc.service.store.tail("live", 0) for e in entry["events"]]
         # every journey the WMS reported (the events after the last assign never reach the service)
         assert len(data["moves"]) == logged.count("tote_arrived") + logged.count("tote_stored")
-        assert summary["z_final"] - 5 <= len(data["moves"]) <= summary["z_final"]
-        assert summary["orders_done"] - 2 <= len(data["done"]) <= summary["orders_done"]
+        assert summary.z_final - 5 <= len(data["moves"]) <= summary.z_final
+        assert summary.orders_done - 2 <= len(data["done"]) <= summary.orders_done
         if CHROMIUM is None:
             pytest.skip("Chromium is not installed: apt-get install chromium (the page itself was checked)")
         page = tmp_path / "live.html"

@@ -40,8 +40,8 @@ def test_resampled_futures_come_from_arrived_orders_only():
 def test_the_probe_finishes_an_episode_and_says_what_it_chose():
     instance = cut(15)
     out = run_probe(instance, seed=0, samples=1)
-    assert out["orders_done"] == 15 and out["z_final"] >= out["lb_z"]
-    assert sum(out["chosen"].values()) == out["epochs"]
+    assert out.summary.orders_done == 15 and out.summary.z_final >= out.summary.lb_z
+    assert sum(out.chosen.values()) == out.summary.epochs
 
 
 def test_only_orders_still_to_come_can_be_replaced():

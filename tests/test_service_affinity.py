@@ -142,7 +142,7 @@ def two(redis_url):  # noqa: F811
 
 def _reference(instance: Instance) -> tuple[list[Decision], float]:
     local = Recording(make_policy("csgh"))
-    return local.decisions, Simulation(instance, local).run()["z_final"]
+    return local.decisions, Simulation(instance, local).run().z_final
 
 
 def test_the_owner_decides_every_request_and_never_catches_up(two):
@@ -154,7 +154,7 @@ def test_the_owner_decides_every_request_and_never_catches_up(two):
     remote = RemotePolicy(a.rest_url, "aff")  # registered through a: a owns it
     driven = Driven(remote, lambda n: remote.switch((a, b)[n % 2].rest_url))
     summary = Simulation(instance, driven, observer=remote.observe).run()
-    assert driven.got == decisions and summary["z_final"] == z_final
+    assert driven.got == decisions and summary.z_final == z_final
     assert a.owners.owned() == ["aff"] and b.owners.owned() == []
     assert a.calls.replayed == 0 and a.calls.decided >= len(decisions)
     assert b.calls == Calls()  # b never built the warehouse, so never decided nor replayed for it
@@ -196,7 +196,7 @@ def test_a_drained_owner_hands_over_at_once_with_nothing_to_replay(two):
     driven = Driven(remote, before)
     summary = Simulation(instance, driven, observer=remote.observe).run()
     assert released == [["drain"]]
-    assert driven.got == decisions and summary["z_final"] == z_final  # none lost, none twice
+    assert driven.got == decisions and summary.z_final == z_final  # none lost, none twice
     assert b.owners.owned() == ["drain"]
     assert a.calls.replayed == 0 and b.calls.replayed == 0  # b restored the snapshot: no decision again
     assert b.calls.decided >= len(decisions) - 20
@@ -232,7 +232,7 @@ def test_a_killed_owner_is_taken_over_after_its_lease_by_one_replay(two, redis_u
 
     driven = Driven(remote, before)
     summary = Simulation(instance, driven, observer=remote.observe).run()
-    assert driven.got == decisions and summary["z_final"] == z_final  # none lost, none twice
+    assert driven.got == decisions and summary.z_final == z_final  # none lost, none twice
     assert b.owners.owned() == ["kill"]  # taken once a's lease ran out
     assert a.calls.replayed == 0
     assert b.calls.replayed == 20  # what a decided, once (b decided every entry after it)

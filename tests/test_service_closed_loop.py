@@ -34,9 +34,9 @@ def test_remote_matches_in_process(svc, name, system, seed, transport):
     expected = Simulation(instance, make_policy("csgh"), seed=seed).run()
     url = svc.rest_url if transport == "rest" else svc.grpc_url
     got = simulate_remote(instance, url, seed=seed, warehouse_id=f"loop-{transport}-{name}-{system}")
-    assert got["z_final"] == expected["z_final"]
-    assert got["makespan_s"] == expected["makespan_s"]
-    assert got["fallbacks"] == 0 and got["policy"] == "remote:csgh"
+    assert got.summary.z_final == expected.z_final
+    assert got.summary.makespan_s == expected.makespan_s
+    assert got.fallbacks == 0 and got.policy == "remote:csgh"
 
 
 def test_every_decision_matches(svc):
@@ -101,7 +101,7 @@ def test_events_reported_apart_from_the_assign(svc):
                 return codec.decision_from_json(r.json()["decision"])
 
         got = Simulation(instance, Apart(), observer=observe).run()
-    assert got["z_final"] == expected["z_final"] and got["makespan_s"] == expected["makespan_s"]
+    assert got.z_final == expected.z_final and got.makespan_s == expected.makespan_s
 
 
 def test_bq_remote_matches_in_process():
@@ -116,4 +116,4 @@ def test_bq_remote_matches_in_process():
     with live_service(Settings(policy="bq", deadline_ms=30_000)) as bq:
         for url in (bq.rest_url, bq.grpc_url):
             got = simulate_remote(instance, url, warehouse_id="loop-bq")
-            assert got["z_final"] == expected["z_final"] and got["policy"] == "remote:bq" and got["fallbacks"] == 0
+            assert got.summary.z_final == expected.z_final and got.policy == "remote:bq" and got.fallbacks == 0

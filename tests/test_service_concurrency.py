@@ -73,7 +73,7 @@ def test_two_processes_over_one_redis_serve_one_warehouse_as_one(redis_url):  # 
         )  # REST on either process, now and then gRPC
         summary = Simulation(instance, driven, observer=remote.observe).run()
         got = driven.got
-        assert got == local.decisions and summary["z_final"] == reference["z_final"]
+        assert got == local.decisions and summary.z_final == reference.z_final
 
         inst = generate("L-3", "hai", 0)
         body = {"request_id": "reg", "instance": instance_io.to_json(inst), "order_book_closed": True}

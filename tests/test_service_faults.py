@@ -265,7 +265,7 @@ def test_recovery_after_fallbacks_decides_as_the_live_process(restart_at):
             services[-1].stop()
         got = driven.got
         fallbacks = sum(1 for r in remote.responses if r.get("fallback_reason"))
-        return got, summary["z_final"], fallbacks
+        return got, summary.z_final, fallbacks
 
     live, z_live, fallbacks = shift(False)
     recovered, z_recovered, _ = shift(True)

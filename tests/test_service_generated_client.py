@@ -88,5 +88,5 @@ def test_a_generated_client_drives_a_shift(generated):
         # and the summary model reads what the service says
         summary_api = importlib.import_module(f"{PACKAGE}.api.default.summary")
         got = summary_api.sync("generated", client=generated.Client(base_url=svc.rest_url))
-    assert summary["z_final"] == reference["z_final"] and summary["orders_done"] == len(instance.orders)
+    assert summary.z_final == reference.z_final and summary.orders_done == len(instance.orders)
     assert got.decisions == len(policy.responses) and got.orders.to_dict()["done"] == len(instance.orders)

@@ -42,7 +42,7 @@ def test_restart_recovers_and_decides_the_same(redis_url):  # noqa: F811
     got = driven.got
     assert len(services) == 3
     assert got == local.decisions
-    assert summary["z_final"] == reference["z_final"]
+    assert summary.z_final == reference.z_final
 
 
 def test_redis_store_round_trip(redis_url):  # noqa: F811

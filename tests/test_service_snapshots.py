@@ -83,7 +83,7 @@ def test_recovery_starts_from_the_snapshot_and_decides_as_the_live_process():
     live, z_live, _ = _shift(settings, MemoryStore())
     store = MemoryStore()
     recovered, z_recovered, services = _shift(settings, store, restart_at=150)
-    assert recovered == live and z_recovered["z_final"] == z_live["z_final"]
+    assert recovered == live and z_recovered.z_final == z_live.z_final
     warehouse = services[-1].service.warehouses["snap"]
     stored = store.load("snap")
     assert stored.log_start > 0 and len(stored.log) < EVERY + 1  # loading gives the tail after the snapshot

@@ -100,7 +100,7 @@ def test_the_workflow_writes_a_channel_that_serves(tmp_path):
     assert set(verdict["rows"]) == {"csgh", "csgh@famsite", "bq-order", "bq-order@famsite"}
     # the shipped C-SGH's moves are those of its own runs on the copies of the last fifth
     _, held = split_history(site, 0.2)
-    alone = [Simulation(replicate(held, r), csgh(), seed=r).run()["z_final"] for r in range(2)]
+    alone = [Simulation(replicate(held, r), csgh(), seed=r).run().z_final for r in range(2)]
     assert verdict["rows"]["csgh"]["tote_moves"] == sum(alone)
     assert verdict["rows"]["csgh"]["copies"] == 2
     _, manifest = model_store.load(store, "hai", "order", channel="famsite")

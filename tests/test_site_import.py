@@ -41,7 +41,7 @@ def test_orders_and_stock_become_an_instance_that_runs(tmp_path):
     assert site.orders[1].priority == 1 and {t.id for t in site.totes} == {"t1", "t2", "t3"}
     assert len(site.robots) == 3 and len(site.layout.stations) == 2
     summary = Simulation(site, make_policy("csgh")).run()
-    assert summary["orders_done"] == 2
+    assert summary.orders_done == 2
     first = (tmp_path / "site.json").read_bytes()
     assert build(tmp_path) == 0 and (tmp_path / "site.json").read_bytes() == first  # the same files, the same bytes
 
@@ -53,7 +53,7 @@ def test_without_stock_the_demand_is_covered(tmp_path):
     for tote in site.totes:
         held[tote.sku] = held.get(tote.sku, 0) + tote.qty
     assert held["s1"] >= 3 and held["s2"] >= 1
-    assert Simulation(site, make_policy("csgh")).run()["orders_done"] == 2
+    assert Simulation(site, make_policy("csgh")).run().orders_done == 2
 
 
 @pytest.mark.parametrize(

@@ -195,5 +195,5 @@ def test_rolling_horizon_policy_runs_feasibly(tmp_path, system):
     sim = Simulation(generate("S-4", system, 2), make_policy("cpsat-rh", PolicyOptions(time_limit_s=0.05)), trace=True)
     summary = sim.run()
     sim.write_trace(tmp_path / "t.jsonl")
-    assert check_trace(tmp_path / "t.jsonl")["z_final"] == summary["z_final"] >= summary["lb_z"]
-    assert summary["orders_done"] == summary["orders"]
+    assert check_trace(tmp_path / "t.jsonl")["z_final"] == summary.z_final >= summary.lb_z
+    assert summary.orders_done == summary.orders

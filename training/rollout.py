@@ -22,6 +22,7 @@ from __future__ import annotations
 import copy
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from olsf.policies.pipeline import EpochPipeline
 from olsf.simulator.domain import Decision, Instance, Order
 from olsf.simulator.simulation import Simulation, Stall
 from olsf.simulator.state import StationState, ToteState
+from olsf.simulator.summary import Summary
 
 
 class _Rule:
@@ -118,6 +120,22 @@ def rollout(
     return ahead.recorder.z
 
 
+@dataclass(frozen=True, slots=True)
+class ProbeRun:
+    """One episode of the probe: the simulator's summary and what the lookahead did."""
+
+    summary: Summary
+    policy: str
+    """``rollout-probe``, or ``rollout-oracle`` where it rolled forward on the true future."""
+    seed: int
+    rollouts: int
+    """Episodes rolled forward to their end, over all epochs, candidates and futures."""
+    chosen: dict[str, int]
+    """Per variant (``VARIANTS``): the epochs whose submitted decision was its."""
+    runtime_s: float
+    """Wall-clock seconds of the whole episode."""
+
+
 def run_probe(
     instance: Instance,
     *,
@@ -127,8 +145,8 @@ def run_probe(
     params: Preset | None = None,
     oracle: bool = False,
     progress: Callable[[float], None] | None = None,
-) -> dict:
-    """One episode of the probe; the simulator's summary plus what the lookahead did.
+) -> ProbeRun:
+    """One episode of the probe.
 
     ``oracle`` rolls forward on the instance's true future instead: a diagnostic of how much
     the candidate set could give with perfect foresight, never a policy."""
@@ -159,12 +177,11 @@ def run_probe(
         sim.submit(best)
         if progress is not None:
             progress(sim.state.orders_done / max(len(instance.orders), 1))
-    summary = sim.summary()
-    summary.update(
+    return ProbeRun(
+        summary=sim.summary(),
         policy="rollout-oracle" if oracle else "rollout-probe",
         seed=seed,
         rollouts=rollouts,
         chosen=chosen,
         runtime_s=time.perf_counter() - started,
     )
-    return summary

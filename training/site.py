@@ -213,7 +213,7 @@ def _score(params: CSGHParams, shifts: list[Instance]) -> float:
         except Stall:
             total += STALLED
             continue
-        total += summary["z_final"] / summary["lb_z"]
+        total += summary.z_final / summary.lb_z
     return total / len(shifts)
 
 
@@ -369,7 +369,7 @@ def train_site(
     jobs = [(p, r) for r in range(cfg.replicates) for p in policies]
     for policy, r in tqdm(jobs, desc="evaluate held-out", unit="run"):
         inst = replicate(held, r)
-        z[policy].append(Simulation(inst, make_policy(policy, options, system=system), seed=r).run()["z_final"])
+        z[policy].append(Simulation(inst, make_policy(policy, options, system=system), seed=r).run().z_final)
     against = f"csgh@{cfg.name}"
     rows = paired(z, against)
     verdict = {

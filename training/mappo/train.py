@@ -193,9 +193,9 @@ def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
 def validation_reference(system: System, names: list[str], seeds: range) -> dict[tuple[str, int], int]:
     """C-SGH's tote moves on each validation instance (the figure the actors are scored against)."""
     return {
-        (name, seed): Simulation(
-            instances.generate(name, system, seed), make_policy("csgh", system=system), seed=seed
-        ).run()["z_final"]
+        (name, seed): Simulation(instances.generate(name, system, seed), make_policy("csgh", system=system), seed=seed)
+        .run()
+        .z_final
         for name in names
         for seed in seeds
     }

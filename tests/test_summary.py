@@ -1,0 +1,40 @@
+"""The typed run summary: its JSON form keeps the written summaries' bytes, and reads back."""
+
+import json
+
+import pytest
+
+from olsf.policies.registry import make_policy
+from olsf.simulator.instances import generate
+from olsf.simulator.simulation import Simulation
+from olsf.simulator.summary import Summary
+
+#: the keys of every written summary (``olsf simulate --json``, the trace's last line, the
+#: bench rows), in the order they were written before the summary was typed
+WRITTEN_KEYS = [
+    "instance", "system", "z_final", "retrievals", "returns", "transfers", "lb_z", "z_over_lb", "orders",
+    "orders_done", "makespan_s", "end_s", "throughput_oph", "cycle_p50_s", "cycle_p95_s", "robot_travel_m",
+    "robot_utilisation", "station_utilisation", "epochs", "decision_ms_p50", "decision_ms_p99", "decision_ms_mean",
+]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def summary() -> Summary:
+    return Simulation(generate("S-1", "hai", 0), make_policy("r3")).run()
+
+
+def test_the_json_form_keeps_the_written_key_order(summary):
+    assert list(summary.as_dict()) == WRITTEN_KEYS
+    assert summary.as_dict()["z_final"] == summary.z_final > 0
+
+
+def test_a_written_summary_reads_back_equal(summary):
+    written = json.loads(json.dumps({**summary.as_dict(), "policy": "r3"}))  # as olsf simulate --json prints it
+    assert Summary.from_json(written) == summary
+
+
+def test_a_summary_missing_a_field_names_it(summary):
+    written = summary.as_dict()
+    del written["lb_z"]
+    with pytest.raises(ValueError, match="'lb_z'"):
+        Summary.from_json(written)
