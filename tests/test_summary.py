@@ -1,6 +1,8 @@
 """The typed run summary: its JSON form keeps the written summaries' bytes, and reads back."""
 
 import json
+import re
+from pathlib import Path
 
 import pytest
 
@@ -38,3 +40,10 @@ def test_a_summary_missing_a_field_names_it(summary):
     del written["lb_z"]
     with pytest.raises(ValueError, match="'lb_z'"):
         Summary.from_json(written)
+
+
+def test_docs_problem_lists_the_fields_in_their_order():
+    """docs/problem.md section 4 says its table gives the JSON form's keys in order."""
+    table = (Path(__file__).parents[1] / "docs" / "problem.md").read_text().split("| field | meaning |", 1)[1]
+    rows = table.split("\n\n", 1)[0].splitlines()[2:]
+    assert [name for row in rows for name in re.findall(r"`(\w+)`", row.split("|")[1])] == WRITTEN_KEYS
