@@ -27,6 +27,6 @@ def test_a_fetch_under_way_keeps_the_shift_going(tmp_path):
     assert all(o.status == "done" for o in state.orders.values())
     assert all(t.where == "storage" and t.move is None for t in state.totes.values())
     assert state.fetches_under_way == 0
-    assert summary["robot_utilisation"] <= 1.0
+    assert summary.robot_utilisation <= 1.0
     sim.write_trace(tmp_path / "t.jsonl")
-    assert check_trace(tmp_path / "t.jsonl")["z_final"] == summary["z_final"] == 10  # the stale fetch and its return
+    assert check_trace(tmp_path / "t.jsonl")["z_final"] == summary.z_final == 10  # the stale fetch and its return
