@@ -5,9 +5,10 @@ with everything four times) and XL (20,000 orders, 300 robots, 40 stations, 60,0
 Prints generation and simulation seconds, decision epochs, peak RSS, and the slope of
 simulation time against orders on a log-log scale (least squares over the sizes).
 ``--max-minutes`` stops a shift that runs longer and reports how far it got (simulated
-time, orders done); such a row is left out of the slope.
+time, orders done); such a row is left out of the slope. ``--repeat N`` runs each size N
+times (each in a fresh process) and shows the run of median simulate time, with the range.
 
-    python bench/shift_scale.py --sizes L-5,L-15,L-15x4,XL --system hai --max-minutes 10
+    python bench/shift_scale.py --sizes L-5,L-15,L-15x4,XL --system hai --max-minutes 10 [--repeat 3]
 """
 
 from __future__ import annotations
@@ -60,22 +61,23 @@ def main() -> None:
     ap.add_argument("--sizes", default="L-5,L-15,L-15x4,XL")
     ap.add_argument("--system", default="hai", choices=("hai", "exotec"))
     ap.add_argument("--max-minutes", type=float, default=60.0, help="stop a shift after this long (default 60)")
+    ap.add_argument("--repeat", type=int, default=1, help="runs per size; the median one is shown (default 1)")
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
     print("| size | orders | generate s | simulate s | epochs | orders done | z_final | peak memory MB |")
     print("|---|---|---|---|---|---|---|---|")
     points = []
     for name in args.sizes.split(","):
-        out = subprocess.run(
-            [sys.executable, "-c", CHILD, name, args.system, str(60 * args.max_minutes)],
-            stdout=subprocess.PIPE,
-            text=True,
+        runs = sorted(
+            (shift(name, args.system, args.max_minutes) for _ in range(args.repeat)), key=lambda r: r["run_s"]
         )
-        if out.returncode != 0:
-            raise SystemExit(f"{name}: the run failed ({out.returncode})")
-        r = json.loads(out.stdout.strip().splitlines()[-1])
+        r = runs[len(runs) // 2]  # the median run (the upper one of an even count)
         if r["finished"]:
             points.append((r["orders"], r["run_s"]))
             run = f"{r['run_s']:.1f}"
+            if len(runs) > 1:
+                run += f" ({runs[0]['run_s']:.1f}-{runs[-1]['run_s']:.1f})"
         else:
             run = f"stopped at {r['run_s']:.0f} (simulated {r['sim_s']:.0f} s of the shift)"
         print(
@@ -88,7 +90,17 @@ def main() -> None:
         ys = [math.log(t) for _, t in points]
         mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
         slope = sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
-        print(f"\nslope of simulate time against orders (log-log): {slope:.2f} (goal <= 1.2)")
+        print(f"\nslope of simulate time against orders (log-log): {slope:.2f} (goal <= 1.1)")
+
+
+def shift(name: str, system: str, max_minutes: float) -> dict:
+    """One shift of ``name`` in a fresh process: its row."""
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, name, system, str(60 * max_minutes)], stdout=subprocess.PIPE, text=True
+    )
+    if out.returncode != 0:
+        raise SystemExit(f"{name}: the run failed ({out.returncode})")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 if __name__ == "__main__":
