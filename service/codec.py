@@ -23,7 +23,7 @@ from olsf.simulator.domain import (
 # ------------------------------------------------------------------ events
 
 
-def order_from_body(body: schemas.OrderBody, t: float | None = None) -> Order:
+def order_from_body(body: schemas.ArrivedOrderBody, t: float | None = None) -> Order:
     arrival = body.arrival_s if t is None or "arrival_s" in body.model_fields_set else t
     return Order(body.id, arrival, body.priority, tuple(OrderLine(line.sku, line.qty) for line in body.lines))
 

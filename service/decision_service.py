@@ -29,7 +29,7 @@ from olsf.service.fallback import (
     PolicyFactory,
     build_policies,
 )
-from olsf.service.large_requests import collector_paused, dump_in_pieces
+from olsf.service.large_requests import collector_paused
 from olsf.service.large_requests import digest as request_digest
 from olsf.service.live_state import LiveState, apply_decision, apply_event, check_ahead
 from olsf.service.prometheus import Metrics
@@ -217,9 +217,8 @@ class DecisionService:
             prior = self._prior(warehouse_id, RequestKey(None, request.request_id), digest)
             if prior is not None:
                 return schemas.RegisterResponse.model_validate(prior)
-            raw = dump_in_pieces(request.instance)
             try:
-                instance = instance_io.from_json(raw)
+                instance = instance_io.from_json(request.instance, format_optional=True)
             except instance_io.InstanceError as exc:
                 raise Invalid(str(exc).split(": ", 1)[-1], f"instance.{exc.field}") from None
             registration = {

@@ -62,6 +62,8 @@ def dump_in_pieces(model: BaseModel, *, exclude_unset: bool = False, exclude: fr
         value = getattr(model, name)
         if isinstance(value, BaseModel):
             out[name] = dump_in_pieces(value, exclude_unset=exclude_unset)
+        elif isinstance(value, dict):  # a JSON object kept as it came (a registration's instance): its own dump
+            out[name] = value
         elif isinstance(value, list) and len(value) > LONG_LIST and isinstance(value[0], BaseModel):
             out[name] = [item.model_dump(mode="json", exclude_unset=exclude_unset) for item in value]
         else:

@@ -464,7 +464,9 @@ def create_app(
                         operation["security"] = []
             if api_key is None:
                 schema.get("components", {}).pop("securitySchemes", None)
-            schemas.describe(schema.get("components", {}).get("schemas", {}))
+            components = schema.setdefault("components", {}).setdefault("schemas", {})
+            schemas.publish_instance(components)
+            schemas.describe(components)
         return app.openapi_schema
 
     app.openapi = openapi  # type: ignore[method-assign]  # FastAPI's documented way to extend the schema

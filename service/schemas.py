@@ -8,18 +8,18 @@ seconds, metres, units. Bounds keep a single request from exhausting the service
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, get_args
+from typing import Annotated, Any, Literal, get_args
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema
+
+from olsf.simulator import instance_schema
+from olsf.simulator.instance_schema import MAX_M, MAX_T_S  # the instance format's bounds, events' too
 
 #: the largest request either transport takes in (REST: 413 before it is parsed; gRPC:
 #: RESOURCE_EXHAUSTED before it is read in full). The largest generated instance (XL, 60,000
 #: totes and 20,000 orders) is 7.0 MB as JSON, an L-15 0.4 MB. ``OLSF_MAX_REQUEST_BYTES``.
 MAX_REQUEST_BYTES = 8 * 2**20
-MAX_ENTITIES = 200_000  # totes, orders, ... in one instance
 MAX_EVENTS = 20_000  # events in one request
-MAX_T_S = 1e9  # about 30 years of seconds
-MAX_M = 1e6
 
 
 def _integral(value):
@@ -36,8 +36,6 @@ RequestId = Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[\x21-
 Seconds = Annotated[float, Field(ge=0, le=MAX_T_S, allow_inf_nan=False)]
 Metres = Annotated[float, Field(ge=-MAX_M, le=MAX_M, allow_inf_nan=False)]
 Point = Annotated[list[Metres], Field(min_length=2, max_length=2)]
-Loc = Annotated[list[Annotated[int, Field(ge=0, le=1_000_000), INTEGRAL]], Field(min_length=3, max_length=3)]
-Qty = Annotated[int, Field(ge=0, le=10_000_000), INTEGRAL]
 
 
 class Strict(BaseModel):
@@ -45,90 +43,33 @@ class Strict(BaseModel):
 
 
 class Lenient(BaseModel):
-    """Instance parts: unknown extra fields are allowed and ignored (docs/problem.md section 7)."""
+    """An order, as in an instance: unknown extra fields are allowed and ignored (docs/problem.md section 7)."""
 
     model_config = ConfigDict(strict=True, extra="ignore")
 
 
 # ------------------------------------------------------------------ instance
 
-
-class StationBody(Lenient):
-    id: Id
-    x_m: Metres
-    y_m: Metres
-    slots: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
-    buffer: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
-
-
-class LayoutBody(Lenient):
-    bays: Annotated[int, Field(ge=1, le=100_000), INTEGRAL]
-    aisles: Annotated[int, Field(ge=1, le=100_000), INTEGRAL]
-    levels: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
-    pitch_m: Annotated[float, Field(gt=0, le=100, allow_inf_nan=False)]
-    level_height_m: Annotated[float, Field(ge=0, le=100, allow_inf_nan=False)]
-    stations: Annotated[list[StationBody], Field(min_length=1, max_length=10_000)]
+#: the instance of a registration: the JSON object as it came, checked by the format's one
+#: validator (``instance_io.from_json``, which ``DecisionService.register`` runs for both
+#: transports) and published as the JSON Schema of the same table of fields
+#: (``instance_schema``; ``publish_instance`` puts it into the OpenAPI document)
+InstanceJson = Annotated[Any, WithJsonSchema({"type": "object"})]
+INSTANCE_REF = "#/components/schemas/{name}Body"
 
 
-class RobotModelBody(Lenient):
-    capacity: Annotated[int, Field(ge=1, le=1000), INTEGRAL]
-    v_floor_mps: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]
-    v_vertical_mps: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)]
-    t_handle_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)]
-    congestion_kappa: Annotated[float, Field(ge=0, le=1000, allow_inf_nan=False)] = 0.0
-
-
-class StationModelBody(Lenient):
-    t_present_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)]
-    t_pick_unit_s: Annotated[float, Field(ge=0, le=3600, allow_inf_nan=False)]
-
-
-class RobotBody(Lenient):
-    id: Id
-    x_m: Metres
-    y_m: Metres
-
-
-class SkuBody(Lenient):
-    id: Id
-
-
-class ToteBody(Lenient):
-    id: Id
-    sku: Id
-    qty: Qty
-    loc: Loc
-
-
-class LineBody(Strict):
-    sku: Id
-    qty: Annotated[int, Field(ge=1, le=1_000_000), INTEGRAL]
-
-
-class OrderBody(Lenient):
-    id: Id
-    arrival_s: Seconds = 0.0
-    priority: Annotated[int, Field(ge=-1000, le=1000), INTEGRAL] = 0
-    lines: Annotated[list[LineBody], Field(min_length=1, max_length=1000)]
-
-
-class InstanceBody(Lenient):
-    format: Literal["olsf-instance/1"] = "olsf-instance/1"
-    name: Annotated[str, Field(min_length=1, max_length=200)]
-    system: Literal["hai", "exotec"]
-    seed: Annotated[int, Field(ge=0, le=2**31 - 1), INTEGRAL] = 0
-    layout: LayoutBody
-    robot_model: RobotModelBody
-    station_model: StationModelBody
-    robots: Annotated[list[RobotBody], Field(min_length=1, max_length=100_000)]
-    skus: Annotated[list[SkuBody], Field(min_length=1, max_length=MAX_ENTITIES)]
-    totes: Annotated[list[ToteBody], Field(min_length=1, max_length=MAX_ENTITIES)]
-    orders: Annotated[list[OrderBody], Field(max_length=MAX_ENTITIES)] = []
+def publish_instance(components: dict[str, Any]) -> None:
+    """Give the OpenAPI ``components.schemas`` the instance format's objects (``InstanceBody``,
+    ``LayoutBody``, ...) and point the registration's ``instance`` at them."""
+    published = instance_schema.json_schemas(INSTANCE_REF)
+    components.update({f"{name}Body": schema for name, schema in published.items()})
+    ref = INSTANCE_REF.format(name=instance_schema.INSTANCE.name)
+    components["RegisterRequest"]["properties"]["instance"] = {"$ref": ref, "description": instance_schema.INSTANCE.doc}
 
 
 class RegisterRequest(Strict):
     request_id: RequestId
-    instance: InstanceBody
+    instance: InstanceJson
     order_book_closed: bool = Field(False, description="no order will arrive after those in the instance")
 
 
@@ -139,9 +80,24 @@ class _Event(Strict):
     t: Seconds
 
 
+class ArrivedLineBody(Strict):
+    sku: Id
+    qty: Annotated[int, Field(ge=1, le=1_000_000), INTEGRAL]
+
+
+class ArrivedOrderBody(Lenient):
+    """An order reported arriving: an instance's order (``instance_schema.ORDER``, a test
+    holds them equal), whose arrival is the event's time unless it says otherwise."""
+
+    id: Id
+    arrival_s: Seconds = 0.0
+    priority: Annotated[int, Field(ge=-1000, le=1000), INTEGRAL] = 0
+    lines: Annotated[list[ArrivedLineBody], Field(min_length=1, max_length=1000)]
+
+
 class OrderArrivedBody(_Event):
     type: Literal["order_arrived"]
-    order: OrderBody
+    order: ArrivedOrderBody
 
 
 class OrderBookClosedBody(_Event):
@@ -384,48 +340,20 @@ FIELD_DOCS: dict[str, str] = {
     "ErrorDetail.message": "the error, for a person to read",
     "EventsRequest.events": "what happened since the last call, in time order; applied all or nothing",
     "EventsResponse.applied": "events applied (count)",
-    "InstanceBody.format": "the instance format's version: olsf-instance/1",
-    "InstanceBody.name": "the instance's name",
-    "InstanceBody.system": "the robot system: hai (floor robots, several totes a trip) or exotec (climbing robots)",
-    "InstanceBody.seed": "the generator's seed (0 for a site not generated)",
-    "InstanceBody.layout": "storage racks and workstations",
-    "InstanceBody.robot_model": "what every robot can do",
-    "InstanceBody.station_model": "how long picking takes at every station",
-    "InstanceBody.robots": "the fleet, where each robot starts",
-    "InstanceBody.skus": "every SKU of the instance",
-    "InstanceBody.totes": "every tote, its SKU, units and storage location",
-    "InstanceBody.orders": "the orders known so far (they have arrived)",
-    "LayoutBody.bays": "bays along x (count)",
-    "LayoutBody.aisles": "aisles along y (count)",
-    "LayoutBody.levels": "rack levels (count)",
-    "LayoutBody.pitch_m": "distance between neighbouring bays and aisles, metres (m)",
-    "LayoutBody.level_height_m": "height of one rack level, metres (m)",
-    "LayoutBody.stations": "the workstations",
     "OrderArrivedBody.order": "the order that arrived",
-    "OrderBody.arrival_s": "when the order arrives, seconds since the shift began (s)",
-    "OrderBody.priority": "higher first (an integer)",
-    "OrderBody.lines": "the order's lines, one SKU each",
+    "ArrivedOrderBody.arrival_s": "when the order arrived, seconds since the shift began (s); default: the event's t",
+    "ArrivedOrderBody.priority": "higher first (an integer)",
+    "ArrivedOrderBody.lines": "the order's lines, one SKU each",
     "PickStartedBody.picks": "the units picked from the tote, per order",
     "PolicyParts.order": "the policy that chose the orders to open",
     "PolicyParts.tote": "the policy that chose the tote moves",
     "PolicyParts.robot": "the policy that planned the robots",
-    "RegisterRequest.instance": "the warehouse as an olsf-instance/1 object (docs/problem.md section 7)",
     "RegisterResponse.replaced": "whether a warehouse of this id was there before (it is replaced, with its log)",
-    "RobotModelBody.capacity": "totes a robot carries at once (count)",
-    "RobotModelBody.v_floor_mps": "travel speed on the floor, metres per second (m/s)",
-    "RobotModelBody.v_vertical_mps": "climbing speed, metres per second (m/s)",
-    "RobotModelBody.t_handle_s": "time to load or unload one tote, seconds (s)",
-    "RobotModelBody.congestion_kappa": "slow-down per other robot in the same aisle (a factor, 0 for none)",
     "RobotPlanBody.stops": "the route: loads and unloads, in order",
-    "StationBody.slots": "orders open at the station at once (count)",
-    "StationBody.buffer": "totes the station can hold at once (count)",
-    "StationModelBody.t_present_s": "time to present a tote to the picker, seconds (s)",
-    "StationModelBody.t_pick_unit_s": "time to pick one unit, seconds (s)",
     "StopBody.action": "load or unload",
     "StopBody.station": "the station of the stop (or loc)",
     "StopBody.loc": "the storage location of the stop [bay, aisle, level] (or station)",
     "ToteArrivedBody.station": "the station the tote was unloaded at",
-    "ToteBody.qty": "units in the tote",
     "WarehouseSummary.name": "the instance's name",
     "WarehouseSummary.system": "the robot system: hai or exotec",
     "WarehouseSummary.order_book_closed": "whether the WMS said no more orders will arrive",

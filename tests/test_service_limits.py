@@ -126,8 +126,8 @@ def test_a_large_request_is_dumped_and_hashed_in_pieces_as_a_whole():
 
     body = {"request_id": "r", "instance": instance_json("L-15x4", orders=False), "order_book_closed": True}
     request = schemas.RegisterRequest.model_validate(body)
-    assert len(request.instance.totes) > LONG_LIST  # the long lists are dumped in pieces
-    assert dump_in_pieces(request.instance) == request.instance.model_dump(mode="json")
+    assert len(request.instance["totes"]) > LONG_LIST  # the long lists are hashed in pieces
+    assert dump_in_pieces(request) == request.model_dump(mode="json")  # the instance as it came, in one piece
     events = [{"type": "order_book_closed", "t": 1.0}] * (LONG_LIST + 5)
     for req in (request, schemas.AssignRequest.model_validate({"request_id": "a", "events": events, "now_s": 2})):
         whole = {
