@@ -1,10 +1,12 @@
 """The replay page for a warehouse the service holds: ``GET /v1/warehouses/{id}/view``.
 
 The service's log (the WMS's events and the decisions applied) is turned into the trace
-records the replay page reads (``viewer/replay.py``): a robot's departure and its next event
-make a travel segment, a load start and the tote loaded a load, a tote arriving at a
-station or stored an unload (one tote journey), opened orders from the decisions, an order
-done when its last unit is picked. The page reloads itself every few seconds, so it
+events the replay page reads (``viewer/replay.py``), the simulator's own kinds
+(``simulator/trace.py``): a robot's departure and its next event make a travel segment, a
+load start and the tote loaded a load (at the station the tote was unloaded at, if it
+was, else at its storage location), a tote arriving at a station or stored an unload (one
+tote journey), opened orders from the decisions, an order done when its last unit is
+picked. The page reloads itself every few seconds, so it
 follows the shift as the WMS reports it. The warehouse's lock is held only to read where
 its log ends: the entries are read from the store and the page built after it, and each
 view turns only the entries logged since the one before (:class:`LiveTrace`), so an open
@@ -23,47 +25,39 @@ from typing import Any
 
 from olsf.service.warehouse_log import Entry
 from olsf.simulator import events as ev
-from olsf.simulator import instance_io
+from olsf.simulator import instance_io, trace
 from olsf.simulator.domain import Instance
 
 REFRESH_S = 5
 
 
 class LiveTrace:
-    """The trace records of one registration's log, built as the log grows: each view turns
+    """The trace events of one registration's log, built as the log grows: each view turns
     only the entries logged since the one before. Built outside the warehouse's lock (its
     own lock keeps two views of the warehouse from building it at once)."""
 
     def __init__(self, instance: Instance, policy: str, generation: str):
         self.instance, self.policy, self.generation = instance, policy, generation
         self.lock = threading.Lock()
-        self.length = 0  # log entries turned into records
+        self.length = 0  # log entries turned into events
         self._position = {r.id: (r.x_m, r.y_m) for r in instance.robots}
         self._home = {t.id: t.loc for t in instance.totes}
         self._remaining: dict[str, int] = {o.id: sum(line.qty for line in o.lines) for o in instance.orders}
         self._departed: dict[str, tuple[float, tuple[float, float]]] = {}
         self._loading: dict[str, float] = {}
-        self._out: list[dict[str, Any]] = []
+        self._at_station: dict[str, str] = {}  # a tote unloaded at a station, where it is loaded again
+        self._out = trace.Events()
         self._moves = 0
         self._instance_json: dict[str, Any] | None = None
 
     def _arrive(self, robot: str, t: float) -> None:
         if robot in self._departed:
             t0, to = self._departed.pop(robot)
-            self._out.append(
-                {
-                    "type": "travel",
-                    "robot": robot,
-                    "t_start": t0,
-                    "t_end": t,
-                    "from": list(self._position[robot]),
-                    "to": list(to),
-                }
-            )
+            self._out.add(trace.Travel(robot, t0, t, self._position[robot], to))
             self._position[robot] = to
 
     def extend(self, raw_entries: list[dict[str, Any]]) -> None:
-        """Turn the next stored log entries (JSON) into records."""
+        """Turn the next stored log entries (JSON) into trace events."""
         for raw in raw_entries:
             self._add(Entry.from_json(raw))
             self.length += 1
@@ -82,44 +76,37 @@ class LiveTrace:
                     self._loading.setdefault(r, t)
                 case ev.ToteLoaded(t=t, robot=r, tote=tote):
                     arrive(r, t)
-                    out.append(
-                        {
-                            "type": "load",
-                            "robot": r,
-                            "tote": tote,
-                            "t_start": self._loading.pop(r, t),
-                            "t_end": t,
-                            "loc": home.get(tote),
-                        }
-                    )
+                    place = self._at_station.pop(tote, None) or home[tote]
+                    out.add(trace.Handle("load", r, tote, self._loading.pop(r, t), t, place))
                 case ev.ToteArrived(t=t, robot=r, tote=tote, station=s):
                     arrive(r, t)
-                    out.append({"type": "unload", "robot": r, "tote": tote, "t_start": t, "t_end": t, "station": s})
+                    out.add(trace.Handle("unload", r, tote, t, t, s))
+                    self._at_station[tote] = s
                     self._moves += 1
                 case ev.ToteStored(t=t, robot=r, tote=tote):
                     arrive(r, t)
-                    out.append(
-                        {"type": "unload", "robot": r, "tote": tote, "t_start": t, "t_end": t, "loc": home.get(tote)}
-                    )
+                    out.add(trace.Handle("unload", r, tote, t, t, home[tote]))
                     self._moves += 1
                 case ev.PickStarted(t=t, station=s, picks=picks):
                     for pick in picks:
                         remaining[pick.order] = remaining.get(pick.order, 0) - pick.qty
                         if remaining[pick.order] <= 0:
-                            out.append({"type": "order_done", "t": t, "order": pick.order, "station": s})
+                            out.add(trace.OrderDone(t, pick.order, s))
                 case ev.RobotIdle(t=t, robot=r, at=at):
                     arrive(r, t)
                     self._position[r] = (float(at[0]), float(at[1]))
         if entry.decision is not None:
+            assert entry.now_s is not None  # an entry with a decision has its time (warehouse_log.py)
             for opened in entry.decision.open_orders:
-                out.append({"type": "order_open", "t": entry.now_s, "order": opened.order, "station": opened.station})
+                out.add(trace.OrderOpen(entry.now_s, opened.order, opened.station))
 
     def trace(self) -> dict[str, Any]:
-        """The records so far as ``read_trace`` gives a trace: header, events, summary."""
+        """The events so far as ``read_trace`` gives a trace: header, events (in the format's
+        order), summary."""
         if self._instance_json is None:  # once: the registration does not change
             self._instance_json = instance_io.to_json(self.instance)
-        header = {"format": "olsf-trace/1", "instance": self._instance_json, "policy": self.policy}
-        return {"header": header, "events": list(self._out), "summary": {"z_final": self._moves}}
+        header = trace.header(self._instance_json, self.policy)
+        return {"header": header, "events": self._out.in_order(), "summary": {"z_final": self._moves}}
 
 
 def headers() -> dict[str, str]:

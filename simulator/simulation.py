@@ -12,7 +12,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
-from olsf.simulator import events, physics, transitions
+from olsf.simulator import events, physics, trace, transitions
 from olsf.simulator.domain import Decision, Instance, Order
 from olsf.simulator.engine import EPOCH, Engine
 from olsf.simulator.feasibility import check
@@ -184,7 +184,7 @@ class Simulation:
         now = self.engine.now
         for op in decision.open_orders:
             station = transitions.open_order(state, op, now)
-            self.recorder.emit(now, {"type": "order_open", "t": now, "order": op.order, "station": station.id})
+            self.recorder.emit(trace.OrderOpen(now, op.order, station.id))
             self._start_pick(station)
         for move in decision.tote_moves:
             transitions.reserve(state, move)
@@ -218,17 +218,7 @@ class Simulation:
             return
         others = self._others_in_aisle(robot, target) if self._model.congestion_kappa else 0
         duration = physics.travel_s(self._model, robot.pos, target, others)
-        self.recorder.emit(
-            now,
-            {
-                "type": "travel",
-                "robot": robot.id,
-                "t_start": now,
-                "t_end": now + duration,
-                "from": list(robot.pos),
-                "to": list(target),
-            },
-        )
+        self.recorder.emit(trace.Travel(robot.id, now, now + duration, robot.pos, target))
         robot.busy_s += duration
         robot.travel_m += physics.manhattan_m(robot.pos, target)
         transitions.depart(robot, target)
@@ -254,21 +244,15 @@ class Simulation:
             if self._observer is not None:
                 self._observer(events.RobotWaiting(now, robot.id, tote.id))
             return
-        where: dict[str, str | list[int]]
         if isinstance(place, str):
             duration = physics.handle_station_s(self._model)
-            where = {"station": place}
         else:
             duration = physics.handle_storage_s(self._model, self._layout, place)
-            where = {"loc": list(place)}
         if stop.action == "load":
             transitions.start_load(tote)
             if self._observer is not None:
                 self._observer(events.LoadStarted(now, robot.id, tote.id))
-        self.recorder.emit(
-            now,
-            {"type": stop.action, "robot": robot.id, "tote": tote.id, "t_start": now, "t_end": now + duration, **where},
-        )
+        self.recorder.emit(trace.Handle(stop.action, robot.id, tote.id, now, now + duration, place))
         robot.busy_s += duration
         self.engine.schedule(now + duration, self._handled, robot)
 
@@ -308,19 +292,7 @@ class Simulation:
         for order, qty in picks:
             transitions.pick(station, tote, order, qty)
             t += qty * tpu
-            self.recorder.emit(
-                start,
-                {
-                    "type": "pick",
-                    "station": station.id,
-                    "tote": tote.id,
-                    "order": order.id,
-                    "sku": tote.sku,
-                    "qty": qty,
-                    "t_start": start,
-                    "t_end": t,
-                },
-            )
+            self.recorder.emit(trace.Pick(station.id, tote.id, order.id, tote.sku, qty, start, t))
             start = t
             served.append(order)
         station.busy_s += t - now
@@ -330,7 +302,7 @@ class Simulation:
         now = self.engine.now
         done, robot_id = transitions.finish_picking(self.state, station, tote, served, now)
         for order in done:
-            self.recorder.emit(now, {"type": "order_done", "t": now, "order": order.id, "station": station.id})
+            self.recorder.emit(trace.OrderDone(now, order.id, station.id))
         if self._observer is not None:
             self._observer(events.PicksDone(now, station.id, tote.id))
         self._start_pick(station)

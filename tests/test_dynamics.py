@@ -35,8 +35,7 @@ def test_one_retrieval_pick_and_return_are_timed_as_the_contract_says():
         )
     )
     assert not sim.next_epoch()
-    events = [e for _, _, e in sorted(sim.recorder._events, key=lambda x: (x[0], x[1]))]
-    spans = [(e["type"], e.get("t_start", e.get("t")), e.get("t_end")) for e in events]
+    spans = [(e.type, e.start, getattr(e, "t_end", None)) for e in sim.recorder.events.in_order()]
     # hai: load at level 0 = 5 s; 3 m at 1.5 m/s = 2 s; unload at a station 5 s;
     # pick: 3 s presentation + 2 units x 2 s; then back the same way.
     assert spans == [

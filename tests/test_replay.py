@@ -4,6 +4,7 @@ Chromium the browser test is skipped (``apt-get install chromium``; ``.ci/run`` 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import re
@@ -218,9 +219,10 @@ def test_olsf_view_renders_hostile_ids_as_text(traces, tmp_path):
     robot = header["instance"]["robots"][0]["id"]
     header["instance"]["robots"][0]["id"] = HOSTILE_ROBOT
     header["instance"]["name"] = HOSTILE_NAME
-    for e in trace["events"]:
-        if e.get("robot") == robot:
-            e["robot"] = HOSTILE_ROBOT
+    trace["events"] = [
+        dataclasses.replace(e, robot=HOSTILE_ROBOT) if getattr(e, "robot", None) == robot else e
+        for e in trace["events"]
+    ]
     from olsf.viewer.replay import render
 
     page = tmp_path / "hostile.html"

@@ -8,7 +8,9 @@ stations, and a robot timeline of trips. Two traces of the same instance replay 
 side on one clock, their charts on one axis.
 
 The page gets compact arrays computed here from the trace (``olsf-trace/1``,
-docs/simulator.md): robot segments, tote journeys, order opens and completions.
+docs/problem.md section 7), read as the typed events of ``simulator/trace.py`` that the
+simulator and the service's live view write: robot segments, tote journeys, order opens
+and completions.
 
 Anything in a trace may be hostile (the service's live view draws what a WMS registered):
 the data goes into a JSON element of its own with ``<``, ``>`` and ``&`` escaped, so no id
@@ -29,15 +31,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from olsf.simulator import trace as fmt
+from olsf.simulator.trace import TraceError
+
 PAGE = Path(__file__).with_name("replay.html")
 
 
-class TraceError(ValueError):
-    pass
-
-
 def read_trace(path: str | Path) -> dict[str, Any]:
-    """The trace's header, events and summary."""
+    """The trace's header, events (typed, ``simulator/trace.py``) and summary."""
     path = Path(path)
     try:
         lines = path.read_text().splitlines()
@@ -47,10 +48,16 @@ def read_trace(path: str | Path) -> dict[str, Any]:
         records = [json.loads(line) for line in lines if line.strip()]
     except json.JSONDecodeError as exc:
         raise TraceError(f"{path}: line {exc.lineno}: not JSON ({exc.msg})") from None
-    if not records or records[0].get("format") != "olsf-trace/1":
-        raise TraceError(f"{path}: not an olsf-trace/1 file (its first line names the format)")
-    summary = records[-1] if records[-1].get("type") == "summary" else {}
-    return {"header": records[0], "events": [r for r in records[1:] if r.get("type") != "summary"], "summary": summary}
+    if not records or not isinstance(records[0], dict) or records[0].get("format") != fmt.TRACE_FORMAT:
+        raise TraceError(f"{path}: not an {fmt.TRACE_FORMAT} file (its first line names the format)")
+    last = records[-1]
+    summary = last if isinstance(last, dict) and last.get("type") == "summary" else {}
+    events = [
+        fmt.event_from_json(r, f"{path}: line {n}")
+        for n, r in enumerate(records[1:], start=2)
+        if not (isinstance(r, dict) and r.get("type") == "summary")
+    ]
+    return {"header": records[0], "events": events, "summary": summary}
 
 
 def replay_data(trace: dict[str, Any], label: str) -> dict[str, Any]:
@@ -70,23 +77,23 @@ def replay_data(trace: dict[str, Any], label: str) -> dict[str, Any]:
     pitch = inst["layout"]["pitch_m"]
     level_h = inst["layout"]["level_height_m"]
     for e in events:
-        kind = e["type"]
-        if kind == "travel":
-            r = index[e["robot"]]
-            segments.append([r, e["t_start"], e["t_end"], *e["from"], *e["to"]])
-            busy.append([r, e["t_start"], e["t_end"], 0])
-        elif kind in ("load", "unload"):
-            r = index[e["robot"]]
-            busy.append([r, e["t_start"], e["t_end"], 1 if kind == "load" else 2])
-            carried.append([r, e["t_end"], 1 if kind == "load" else -1])
-            if kind == "unload":
-                moves.append(e["t_end"])
-            if e.get("station") is not None:
-                at_station.append([sidx[e["station"]], e["t_end"], -1 if kind == "load" else 1])
-        elif kind == "order_open":
-            opened.append([e["t"], sidx[e["station"]]])
-        elif kind == "order_done":
-            done.append([e["t"], sidx[e["station"]]])
+        match e:
+            case fmt.Travel():
+                r = index[e.robot]
+                segments.append([r, e.t_start, e.t_end, *e.origin, *e.to])
+                busy.append([r, e.t_start, e.t_end, 0])
+            case fmt.Handle():
+                r, load = index[e.robot], e.type == "load"
+                busy.append([r, e.t_start, e.t_end, 1 if load else 2])
+                carried.append([r, e.t_end, 1 if load else -1])
+                if not load:
+                    moves.append(e.t_end)
+                if e.station is not None:
+                    at_station.append([sidx[e.station], e.t_end, -1 if load else 1])
+            case fmt.OrderOpen():
+                opened.append([e.t, sidx[e.station]])
+            case fmt.OrderDone():
+                done.append([e.t, sidx[e.station]])
     end = max([s[2] for s in segments] + [b[2] for b in busy] + [d[0] for d in done] + [1.0])
     return {
         "label": label,
