@@ -1,8 +1,9 @@
 """gRPC transport: a servicer that translates and delegates to :class:`DecisionService`.
 
 Requests become the same dicts REST receives and are validated by the same pydantic
-models; errors map to canonical codes, with the field in the message and in the
-``olsf-field`` trailing metadata. Health (``grpc.health.v1``) and reflection are on.
+models (a registration's instance by the same instance validator, in the service); errors
+map to canonical codes, with the field in the message and in the ``olsf-field`` trailing
+metadata. Health (``grpc.health.v1``) and reflection are on.
 
 With an API key set, :class:`KeyFirst` (a server interceptor) answers a keyless mutating
 call UNAUTHENTICATED from its metadata alone, before its message is parsed, and no message

@@ -2,8 +2,12 @@
 
 REST validates request bodies with them directly; the gRPC servicer turns each message
 into the same dict and validates it here, so both transports accept and reject exactly the
-same requests. Field names and units follow the instance format (docs/problem.md section 7):
-seconds, metres, units. Bounds keep a single request from exhausting the service.
+same requests. A registration's instance is the one exception: it is kept as the JSON
+object it came as and checked by the instance format's own validator
+(``instance_io.from_json``, the one that reads files), so a file and a registration follow
+one rule set; its schema here is published from the same table (``publish_instance``).
+Field names and units follow the instance format (docs/problem.md section 7): seconds,
+metres, units. Bounds keep a single request from exhausting the service.
 """
 
 from __future__ import annotations
@@ -54,7 +58,7 @@ class Lenient(BaseModel):
 #: validator (``instance_io.from_json``, which ``DecisionService.register`` runs for both
 #: transports) and published as the JSON Schema of the same table of fields
 #: (``instance_schema``; ``publish_instance`` puts it into the OpenAPI document)
-InstanceJson = Annotated[Any, WithJsonSchema({"type": "object"})]
+InstanceJson = Annotated[dict[str, Any], WithJsonSchema({"type": "object"})]
 INSTANCE_REF = "#/components/schemas/{name}Body"
 
 

@@ -87,8 +87,8 @@ def from_json(data: Any, *, format_optional: bool = False) -> Instance:
         raise InstanceError("instance", "must be a JSON object")
     fmt = data.get("format", FORMAT if format_optional else None)
     if fmt != FORMAT:
-        shown = fmt if not isinstance(fmt, str) or len(fmt) <= 64 else fmt[:64] + "..."
-        raise InstanceError("format", f"unknown format version {shown!r} (this reader reads {FORMAT!r})")
+        shown = repr(fmt) if len(repr(fmt)) <= 80 else repr(fmt)[:77] + "..."  # a hostile value is not echoed whole
+        raise InstanceError("format", f"unknown format version {shown} (this reader reads {FORMAT!r})")
     data = instance_schema.check(data)
 
     lay = data["layout"]

@@ -89,7 +89,7 @@ def transports():
         server.stop(grace=0).wait()
 
 
-def _file_field(data: dict, tmp_path) -> str | None:
+def _file_field(data, tmp_path) -> str | None:
     path = tmp_path / "instance.json"
     path.write_text(json.dumps(data))
     try:
@@ -154,6 +154,16 @@ def test_file_rest_and_grpc_take_a_good_instance(transports, tmp_path):
     )
 
 
+def test_an_instance_that_is_no_object_is_refused_as_the_instance(transports, tmp_path):
+    rest, stub = transports
+    assert _file_field([], tmp_path) == "instance"
+    r = rest.put("/v1/warehouses/w-list", json={"request_id": "r", "instance": []})
+    assert r.status_code == 422 and r.json()["error"]["field"] == "instance"
+    with pytest.raises(grpc.RpcError) as err:
+        stub.RegisterWarehouse(pb.RegisterWarehouseRequest(warehouse_id="w-none", request_id="r"))
+    assert dict(err.value.trailing_metadata())["olsf-field"] == "instance"
+
+
 def test_a_file_names_its_version_and_a_request_may_leave_it_out(transports, tmp_path):
     rest, _ = transports
     data = good()
@@ -204,3 +214,13 @@ def test_an_order_reported_arriving_has_the_fields_and_bounds_of_an_instances_or
     assert set(mine.get("required", ())) == set(theirs["required"])
     for key, prop in theirs["properties"].items():
         assert _bounds(mine["properties"][key]) == _bounds(prop), key
+
+
+def test_a_list_past_its_bound_is_refused_before_one_item_is_read():
+    """The cost bound of a hostile instance: a list longer than the format allows is refused
+    for its length alone (its items here are not even totes)."""
+    data = good()
+    data["totes"] = [None] * (instance_schema.MAX_ENTITIES + 1)
+    with pytest.raises(instance_io.InstanceError) as err:
+        instance_io.from_json(data)
+    assert err.value.field == "totes" and f"at most {instance_schema.MAX_ENTITIES}" in str(err.value)
