@@ -82,11 +82,14 @@ def main() -> None:
 
     taken = snapshot.take(warehouse.state, warehouse.policies, warehouse.length, 0, 0)
     rows = [
-        ("recovery, whole log, the policy asked again", _ms(lambda: asking._restore(whole), 1)),
-        ("recovery, whole log, decisions remembered (`replay`)", _ms(lambda: service._restore(whole), args.repeat)),
+        ("recovery, whole log, the policy asked again", _ms(lambda: asking.directory.restore(whole), 1)),
+        (
+            "recovery, whole log, decisions remembered (`replay`)",
+            _ms(lambda: service.directory.restore(whole), args.repeat),
+        ),
         (
             f"recovery, snapshot + {len(newest.log)} entries",
-            _ms(lambda: service._restore(newest), args.repeat),
+            _ms(lambda: service.directory.restore(newest), args.repeat),
         ),
         ("rebuild after a rejected request, whole log", _ms(rebuild_whole, args.repeat)),
         ("rebuild after a rejected request, from the snapshot", _ms(warehouse.rebuild, args.repeat)),

@@ -10,7 +10,10 @@ on :mod:`olsf.stages.spec`) with the three choosers the stage can have in the pi
 
 :func:`compose` picks one of them per stage (or a chooser the caller brings) and builds the
 :class:`~olsf.policies.pipeline.EpochPipeline`: ``csgh``, ``bq`` and its partial mixes, the
-env's pipeline and the trainers' variants are all ``compose`` with other parts.
+env's pipeline and the trainers' variants are all ``compose`` with other parts. It names
+the part it picked for each stage (:func:`part_label`: ``csgh-rule``, ``<policy>-head``,
+``<policy>-rows``, or the policy's name for a chooser the caller brings), which the
+decision service reports per stage.
 """
 
 from __future__ import annotations
@@ -18,10 +21,10 @@ from __future__ import annotations
 from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any, Generic, TypeVar, cast
+from typing import TYPE_CHECKING, Any, Generic, Literal, TypeVar, cast
 
 from olsf.features.spec import STAGE_FEATURES, StageFeatures
-from olsf.policies.csgh import CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
+from olsf.policies.csgh import RULE_LABEL, CSGHHold, CSGHOrder, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import TUNED, Preset
 from olsf.policies.learned.head_choosers import HeadHold, HeadOrder, HeadRobot, HeadTote
 from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows
@@ -81,6 +84,15 @@ _ALL = (_ORDER, _TOTE, _HOLD, _ROBOT)
 STAGE_PARTS: Mapping[str, StageParts[Any]] = MappingProxyType({p.name: p for p in _ALL})
 
 
+#: the parts compose can give a stage
+PartKind = Literal["given", "rows", "head", "csgh"]
+
+
+def part_label(name: str, kind: PartKind) -> str:
+    """What decides a stage of the pipeline ``name`` given the part ``kind``."""
+    return {"given": name, "rows": f"{name}-rows", "head": f"{name}-head", "csgh": RULE_LABEL}[kind]
+
+
 def compose(
     name: str,
     *,
@@ -101,16 +113,21 @@ def compose(
         if stages:
             check_subset(stages, what)
     setting: Preset = params  # as narrowed here, for part()
+    kinds: dict[str, PartKind] = {}
 
     def part(spec: StageParts[C]) -> C | SteppedChooser:
         stage = spec.name
         if stage in given:  # the caller's chooser, given by stage name: the stage's kind (or stepped rows)
+            kinds[stage] = "given"
             return cast("C | SteppedChooser", given[stage])
         if stage in rows:
+            kinds[stage] = "rows"
             return spec.rows()
         if stage in head_stages:
             assert heads is not None
+            kinds[stage] = "head"
             return spec.head(heads, setting)
+        kinds[stage] = "csgh"
         return spec.csgh(setting)
 
     # in pipeline order (STAGE_PARTS)
@@ -123,6 +140,7 @@ def compose(
         robot=robot,
         params=params,
         tote_stations=tote_stations,
+        parts={stage: part_label(name, kind) for stage, kind in kinds.items()},
     )
 
 

@@ -22,6 +22,7 @@ import time
 
 from ortools.sat.python import cp_model
 
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import STORAGE, Decision, Instance, Stop
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.routing import place_time_s
@@ -41,7 +42,7 @@ class CpSatRollingPolicy:
         self._instance = instance
         self._seed = seed
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         draft = DecisionDraft(state)
         self._open_orders(draft)
         self._send_totes(draft)

@@ -43,6 +43,9 @@ from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
 from olsf.simulator.state import StationState, ToteState, WarehouseState
 
+#: a stage C-SGH's chooser decided, as the decision service reports it (``policy`` per stage)
+RULE_LABEL = "csgh-rule"
+
 
 class _Params:
     """A chooser on C-SGH's parameters: one setting, or one per system (chosen at ``reset``)."""

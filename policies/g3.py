@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections import defaultdict
 
 from olsf.policies.tote_rules import largest_totes, return_or_transfer
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -32,7 +33,7 @@ class G3Policy:
     def replay(self, state: WarehouseState, decision: Decision) -> None:
         pass  # no memory between epochs
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         draft = DecisionDraft(state)
         self._open_orders(draft)
         self._gather_totes(draft)

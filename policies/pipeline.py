@@ -31,6 +31,7 @@ from typing import Any, NamedTuple, Protocol, cast, runtime_checkable
 from olsf.features.observation import Observable
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.policies.kept_views import PoolDemand, StationView, StationViews, StoredTotes, checking
+from olsf.simulator.budget import NO_DEADLINE, Deadline
 from olsf.simulator.domain import STORAGE, Decision, Instance, Loc, Point
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -96,9 +97,12 @@ class Epoch:
     draft: DecisionDraft
     pool: list[OrderState]  # the active pool; the order stage removes what it opens
     popularity: SkuPopularity
-    deadline: float | None = None  # time.monotonic() by which the decision is due
+    deadline: Deadline = NO_DEADLINE  # when the decision is due
     pool_demand: dict[str, int] = field(default_factory=dict)  # SKU -> pool orders needing it, after the order stage
     timing: dict[str, float] = field(default_factory=dict)  # seconds per stage spent in learned heads
+    #: what decides each stage: the pipeline's parts, as a chooser may amend them this epoch
+    #: (the order head out of its share: C-SGH's rule opened the rest)
+    parts: dict[str, str] = field(default_factory=dict)
 
     @property
     def state(self) -> WarehouseState:
@@ -215,8 +219,13 @@ class EpochPipeline:
         robot: RobotChooser | SteppedChooser,
         params: Preset | None = None,
         tote_stations: int | None = None,
+        parts: Mapping[str, str] | None = None,
     ):
         self.name = name
+        #: what decides each stage (:func:`olsf.policies.compose.compose` names its parts;
+        #: choosers given here directly: the pipeline's name)
+        self.parts: Mapping[str, str] = dict(parts) if parts is not None else dict.fromkeys(STAGE_NAMES, name)
+        self.last_parts: Mapping[str, str] = self.parts
         self.tote_stations = tote_stations
         self.order, self.tote, self.hold, self.robot = order, tote, hold, robot
         self.preset = params or CSGHParams()
@@ -272,7 +281,7 @@ class EpochPipeline:
     def restore(self, memory: dict) -> None:
         self._popularity = SkuPopularity.from_json(memory["popularity"])
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         run = self.run(state, deadline)
         try:
             ask = next(run)
@@ -281,13 +290,13 @@ class EpochPipeline:
         run.close()
         raise TypeError(f"{self.name}: the {ask.stage} chooser waits for an agent; drive run() instead (the env)")
 
-    def run(self, state: WarehouseState, deadline: float | None = None) -> Generator[Ask, object, Decision]:
+    def run(self, state: WarehouseState, deadline: Deadline | None = None) -> Generator[Ask, object, Decision]:
         """One epoch; yields an :class:`Ask` wherever a stepped chooser needs a row chosen
         and is sent the row's key; returns the decision."""
         self._popularity.observe(state)
         draft = DecisionDraft(state)
         pool = state.first_pending(int(self.params.window))  # the draft is fresh: nothing opened yet
-        epoch = Epoch(draft, pool, self._popularity, deadline)
+        epoch = Epoch(draft, pool, self._popularity, deadline or NO_DEADLINE, parts=dict(self.parts))
         epoch.timing = dict.fromkeys(self._timed, 0.0)
         if self._stepped["order"]:
             yield from _asked("order", epoch, cast(SteppedChooser, self.order).steps(epoch))
@@ -302,7 +311,7 @@ class EpochPipeline:
                     yield from _asked("robot", epoch, cast(SteppedChooser, self.robot).steps(epoch, robots, tasks))
                 else:
                     cast(RobotChooser, self.robot).assign(epoch, robots, tasks)
-        self.last_timing = epoch.timing
+        self.last_timing, self.last_parts = epoch.timing, epoch.parts
         return draft.decision()
 
     # ------------------------------------------------------------ tote and hold stages

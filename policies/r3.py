@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from olsf.policies.tote_rules import nearest_tote
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import STORAGE, Decision, Instance
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.physics import manhattan_m
@@ -39,7 +40,7 @@ class R3Policy:
     def replay(self, state: WarehouseState, decision: Decision) -> None:
         pass  # no memory between epochs
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         draft = DecisionDraft(state)
         self._open_orders(draft)
         for station in state.stations.values():

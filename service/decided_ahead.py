@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from olsf.service.fallback import Policies
 from olsf.service.live_state import LiveState
 from olsf.service.watchdog import Watchdog
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision
 from olsf.simulator.feasibility import check
 from olsf.simulator.policy_protocol import Remembering
@@ -40,6 +41,7 @@ class DecidedAhead:
     memory_before: object  # the primary's memory before it decided (JSON data)
     seconds: float  # how long it took, at the registration
     stage_seconds: Mapping[str, float]  # the primary's per-stage timing of it
+    parts: Mapping[str, str]  # what decided each stage of it (Policies.primary_parts)
 
     def fits(self, log_length: int, now: float, events_in_request: int) -> bool:
         """Whether the assign would decide in the state this was decided in."""
@@ -57,7 +59,7 @@ def decide_ahead(
         return None  # (no order registered: the orders come with the first assign)
     memory = primary.memory()
     t = time.perf_counter()
-    deadline = time.monotonic() + AHEAD_LIMIT_S
+    deadline = Deadline.within(AHEAD_LIMIT_S)
     token = watchdog.arm(deadline, policies.cancel)
     try:
         with slot:
@@ -69,8 +71,9 @@ def decide_ahead(
         return None
     finally:
         watchdog.disarm(token)
+    seconds = time.perf_counter() - t
     return DecidedAhead(
-        log_length, state.now, decision, memory, time.perf_counter() - t, dict(policies.primary_timing())
+        log_length, state.now, decision, memory, seconds, dict(policies.primary_timing()), policies.primary_parts()
     )
 
 

@@ -4,7 +4,7 @@ Built once per warehouse when it is registered, by the policy registry with the 
 model store and thread settings. A ``bq`` whose code or models are missing is not an error:
 every decision is then C-SGH's, marked ``csgh-fallback`` with reason ``model-missing``.
 What the service may ask of the primary beyond ``decide(state, deadline)`` (cancel a run,
-report its per-stage timing, remember a logged decision without deciding again, give its
+report its per-stage timing and what decided each stage, remember a logged decision without deciding again, give its
 memory for a snapshot) it learns from the declared protocols, once, here.
 """
 
@@ -19,6 +19,7 @@ from olsf.policies.compose import csgh
 from olsf.policies.pipeline import EpochPipeline
 from olsf.policies.registry import PolicyOptions, check_name, make_policy
 from olsf.service.settings import Settings
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.policy_protocol import (
     Cancellable,
@@ -26,9 +27,11 @@ from olsf.simulator.policy_protocol import (
     Policy,
     Remembering,
     Replayable,
+    StageLabelled,
     StageTimed,
 )
 from olsf.simulator.state import WarehouseState
+from olsf.stages.spec import STAGE_NAMES
 
 log = logging.getLogger("olsf.service")
 
@@ -52,7 +55,7 @@ class Policies:
     primary_name: str
     missing: str | None = None  # why the primary is missing
 
-    def decide_primary(self, state: WarehouseState, deadline: float | None) -> Decision:
+    def decide_primary(self, state: WarehouseState, deadline: Deadline | None) -> Decision:
         if self.primary is None:
             raise PolicyMissing(self.missing or self.primary_name)
         return self.primary.decide(state, deadline)
@@ -64,6 +67,12 @@ class Policies:
     def primary_timing(self) -> Mapping[str, float]:
         """Seconds per stage of the primary's last decision (empty for a policy that does not say)."""
         return self.primary.last_timing if isinstance(self.primary, StageTimed) else {}
+
+    def primary_parts(self) -> dict[str, str]:
+        """What decided each stage of the primary's last decision: what the policy says
+        (:class:`StageLabelled`: a pipeline's heads and rules), else its name for every stage."""
+        said = self.primary.last_parts if isinstance(self.primary, StageLabelled) else {}
+        return {stage: said.get(stage, self.primary_name) for stage in STAGE_NAMES}
 
     def replay(self, state: WarehouseState, decision: Decision, *, primary: bool, fallback: bool) -> None:
         """Move the memory of the policies that decided (``primary``, ``fallback``) in ``state``

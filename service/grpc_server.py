@@ -106,7 +106,9 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             body = schemas.AssignRequest.model_validate(protos.events_request(request))
             response = self.service.assign(wid, body)
             out = protos.assign_response(response.model_dump(mode="json"))
-            self.metrics.assign_duration.labels(TRANSPORT, response.policy.robot).observe(time.perf_counter() - t0)
+            self.metrics.assign_duration.labels(TRANSPORT, self.service.answered_by(response)).observe(
+                time.perf_counter() - t0
+            )
             return out
 
         return self._call(context, "assign", request, run)

@@ -26,6 +26,7 @@ from urllib.parse import urlparse
 from olsf.service import codec
 from olsf.simulator import events as ev
 from olsf.simulator import instance_io
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import WarehouseState
@@ -201,7 +202,7 @@ class RemotePolicy:
     def observe(self, event: ev.WmsEvent) -> None:
         self.outbox.observe(event)
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         events = self.outbox.events  # taken only once the service has them
         body = {"request_id": self._request_id(), "events": events, "now_s": state.now}
         decision, response = self._client.assign(self.warehouse_id, body)

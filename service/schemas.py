@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, get_args
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 
 #: the largest request either transport takes in (REST: 413 before it is parsed; gRPC:
 #: RESOURCE_EXHAUSTED before it is read in full). The largest generated instance (XL, 60,000
@@ -289,9 +289,24 @@ class DecisionBody(Strict):
 
 
 class PolicyParts(Strict):
+    """What decided each stage of a decision, one field per stage (``stages/spec.py``;
+    ``tests/test_stage_spec.py`` checks they agree): a learned head (``<policy>-head``),
+    C-SGH's rule (``csgh-rule``), a head that ran out of its share of the budget and the rule
+    after it (``<policy>-head+csgh-rule``), the name of a policy that decides every stage
+    itself, or ``csgh-fallback``: C-SGH answered instead of the configured policy."""
+
     order: str
     tote: str
+    hold: str = ""
     robot: str
+
+    @model_validator(mode="after")
+    def _hold_as_stored(self) -> PolicyParts:
+        # a response stored before the hold stage was reported (a retry answers it again):
+        # its hold stage was decided by what decided its tote stage
+        if not self.hold:
+            self.hold = self.tote
+        return self
 
 
 #: why C-SGH answered instead of the configured policy
@@ -304,7 +319,9 @@ class AssignResponse(Strict):
     epoch: int = Field(description="decisions taken for this warehouse, this one included")
     now_s: float
     decision: DecisionBody
-    policy: PolicyParts = Field(description="which policy produced each part: a model name, or csgh-fallback")
+    policy: PolicyParts = Field(
+        description="what decided each stage: a learned head, C-SGH's rule, a policy's name, or csgh-fallback"
+    )
     fallback_reason: FallbackReason | None = None
     timing_ms: dict[str, float] = Field(description="wall-clock milliseconds per step, and the total")
 
@@ -406,9 +423,10 @@ FIELD_DOCS: dict[str, str] = {
     "OrderBody.priority": "higher first (an integer)",
     "OrderBody.lines": "the order's lines, one SKU each",
     "PickStartedBody.picks": "the units picked from the tote, per order",
-    "PolicyParts.order": "the policy that chose the orders to open",
-    "PolicyParts.tote": "the policy that chose the tote moves",
-    "PolicyParts.robot": "the policy that planned the robots",
+    "PolicyParts.order": "what chose the orders to open (e.g. bq-order-head, bq-order-head+csgh-rule, csgh-rule)",
+    "PolicyParts.tote": "what chose the tote moves",
+    "PolicyParts.hold": "what chose the totes kept at their stations (absent in responses stored before it: the tote's)",
+    "PolicyParts.robot": "what planned the robots",
     "RegisterRequest.instance": "the warehouse as an olsf-instance/1 object (docs/problem.md section 7)",
     "RegisterResponse.replaced": "whether a warehouse of this id was there before (it is replaced, with its log)",
     "RobotModelBody.capacity": "totes a robot carries at once (count)",

@@ -6,8 +6,9 @@ import heapq
 import itertools
 import logging
 import threading
-import time
 from collections.abc import Callable
+
+from olsf.simulator.budget import Deadline
 
 log = logging.getLogger("olsf.service")
 
@@ -20,19 +21,21 @@ class Watchdog:
 
     def __init__(self) -> None:
         self._cv = threading.Condition()
-        self._heap: list[tuple[float, int]] = []
+        self._heap: list[tuple[float, int, Deadline]] = []  # (its instant, the token, the deadline)
         self._callbacks: dict[int, Callable[[], None]] = {}
         self._seq = itertools.count()
         self._running: int | None = None
         self._thread = threading.Thread(target=self._run, name="olsf-watchdog", daemon=True)
         self._thread.start()
 
-    def arm(self, deadline: float, callback: Callable[[], None]) -> int:
+    def arm(self, deadline: Deadline, callback: Callable[[], None]) -> int:
+        """Call ``callback`` once ``deadline`` passed (never without a deadline); the token disarms it."""
         with self._cv:
             token = next(self._seq)
-            self._callbacks[token] = callback
-            heapq.heappush(self._heap, (deadline, token))
-            self._cv.notify()
+            if deadline.bounded:
+                self._callbacks[token] = callback
+                heapq.heappush(self._heap, (deadline.instant, token, deadline))
+                self._cv.notify()
             return token
 
     def disarm(self, token: int) -> None:
@@ -48,8 +51,8 @@ class Watchdog:
             with self._cv:
                 while not self._heap:
                     self._cv.wait()
-                deadline, token = self._heap[0]
-                wait = deadline - time.monotonic()
+                _, token, deadline = self._heap[0]
+                wait = deadline.left()
                 if wait > 0:
                     self._cv.wait(wait)
                     continue

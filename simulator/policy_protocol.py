@@ -9,7 +9,9 @@ by probing attributes:
 * :class:`Cancellable`: ``cancel()``, called from another thread when the deadline passed,
   stops the run in flight (it then raises :class:`DeadlineExceeded`);
 * :class:`StageTimed`: ``last_timing``, seconds per stage of the last decision, reported in
-  the decision's timing breakdown.
+  the decision's timing breakdown;
+* :class:`StageLabelled`: ``last_parts``, what decided each stage of the last decision (a
+  head, C-SGH's rule, a head then the rule), reported in the response's ``policy``.
 
 And two to rebuild a warehouse from its log without deciding again (recovery, a second
 service process catching up, a snapshot):
@@ -24,6 +26,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Protocol, runtime_checkable
 
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.state import WarehouseState
 
@@ -39,12 +42,12 @@ class Policy(Protocol):
     def reset(self, instance: Instance, seed: int) -> None:
         """Called once before an episode; a stochastic policy seeds its own generator here."""
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         """Read the state (never mutate it) and return this epoch's decision.
 
-        ``deadline`` is a ``time.monotonic()`` instant by which the answer is due, or None.
-        A policy that can check it raises :class:`DeadlineExceeded` when it passes; one whose
-        decisions take bounded time (the heuristics) may ignore it.
+        ``deadline`` (:mod:`olsf.simulator.budget`) is when the answer is due; None: no
+        deadline. A policy that can check it raises :class:`DeadlineExceeded` when it passes;
+        one whose decisions take bounded time (the heuristics) may ignore it.
         """
 
 
@@ -58,6 +61,12 @@ class Cancellable(Protocol):
 class StageTimed(Protocol):
     #: seconds spent per stage ("order", "tote", "hold", "robot") in the last ``decide``
     last_timing: Mapping[str, float]
+
+
+@runtime_checkable
+class StageLabelled(Protocol):
+    #: what decided each stage ("order", "tote", "hold", "robot") in the last ``decide``
+    last_parts: Mapping[str, str]
 
 
 @runtime_checkable

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import time
 
 import numpy as np
 import pytest
@@ -25,6 +24,7 @@ from olsf.policies.learned import decode, model_store  # noqa: E402
 from olsf.policies.learned.bq import bq  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
 from olsf.policies.learned.stage_solve import solve_bq  # noqa: E402
+from olsf.simulator.budget import Deadline  # noqa: E402
 from olsf.simulator.instances import generate  # noqa: E402
 from olsf.simulator.policy_protocol import DeadlineExceeded  # noqa: E402
 from olsf.simulator.simulation import Simulation  # noqa: E402
@@ -162,7 +162,7 @@ def test_a_passed_deadline_stops_decoding(tiny_store):
     _, inp = next(val_inputs("hai", "robot", 1))
     sub = subproblem_of("robot").from_input(inp)
     with pytest.raises(DeadlineExceeded):
-        decode.greedy(sub, model, deadline=time.monotonic() - 1.0)
+        decode.greedy(sub, model, deadline=Deadline.within(-1.0))
 
 
 @pytest.mark.parametrize("system", SYSTEMS)

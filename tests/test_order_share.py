@@ -2,15 +2,16 @@
 opens the slots still free, so that a heavy first decision (64 slots at L-15) is whole and
 in time; without a deadline nothing changes.
 
-Time is a fake clock here (each reading one second later), so which question is the last
-the head answers is fixed, whatever the machine's load."""
+Time is a fake clock here (each reading one second later), given to the deadline, which
+every check of it reads: so which question is the last the head answers is fixed, whatever
+the machine's load."""
 
 import pytest
 
-from olsf.policies.learned import bq as bq_module
-from olsf.policies.learned import head_choosers, onnx_head
+from olsf.policies.learned import head_choosers
 from olsf.policies.registry import make_policy
 from olsf.simulator import transitions
+from olsf.simulator.budget import Deadline
 from olsf.simulator.feasibility import check
 from olsf.simulator.instances import generate
 from olsf.simulator.state import WarehouseState
@@ -26,9 +27,6 @@ class FakeClock:
         self.now += STEP_S
         return self.now
 
-    def perf_counter(self) -> float:
-        return self.now
-
 
 @pytest.fixture
 def first_state():
@@ -41,31 +39,31 @@ def first_state():
     return instance, state
 
 
-def _opened(instance, state, name, deadline=None, clock=None, monkeypatch=None):
+def _opened(instance, state, name, deadline=None, clock=None):
     policy = make_policy(name, system=instance.system)
     policy.reset(instance, instance.seed)
-    if clock is not None:  # the order head's clock, the heads', and the model runs' (they check the deadline too)
-        for module in (head_choosers, bq_module, onnx_head):
-            monkeypatch.setattr(module, "time", clock)
-    decision = policy.decide(state, None if clock is None else clock.now + deadline)
+    # the order head's share, the heads' checks between questions and the model runs' all read the deadline's clock
+    due = None if clock is None else Deadline.at(clock.now + deadline, clock=clock.monotonic)
+    decision = policy.decide(state, due)
     check(state, decision)
-    return decision, policy.last_timing
+    return decision, policy.last_timing, policy.last_parts
 
 
 def test_without_a_deadline_the_head_opens_every_slot(first_state):
     instance, state = first_state
-    decision, timing = _opened(instance, state, "bq-order")
-    assert "order_rule" not in timing
+    decision, timing, parts = _opened(instance, state, "bq-order")
+    assert "order_rule" not in timing and parts["order"] == "bq-order-head"
     assert len(decision.open_orders) == min(len(state.pending), sum(s.slots for s in instance.layout.stations))
 
 
-def test_past_its_share_the_rule_opens_the_rest(first_state, monkeypatch):
+def test_past_its_share_the_rule_opens_the_rest(first_state):
     instance, state = first_state
-    whole, _ = _opened(instance, state, "bq-order")
+    whole, _, _ = _opened(instance, state, "bq-order")
     clock = FakeClock()
     # 40 readings of the fake clock left, 20 of them the head's: it answers some questions, not all
-    cut, timing = _opened(instance, state, "bq-order", deadline=40 * STEP_S, clock=clock, monkeypatch=monkeypatch)
-    assert "order_rule" in timing
+    cut, timing, parts = _opened(instance, state, "bq-order", deadline=40 * STEP_S, clock=clock)
+    assert "order_rule" in timing and parts["order"] == "bq-order-head+csgh-rule"
+    assert parts["tote"] == parts["hold"] == parts["robot"] == "csgh-rule"
     assert len(cut.open_orders) == len(whole.open_orders)  # every free slot still opens
     n_head = next(i for i, (a, b) in enumerate(zip(cut.open_orders, whole.open_orders)) if a != b)
     assert 0 < n_head < len(whole.open_orders)  # the head's first openings are its own, then the rule's
@@ -75,7 +73,7 @@ def test_with_no_share_left_the_order_stage_is_c_sghs(first_state, monkeypatch):
     """The share spent before the first question: every slot is the rule's, as C-SGH opens it."""
     instance, state = first_state
     monkeypatch.setattr(head_choosers, "ORDER_SHARE", 0.0)
-    cut, timing = _opened(instance, state, "bq-order", deadline=1e6, clock=FakeClock(), monkeypatch=monkeypatch)
-    csgh, _ = _opened(instance, state, "csgh")
+    cut, timing, _ = _opened(instance, state, "bq-order", deadline=1e6, clock=FakeClock())
+    csgh, _, _ = _opened(instance, state, "csgh")
     assert "order_rule" in timing
     assert cut.open_orders == csgh.open_orders

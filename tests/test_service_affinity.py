@@ -39,6 +39,7 @@ from olsf.service.server import bind_socket, build_service, build_store, owned_a
 from olsf.service.settings import Settings
 from olsf.service.state_store import RedisStore
 from olsf.simulator import instance_io
+from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
@@ -70,7 +71,7 @@ class Counting:
     def reset(self, instance: Instance, seed: int) -> None:
         self.inner.reset(instance, seed)
 
-    def decide(self, state: WarehouseState, deadline: float | None = None) -> Decision:
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         if deadline is None:
             self.calls.replayed += 1
         else:

@@ -21,7 +21,8 @@ def test_register_assign_summary(c):
     r = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"})
     assert r.status_code == 200, r.text
     body = r.json()
-    assert body["policy"] == {"order": "csgh", "tote": "csgh", "robot": "csgh"} and body["fallback_reason"] is None
+    assert body["policy"] == dict.fromkeys(("order", "tote", "hold", "robot"), "csgh-rule")  # C-SGH's rule, each stage
+    assert body["fallback_reason"] is None
     assert body["decision"]["open_orders"] and body["decision"]["robot_plans"]
     assert {"total", "policy", "apply", "events"} <= set(body["timing_ms"])
     stop = body["decision"]["robot_plans"][0]["stops"][0]

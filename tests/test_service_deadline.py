@@ -17,7 +17,7 @@ def test_model_missing_falls_back(tmp_path):
     register(c)
     body = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"}).json()
     assert body["fallback_reason"] == "model-missing"
-    assert body["policy"] == {"order": "csgh-fallback", "tote": "csgh-fallback", "robot": "csgh-fallback"}
+    assert body["policy"] == dict.fromkeys(("order", "tote", "hold", "robot"), "csgh-fallback")
     assert body["decision"]["robot_plans"]
     metrics = c.get("/metrics").text
     assert 'olsf_fallbacks_total{reason="model-missing"} 1.0' in metrics
@@ -198,7 +198,7 @@ class Gated:
         self.inner.reset(instance, seed)
 
     def decide(self, state, deadline=None):
-        self.given.append(None if deadline is None else deadline - time.monotonic())
+        self.given.append(None if deadline is None else deadline.left())
         if len(self.given) == 1:
             self.entered.set()
             self.gate.wait(30)
@@ -267,7 +267,7 @@ def test_the_first_decision_is_made_at_registration():
     ahead = _bq_service(deadline_ms=30_000)  # (so that the reference's order head opens every slot too)
     _register_direct(ahead, name="L-1")
     first = _assign_direct(ahead)
-    assert "ahead" in first.timing_ms and first.fallback_reason is None and first.policy.order == "bq-order"
+    assert "ahead" in first.timing_ms and first.fallback_reason is None and first.policy.order == "bq-order-head"
     assert 'olsf_decided_ahead_total{outcome="used"} 1.0' in ahead.metrics.exposition().decode()
     original = decision_service.decide_ahead
     try:
@@ -277,7 +277,7 @@ def test_the_first_decision_is_made_at_registration():
         reference = _assign_direct(plain)
     finally:
         decision_service.decide_ahead = original
-    assert "ahead" not in reference.timing_ms and reference.policy.order == "bq-order"
+    assert "ahead" not in reference.timing_ms and reference.policy.order == "bq-order-head"
     assert first.decision == reference.decision
 
 
@@ -309,5 +309,5 @@ def test_an_order_head_past_its_share_is_completed_by_the_rule_and_says_so(monke
     at_start = [o for o in instance_json(name="L-1")["orders"] if o["arrival_s"] == 0.0]
     answer = _assign_direct(service, events=[{"type": "order_arrived", "t": 0.0, "order": o} for o in at_start])
     assert answer.fallback_reason is None and len(answer.decision.open_orders) > 0
-    assert answer.policy.order == "bq-order+csgh" and answer.policy.tote == "bq-order"
+    assert answer.policy.order == "bq-order-head+csgh-rule" and answer.policy.tote == answer.policy.hold == "csgh-rule"
     assert "order_rule" in answer.timing_ms and "ahead" not in answer.timing_ms

@@ -204,7 +204,7 @@ class LateCsgh:
         import time
 
         decision = self.inner.decide(state)
-        while deadline is not None and time.monotonic() <= deadline:
+        while deadline is not None and not deadline.expired():
             time.sleep(0.001)
         return decision
 
@@ -295,7 +295,7 @@ def test_recovery_is_lazy_per_warehouse_and_health_answers_meanwhile():
         c.post(f"/v1/warehouses/{wid}:assign", json={"request_id": "a1"})
     settings = Settings(policy="csgh", deadline_ms=30_000)
     service = build_service(settings, store=store, recover=False)
-    service._unrecovered = {"a", "b"}  # as recovery finds them, before it rebuilt any
+    assert service.directory.find_stored() == ["a", "b"]  # as recovery finds them, before it rebuilt any
     restarted = TestClient(create_app(service))
     assert restarted.get("/healthz").status_code == 200 and restarted.get("/readyz").status_code == 503
     assert _summary(restarted, "b")["decisions"] == 1 and set(service.warehouses) == {"b"}  # b alone, on demand

@@ -83,7 +83,7 @@ def test_register_assign_get(channel):
     out = _register(stub)
     assert out.summary.system == pb.SYSTEM_EXOTEC and out.summary.orders["pending"] == 10
     a = stub.Assign(pb.AssignRequest(warehouse_id="g1", request_id="a1"), metadata=KEY)
-    assert a.policy.robot == "csgh" and a.fallback_reason == pb.FALLBACK_REASON_UNSPECIFIED
+    assert a.policy.robot == a.policy.hold == "csgh-rule" and a.fallback_reason == pb.FALLBACK_REASON_UNSPECIFIED
     assert a.decision.robot_plans and a.decision.robot_plans[0].stops[0].action == pb.STOP_ACTION_LOAD
     assert "total" in a.timing_ms
     again = stub.Assign(pb.AssignRequest(warehouse_id="g1", request_id="a1"), metadata=KEY)

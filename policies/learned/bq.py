@@ -75,7 +75,7 @@ class Heads:
 
     def remembered(self, inputs: tuple, epoch: Epoch, answer) -> object:
         """``answer()``, remembered on ``inputs`` that fix the question (the deadline checked first)."""
-        if epoch.deadline is not None and time.monotonic() >= epoch.deadline:
+        if epoch.deadline.expired():
             raise DeadlineExceeded("deadline passed between questions")
         if inputs in self._memo:
             return self._memo[inputs]
@@ -93,7 +93,7 @@ class Heads:
         in one batched model run: ``value(chosen key)``, or None where ``subproblem()`` is
         None (it asks nothing). Each is remembered on its inputs. The questions must not
         depend on each other's answers."""
-        if epoch.deadline is not None and time.monotonic() >= epoch.deadline:
+        if epoch.deadline.expired():
             raise DeadlineExceeded("deadline passed between questions")
         answers: list = [None] * len(questions)
         asked: dict[tuple, tuple[Observation, list[int]]] = {}  # inputs -> observation, the questions asking it
@@ -136,7 +136,7 @@ class Heads:
         return self._choose(stage, sub, epoch)
 
     def _choose(self, stage: str, sub, epoch: Epoch) -> object:
-        if epoch.deadline is not None and time.monotonic() >= epoch.deadline:
+        if epoch.deadline.expired():
             raise DeadlineExceeded("deadline passed between questions")
         obs = sub.observe(self.models[stage].k)
         valid = np.flatnonzero(obs.mask)

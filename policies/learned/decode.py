@@ -15,9 +15,10 @@ from typing import Any
 import numpy as np
 
 from olsf.policies.learned.onnx_head import OnnxHead
+from olsf.simulator.budget import NO_DEADLINE, Deadline
 
 
-def greedy(sub, model: OnnxHead, deadline: float | None = None):
+def greedy(sub, model: OnnxHead, deadline: Deadline = NO_DEADLINE):
     while not sub.done:
         obs = sub.observe(model.k)
         valid = np.flatnonzero(obs.mask)
@@ -26,7 +27,7 @@ def greedy(sub, model: OnnxHead, deadline: float | None = None):
     return sub
 
 
-def beam(sub, model: OnnxHead, width: int, score: Callable, deadline: float | None = None):
+def beam(sub, model: OnnxHead, width: int, score: Callable, deadline: Deadline = NO_DEADLINE):
     if width <= 1:
         return greedy(sub, model, deadline)
     finished = [(score(s := greedy(sub.clone(), model, deadline)), 0.0, s)]

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, Generic, TypeVar
 from olsf.features.actions import drive
 from olsf.features.hold import HOLD
 from olsf.features.observation import NO_ACTION
-from olsf.policies.csgh import CSGHOrder
+from olsf.policies.csgh import RULE_LABEL, CSGHOrder
 from olsf.policies.learned.rows import HoldRows, OrderRows, RobotRows, ToteRows, transfers_in
 from olsf.policies.pipeline import Demand, Epoch, ScoredMove
 from olsf.simulator.domain import Instance
@@ -59,8 +59,8 @@ class HeadOrder(_Learned[OrderRows]):
     time left; the slots still free then are opened by C-SGH's rule (``rest``), so that the
     stages after it get their time: the first decision of an L-15 shift opens 64 slots, a
     head run each, more than a 50 ms budget holds. The seconds the rule took are reported
-    as the stage timing ``order_rule``. Without a deadline (the simulator, training) the
-    head opens every slot."""
+    as the stage timing ``order_rule``, and the stage's part reads ``<head>+csgh-rule``.
+    Without a deadline (the simulator, training) the head opens every slot."""
 
     def __init__(self, heads: Heads, rest: CSGHOrder):
         super().__init__(OrderRows(), heads)
@@ -72,20 +72,20 @@ class HeadOrder(_Learned[OrderRows]):
 
     def open_orders(self, epoch: Epoch) -> None:
         due = epoch.deadline
-        if due is None:
+        if not due.bounded:
             self._answered(epoch, self.rows.steps(epoch))
             return
-        now = time.monotonic()
-        epoch.deadline = now + ORDER_SHARE * max(due - now, 0.0)
+        epoch.deadline = due.share(ORDER_SHARE)
         try:
             self._answered(epoch, self.rows.steps(epoch))
         except DeadlineExceeded:
-            if time.monotonic() >= due:  # the decision's own deadline, not the stage's share
+            if due.expired():  # the decision's own deadline, not the stage's share
                 raise
             epoch.deadline = due
             started = time.perf_counter()
             self.rest.open_orders(epoch)
             epoch.timing["order_rule"] = time.perf_counter() - started
+            epoch.parts[self.stage] = f"{epoch.parts[self.stage]}+{RULE_LABEL}"
         finally:
             epoch.deadline = due
 

@@ -9,7 +9,6 @@ a deadline is checked before every run.
 from __future__ import annotations
 
 import threading
-import time
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ import onnxruntime as ort
 from olsf.features import READ_WIDTH, Observation
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
+from olsf.simulator.budget import NO_DEADLINE, Deadline
 from olsf.simulator.policy_protocol import DeadlineExceeded
 
 MASKED = -1e9  # an invalid row's log-probability (the exported model's own value for it)
@@ -57,11 +57,11 @@ class OnnxHead:
         data, manifest = model_store.load(store, system, stage, version, channel)
         return cls(data, manifest, intra_op_threads=intra_op_threads)
 
-    def log_probs(self, obs: Observation, deadline: float | None = None) -> np.ndarray:
+    def log_probs(self, obs: Observation, deadline: Deadline = NO_DEADLINE) -> np.ndarray:
         """Log-probabilities over the observation's rows (invalid rows ``MASKED``)."""
         return self.log_probs_many([obs], deadline)[0]
 
-    def log_probs_many(self, observations: list[Observation], deadline: float | None = None) -> list[np.ndarray]:
+    def log_probs_many(self, observations: list[Observation], deadline: Deadline = NO_DEADLINE) -> list[np.ndarray]:
         """:meth:`log_probs` of each observation, in one batched run of their valid rows only:
         no row attends to an invalid one and the softmax gives it nothing, so an invalid row
         changes no valid row's score and only costs time (a hold question's row 0, a tote
@@ -80,8 +80,8 @@ class OnnxHead:
             logps.append(logp)
         return logps
 
-    def run(self, feed: dict[str, np.ndarray], deadline: float | None = None) -> np.ndarray:
-        if deadline is not None and time.monotonic() >= deadline:
+    def run(self, feed: dict[str, np.ndarray], deadline: Deadline = NO_DEADLINE) -> np.ndarray:
+        if deadline.expired():
             raise DeadlineExceeded("deadline passed before a model run")
         options = ort.RunOptions()
         with self._lock:

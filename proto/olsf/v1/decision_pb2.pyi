@@ -353,14 +353,16 @@ class Decision(_message.Message):
     def __init__(self, open_orders: _Optional[_Iterable[_Union[OrderOpen, _Mapping]]] = ..., tote_moves: _Optional[_Iterable[_Union[ToteMove, _Mapping]]] = ..., robot_plans: _Optional[_Iterable[_Union[RobotPlan, _Mapping]]] = ...) -> None: ...
 
 class PolicyParts(_message.Message):
-    __slots__ = ("order", "tote", "robot")
+    __slots__ = ("order", "tote", "hold", "robot")
     ORDER_FIELD_NUMBER: _ClassVar[int]
     TOTE_FIELD_NUMBER: _ClassVar[int]
+    HOLD_FIELD_NUMBER: _ClassVar[int]
     ROBOT_FIELD_NUMBER: _ClassVar[int]
     order: str
     tote: str
+    hold: str
     robot: str
-    def __init__(self, order: _Optional[str] = ..., tote: _Optional[str] = ..., robot: _Optional[str] = ...) -> None: ...
+    def __init__(self, order: _Optional[str] = ..., tote: _Optional[str] = ..., hold: _Optional[str] = ..., robot: _Optional[str] = ...) -> None: ...
 
 class RegisterWarehouseRequest(_message.Message):
     __slots__ = ("warehouse_id", "request_id", "instance", "order_book_closed")
