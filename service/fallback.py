@@ -71,7 +71,7 @@ class Policies:
     def primary_parts(self) -> dict[str, str]:
         """What decided each stage of the primary's last decision: what the policy says
         (:class:`StageLabelled`: a pipeline's heads and rules), else its name for every stage."""
-        said = self.primary.last_parts if isinstance(self.primary, StageLabelled) else {}
+        said: Mapping[str, str] = self.primary.last_parts if isinstance(self.primary, StageLabelled) else {}
         return {stage: said.get(stage, self.primary_name) for stage in STAGE_NAMES}
 
     def replay(self, state: WarehouseState, decision: Decision, *, primary: bool, fallback: bool) -> None:

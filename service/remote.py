@@ -24,6 +24,7 @@ from typing import Any
 from urllib.parse import urlparse
 
 from olsf.service import codec
+from olsf.service.fallback import FALLBACK
 from olsf.simulator import events as ev
 from olsf.simulator import instance_io
 from olsf.simulator.budget import Deadline
@@ -79,8 +80,9 @@ class _Rest:
             return json.loads(raw)
         raise AssertionError("unreachable: the last attempt returns or raises")
 
-    def register(self, wid: str, body: dict[str, Any]) -> None:
-        self._send("PUT", f"/v1/warehouses/{wid}", body)
+    def register(self, wid: str, body: dict[str, Any]) -> str:
+        """Register the warehouse; the policy deciding for it."""
+        return self._send("PUT", f"/v1/warehouses/{wid}", body)["summary"]["policy"]
 
     def assign(self, wid: str, body: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         out = self._send("POST", f"/v1/warehouses/{wid}:assign", body)
@@ -114,7 +116,7 @@ class _Grpc:
                     raise RemoteError(f"{exc.code().name}: {exc.details()}") from None
                 time.sleep(0.05 * 2**attempt)
 
-    def register(self, wid: str, body: dict[str, Any]) -> None:
+    def register(self, wid: str, body: dict[str, Any]) -> str:
         from olsf.service.protos import instance_message
         from olsf.v1 import decision_pb2 as pb
 
@@ -124,7 +126,7 @@ class _Grpc:
             instance=instance_message(body["instance"]),
             order_book_closed=body["order_book_closed"],
         )
-        self._send(self._stub.RegisterWarehouse, message)
+        return self._send(self._stub.RegisterWarehouse, message).summary.policy
 
     def assign(self, wid: str, body: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
         from olsf.service.protos import decision_json, event_message, to_dict
@@ -184,6 +186,7 @@ class RemotePolicy:
         self._calls = 0
         self._outbox: WmsOutbox | None = None
         self.responses: list[dict[str, Any]] = []  # every assign response, for figures (fallbacks, timing)
+        self.deciding = ""  # the policy the service decides with for the warehouse (from its registration)
 
     def _request_id(self) -> str:
         self._calls += 1
@@ -191,7 +194,7 @@ class RemotePolicy:
 
     def reset(self, instance: Instance, seed: int) -> None:
         self._outbox = WmsOutbox(instance)
-        self._client.register(self.warehouse_id, self._outbox.registration(self._request_id()))
+        self.deciding = self._client.register(self.warehouse_id, self._outbox.registration(self._request_id()))
 
     @property
     def outbox(self) -> WmsOutbox:
@@ -238,11 +241,10 @@ def simulate_remote(
             sim.write_trace(trace_path)
     finally:
         policy.close()
-    served_by = {r["policy"]["robot"] for r in policy.responses}
+    fell_back = [r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED") for r in policy.responses]
+    served_by = {FALLBACK if fallback else policy.deciding for fallback in fell_back}
     summary["policy"] = "remote:" + ",".join(sorted(served_by))
-    summary["fallbacks"] = sum(
-        1 for r in policy.responses if r.get("fallback_reason") not in (None, "", "FALLBACK_REASON_UNSPECIFIED")
-    )
+    summary["fallbacks"] = sum(fell_back)
     summary["warehouse_id"] = wid
     return summary
 

@@ -425,7 +425,7 @@ FIELD_DOCS: dict[str, str] = {
     "PickStartedBody.picks": "the units picked from the tote, per order",
     "PolicyParts.order": "what chose the orders to open (e.g. bq-order-head, bq-order-head+csgh-rule, csgh-rule)",
     "PolicyParts.tote": "what chose the tote moves",
-    "PolicyParts.hold": "what chose the totes kept at their stations (absent in responses stored before it: the tote's)",
+    "PolicyParts.hold": "what chose the totes kept at their stations (in a response stored before it: the tote's)",
     "PolicyParts.robot": "what planned the robots",
     "RegisterRequest.instance": "the warehouse as an olsf-instance/1 object (docs/problem.md section 7)",
     "RegisterResponse.replaced": "whether a warehouse of this id was there before (it is replaced, with its log)",

@@ -153,6 +153,15 @@ def test_retry_returns_first_response_and_changes_nothing(c):
     assert r.status_code == 409 and r.json()["error"]["field"] == "request_id"
 
 
+def test_a_response_stored_before_the_hold_part_still_answers_a_retry():
+    """A retry is answered from the store; a response stored before ``policy.hold`` existed
+    reads as it was: its hold stage decided by what decided its tote stage."""
+    from olsf.service.schemas import PolicyParts
+
+    old = PolicyParts.model_validate({"order": "bq+csgh", "tote": "bq", "robot": "bq"})
+    assert (old.order, old.tote, old.hold, old.robot) == ("bq+csgh", "bq", "bq", "bq")
+
+
 def test_api_key():
     c = client(Settings(policy="csgh", api_key="s3cret"))
     body = {"request_id": "r", "instance": instance_json()}

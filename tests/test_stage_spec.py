@@ -65,3 +65,17 @@ def test_compose_picks_each_stages_part():
     assert isinstance(compose("r", rows=("tote",)).tote, ToteRows)
     with pytest.raises(ValueError, match="rows must be a non-empty subset"):
         compose("bad", rows=("pick",))
+
+
+def test_the_assign_response_reports_every_stage_once():
+    from olsf.service.schemas import PolicyParts
+
+    assert tuple(PolicyParts.model_fields) == STAGE_NAMES
+
+
+def test_compose_names_the_part_each_stage_got():
+    from types import SimpleNamespace
+
+    heads = SimpleNamespace(stages=("order",))  # the heads' stages are all compose reads (nothing is run)
+    mixed = compose("mix", heads=heads, rows=("hold",))
+    assert mixed.parts == {"order": "mix-head", "tote": "csgh-rule", "hold": "mix-rows", "robot": "csgh-rule"}
