@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, get_args
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
 
 from olsf.simulator import instance_schema
 from olsf.simulator.instance_schema import MAX_M, MAX_T_S  # the instance format's bounds, events' too
@@ -249,9 +249,24 @@ class DecisionBody(Strict):
 
 
 class PolicyParts(Strict):
+    """What decided each stage of a decision, one field per stage (``stages/spec.py``;
+    ``tests/test_stage_spec.py`` checks they agree): a learned head (``<policy>-head``),
+    C-SGH's rule (``csgh-rule``), a head that ran out of its share of the budget and the rule
+    after it (``<policy>-head+csgh-rule``), the name of a policy that decides every stage
+    itself, or ``csgh-fallback``: C-SGH answered instead of the configured policy."""
+
     order: str
     tote: str
+    hold: str = ""
     robot: str
+
+    @model_validator(mode="after")
+    def _hold_as_stored(self) -> PolicyParts:
+        # a response stored before the hold stage was reported (a retry answers it again):
+        # its hold stage was decided by what decided its tote stage
+        if not self.hold:
+            self.hold = self.tote
+        return self
 
 
 #: why C-SGH answered instead of the configured policy
@@ -264,7 +279,9 @@ class AssignResponse(Strict):
     epoch: int = Field(description="decisions taken for this warehouse, this one included")
     now_s: float
     decision: DecisionBody
-    policy: PolicyParts = Field(description="which policy produced each part: a model name, or csgh-fallback")
+    policy: PolicyParts = Field(
+        description="what decided each stage: a learned head, C-SGH's rule, a policy's name, or csgh-fallback"
+    )
     fallback_reason: FallbackReason | None = None
     timing_ms: dict[str, float] = Field(description="wall-clock milliseconds per step, and the total")
 
@@ -349,9 +366,10 @@ FIELD_DOCS: dict[str, str] = {
     "ArrivedOrderBody.priority": "higher first (an integer)",
     "ArrivedOrderBody.lines": "the order's lines, one SKU each",
     "PickStartedBody.picks": "the units picked from the tote, per order",
-    "PolicyParts.order": "the policy that chose the orders to open",
-    "PolicyParts.tote": "the policy that chose the tote moves",
-    "PolicyParts.robot": "the policy that planned the robots",
+    "PolicyParts.order": "what chose the orders to open (e.g. bq-order-head, bq-order-head+csgh-rule, csgh-rule)",
+    "PolicyParts.tote": "what chose the tote moves",
+    "PolicyParts.hold": "what chose the totes kept at their stations (in a response stored before it: the tote's)",
+    "PolicyParts.robot": "what planned the robots",
     "RegisterResponse.replaced": "whether a warehouse of this id was there before (it is replaced, with its log)",
     "RobotPlanBody.stops": "the route: loads and unloads, in order",
     "StopBody.action": "load or unload",

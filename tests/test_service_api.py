@@ -21,7 +21,8 @@ def test_register_assign_summary(c):
     r = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1"})
     assert r.status_code == 200, r.text
     body = r.json()
-    assert body["policy"] == {"order": "csgh", "tote": "csgh", "robot": "csgh"} and body["fallback_reason"] is None
+    assert body["policy"] == dict.fromkeys(("order", "tote", "hold", "robot"), "csgh-rule")  # C-SGH's rule, each stage
+    assert body["fallback_reason"] is None
     assert body["decision"]["open_orders"] and body["decision"]["robot_plans"]
     assert {"total", "policy", "apply", "events"} <= set(body["timing_ms"])
     stop = body["decision"]["robot_plans"][0]["stops"][0]
@@ -150,6 +151,15 @@ def test_retry_returns_first_response_and_changes_nothing(c):
     assert c.get("/v1/warehouses/w1").json()["decisions"] == 1
     r = c.post("/v1/warehouses/w1:assign", json={"request_id": "a1", "now_s": 5.0})
     assert r.status_code == 409 and r.json()["error"]["field"] == "request_id"
+
+
+def test_a_response_stored_before_the_hold_part_still_answers_a_retry():
+    """A retry is answered from the store; a response stored before ``policy.hold`` existed
+    reads as it was: its hold stage decided by what decided its tote stage."""
+    from olsf.service.schemas import PolicyParts
+
+    old = PolicyParts.model_validate({"order": "bq+csgh", "tote": "bq", "robot": "bq"})
+    assert (old.order, old.tote, old.hold, old.robot) == ("bq+csgh", "bq", "bq", "bq")
 
 
 def test_api_key():
