@@ -9,8 +9,10 @@ tote journey), opened orders from the decisions, an order done when its last uni
 picked. The page reloads itself every few seconds, so it
 follows the shift as the WMS reports it. The warehouse's lock is held only to read where
 its log ends: the entries are read from the store and the page built after it, and each
-view turns only the entries logged since the one before (:class:`LiveTrace`), so an open
-view holds up no decision.
+view turns only the entries logged since the one before (:class:`LiveTrace`), and the
+page's data is kept dumped an event at a time (``viewer/replay.py``, ``PageData``), so a
+view's page is a join of text, not a dump of the whole shift: an open view holds up no
+decision, under the lock or for the GIL.
 
 Every id and name on the page came from a client, so the page is served as
 ``viewer/replay.py`` renders it (data as escaped JSON, text never markup) and with headers
@@ -27,6 +29,7 @@ from olsf.service.warehouse_log import Entry
 from olsf.simulator import events as ev
 from olsf.simulator import instance_io, trace
 from olsf.simulator.domain import Instance
+from olsf.viewer.replay import PageData, page_with
 
 REFRESH_S = 5
 
@@ -46,14 +49,19 @@ class LiveTrace:
         self._departed: dict[str, tuple[float, tuple[float, float]]] = {}
         self._loading: dict[str, float] = {}
         self._at_station: dict[str, str] = {}  # a tote unloaded at a station, where it is loaded again
-        self._out = trace.Events()
+        self._events = trace.Events()
         self._moves = 0
-        self._instance_json: dict[str, Any] | None = None
+        self._instance_json = instance_io.to_json(instance)
+        self._page = PageData(self._instance_json, policy)  # what the page draws, kept as it grows
+
+    def _emit(self, event: trace.TraceEvent) -> None:
+        self._events.add(event)
+        self._page.add(event)
 
     def _arrive(self, robot: str, t: float) -> None:
         if robot in self._departed:
             t0, to = self._departed.pop(robot)
-            self._out.add(trace.Travel(robot, t0, t, self._position[robot], to))
+            self._emit(trace.Travel(robot, t0, t, self._position[robot], to))
             self._position[robot] = to
 
     def extend(self, raw_entries: list[dict[str, Any]]) -> None:
@@ -63,7 +71,7 @@ class LiveTrace:
             self.length += 1
 
     def _add(self, entry: Entry) -> None:
-        out, home, remaining, arrive = self._out, self._home, self._remaining, self._arrive
+        emit, home, remaining, arrive = self._emit, self._home, self._remaining, self._arrive
         for e in entry.events:
             match e:
                 case ev.OrderArrived(order=o):
@@ -77,36 +85,39 @@ class LiveTrace:
                 case ev.ToteLoaded(t=t, robot=r, tote=tote):
                     arrive(r, t)
                     place = self._at_station.pop(tote, None) or home[tote]
-                    out.add(trace.Handle("load", r, tote, self._loading.pop(r, t), t, place))
+                    emit(trace.Handle("load", r, tote, self._loading.pop(r, t), t, place))
                 case ev.ToteArrived(t=t, robot=r, tote=tote, station=s):
                     arrive(r, t)
-                    out.add(trace.Handle("unload", r, tote, t, t, s))
+                    emit(trace.Handle("unload", r, tote, t, t, s))
                     self._at_station[tote] = s
                     self._moves += 1
                 case ev.ToteStored(t=t, robot=r, tote=tote):
                     arrive(r, t)
-                    out.add(trace.Handle("unload", r, tote, t, t, home[tote]))
+                    emit(trace.Handle("unload", r, tote, t, t, home[tote]))
                     self._moves += 1
                 case ev.PickStarted(t=t, station=s, picks=picks):
                     for pick in picks:
                         remaining[pick.order] = remaining.get(pick.order, 0) - pick.qty
                         if remaining[pick.order] <= 0:
-                            out.add(trace.OrderDone(t, pick.order, s))
+                            emit(trace.OrderDone(t, pick.order, s))
                 case ev.RobotIdle(t=t, robot=r, at=at):
                     arrive(r, t)
                     self._position[r] = (float(at[0]), float(at[1]))
         if entry.decision is not None:
             assert entry.now_s is not None  # an entry with a decision has its time (warehouse_log.py)
             for opened in entry.decision.open_orders:
-                out.add(trace.OrderOpen(entry.now_s, opened.order, opened.station))
+                emit(trace.OrderOpen(entry.now_s, opened.order, opened.station))
 
     def trace(self) -> dict[str, Any]:
         """The events so far as ``read_trace`` gives a trace: header, events (in the format's
         order), summary."""
-        if self._instance_json is None:  # once: the registration does not change
-            self._instance_json = instance_io.to_json(self.instance)
         header = trace.header(self._instance_json, self.policy)
-        return {"header": header, "events": self._out.in_order(), "summary": {"z_final": self._moves}}
+        return {"header": header, "events": self._events.in_order(), "summary": {"z_final": self._moves}}
+
+    def page_json(self, label: str) -> str:
+        """The page's data object for the events so far (``viewer/replay.py``, ``PageData``):
+        a join of what each event added, so a view costs what came since the last one."""
+        return self._page.json(label, {"z_final": self._moves})
 
 
 def headers() -> dict[str, str]:
@@ -122,7 +133,6 @@ def headers() -> dict[str, str]:
 
 
 def page(warehouse_id: str, trace: LiveTrace) -> str:
-    from olsf.viewer.replay import render
-
-    html = render([(trace.trace(), f"{warehouse_id} (live)")])
+    """The page of the events so far: the same page ``olsf view`` draws of that trace."""
+    html = page_with([trace.page_json(f"{warehouse_id} (live)")])
     return html.replace("<head>", f'<head>\n<meta http-equiv="refresh" content="{REFRESH_S}">', 1)

@@ -5,10 +5,11 @@ every registered policy on small instances of both systems and both order profil
 0, recorded from the code before the tote stage kept anything between epochs (commit
 2434de6); those of ``bq`` and ``bq-order`` again when their order head became version 5
 (the same code, the shipped model changed); those of ``csgh-family`` when it was added
-(commit f3e8021, the csgh pipeline on its own setting). A speed-up that changes one decision changes a digest. ``cpsat-rh`` decides
-within a wall-clock budget, so it has one case, where every solve ends well inside it; and
-it iterates sets of SKU names, so its decisions follow the string hash seed: its case runs
-in a child process with ``PYTHONHASHSEED=0``.
+(commit f3e8021, the csgh pipeline on its own setting). A speed-up that changes one
+decision changes a digest. ``cpsat-rh`` decides within a wall-clock budget, so it has one
+case, where every solve ends well inside it; and it iterates sets of SKU names, so its
+decisions follow the string hash seed: its case runs in a child process with
+``PYTHONHASHSEED=0``.
 """
 
 import hashlib

@@ -238,12 +238,27 @@ def test_olsf_view_renders_hostile_ids_as_text(traces, tmp_path):
     assert "&lt;b&gt;bold&lt;/b&gt;" in r.stdout and "&lt;i&gt;label&lt;/i&gt;" in r.stdout
 
 
-def test_the_page_data_dumped_in_pieces_is_the_dump_of_the_whole(traces):
-    """The replay data is dumped a chunk of a long list at a time (the live view gives way to
-    decisions between chunks); the text is that of one dump, escaped."""
-    from olsf.viewer.replay import CHUNK, json_for_html
+def test_page_data_built_an_event_at_a_time_is_the_page_of_the_whole_trace(traces):
+    """The live view keeps the page's data as events come, out of order too (a trace's
+    events come sorted by start; a log's do not): its page is the page of the whole trace."""
+    from olsf.viewer.replay import PageData, page_data, page_with, render
 
-    data = [replay_data(read_trace(traces / "csgh.jsonl"), "<b>&</b>")]
-    assert max(len(v) for v in data[0].values() if isinstance(v, list)) > CHUNK  # the pieces are used
-    whole = json.dumps(data, separators=(",", ":"))
-    assert json_for_html(data) == whole.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+    trace = read_trace(traces / "csgh.jsonl")
+    events = trace["events"]
+    kept = PageData(trace["header"]["instance"], trace["header"]["policy"])
+    pages = []
+    for start in range(0, len(events), 97):  # several views of a growing shift
+        for e in events[start : start + 97]:
+            kept.add(e)
+        pages.append(page_with([kept.json("<b>&</b>", trace["summary"])]))
+    assert pages[-1] == render([(trace, "<b>&</b>")])
+    assert len(set(pages)) == len(pages)  # each view drew more
+    shuffled = PageData(trace["header"]["instance"], trace["header"]["policy"])
+    late_first = sorted(events, key=lambda e: -e.start)  # the order they are added in does not matter
+    for e in late_first:
+        shuffled.add(e)
+    at_once = page_data({**trace, "events": sorted(late_first, key=lambda e: e.start)})
+    assert (
+        json.loads(shuffled.json("x", trace["summary"]))["carried"]
+        == json.loads(at_once.json("x", trace["summary"]))["carried"]
+    )

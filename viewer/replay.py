@@ -22,11 +22,11 @@ a script that did get in would not run.
 from __future__ import annotations
 
 import base64
+import bisect
 import functools
 import hashlib
 import json
 import re
-import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -60,65 +60,107 @@ def read_trace(path: str | Path) -> dict[str, Any]:
     return {"header": records[0], "events": events, "summary": summary}
 
 
-def replay_data(trace: dict[str, Any], label: str) -> dict[str, Any]:
-    """What the page draws, for one trace."""
-    inst = trace["header"]["instance"]
-    events = trace["events"]
-    robots = [r["id"] for r in inst["robots"]]
-    index = {r: i for i, r in enumerate(robots)}
-    segments = []  # robot, t0, t1, x0, y0, x1, y1
-    busy = []  # robot, t0, t1, kind (0 travel, 1 load, 2 unload)
-    carried = []  # robot, t, +1 / -1
-    moves = []  # t at which a tote journey ends (an unload)
-    at_station = []  # station index, t, +1 / -1
-    stations = [s["id"] for s in inst["layout"]["stations"]]
-    sidx = {s: i for i, s in enumerate(stations)}
-    opened, done = [], []
-    pitch = inst["layout"]["pitch_m"]
-    level_h = inst["layout"]["level_height_m"]
-    for e in events:
+#: the page's arrays, in its key order, after the static part
+ARRAYS = ("segments", "busy", "carried", "moves", "atStation", "opened", "done")
+
+
+def _dump(value: Any) -> str:
+    """Compact JSON that cannot end the element it is in: ``<``, ``>`` and ``&`` as ``\\u`` escapes."""
+    text = json.dumps(value, separators=(",", ":"))
+    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+class PageData:
+    """What the page draws for one trace, built an event at a time: the static part (the
+    layout, stations, robots) dumped once, and each array item dumped as its event comes and
+    kept in the page's order. A live view that grew by a few events since its last page
+    dumps only those, and its page is a join of what is kept: no dump of the whole shift
+    that would hold the GIL (and a decision waiting for it) for a tenth of a second.
+
+    The order is the format's (by start time, ties in the order added: ``trace.Events``);
+    ``carried``, ``moves`` and ``atStation`` by the time of the hand-over, ``opened`` and
+    ``done`` by time and station."""
+
+    def __init__(self, instance: dict[str, Any], policy: str):
+        layout = instance["layout"]
+        self._robot = {r["id"]: i for i, r in enumerate(instance["robots"])}
+        self._station = {s["id"]: i for i, s in enumerate(layout["stations"])}
+        static = {
+            "policy": policy,
+            "name": instance["name"],
+            "system": instance["system"],
+            "bays": layout["bays"],
+            "aisles": layout["aisles"],
+            "levels": layout["levels"],
+            "pitch": layout["pitch_m"],
+            "levelHeight": layout["level_height_m"],
+            "stations": [[s["id"], s["x_m"], s["y_m"], s["slots"]] for s in layout["stations"]],
+            "robots": list(self._robot),
+            "start": [[r["x_m"], r["y_m"]] for r in instance["robots"]],
+        }
+        self._static = ",".join(_dump(k) + ":" + _dump(v) for k, v in static.items())
+        self._keys: dict[str, list[tuple]] = {name: [] for name in ARRAYS}  # sorted, beside the texts
+        self._texts: dict[str, list[str]] = {name: [] for name in ARRAYS}
+        self._added = 0
+        self.moves = 0  # tote journeys ended (unloads)
+        self.end = 1.0  # the last time drawn
+
+    def _put(self, name: str, key: tuple, item: Any) -> None:
+        keys = self._keys[name]
+        i = len(keys) if not keys or keys[-1] <= key else bisect.bisect(keys, key)  # most come last
+        keys.insert(i, key)
+        self._texts[name].insert(i, json.dumps(item, separators=(",", ":")))  # numbers only: nothing to escape
+
+    def add(self, e: fmt.TraceEvent) -> None:
+        order = (e.start, self._added)
+        self._added += 1
         match e:
             case fmt.Travel():
-                r = index[e.robot]
-                segments.append([r, e.t_start, e.t_end, *e.origin, *e.to])
-                busy.append([r, e.t_start, e.t_end, 0])
+                r = self._robot[e.robot]
+                self._put("segments", order, [r, e.t_start, e.t_end, *e.origin, *e.to])
+                self._put("busy", order, [r, e.t_start, e.t_end, 0])
+                self.end = max(self.end, float(e.t_end))
             case fmt.Handle():
-                r, load = index[e.robot], e.type == "load"
-                busy.append([r, e.t_start, e.t_end, 1 if load else 2])
-                carried.append([r, e.t_end, 1 if load else -1])
+                r, load = self._robot[e.robot], e.type == "load"
+                handed = (e.t_end, *order)
+                self._put("busy", order, [r, e.t_start, e.t_end, 1 if load else 2])
+                self._put("carried", handed, [r, e.t_end, 1 if load else -1])
                 if not load:
-                    moves.append(e.t_end)
+                    self._put("moves", handed, e.t_end)
+                    self.moves += 1
                 if e.station is not None:
-                    at_station.append([sidx[e.station], e.t_end, -1 if load else 1])
+                    self._put("atStation", handed, [self._station[e.station], e.t_end, -1 if load else 1])
+                self.end = max(self.end, float(e.t_end))
             case fmt.OrderOpen():
-                opened.append([e.t, sidx[e.station]])
+                s = self._station[e.station]
+                self._put("opened", (e.t, s, *order), [e.t, s])
             case fmt.OrderDone():
-                done.append([e.t, sidx[e.station]])
-    end = max([s[2] for s in segments] + [b[2] for b in busy] + [d[0] for d in done] + [1.0])
-    return {
-        "label": label,
-        "policy": trace["header"].get("policy", "?"),
-        "name": inst["name"],
-        "system": inst["system"],
-        "bays": inst["layout"]["bays"],
-        "aisles": inst["layout"]["aisles"],
-        "levels": inst["layout"]["levels"],
-        "pitch": pitch,
-        "levelHeight": level_h,
-        "stations": [[s["id"], s["x_m"], s["y_m"], s["slots"]] for s in inst["layout"]["stations"]],
-        "robots": robots,
-        "start": [[r["x_m"], r["y_m"]] for r in inst["robots"]],
-        "segments": segments,
-        "busy": busy,
-        "carried": sorted(carried, key=lambda c: c[1]),
-        "moves": sorted(moves),
-        "atStation": sorted(at_station, key=lambda a: a[1]),
-        "opened": sorted(opened),
-        "done": sorted(done),
-        "lb": trace["summary"].get("lb_z"),
-        "z": trace["summary"].get("z_final", len(moves)),
-        "end": end,
-    }
+                s = self._station[e.station]
+                self._put("done", (e.t, s, *order), [e.t, s])
+                self.end = max(self.end, float(e.t))
+
+    def json(self, label: str, summary: dict[str, Any]) -> str:
+        """The page's data object for this trace, escaped for the page (``summary``: the
+        trace's, for the lower bound and the tote moves)."""
+        arrays = ",".join(_dump(name) + ":[" + ",".join(self._texts[name]) + "]" for name in ARRAYS)
+        tail = {"lb": summary.get("lb_z"), "z": summary.get("z_final", self.moves), "end": self.end}
+        return (
+            "{" + _dump("label") + ":" + _dump(label) + "," + self._static + "," + arrays + ","
+            + ",".join(_dump(k) + ":" + _dump(v) for k, v in tail.items()) + "}"
+        )  # fmt: skip
+
+
+def page_data(trace: dict[str, Any]) -> PageData:
+    """The page's data for a trace as ``read_trace`` gives it."""
+    data = PageData(trace["header"]["instance"], trace["header"].get("policy", "?"))
+    for e in trace["events"]:
+        data.add(e)
+    return data
+
+
+def replay_data(trace: dict[str, Any], label: str) -> dict[str, Any]:
+    """What the page draws, for one trace, as an object (the page holds its JSON)."""
+    return json.loads(page_data(trace).json(label, trace["summary"]))
 
 
 def write_replay(traces: Sequence[str | Path], out: str | Path) -> Path:
@@ -152,45 +194,17 @@ def content_security_policy() -> str:
     )
 
 
-#: items of a list dumped by one call (``json_for_html``)
-CHUNK = 500
-
-
-def _pieces(data: Any):
-    """``json.dumps(data, separators=(",", ":"))`` in pieces (the same text): a long list a
-    chunk at a time, the thread giving way between chunks, so that the service's live view
-    never holds the GIL (and a decision waiting for it) for one dump of the whole page."""
-    if isinstance(data, dict):
-        yield "{"
-        for k, (key, value) in enumerate(data.items()):
-            yield ("," if k else "") + json.dumps(key) + ":"
-            yield from _pieces(value)
-        yield "}"
-    elif isinstance(data, list) and len(data) > CHUNK:
-        yield "["
-        for start in range(0, len(data), CHUNK):  # "[a,b]"[1:-1] is "a,b"
-            yield ("," if start else "") + json.dumps(data[start : start + CHUNK], separators=(",", ":"))[1:-1]
-            time.sleep(0)
-        yield "]"
-    elif isinstance(data, list):
-        yield "["
-        for k, item in enumerate(data):
-            yield ("," if k else "")
-            yield from _pieces(item)
-        yield "]"
-    else:
-        yield json.dumps(data, separators=(",", ":"))
-
-
-def json_for_html(data: Any) -> str:
-    """JSON that cannot end the element it is in: ``<``, ``>`` and ``&`` as ``\\u`` escapes."""
-    text = "".join(_pieces(data))
-    return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
-
-
 def render(traces: list[tuple[dict[str, Any], str]]) -> str:
     """The page for (trace, label) pairs, as ``read_trace`` gives a trace."""
-    data = [replay_data(t, label) for t, label in traces]
+    return page_with([page_data(t).json(label, t["summary"]) for t, label in traces])
+
+
+def page_with(data: list[str]) -> str:
+    """The page holding these traces' data objects (``PageData.json``)."""
     policy = f'<meta http-equiv="Content-Security-Policy" content="{content_security_policy()}">'
-    html = PAGE.read_text().replace("<head>", f"<head>\n{policy}", 1)
-    return html.replace("/*DATA*/null", json_for_html(data), 1)
+    return _template().replace("<head>", f"<head>\n{policy}", 1).replace("/*DATA*/null", "[" + ",".join(data) + "]", 1)
+
+
+@functools.cache
+def _template() -> str:
+    return PAGE.read_text()
