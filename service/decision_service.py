@@ -23,6 +23,7 @@ import gc
 import logging
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from olsf.service import codec, idempotency, schemas
@@ -30,7 +31,7 @@ from olsf.service.decided_ahead import decide_ahead, put_back
 from olsf.service.deciding import Decided, decide_within
 from olsf.service.directory import WarehouseDirectory
 from olsf.service.errors import Conflict, Invalid, NotFound, ServiceError, Unavailable
-from olsf.service.fallback import FALLBACK, PolicyFactory
+from olsf.service.fallback import FALLBACK, PolicyFactory, check_registrable
 from olsf.service.large_requests import collector_paused
 from olsf.service.large_requests import digest as request_digest
 from olsf.service.live_state import apply_decision, apply_event, check_ahead
@@ -69,12 +70,17 @@ class DecisionService:
         metrics: Metrics | None = None,
         concurrent_decisions: int = 1,
         snapshot_every: int = 500,
+        chosen: tuple[Callable[[str], PolicyFactory], frozenset[str]] | None = None,
     ):
+        """``chosen``: the factory of a policy a registration names for its warehouse, and the
+        names it may (``OLSF_WAREHOUSE_POLICIES``); None: every warehouse decides with the
+        service's policy."""
         self.store = store
+        self._registrable = chosen[1] if chosen is not None else frozenset()
         self.policy_name = policy_name
         self.deadline_ms = deadline_ms
         self.metrics = metrics or Metrics()
-        self.directory = WarehouseDirectory(store, policy_factory, policy_name)
+        self.directory = WarehouseDirectory(store, policy_factory, policy_name, chosen[0] if chosen else None)
         self._views: dict[str, Any] = {}  # warehouse -> its live view's trace so far (live_view.LiveTrace)
         self._views_lock = threading.Lock()  # (not the registry's: a registration of megabytes holds that one)
         self._watchdog = Watchdog()
@@ -128,7 +134,15 @@ class DecisionService:
                 "order_book_closed": request.order_book_closed,
                 "generation": new_generation(),  # scopes the request_ids of this registration's calls
             }
+            if request.policy is not None:
+                try:
+                    check_registrable(request.policy, self._registrable)
+                except ValueError as exc:
+                    raise Invalid(str(exc), "policy") from None
+                registration["policy"] = request.policy  # recovery builds the same
             warehouse = self.directory.build(warehouse_id, instance, registration)
+            if request.policy is not None and warehouse.policies.primary is None:  # asked for, not there
+                raise Invalid(warehouse.policies.missing or f"the {request.policy} policy cannot be built", "policy")
             self.directory.claim(warehouse_id)
             # the first decision, known from the registration alone (service/decided_ahead.py)
             warehouse.ahead = decide_ahead(warehouse.policies, warehouse.state, 0, self._deciding, self._watchdog)

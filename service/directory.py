@@ -14,7 +14,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any
 
@@ -33,10 +33,17 @@ log = logging.getLogger("olsf.service")
 class WarehouseDirectory:
     """The registry of warehouses in memory, with recovery and discovery from the store."""
 
-    def __init__(self, store: Store, policy_factory: PolicyFactory, policy_name: str):
+    def __init__(
+        self,
+        store: Store,
+        policy_factory: PolicyFactory,
+        policy_name: str,
+        chosen: Callable[[str], PolicyFactory] | None = None,
+    ):
         self.store = store
         self.policy_factory = policy_factory
         self.policy_name = policy_name
+        self._chosen = chosen  # the factory of a policy a registration names (its ``policy``)
         self.warehouses: dict[str, Warehouse] = {}
         self.broken: dict[str, str] = {}  # warehouse -> why its stored log could not be recovered
         self.unrecovered: set[str] = set()  # stored, not rebuilt yet (recovery under way)
@@ -46,7 +53,11 @@ class WarehouseDirectory:
 
     def build(self, warehouse_id: str, instance: Instance, registration: dict[str, Any]) -> Warehouse:
         """A warehouse as registered: its policies new, its state the registration's."""
-        policies = build_policies(self.policy_factory, self.policy_name, instance)
+        name = registration.get("policy")  # the warehouse's own, checked when it was registered
+        if name is not None and self._chosen is not None:
+            policies = build_policies(self._chosen(name), name, instance)
+        else:
+            policies = build_policies(self.policy_factory, self.policy_name, instance)
         state = LiveState(instance, order_book_closed=registration["order_book_closed"])
         return Warehouse(warehouse_id, instance, registration, policies, state)
 

@@ -17,7 +17,7 @@ from typing import cast
 
 from olsf.policies.compose import csgh
 from olsf.policies.pipeline import EpochPipeline
-from olsf.policies.registry import PolicyOptions, check_name, make_policy
+from olsf.policies.registry import PolicyOptions, check_name, make_policy, split_name
 from olsf.service.settings import Settings
 from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision, Instance
@@ -104,10 +104,32 @@ class Policies:
 
 def default_factory(settings: Settings) -> PolicyFactory:
     """Builds ``settings.policy``; an unknown name fails here, when the service starts."""
-    name = settings.policy
-    check_name(name, where="policy (OLSF_POLICY)")
-    options = PolicyOptions(model_store=settings.model_store, intra_op_threads=settings.intra_op_threads)
+    check_name(settings.policy, where="policy (OLSF_POLICY)")
+    return named_factory(settings)(settings.policy)
 
+
+def named_factory(settings: Settings) -> Callable[[str], PolicyFactory]:
+    """The factory of a policy named by the registry (the service's, or a warehouse's own)."""
+    options = PolicyOptions(model_store=settings.model_store, intra_op_threads=settings.intra_op_threads)
+    return lambda name: _factory(name, options)
+
+
+def registrable(settings: Settings) -> frozenset[str]:
+    """The policies a registration may choose for its warehouse (``OLSF_WAREHOUSE_POLICIES``)."""
+    return frozenset(p.strip() for p in settings.warehouse_policies.split(",") if p.strip())
+
+
+def check_registrable(name: str, allowed: frozenset[str]) -> None:
+    """A registration's ``policy``: one of ``allowed``, a learned one on any channel; a
+    ValueError says which are."""
+    base, _ = split_name(name)
+    if base not in allowed:
+        offered = ", ".join(sorted(allowed)) or "none (OLSF_WAREHOUSE_POLICIES is empty)"
+        raise ValueError(f"{name!r} is not a policy this service lets a warehouse choose; it offers {offered}")
+    check_name(name)  # a channel on a policy that takes none
+
+
+def _factory(name: str, options: PolicyOptions) -> PolicyFactory:
     def build(instance: Instance) -> Policy:
         try:
             return make_policy(name, options, system=instance.system)

@@ -54,6 +54,7 @@ def register_request(msg: pb.RegisterWarehouseRequest) -> dict[str, Any]:
     data = to_dict(msg)
     data.pop("warehouse_id")
     data["instance"] = _instance(data["instance"]) if msg.HasField("instance") else None
+    data["policy"] = msg.policy or None  # proto3's empty string: not given
     return data
 
 

@@ -39,6 +39,7 @@ WarehouseId = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za
 RequestId = Annotated[str, Field(min_length=1, max_length=128, pattern=r"^[\x21-\x7e]+$")]
 Seconds = Annotated[float, Field(ge=0, le=MAX_T_S, allow_inf_nan=False)]
 Metres = Annotated[float, Field(ge=-MAX_M, le=MAX_M, allow_inf_nan=False)]
+PolicyName = Annotated[str, Field(min_length=1, max_length=100, pattern=r"^[a-z0-9-]+(@[a-z][a-z0-9_-]*)?$")]
 Point = Annotated[list[Metres], Field(min_length=2, max_length=2)]
 
 
@@ -75,6 +76,11 @@ class RegisterRequest(Strict):
     request_id: RequestId
     instance: InstanceJson
     order_book_closed: bool = Field(False, description="no order will arrive after those in the instance")
+    policy: PolicyName | None = Field(
+        None,
+        description="this warehouse's policy: one of the service's OLSF_WAREHOUSE_POLICIES, a learned one also on a "
+        "model-store channel (bq-order@NAME, a site's own model); default: the service's (OLSF_POLICY)",
+    )
 
 
 # ------------------------------------------------------------------ events

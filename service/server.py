@@ -14,7 +14,7 @@ import time
 
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import Unavailable
-from olsf.service.fallback import default_factory
+from olsf.service.fallback import default_factory, named_factory, registrable
 from olsf.service.ownership import ASGIApp, handover
 from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
@@ -52,6 +52,7 @@ def build_service(
         metrics=Metrics(),
         concurrent_decisions=settings.concurrent_decisions,
         snapshot_every=settings.snapshot_every,
+        chosen=(named_factory(settings), registrable(settings)),
     )
     if recover:
         service.recover()

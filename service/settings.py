@@ -29,6 +29,12 @@ class Settings(BaseSettings):
         description="a policy of the registry: bq-order (the best measured, the default), csgh, bq, mappo, ippo, "
         "csgh-v1, g3, r3",
     )
+    warehouse_policies: str = Field(
+        "bq-order,bq,mappo,ippo,csgh,csgh-family,csgh-v1,g3,r3",
+        description="the policies a registration may choose for its warehouse (its `policy`), comma-separated; a "
+        "learned one also on any channel of the model store (bq-order@NAME); empty: none, every warehouse decides "
+        "with `policy`. Not cpsat-rh by default: its solves cost what the deadline allows, on every decision",
+    )
     model_store: str = Field(
         default_factory=lambda: str(DEFAULT_STORE),
         description="the model store (default: the one installed with the package, wherever the service starts)",

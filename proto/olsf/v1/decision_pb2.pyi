@@ -365,16 +365,18 @@ class PolicyParts(_message.Message):
     def __init__(self, order: _Optional[str] = ..., tote: _Optional[str] = ..., hold: _Optional[str] = ..., robot: _Optional[str] = ...) -> None: ...
 
 class RegisterWarehouseRequest(_message.Message):
-    __slots__ = ("warehouse_id", "request_id", "instance", "order_book_closed")
+    __slots__ = ("warehouse_id", "request_id", "instance", "order_book_closed", "policy")
     WAREHOUSE_ID_FIELD_NUMBER: _ClassVar[int]
     REQUEST_ID_FIELD_NUMBER: _ClassVar[int]
     INSTANCE_FIELD_NUMBER: _ClassVar[int]
     ORDER_BOOK_CLOSED_FIELD_NUMBER: _ClassVar[int]
+    POLICY_FIELD_NUMBER: _ClassVar[int]
     warehouse_id: str
     request_id: str
     instance: Instance
     order_book_closed: bool
-    def __init__(self, warehouse_id: _Optional[str] = ..., request_id: _Optional[str] = ..., instance: _Optional[_Union[Instance, _Mapping]] = ..., order_book_closed: _Optional[bool] = ...) -> None: ...
+    policy: str
+    def __init__(self, warehouse_id: _Optional[str] = ..., request_id: _Optional[str] = ..., instance: _Optional[_Union[Instance, _Mapping]] = ..., order_book_closed: _Optional[bool] = ..., policy: _Optional[str] = ...) -> None: ...
 
 class RegisterWarehouseResponse(_message.Message):
     __slots__ = ("warehouse_id", "request_id", "replaced", "summary")
