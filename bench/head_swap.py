@@ -1,6 +1,6 @@
 """Which learned head gains or costs tote moves online: C-SGH with some stages' choosers made learned heads.
 
-    python bench/head_swap.py [--instances L-3,L-5] [--systems hai,exotec] [--seed 0]
+    python bench/head_swap.py [--instances L-3,L-5] [--systems hai,exotec] [--seed 0] [--profile default]
 
 Each column is one combination of the epoch pipeline's choosers (``VARIANTS``: the stages
 whose chooser is the ``bq`` head; the others are C-SGH's); it prints z_final for each.
@@ -23,6 +23,7 @@ from olsf.policies.learned.bq import bq
 from olsf.policies.learned.rows import OrderRows
 from olsf.policies.pipeline import Epoch, EpochPipeline
 from olsf.simulator.instances import generate
+from olsf.simulator.profiles import KNOWN_PROFILES, member_for
 from olsf.simulator.simulation import Simulation
 from olsf.stages.spec import STAGE_NAMES
 
@@ -63,12 +64,13 @@ def main() -> int:
     parser.add_argument("--instances", default="L-3,L-5")
     parser.add_argument("--systems", default="hai,exotec")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--profile", default="default", help=f"order profile: {KNOWN_PROFILES}")
     args = parser.parse_args()
     print("| instance | system | " + " | ".join(VARIANTS) + " | fewest-new rule |")
     print("|---|---|" + "---|" * (len(VARIANTS) + 1))
     for name in args.instances.split(","):
         for system in args.systems.split(","):
-            inst = generate(name, system, args.seed)
+            inst = generate(name, system, args.seed, member_for(args.profile, args.seed))
             z = [Simulation(inst, policy(s), seed=args.seed).run().z_final for s in VARIANTS.values()]
             z.append(Simulation(inst, fewest_new_rule(), seed=args.seed).run().z_final)
             print(f"| {name} | {system} | " + " | ".join(str(v) for v in z) + " |")
