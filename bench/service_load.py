@@ -15,6 +15,12 @@ throughput reached, latency p50/p99/max, server CPU ms per assign; then per proc
 the highest rate with p99 <= ``--p99-ms``, and the ratio of N processes to one.
 
     python bench/service_load.py --policy bq-order --instance L-15 --processes 1,2 --rates 50,100,200,400
+
+``--profile DIR`` runs each service under ``py-spy record --subprocesses`` (CPU samples only,
+no idle threads) and writes ``DIR/serve-{processes}-{k}.txt``, the folded stacks of each row's
+service with each frame's process: where the CPU of N processes goes that one process does
+not spend (its CPU column then includes nothing of py-spy's, which is another process, but
+sampling slows the service a little: compare profiled rows with profiled rows only).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ import argparse
 import asyncio
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
@@ -112,7 +119,12 @@ def main() -> None:
     ap.add_argument("--p99-ms", type=float, default=20.0, help="the latency goal for throughput (default 20)")
     ap.add_argument("--service-cpus", default="0", help="taskset CPU list of the service (default 0)")
     ap.add_argument("--driver-cpus", default="1", help="taskset CPU list of this driver (default 1)")
+    ap.add_argument("--profile", type=Path, help="folder for py-spy profiles of each service run (see above)")
     args = ap.parse_args()
+    if args.profile is not None:
+        if shutil.which("py-spy") is None:
+            raise SystemExit("--profile needs py-spy (pip install py-spy)")
+        args.profile.mkdir(parents=True, exist_ok=True)
     if shutil.which("redis-server") is None:
         raise SystemExit("redis-server is needed (apt-get install redis-server)")
     os.sched_setaffinity(0, {int(c) for c in args.driver_cpus.split(",")})
@@ -137,17 +149,19 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|")
     best: dict[int, float] = {}
     try:
-        for n in (int(x) for x in args.processes.split(",")):
+        for k, n in enumerate(int(x) for x in args.processes.split(",")):
             import httpx
 
             port = _free_port()
             env = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_LOG_LEVEL="warning", OLSF_DEADLINE_MS="10000")
-            server = subprocess.Popen(
-                ["taskset", "-c", args.service_cpus, sys.executable, "-m", "olsf.cli", "serve", "--workers", str(n)]
-                + ["--redis-url", redis_url, "--policy", args.policy, "--port", str(port)]
-                + ["--grpc-port", str(_free_port() if n == 1 else 0)],
-                env=env,
-            )
+            command = [sys.executable, "-m", "olsf.cli", "serve", "--workers", str(n)]
+            command += ["--redis-url", redis_url, "--policy", args.policy, "--port", str(port)]
+            command += ["--grpc-port", str(_free_port() if n == 1 else 0)]
+            if args.profile is not None:
+                out = args.profile / f"serve-{n}-{k}.txt"
+                spy = ["py-spy", "record", "--subprocesses", "--format", "raw", "--rate", "250", "-o", str(out)]
+                command = [*spy, "--", *command]
+            server = subprocess.Popen(["taskset", "-c", args.service_cpus, *command], env=env)
             url = f"http://127.0.0.1:{port}"
             try:
                 for _ in range(600):
@@ -156,7 +170,8 @@ def main() -> None:
                             break
                     except httpx.HTTPError:
                         time.sleep(0.1)
-                pids = [server.pid, *_children(server.pid)] if n > 1 else [server.pid]
+                top = server.pid if args.profile is None else _children(server.pid)[0]  # (py-spy's child)
+                pids = [top, *_children(top)] if n > 1 else [top]
                 for rate in (float(r) for r in args.rates.split(",")):
                     names = []
                     for k, (registration, bodies) in enumerate(recorded):
@@ -178,8 +193,10 @@ def main() -> None:
                     if p99 <= args.p99_ms and errors == 0:
                         best[n] = max(best.get(n, 0.0), len(lat) / wall)
             finally:
-                server.terminate()
-                server.wait(timeout=30)
+                # under py-spy, its child (the service) is stopped, and py-spy writes the profile as it ends
+                for pid in [server.pid] if args.profile is None else _children(server.pid):
+                    os.kill(pid, signal.SIGTERM)
+                server.wait(timeout=60)
     finally:
         redis.terminate()
         redis.wait(timeout=10)

@@ -8,6 +8,10 @@ With an API key set, :class:`KeyFirst` (a server interceptor) answers a keyless 
 call UNAUTHENTICATED from its metadata alone, before its message is parsed, and no message
 larger than the request limit (``schemas.MAX_REQUEST_BYTES``) is taken in at all: nobody
 unauthenticated makes the service build a message.
+
+With several processes over one Redis (``--workers N``), a call for a warehouse another
+live process owns is forwarded to it, once admitted and parsed (``service/grpc_forward.py``);
+every process listens for those on a loopback port of its own, advertised in its owner leases.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from pydantic import TypeAdapter, ValidationError
 from olsf.service import protos, schemas
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import ServiceError
+from olsf.service.grpc_forward import GrpcForwarder
+from olsf.service.ownership import FORWARD_TIMEOUT_S
 from olsf.service.rest import field_path
 from olsf.v1 import decision_pb2 as pb
 from olsf.v1 import decision_pb2_grpc as pb_grpc
@@ -179,14 +185,37 @@ RPCS: dict[str, tuple[type[Message], type[Message]]] = {
 }
 
 
-def add_servicer(servicer: DecisionServicer, server) -> None:
-    """The generated registration, with deserializers that let bad bytes reach the servicer."""
-    handlers = {
-        name: grpc.unary_unary_rpc_method_handler(
-            getattr(servicer, name), request_deserializer=_tolerant(req), response_serializer=resp.SerializeToString
+def _routed(forwarder: GrpcForwarder, method: str, serve):
+    """``serve`` for the calls this process owns; the others' answered by their owner."""
+
+    def handle(request, context):
+        if not isinstance(request, Undecodable):
+            answer = forwarder(method, request, context)
+            if answer is not None:
+                return answer
+        return serve(request, context)
+
+    return handle
+
+
+def _serializer(cls):
+    def serialize(message) -> bytes:
+        return message if isinstance(message, bytes) else cls.SerializeToString(message)  # (an owner's, as it came)
+
+    return serialize
+
+
+def add_servicer(servicer: DecisionServicer, server, forwarder: GrpcForwarder | None = None) -> None:
+    """The generated registration, with deserializers that let bad bytes reach the servicer,
+    and the calls for another process's warehouses forwarded to it (``forwarder``)."""
+    handlers = {}
+    for name, (req, resp) in RPCS.items():
+        serve = getattr(servicer, name)
+        if forwarder is not None:
+            serve = _routed(forwarder, f"/{SERVICE_NAME}/{name}", serve)
+        handlers[name] = grpc.unary_unary_rpc_method_handler(
+            serve, request_deserializer=_tolerant(req), response_serializer=_serializer(resp)
         )
-        for name, (req, resp) in RPCS.items()
-    }
     server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler(SERVICE_NAME, handlers),))
     server.add_registered_method_handlers(SERVICE_NAME, handlers)
 
@@ -209,7 +238,9 @@ def start_grpc(
     workers: int = 32,
     max_request_bytes: int = schemas.MAX_REQUEST_BYTES,
 ):
-    """Start the gRPC server; returns it and the port it listens on (``port=0``: a free one)."""
+    """Start the gRPC server; returns it and the port it listens on (``port=0``: a free one).
+    Where the store has owners (Redis), it also listens on a loopback port for the calls the
+    other processes forward, advertised in the owner leases before the first call is served."""
     limit = max_request_bytes  # as REST's body limit; a larger message is refused before it is read in full
     server = grpc.server(
         futures.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="olsf-grpc"),
@@ -222,7 +253,13 @@ def start_grpc(
             ("grpc.so_reuseport", 0),
         ],
     )
-    add_servicer(DecisionServicer(service), server)
+    owners = service.store.owners
+    forwarder = (
+        None
+        if owners is None
+        else GrpcForwarder(owners, timeout_s=FORWARD_TIMEOUT_S, max_message_bytes=max_request_bytes)
+    )
+    add_servicer(DecisionServicer(service), server, forwarder)
     health_servicer = health.HealthServicer()
     health_pb2_grpc.add_HealthServicer_to_server(health_servicer, server)
     health_servicer.set("", health_pb2.HealthCheckResponse.SERVING)
@@ -234,5 +271,10 @@ def start_grpc(
         bound = 0
     if bound == 0:
         raise OSError(f"cannot listen for gRPC on {host}:{port} (in use by another process?)")
+    if owners is not None:
+        internal = server.add_insecure_port("127.0.0.1:0")
+        if internal == 0:
+            raise OSError("cannot listen for forwarded gRPC calls on a loopback port")
+        owners.grpc_address = f"127.0.0.1:{internal}"
     server.start()
     return server, bound

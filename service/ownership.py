@@ -6,9 +6,10 @@ a warehouse after another did must first replay the log's tail the other wrote, 
 remembering each decision there; a policy that cannot replay (not ``Replayable``) decides
 again to do so. With an owner per warehouse that catch-up is never needed:
 
-- the **owner lease** ``{prefix}wh:{id}:owner`` holds ``"<token> <host> <address>"``: the
-  owner process's token, its host's name and the loopback address where it takes forwarded
-  requests (good on that host only: a process elsewhere serves by the safe path). It is taken by
+- the **owner lease** ``{prefix}wh:{id}:owner`` holds ``"<token> <host> <address> <grpc>"``:
+  the owner process's token, its host's name and the loopback addresses where it takes
+  forwarded REST and gRPC requests (good on that host only: a process elsewhere serves by the
+  safe path). It is taken by
   the first process that serves the warehouse while no live process owns it, and expires
   ``lease_s`` after its last renewal; a heartbeat thread renews every lease the process owns
   three times per lease, so an owner alive keeps its warehouses, and one killed (kill -9)
@@ -22,7 +23,11 @@ again to do so. With an owner per warehouse that catch-up is never needed:
   the request is served here by the safe path (store lease, catch-up, checked append); a
   forward whose outcome is unknown (the owner took it and did not answer) is settled the same
   way, since every mutating request carries a request_id: if the owner applied it, the
-  idempotency record answers its first response.
+  idempotency record answers its first response. A gRPC call is forwarded the same way, by
+  the servicer (``service/grpc_forward.py``);
+- a process that starts (or restarts) rebuilds only the stored warehouses no live process
+  owns (:func:`recover_unowned`); one another process owns is rebuilt here only if it comes
+  to be served here (its owner's lease ran out, or its owner cannot be reached).
 
 The owner lease is about affinity, never about safety: two processes that both believe they
 own a warehouse (an owner frozen past its lease) still cannot hand out a decision twice,
@@ -32,6 +37,7 @@ because every request also takes the store lease and every append is checked.
 from __future__ import annotations
 
 import asyncio
+import gc
 import logging
 import re
 import socket
@@ -39,7 +45,7 @@ import threading
 import time
 from collections.abc import Awaitable, Callable, MutableMapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 if TYPE_CHECKING:
     import redis
@@ -58,6 +64,10 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 #: and is served where it arrives: never forwarded twice
 FORWARDED = "x-olsf-forwarded"
 
+#: how long a request forwarded to its warehouse's owner may take before it is served here instead
+#: (a decision may queue behind others for a decision slot: far more than one deadline)
+FORWARD_TIMEOUT_S = 60.0
+
 #: take the owner lease if it is free or already ours (renewing it): KEYS owner; ARGV value, ms, token.
 #: Returns the value held after the call.
 CLAIM_SCRIPT = """
@@ -67,12 +77,14 @@ redis.call('SET', KEYS[1], ARGV[1], 'PX', tonumber(ARGV[2]))
 return ARGV[1]
 """
 
-#: renew the leases still ours: KEYS owners; ARGV value, ms. Returns 1 per key renewed, 0 per key lost.
+#: renew the leases still ours (by token: the value is set anew, with the addresses known now):
+#: KEYS owners; ARGV value, ms, token. Returns 1 per key renewed, 0 per key lost.
 RENEW_SCRIPT = """
 local out = {}
 for i, key in ipairs(KEYS) do
-  if redis.call('GET', key) == ARGV[1] then
-    redis.call('PEXPIRE', key, tonumber(ARGV[2]))
+  local held = redis.call('GET', key)
+  if held and string.sub(held, 1, string.len(ARGV[3]) + 1) == ARGV[3] .. ' ' then
+    redis.call('SET', key, ARGV[1], 'PX', tonumber(ARGV[2]))
     out[i] = 1
   else
     out[i] = 0
@@ -81,11 +93,14 @@ end
 return out
 """
 
-#: delete the leases still ours: KEYS owners; ARGV value
+#: delete the leases still ours: KEYS owners; ARGV token
 RELEASE_SCRIPT = """
 local n = 0
 for _, key in ipairs(KEYS) do
-  if redis.call('GET', key) == ARGV[1] then n = n + redis.call('DEL', key) end
+  local held = redis.call('GET', key)
+  if held and string.sub(held, 1, string.len(ARGV[1]) + 1) == ARGV[1] .. ' ' then
+    n = n + redis.call('DEL', key)
+  end
 end
 return n
 """
@@ -93,31 +108,32 @@ return n
 
 @dataclass(frozen=True, slots=True)
 class Owner:
-    """Who owns a warehouse: a process's token, its host's name, and the loopback address
-    where it takes forwarded requests (``None``: it takes none, so requests for it are served
-    where they arrive; a process on another host serves them too, since the address is only
-    good on the owner's host)."""
+    """Who owns a warehouse: a process's token, its host's name, and the loopback addresses
+    where it takes forwarded REST requests (``address``) and gRPC calls (``grpc``); ``None``:
+    it takes none, so those for it are served where they arrive. A process on another host
+    serves them too, since the addresses are only good on the owner's host."""
 
     token: str
     host: str
     address: str | None
+    grpc: str | None = None
 
     def __str__(self) -> str:
-        return f"{self.token} {self.host} {self.address or '-'}"
+        return f"{self.token} {self.host} {self.address or '-'} {self.grpc or '-'}"
 
     @staticmethod
     def parse(value: str) -> Owner:
-        token, host, address = (value.split(" ", 2) + ["", ""])[:3]
-        return Owner(token, host, None if address in ("", "-") else address)
+        token, host, address, grpc = (value.split(" ", 3) + ["", "", ""])[:4]
+        return Owner(token, host, None if address in ("", "-") else address, None if grpc in ("", "-") else grpc)
 
 
 class OwnerLeases:
     """This process's owner leases in Redis, renewed by a heartbeat thread while it runs.
 
-    ``address`` is set once the process listens for forwarded requests, before it serves
-    any; until then (and in a process that never listens) it owns warehouses that nobody
-    forwards to. ``claim`` costs no Redis call for a warehouse owned and renewed within the
-    lease."""
+    ``address`` (REST) and ``grpc_address`` are set once the process listens for forwarded
+    requests, before it serves any; until then (and in a process that never listens) it owns
+    warehouses that nobody forwards to (a renewal writes the addresses known by then).
+    ``claim`` costs no Redis call for a warehouse owned and renewed within the lease."""
 
     def __init__(
         self,
@@ -134,6 +150,7 @@ class OwnerLeases:
         self.token = token
         self.lease_s = lease_s
         self.address: str | None = None
+        self.grpc_address: str | None = None
         self.host = socket.gethostname()
         self.errors = errors  # what the Redis client raises
         self._clock = clock
@@ -150,7 +167,7 @@ class OwnerLeases:
 
     @property
     def me(self) -> Owner:
-        return Owner(self.token, self.host, self.address)
+        return Owner(self.token, self.host, self.address, self.grpc_address)
 
     @property
     def value(self) -> str:
@@ -165,6 +182,14 @@ class OwnerLeases:
     def owned(self) -> list[str]:
         with self._lock:
             return sorted(self._owned)
+
+    def held_elsewhere(self, warehouse_ids: list[str]) -> set[str]:
+        """Those of ``warehouse_ids`` another live process owns (one Redis call)."""
+        if not warehouse_ids:
+            return set()
+        held = cast(list[bytes | None], self._r.mget([self.key(w) for w in warehouse_ids]))  # (bytes: no decoding)
+        mine = self.token.encode() + b" "
+        return {w for w, v in zip(warehouse_ids, held, strict=True) if v is not None and not v.startswith(mine)}
 
     def claim(self, warehouse_id: str) -> Owner:
         """The warehouse's owner, this process if none is live (the lease is taken then)."""
@@ -201,7 +226,7 @@ class OwnerLeases:
         if not ids:
             return
         t = self._clock()
-        kept = self._renew(keys=[self.key(w) for w in ids], args=[self.value, int(self.lease_s * 1000)])
+        kept = self._renew(keys=[self.key(w) for w in ids], args=[self.value, int(self.lease_s * 1000), self.token])
         with self._lock:
             for wid, ok in zip(ids, kept, strict=True):
                 if ok:
@@ -217,7 +242,7 @@ class OwnerLeases:
             ids, self._owned = sorted(self._owned), {}
         if ids:
             try:
-                self._release(keys=[self.key(w) for w in ids], args=[self.value])
+                self._release(keys=[self.key(w) for w in ids], args=[self.token])
             except self.errors as exc:
                 log.warning("owner leases not released (they expire within %g s): %s", self.lease_s, exc)
         return ids
@@ -251,6 +276,86 @@ def handover(service: DecisionService, owners: OwnerLeases) -> list[str]:
     return given
 
 
+def recover_unowned(service: DecisionService, owners: OwnerLeases) -> int:
+    """A process's recovery among others over one Redis: rebuild each stored warehouse that
+    no live process owns (taking it, with the store lease of the summary that rebuilds it),
+    and none that another live process owns, whose owner goes on deciding for it: rebuilding
+    it here would replay its log for nothing. One skipped is rebuilt here if it comes to be
+    served here (DecisionService discovers it on its first request, once its owner's lease
+    ran out or its owner cannot be reached). Returns how many were rebuilt; ``service.ready``
+    once done, as ``DecisionService.recover`` does."""
+    from olsf.service.errors import NotFound
+
+    t0 = time.perf_counter()
+    ids = service.store.ids()
+    try:
+        elsewhere = owners.held_elsewhere(ids)
+    except owners.errors as exc:  # the store is away: each warehouse waits for its first request
+        log.warning("owners not read at recovery: %s", exc)
+        elsewhere = set(ids)
+    rebuilt = 0
+    for wid in ids:
+        if wid in elsewhere or wid in service.warehouses:
+            continue
+        try:
+            service.summary(wid)  # rebuilt from the store (discovered), and level with it
+            rebuilt += 1
+        except NotFound:  # deleted meanwhile
+            continue
+        except Exception as exc:  # one bad log does not keep the others from being served
+            service.broken[wid] = f"{type(exc).__name__}: {exc}"
+            log.error("warehouse %s cannot be recovered, not served: %s", wid, exc)
+    gc.freeze()  # the live state is long-lived (as DecisionService.recover does)
+    service.ready = True
+    if ids:
+        log.info(
+            "recovered %d warehouses in %.2f s; %d owned by other processes, left to them",
+            rebuilt,
+            time.perf_counter() - t0,
+            len(elsewhere),
+        )
+    return rebuilt
+
+
+class OtherOwners:
+    """The process a request for a warehouse goes to when another live one owns it.
+
+    Another process's ownership is remembered for a third of the lease (a forward that fails
+    forgets it), so most forwards cost no Redis call; ``quick`` answers without Redis when it
+    can, ``ask`` asks Redis (taking the warehouse if nobody owns it)."""
+
+    def __init__(self, owners: OwnerLeases) -> None:
+        self.owners = owners
+        self._known: dict[str, tuple[Owner, float]] = {}  # warehouse -> another process's ownership, until when
+
+    def quick(self, warehouse_id: str) -> tuple[bool, Owner | None]:
+        """(answered, the other owner): answered when owned here (None) or another's is remembered."""
+        if self.owners.mine(warehouse_id):
+            return True, None
+        known = self._known.get(warehouse_id)
+        if known is not None and known[1] > time.monotonic():
+            return True, known[0]
+        return False, None
+
+    def ask(self, warehouse_id: str) -> Owner | None:
+        """The other owner, or None (owned here now); raises ``owners.errors`` when Redis is away."""
+        now = time.monotonic()
+        owner = self.owners.claim(warehouse_id)
+        if owner.token == self.owners.token:
+            return None
+        if len(self._known) > 65_536:  # (bounded: a client may name any number of warehouses)
+            self._known.clear()
+        self._known[warehouse_id] = (owner, now + self.owners.lease_s / 3)
+        return owner
+
+    def forget(self, warehouse_id: str) -> None:
+        self._known.pop(warehouse_id, None)  # asked again next time: its lease may have run out
+
+    def reachable(self, owner: Owner | None) -> bool:
+        """On this host (its loopback addresses are good here only)."""
+        return owner is not None and owner.token != self.owners.token and owner.host == self.owners.host
+
+
 _WAREHOUSE_PATH = re.compile(r"^/v1/warehouses/([^/:]+)(?:$|/|:)")
 
 
@@ -280,47 +385,38 @@ class OwnerProxy:
         self.owners = owners
         self.max_body_bytes = max_body_bytes
         self.timeout_s = timeout_s
+        self.others = OtherOwners(owners)
         self._upstreams: dict[str, _Upstream] = {}  # owner's address -> connections to it
         self._loop: asyncio.AbstractEventLoop | None = None
         self.forwarded = 0  # requests answered by their owner (tests, metrics)
         self.served_for_owner = 0  # requests served here because their owner could not be reached
-        self._known: dict[str, tuple[Owner, float]] = {}  # warehouse -> another process's ownership, until when
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         wid = warehouse_of(scope["path"]) if scope["type"] == "http" else None
         if wid is None or any(name == FORWARDED.encode() for name, _ in scope["headers"]):
             return await self.app(scope, receive, send)
         owner = await self._owner(wid)
-        if owner is None or owner.token == self.owners.token or owner.address is None or owner.host != self.owners.host:
+        if owner is None or owner.address is None or not self.others.reachable(owner):
             return await self.app(scope, receive, send)
         body, complete = await _read_body(receive, self.max_body_bytes)
         if complete:
             if await self._forward(scope, body, owner, send):
                 return
-            self._known.pop(wid, None)  # asked again next time: its lease may have run out
+            self.others.forget(wid)
             self.served_for_owner += 1
         await self.app(scope, _replay(body, complete, receive), send)
 
     async def _owner(self, wid: str) -> Owner | None:
-        """The warehouse's owner (``None``: this process, or the store cannot say). Another
-        process's is remembered for a third of the lease: a forward that fails forgets it."""
-        if self.owners.mine(wid):
-            return None
-        now = time.monotonic()
-        known = self._known.get(wid)
-        if known is not None and known[1] > now:
-            return known[0]
+        """The warehouse's owner when it is another process (``None``: this one, or the store cannot say)."""
+        answered, owner = self.others.quick(wid)
+        if answered:
+            return owner
         from anyio import to_thread
 
         try:
-            owner = await to_thread.run_sync(self.owners.claim, wid)
+            return await to_thread.run_sync(self.others.ask, wid)
         except self.owners.errors:  # the store is away: the app answers that (503) as it does without owners
             return None
-        if owner.token != self.owners.token:
-            if len(self._known) > 65_536:  # (bounded: a client may name any number of warehouses)
-                self._known.clear()
-            self._known[wid] = (owner, now + self.owners.lease_s / 3)
-        return owner
 
     def _upstream(self, address: str) -> _Upstream:
         loop = asyncio.get_running_loop()

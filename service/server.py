@@ -15,7 +15,7 @@ import time
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import Unavailable
 from olsf.service.fallback import default_factory
-from olsf.service.ownership import ASGIApp, handover
+from olsf.service.ownership import FORWARD_TIMEOUT_S, ASGIApp, handover, recover_unowned
 from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore, RedisStore, Store
@@ -54,8 +54,15 @@ def build_service(
         snapshot_every=settings.snapshot_every,
     )
     if recover:
-        service.recover()
+        recover_warehouses(service)
     return service
+
+
+def recover_warehouses(service: DecisionService) -> int:
+    """Rebuild the stored warehouses this process is to serve: every one with an in-process
+    store; over Redis, those no other live process owns (service/ownership.py)."""
+    owners = service.store.owners
+    return service.recover() if owners is None else recover_unowned(service, owners)
 
 
 def check_policy(settings: Settings) -> None:
@@ -100,11 +107,6 @@ def bind_socket(host: str, port: int) -> socket.socket:
         raise
     sock.set_inheritable(True)
     return sock
-
-
-#: how long a request forwarded to its warehouse's owner may take before it is served here instead
-#: (a decision may queue behind others for a decision slot: far more than one deadline)
-FORWARD_TIMEOUT_S = 60.0
 
 
 def owned_app(app: ASGIApp, service: DecisionService, settings: Settings) -> tuple[ASGIApp, socket.socket | None]:
@@ -214,11 +216,9 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     service = build_service(settings, recover=False)
     service.store.ping()  # an unreachable store stops the start here (exit 1), not in the background
     check_durable(settings, service.store)
-    # recovery in the background: /healthz answers at once, /readyz once it is done, and a
-    # request for a warehouse not yet rebuilt rebuilds that one first
-    threading.Thread(target=service.recover, name="olsf-recovery", daemon=True).start()
-    # the owner proxy's socket first: a warehouse claimed from the first request on (gRPC
-    # included) is claimed with the address the other processes forward to
+    # the owner proxy's socket and gRPC's loopback port first: a warehouse claimed from the
+    # first request on (recovery's included) is claimed with the addresses the other
+    # processes forward to
     app, internal = owned_app(
         create_app(service, api_key(settings), max_body_bytes=settings.max_request_bytes), service, settings
     )
@@ -231,6 +231,9 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
         workers=settings.grpc_workers,
         max_request_bytes=settings.max_request_bytes,
     )
+    # recovery in the background: /healthz answers at once, /readyz once it is done, and a
+    # request for a warehouse not yet rebuilt rebuilds that one first
+    threading.Thread(target=recover_warehouses, args=(service,), name="olsf-recovery", daemon=True).start()
     try:  # bound here, so that a taken port is an OSError (exit 1) and not uvicorn's own exit 3
         rest_socket = bind_socket(settings.host, settings.port) if rest_fd is None else socket.socket(fileno=rest_fd)
     except OSError as exc:

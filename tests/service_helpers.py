@@ -15,6 +15,7 @@ from fastapi.testclient import TestClient
 from waiting import wait_until
 
 from olsf.service.grpc_server import start_grpc
+from olsf.service.ownership import handover
 from olsf.service.rest import create_app
 from olsf.service.server import build_service
 from olsf.service.settings import Settings
@@ -65,9 +66,13 @@ class LiveService:
         self.grpc_url = f"grpc://127.0.0.1:{grpc_port}"
 
     def stop(self) -> None:
+        """As ``olsf serve`` stops: its warehouses handed over (service/ownership.py), so that
+        a service started next on the same Redis owns and recovers them at once."""
         self._server.should_exit = True
         self._thread.join(timeout=10)
         self.grpc_server.stop(grace=0).wait()
+        if self.service.store.owners is not None:
+            handover(self.service, self.service.store.owners)
 
 
 @contextlib.contextmanager

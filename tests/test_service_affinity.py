@@ -2,11 +2,13 @@
 and decides for it whichever process a request reaches; its policies never replay to catch
 up. A drained owner hands over at once with nothing to replay; a killed one is taken over
 after its owner lease, by a replay of the store's log (the one case): in each case the
-shift's decisions are the single-process ones, none lost, none given twice.
+shift's decisions are the single-process ones, none lost, none given twice. gRPC calls are
+forwarded to the owner as REST requests are, and a process that starts rebuilds only the
+warehouses no live process owns.
 
 Each "process" here is a service as ``olsf serve`` builds it, with its own Redis store (and
-so its own token), the owner proxy and its loopback socket, in this test process, so that
-the calls of each one's policies can be counted.
+so its own token), the owner proxy and its loopback socket, its gRPC server, in this test
+process, so that the calls of each one's policies can be counted.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import grpc
 import httpx
 import pytest
 import redis
@@ -32,10 +35,11 @@ from service_helpers import Driven, Recording, free_port
 from waiting import wait_until
 
 from olsf.policies.registry import make_policy
+from olsf.service.grpc_server import start_grpc
 from olsf.service.ownership import Owner, OwnerLeases, handover, warehouse_of
 from olsf.service.remote import RemotePolicy
 from olsf.service.rest import create_app
-from olsf.service.server import bind_socket, build_service, build_store, owned_app
+from olsf.service.server import api_key, bind_socket, build_service, build_store, owned_app, recover_warehouses
 from olsf.service.settings import Settings
 from olsf.service.state_store import RedisStore
 from olsf.simulator import instance_io
@@ -43,6 +47,8 @@ from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import WarehouseState
+from olsf.v1 import decision_pb2 as pb
+from olsf.v1 import decision_pb2_grpc as pb_grpc
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -85,15 +91,21 @@ class Counting:
 
 
 class Worker:
-    """One service process of ``olsf serve --workers N``, in this test process."""
+    """One service process of ``olsf serve --workers N``, in this test process, built in
+    ``serve``'s order: its loopback sockets (REST and gRPC) first, then its recovery."""
 
     def __init__(self, settings: Settings) -> None:
         self.calls = Calls()
         self.store = build_store(settings)
         assert isinstance(self.store, RedisStore)
-        self.service = build_service(settings, store=self.store, policy_factory=lambda _: Counting(self.calls))
-        self.app, internal = owned_app(create_app(self.service), self.service, settings)
+        self.service = build_service(
+            settings, store=self.store, policy_factory=lambda _: Counting(self.calls), recover=False
+        )
+        key = api_key(settings)
+        self.app, internal = owned_app(create_app(self.service, key), self.service, settings)
         assert internal is not None
+        self.grpc_server, grpc_port = start_grpc(self.service, "127.0.0.1", 0, api_key=key)
+        self.grpc_url = f"grpc://127.0.0.1:{grpc_port}"
         public = bind_socket("127.0.0.1", 0)
         self.rest_url = f"http://127.0.0.1:{public.getsockname()[1]}"
         self._server = uvicorn.Server(uvicorn.Config(self.app, log_level="warning", access_log=False))
@@ -101,6 +113,7 @@ class Worker:
         self._thread = threading.Thread(target=lambda: asyncio.run(self._server.serve(sockets=sockets)), daemon=True)
         self._thread.start()
         wait_until(lambda: self._server.started, "the REST server starts", alive=self._thread.is_alive, poll_s=0.01)
+        self.recovered = recover_warehouses(self.service)
 
     @property
     def token(self) -> str:
@@ -114,6 +127,7 @@ class Worker:
     def _stop(self) -> None:
         self._server.should_exit = True
         self._thread.join(timeout=10)
+        self.grpc_server.stop(grace=0).wait()
 
     def drain(self) -> list[str]:
         """SIGTERM: stop taking requests, then hand the warehouses over (as ``serve`` does)."""
@@ -126,8 +140,8 @@ class Worker:
         self._stop()
 
 
-def _settings(url: str) -> Settings:
-    return Settings(policy="csgh", redis_url=url, deadline_ms=30_000, owner_lease_s=0.5)
+def _settings(url: str, api_key: str | None = None) -> Settings:
+    return Settings(policy="csgh", redis_url=url, deadline_ms=30_000, owner_lease_s=0.5, api_key=api_key)
 
 
 @pytest.fixture
@@ -374,3 +388,69 @@ def _ready(url: str) -> bool:
         return httpx.get(f"{url}/readyz", timeout=5).status_code == 200
     except httpx.HTTPError:
         return False
+
+
+def test_grpc_calls_reaching_either_process_are_decided_by_the_owner(redis_url):  # noqa: F811
+    """A shift over gRPC whose calls alternate between the two processes' ports: the owner
+    decides every one (the other forwards the call with its API key), the decisions are the
+    single-process ones, and the other never builds the warehouse. The owner's errors come
+    back as it gave them: code, message and trailing metadata."""
+    redis.Redis.from_url(redis_url).flushdb()
+    settings = _settings(redis_url, api_key="k")
+    a, b = Worker(settings), Worker(settings)
+    try:
+        instance = generate("L-1", "hai", 5)
+        decisions, z_final = _reference(instance)
+        remote = RemotePolicy(a.grpc_url, "g", api_key="k")  # registered through a: a owns it
+        driven = Driven(remote, lambda n: remote.switch((a, b)[n % 2].grpc_url))
+        summary = Simulation(instance, driven, observer=remote.observe).run()
+        assert driven.got == decisions and summary["z_final"] == z_final
+        assert a.owners.owned() == ["g"] and b.owners.owned() == []
+        assert a.calls.replayed == 0 and a.calls.decided >= len(decisions)
+        assert b.calls == Calls()  # b never built the warehouse, so never decided nor replayed for it
+        with grpc.insecure_channel(b.grpc_url.removeprefix("grpc://")) as channel:
+            stub = pb_grpc.DecisionServiceStub(channel)
+            assert stub.GetWarehouse(pb.GetWarehouseRequest(warehouse_id="g")).decisions == len(decisions)
+            key = (("x-api-key", "k"),)
+            stub.Assign(pb.AssignRequest(warehouse_id="g", request_id="once"), metadata=key)
+            with pytest.raises(grpc.RpcError) as reused:  # the same request_id, another body: the owner's 409
+                stub.Assign(pb.AssignRequest(warehouse_id="g", request_id="once", now_s=1e6), metadata=key)
+            with pytest.raises(grpc.RpcError) as keyless:  # refused here, before the message is parsed
+                stub.Assign(pb.AssignRequest(warehouse_id="g", request_id="nokey"))
+        assert reused.value.code() == grpc.StatusCode.FAILED_PRECONDITION
+        assert ("olsf-field", "request_id") in reused.value.trailing_metadata()
+        assert "request_id" in reused.value.details()
+        assert keyless.value.code() == grpc.StatusCode.UNAUTHENTICATED
+        assert b.calls == Calls() and a.calls.decided >= len(decisions) + 1
+    finally:
+        for w in (a, b):
+            w.owners.abandon()
+            w._stop()
+
+
+def test_a_starting_process_rebuilds_only_the_warehouses_no_live_process_owns(two, redis_url):  # noqa: F811
+    """A third process starts beside two live ones: it rebuilds (and takes) the warehouse
+    whose owner drained, not the one a live owner holds; that one it takes over only once
+    its owner was killed and the lease ran out, rebuilding it then."""
+    a, b = two
+    body = {"request_id": "reg", "instance": instance_io.to_json(generate("S-2", "hai", 0)), "order_book_closed": True}
+    with httpx.Client(timeout=60) as c:
+        assert c.put(f"{a.rest_url}/v1/warehouses/held", json=body).status_code == 200
+        assert c.put(f"{b.rest_url}/v1/warehouses/left", json=body).status_code == 200
+        assert c.post(f"{a.rest_url}/v1/warehouses/held:assign", json={"request_id": "x1"}).json()["epoch"] == 1
+    assert b.drain() == ["left"]
+    started = Worker(_settings(redis_url))
+    try:
+        assert started.recovered == 1 and started.calls.built == 1  # "left" only
+        assert started.owners.owned() == ["left"] and sorted(started.service.warehouses) == ["left"]
+        assert a.owners.owned() == ["held"]
+        a.kill()
+        _wait_for_lease_to_run_out(redis_url, a, "held")
+        with httpx.Client(timeout=60) as c:
+            answer = c.post(f"{started.rest_url}/v1/warehouses/held:assign", json={"request_id": "x2"}).json()
+        assert answer["epoch"] == 2
+        assert started.owners.owned() == ["held", "left"] and started.calls.built == 2
+        assert started.calls.replayed == 1  # a's one decision, remembered once
+    finally:
+        started.owners.abandon()
+        started._stop()
