@@ -47,6 +47,8 @@ from collections.abc import Awaitable, Callable, MutableMapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, cast
 
+from olsf.service.forward_link import Upstream
+
 if TYPE_CHECKING:
     import redis
 
@@ -386,7 +388,7 @@ class OwnerProxy:
         self.max_body_bytes = max_body_bytes
         self.timeout_s = timeout_s
         self.others = OtherOwners(owners)
-        self._upstreams: dict[str, _Upstream] = {}  # owner's address -> connections to it
+        self._upstreams: dict[str, Upstream] = {}  # owner's address -> connections to it
         self._loop: asyncio.AbstractEventLoop | None = None
         self.forwarded = 0  # requests answered by their owner (tests, metrics)
         self.served_for_owner = 0  # requests served here because their owner could not be reached
@@ -418,13 +420,13 @@ class OwnerProxy:
         except self.owners.errors:  # the store is away: the app answers that (503) as it does without owners
             return None
 
-    def _upstream(self, address: str) -> _Upstream:
+    def _upstream(self, address: str) -> Upstream:
         loop = asyncio.get_running_loop()
         if self._loop is not loop:  # (a new event loop: the connections of the old one are no use)
             self._upstreams, self._loop = {}, loop
         upstream = self._upstreams.get(address)
         if upstream is None:
-            upstream = self._upstreams[address] = _Upstream(address)
+            upstream = self._upstreams[address] = Upstream(address)
         return upstream
 
     async def _forward(self, scope: Scope, body: bytes, owner: Owner, send: Send) -> bool:
@@ -448,73 +450,6 @@ class OwnerProxy:
         await send({"type": "http.response.start", "status": status, "headers": out})
         await send({"type": "http.response.body", "body": content})
         return True
-
-
-class _Upstream:
-    """Kept-alive HTTP/1.1 connections to one owner's loopback socket, one request at a time
-    each. Plain asyncio streams: a forward costs a write and a read, far less than a general
-    HTTP client's machinery (which cost about as much CPU as the owner's own handling)."""
-
-    def __init__(self, address: str) -> None:
-        host, _, port = address.removeprefix("http://").rpartition(":")
-        self.host, self.port = host, int(port)
-        self.idle: list[tuple[asyncio.StreamReader, asyncio.StreamWriter]] = []
-
-    async def exchange(self, request: bytes) -> tuple[int, list[tuple[bytes, bytes]], bytes]:
-        while self.idle:  # a kept connection the owner may have closed since (its keep-alive timeout)
-            reader, writer = self.idle.pop()
-            try:
-                return await self._once(reader, writer, request)
-            except BaseException as exc:
-                writer.close()
-                closed = isinstance(exc, ConnectionError) or (
-                    isinstance(exc, asyncio.IncompleteReadError) and not exc.partial
-                )
-                if not closed:
-                    raise  # not an idle connection the owner had closed: this request's own failure
-        reader, writer = await asyncio.open_connection(self.host, self.port)
-        try:
-            return await self._once(reader, writer, request)
-        except BaseException:
-            writer.close()
-            raise
-
-    async def _once(
-        self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter, request: bytes
-    ) -> tuple[int, list[tuple[bytes, bytes]], bytes]:
-        writer.write(request)
-        await writer.drain()
-        head = await reader.readuntil(b"\r\n\r\n")
-        lines = head[:-4].split(b"\r\n")
-        status = int(lines[0].split(b" ", 2)[1])
-        headers = []
-        for line in lines[1:]:
-            name, _, value = line.partition(b":")
-            headers.append((name.strip().lower(), value.strip()))
-        fields = dict(headers)
-        if b"content-length" in fields:
-            content = await reader.readexactly(int(fields[b"content-length"]))
-        elif fields.get(b"transfer-encoding", b"").lower() == b"chunked":
-            content = await _dechunk(reader)
-        else:  # to the end of the connection
-            content = await reader.read()
-            fields[b"connection"] = b"close"
-        if fields.get(b"connection", b"").lower() == b"close":
-            writer.close()
-        else:
-            self.idle.append((reader, writer))
-        return status, headers, content
-
-
-async def _dechunk(reader: asyncio.StreamReader) -> bytes:
-    parts: list[bytes] = []
-    while True:
-        size = int((await reader.readuntil(b"\r\n")).split(b";")[0], 16)
-        if size == 0:
-            await reader.readuntil(b"\r\n")  # (no trailers are sent by the owner's app)
-            return b"".join(parts)
-        parts.append(await reader.readexactly(size))
-        await reader.readexactly(2)
 
 
 async def _read_body(receive: Receive, limit: int) -> tuple[bytes, bool]:

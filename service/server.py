@@ -11,14 +11,19 @@ import subprocess
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import Unavailable
 from olsf.service.fallback import default_factory
+from olsf.service.forward_link import LinkServer
 from olsf.service.ownership import FORWARD_TIMEOUT_S, ASGIApp, handover, recover_unowned
 from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore, RedisStore, Store
+
+if TYPE_CHECKING:
+    import uvicorn
 
 log = logging.getLogger("olsf.service")
 
@@ -109,19 +114,32 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
-def owned_app(app: ASGIApp, service: DecisionService, settings: Settings) -> tuple[ASGIApp, socket.socket | None]:
-    """The REST app behind the owner proxy (service/ownership.py) and the loopback socket the
-    other processes forward to, its address advertised in this process's owner leases; the
-    app as it is and no socket where the store has no owners (in-process store)."""
+def owned_app(app: ASGIApp, service: DecisionService, settings: Settings) -> tuple[ASGIApp, LinkServer | None]:
+    """The REST app behind the owner proxy (service/ownership.py), and the link on a loopback
+    socket where the other processes forward to this one (service/forward_link.py), its
+    address advertised in this process's owner leases; the app as it is and no link where
+    the store has no owners (in-process store)."""
     from olsf.service.ownership import OwnerProxy
 
     owners = service.store.owners
     if owners is None:
         return app, None
-    internal = bind_socket("127.0.0.1", 0)
-    owners.address = f"http://127.0.0.1:{internal.getsockname()[1]}"
+    link = LinkServer(app, bind_socket("127.0.0.1", 0), max_body_bytes=settings.max_request_bytes)
+    owners.address = link.address
     proxy = OwnerProxy(app, owners, max_body_bytes=settings.max_request_bytes, timeout_s=FORWARD_TIMEOUT_S)
-    return proxy, internal
+    return proxy, link
+
+
+async def serve_rest(server: uvicorn.Server, sockets: list[socket.socket], link: LinkServer | None) -> None:
+    """Serve REST on ``sockets`` and forwarded requests on ``link`` until ``server`` stops;
+    the link stops after it, once the requests forwarded meanwhile are answered."""
+    if link is not None:
+        await link.start()
+    try:
+        await server.serve(sockets=sockets)
+    finally:
+        if link is not None:
+            await link.close()
 
 
 def _child_env(settings: Settings) -> dict[str, str]:
@@ -219,7 +237,7 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     # the owner proxy's socket and gRPC's loopback port first: a warehouse claimed from the
     # first request on (recovery's included) is claimed with the addresses the other
     # processes forward to
-    app, internal = owned_app(
+    app, link = owned_app(
         create_app(service, api_key(settings), max_body_bytes=settings.max_request_bytes), service, settings
     )
     grpc_port = settings.grpc_port + worker if worker and settings.grpc_port else settings.grpc_port
@@ -238,8 +256,8 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
         rest_socket = bind_socket(settings.host, settings.port) if rest_fd is None else socket.socket(fileno=rest_fd)
     except OSError as exc:
         grpc_server.stop(grace=0).wait()
-        if internal is not None:
-            internal.close()
+        if link is not None:
+            link.sock.close()
         raise OSError(f"cannot listen for REST on {settings.host}:{settings.port}: {exc.strerror or exc}") from None
     log.info(
         "gRPC on %s:%d, REST on %s:%d, policy %s",
@@ -260,7 +278,7 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     # handler it found; make that one a no-op, so that gRPC is stopped too and the exit is clean.
     previous = {sig: signal.signal(sig, lambda signum, frame: None) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        asyncio.run(uvicorn.Server(config).serve(sockets=[rest_socket] + ([internal] if internal else [])))
+        asyncio.run(serve_rest(uvicorn.Server(config), [rest_socket], link))
     finally:
         grpc_server.stop(grace=2).wait()
         if service.store.owners is not None:  # drained: the other processes take its warehouses at once

@@ -39,7 +39,15 @@ from olsf.service.grpc_server import start_grpc
 from olsf.service.ownership import Owner, OwnerLeases, handover, warehouse_of
 from olsf.service.remote import RemotePolicy
 from olsf.service.rest import create_app
-from olsf.service.server import api_key, bind_socket, build_service, build_store, owned_app, recover_warehouses
+from olsf.service.server import (
+    api_key,
+    bind_socket,
+    build_service,
+    build_store,
+    owned_app,
+    recover_warehouses,
+    serve_rest,
+)
 from olsf.service.settings import Settings
 from olsf.service.state_store import RedisStore
 from olsf.simulator import instance_io
@@ -102,15 +110,16 @@ class Worker:
             settings, store=self.store, policy_factory=lambda _: Counting(self.calls), recover=False
         )
         key = api_key(settings)
-        self.app, internal = owned_app(create_app(self.service, key), self.service, settings)
-        assert internal is not None
+        self.app, link = owned_app(create_app(self.service, key), self.service, settings)
+        assert link is not None
         self.grpc_server, grpc_port = start_grpc(self.service, "127.0.0.1", 0, api_key=key)
         self.grpc_url = f"grpc://127.0.0.1:{grpc_port}"
         public = bind_socket("127.0.0.1", 0)
         self.rest_url = f"http://127.0.0.1:{public.getsockname()[1]}"
         self._server = uvicorn.Server(uvicorn.Config(self.app, log_level="warning", access_log=False))
-        sockets = [public, internal]
-        self._thread = threading.Thread(target=lambda: asyncio.run(self._server.serve(sockets=sockets)), daemon=True)
+        self._thread = threading.Thread(
+            target=lambda: asyncio.run(serve_rest(self._server, [public], link)), daemon=True
+        )
         self._thread.start()
         wait_until(lambda: self._server.started, "the REST server starts", alive=self._thread.is_alive, poll_s=0.01)
         self.recovered = recover_warehouses(self.service)
