@@ -6,8 +6,8 @@ owner's :class:`LinkServer`, which hands it to the owner's app and writes the an
 Only the processes of one service talk over it, so both ends are lean: the owner reads the
 request head and a body of the stated length and calls the app (the one every request
 reaches: key check, limits, errors), with no general HTTP server's parsing, keep-alive timers
-or flow control in between. A full HTTP server there cost about a third of the hop's CPU
-(BENCHMARKS.md, "Warehouse affinity").
+or flow control in between. With a second uvicorn server there the hop cost 1.2 ms of CPU per
+request, with the link 0.1 ms (BENCHMARKS.md, "Warehouse affinity").
 
 A request the link cannot read (not the proxy's) closes its connection; the proxy then serves
 the request where it arrived, which is always safe (``service/ownership.py``).
