@@ -11,14 +11,19 @@ import subprocess
 import sys
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import Unavailable
 from olsf.service.fallback import default_factory, named_factory, registrable
-from olsf.service.ownership import ASGIApp, handover
+from olsf.service.forward_link import LinkServer
+from olsf.service.ownership import FORWARD_TIMEOUT_S, ASGIApp, handover, recover_unowned
 from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore, RedisStore, Store
+
+if TYPE_CHECKING:
+    import uvicorn
 
 log = logging.getLogger("olsf.service")
 
@@ -55,8 +60,15 @@ def build_service(
         chosen=(named_factory(settings), registrable(settings)),
     )
     if recover:
-        service.recover()
+        recover_warehouses(service)
     return service
+
+
+def recover_warehouses(service: DecisionService) -> int:
+    """Rebuild the stored warehouses this process is to serve: every one with an in-process
+    store; over Redis, those no other live process owns (service/ownership.py)."""
+    owners = service.store.owners
+    return service.recover() if owners is None else recover_unowned(service, owners)
 
 
 def check_policy(settings: Settings) -> None:
@@ -103,24 +115,32 @@ def bind_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
-#: how long a request forwarded to its warehouse's owner may take before it is served here instead
-#: (a decision may queue behind others for a decision slot: far more than one deadline)
-FORWARD_TIMEOUT_S = 60.0
-
-
-def owned_app(app: ASGIApp, service: DecisionService, settings: Settings) -> tuple[ASGIApp, socket.socket | None]:
-    """The REST app behind the owner proxy (service/ownership.py) and the loopback socket the
-    other processes forward to, its address advertised in this process's owner leases; the
-    app as it is and no socket where the store has no owners (in-process store)."""
+def owned_app(app: ASGIApp, service: DecisionService, settings: Settings) -> tuple[ASGIApp, LinkServer | None]:
+    """The REST app behind the owner proxy (service/ownership.py), and the link on a loopback
+    socket where the other processes forward to this one (service/forward_link.py), its
+    address advertised in this process's owner leases; the app as it is and no link where
+    the store has no owners (in-process store)."""
     from olsf.service.ownership import OwnerProxy
 
     owners = service.store.owners
     if owners is None:
         return app, None
-    internal = bind_socket("127.0.0.1", 0)
-    owners.address = f"http://127.0.0.1:{internal.getsockname()[1]}"
+    link = LinkServer(app, bind_socket("127.0.0.1", 0), max_body_bytes=settings.max_request_bytes)
+    owners.address = link.address
     proxy = OwnerProxy(app, owners, max_body_bytes=settings.max_request_bytes, timeout_s=FORWARD_TIMEOUT_S)
-    return proxy, internal
+    return proxy, link
+
+
+async def serve_rest(server: uvicorn.Server, sockets: list[socket.socket], link: LinkServer | None) -> None:
+    """Serve REST on ``sockets`` and forwarded requests on ``link`` until ``server`` stops;
+    the link stops after it, once the requests forwarded meanwhile are answered."""
+    if link is not None:
+        await link.start()
+    try:
+        await server.serve(sockets=sockets)
+    finally:
+        if link is not None:
+            await link.close()
 
 
 def _child_env(settings: Settings) -> dict[str, str]:
@@ -194,12 +214,24 @@ def supervise(settings: Settings) -> int:
                 log.error("a worker exited with %d: stopping the others", w.returncode)
                 code = 1
                 stop(None, None)
-            time.sleep(0.2)
+            _wait_for_an_exit(workers)
         return code
     finally:
         rest_socket.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _wait_for_an_exit(workers: list[subprocess.Popen]) -> None:
+    """Until a child exits, left for its ``Popen`` to reap (a signal's handler runs meanwhile):
+    the supervisor spends no CPU while its workers run, where polling them 5 times a second
+    cost half a millisecond of CPU a second."""
+    try:
+        exited = os.waitid(os.P_ALL, 0, os.WEXITED | os.WNOWAIT)
+    except ChildProcessError:  # none left
+        return
+    if exited is not None and exited.si_pid not in {w.pid for w in workers}:
+        os.waitpid(exited.si_pid, 0)  # not a worker: reaped here, or it would be found again at once
 
 
 def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None = None) -> None:
@@ -215,12 +247,10 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     service = build_service(settings, recover=False)
     service.store.ping()  # an unreachable store stops the start here (exit 1), not in the background
     check_durable(settings, service.store)
-    # recovery in the background: /healthz answers at once, /readyz once it is done, and a
-    # request for a warehouse not yet rebuilt rebuilds that one first
-    threading.Thread(target=service.recover, name="olsf-recovery", daemon=True).start()
-    # the owner proxy's socket first: a warehouse claimed from the first request on (gRPC
-    # included) is claimed with the address the other processes forward to
-    app, internal = owned_app(
+    # the owner proxy's socket and gRPC's loopback port first: a warehouse claimed from the
+    # first request on (recovery's included) is claimed with the addresses the other
+    # processes forward to
+    app, link = owned_app(
         create_app(service, api_key(settings), max_body_bytes=settings.max_request_bytes), service, settings
     )
     grpc_port = settings.grpc_port + worker if worker and settings.grpc_port else settings.grpc_port
@@ -232,12 +262,15 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
         workers=settings.grpc_workers,
         max_request_bytes=settings.max_request_bytes,
     )
+    # recovery in the background: /healthz answers at once, /readyz once it is done, and a
+    # request for a warehouse not yet rebuilt rebuilds that one first
+    threading.Thread(target=recover_warehouses, args=(service,), name="olsf-recovery", daemon=True).start()
     try:  # bound here, so that a taken port is an OSError (exit 1) and not uvicorn's own exit 3
         rest_socket = bind_socket(settings.host, settings.port) if rest_fd is None else socket.socket(fileno=rest_fd)
     except OSError as exc:
         grpc_server.stop(grace=0).wait()
-        if internal is not None:
-            internal.close()
+        if link is not None:
+            link.sock.close()
         raise OSError(f"cannot listen for REST on {settings.host}:{settings.port}: {exc.strerror or exc}") from None
     log.info(
         "gRPC on %s:%d, REST on %s:%d, policy %s",
@@ -258,7 +291,7 @@ def serve(settings: Settings, *, worker: int | None = None, rest_fd: int | None 
     # handler it found; make that one a no-op, so that gRPC is stopped too and the exit is clean.
     previous = {sig: signal.signal(sig, lambda signum, frame: None) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        asyncio.run(uvicorn.Server(config).serve(sockets=[rest_socket] + ([internal] if internal else [])))
+        asyncio.run(serve_rest(uvicorn.Server(config), [rest_socket], link))
     finally:
         grpc_server.stop(grace=2).wait()
         if service.store.owners is not None:  # drained: the other processes take its warehouses at once
