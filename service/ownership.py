@@ -305,7 +305,7 @@ def recover_unowned(service: DecisionService, owners: OwnerLeases) -> int:
         except NotFound:  # deleted meanwhile
             continue
         except Exception as exc:  # one bad log does not keep the others from being served
-            service.broken[wid] = f"{type(exc).__name__}: {exc}"
+            service.directory.broken[wid] = f"{type(exc).__name__}: {exc}"
             log.error("warehouse %s cannot be recovered, not served: %s", wid, exc)
     gc.freeze()  # the live state is long-lived (as DecisionService.recover does)
     service.ready = True

@@ -414,7 +414,7 @@ def test_grpc_calls_reaching_either_process_are_decided_by_the_owner(redis_url):
         remote = RemotePolicy(a.grpc_url, "g", api_key="k")  # registered through a: a owns it
         driven = Driven(remote, lambda n: remote.switch((a, b)[n % 2].grpc_url))
         summary = Simulation(instance, driven, observer=remote.observe).run()
-        assert driven.got == decisions and summary["z_final"] == z_final
+        assert driven.got == decisions and summary.z_final == z_final
         assert a.owners.owned() == ["g"] and b.owners.owned() == []
         assert a.calls.replayed == 0 and a.calls.decided >= len(decisions)
         assert b.calls == Calls()  # b never built the warehouse, so never decided nor replayed for it
