@@ -230,7 +230,7 @@ class DecisionService:
                 version = self.store.version(warehouse_id)
                 if version is None or version[0] != generation:  # registered again meanwhile: not this log
                     raise Conflict(f"warehouse {warehouse_id!r} was registered again; reload the view", "warehouse_id")
-                trace.extend(raw)
+                trace.extend(raw, between=self._deciding)  # a slice at a time, never beside a decision
             return live_view.page(warehouse_id, trace)
 
     # ------------------------------------------------------------ deciding

@@ -22,7 +22,10 @@ framing), ``nosniff``, and no caching or referrer (the URL may carry the API key
 
 from __future__ import annotations
 
+import contextlib
 import threading
+import time
+from contextlib import AbstractContextManager
 from typing import Any
 
 from olsf.service.warehouse_log import Entry
@@ -32,6 +35,7 @@ from olsf.simulator.domain import Instance
 from olsf.viewer.replay import PageData, page_with
 
 REFRESH_S = 5
+ENTRIES_A_SLICE = 16  # log entries turned between two chances for a decision to take the GIL
 
 
 class LiveTrace:
@@ -64,11 +68,18 @@ class LiveTrace:
             self._emit(trace.Travel(robot, t0, t, self._position[robot], to))
             self._position[robot] = to
 
-    def extend(self, raw_entries: list[dict[str, Any]]) -> None:
-        """Turn the next stored log entries (JSON) into trace events."""
-        for raw in raw_entries:
-            self._add(Entry.from_json(raw))
-            self.length += 1
+    def extend(self, raw_entries: list[dict[str, Any]], between: AbstractContextManager | None = None) -> None:
+        """Turn the next stored log entries (JSON) into trace events, a slice of a few at a
+        time, each slice inside ``between`` (the service's decision slot): a view that has much
+        to catch up never runs beside a decision, where every onnxruntime call the decision
+        makes would hand the GIL to the view for the interpreter's 5 ms; a decision waits
+        for one slice at most (about a millisecond)."""
+        for start in range(0, len(raw_entries), ENTRIES_A_SLICE):
+            with between if between is not None else contextlib.nullcontext():
+                for raw in raw_entries[start : start + ENTRIES_A_SLICE]:
+                    self._add(Entry.from_json(raw))
+                    self.length += 1
+            time.sleep(0)  # the slot is free: a decision waiting for it goes first
 
     def _add(self, entry: Entry) -> None:
         emit, home, remaining, arrive = self._emit, self._home, self._remaining, self._arrive

@@ -70,6 +70,14 @@ def _dump(value: Any) -> str:
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
+def _numbers(item: float | list[float]) -> str:
+    """``json.dumps(item, separators=(",", ":"))`` of a number or a list of them (the arrays'
+    items, numbers only: nothing to escape), five times faster: a finite float's or an int's
+    JSON is its ``repr``, and every time and place in a trace is finite (``trace.py`` reads
+    none that is not)."""
+    return "[" + ",".join(map(repr, item)) + "]" if isinstance(item, list) else repr(item)
+
+
 class PageData:
     """What the page draws for one trace, built an event at a time: the static part (the
     layout, stations, robots) dumped once, and each array item dumped as its event comes and
@@ -109,7 +117,7 @@ class PageData:
         keys = self._keys[name]
         i = len(keys) if not keys or keys[-1] <= key else bisect.bisect(keys, key)  # most come last
         keys.insert(i, key)
-        self._texts[name].insert(i, json.dumps(item, separators=(",", ":")))  # numbers only: nothing to escape
+        self._texts[name].insert(i, _numbers(item))
 
     def add(self, e: fmt.TraceEvent) -> None:
         order = (e.start, self._added)
