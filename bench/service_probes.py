@@ -16,6 +16,8 @@ Each probe runs a service of its own on loopback and prints one line of figures:
 - ``view``: an L-15 shift with ``--policy`` decided in-process, with and without a thread
   that asks for the warehouse's live view every 0.5 s: max and p99 of the decisions' server
   time, and how long a view took.
+- ``view-cost``: the same shift played first, then two views of its whole log: the first
+  turns every entry, the second only draws what is kept.
 
     python bench/service_probes.py freeze registration grpc-unauth queue view
 """
@@ -259,7 +261,36 @@ def queue(args) -> None:
         )
 
 
-PROBES = {"freeze": freeze, "queue": queue, "registration": registration, "grpc-unauth": grpc_unauth, "view": view}
+def view_cost(args) -> None:
+    sys.path.insert(0, str(ROOT / "bench"))
+    from deadline_inprocess import InProcess
+
+    from olsf.service.server import build_service
+    from olsf.service.state_store import MemoryStore
+    from olsf.simulator.simulation import Simulation
+
+    service = build_service(Settings(policy=args.policy), store=MemoryStore())
+    wms = InProcess(service)
+    Simulation(generate("L-15", "hai", 0), wms, observer=wms.observe).run()
+    times = []
+    for _ in range(2):
+        t = time.perf_counter()
+        page = service.view("w")
+        times.append((time.perf_counter() - t) * 1000)
+    print(
+        f"view-cost: {len(wms.responses)} assigns logged; first view {times[0]:.0f} ms, the next {times[1]:.1f} ms; "
+        f"page {len(page) / 1e6:.2f} MB"
+    )
+
+
+PROBES = {
+    "freeze": freeze,
+    "queue": queue,
+    "registration": registration,
+    "grpc-unauth": grpc_unauth,
+    "view": view,
+    "view-cost": view_cost,
+}
 
 
 def main() -> None:
