@@ -14,36 +14,12 @@ from __future__ import annotations
 import argparse
 import collections
 
-from olsf.service import codec, schemas
-from olsf.service.remote import WmsOutbox
+from olsf.service.remote import InProcessPolicy
 from olsf.service.server import build_service
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
-
-
-class InProcess:
-    """A simulator policy that asks the service object for every decision."""
-
-    name = "in-process"
-
-    def __init__(self, service):
-        self.service, self.responses = service, []
-
-    def reset(self, instance, seed):
-        self.outbox, self.calls = WmsOutbox(instance), 0
-        self.service.register("w", schemas.RegisterRequest.model_validate(self.outbox.registration("reg")))
-
-    def observe(self, event):
-        self.outbox.observe(event)
-
-    def decide(self, state, deadline=None):
-        self.calls += 1
-        body = {"request_id": f"a{self.calls}", "events": self.outbox.take(), "now_s": state.now}
-        response = self.service.assign("w", schemas.AssignRequest.model_validate(body))
-        self.responses.append(response)
-        return codec.decision_from_json(response.decision.model_dump(mode="json"))
 
 
 def main() -> None:
@@ -62,7 +38,7 @@ def main() -> None:
     slow = []
     for run in range(args.runs):
         settings = Settings(policy=args.policy, deadline_ms=args.deadline_ms, snapshot_every=args.snapshot_every)
-        wms = InProcess(build_service(settings, store=MemoryStore()))
+        wms = InProcessPolicy(build_service(settings, store=MemoryStore()))
         summary = Simulation(generate(args.instance, args.system, args.seed), wms, observer=wms.observe).run()
         total = sorted(r.timing_ms["total"] for r in wms.responses)
         reasons = collections.Counter(r.fallback_reason for r in wms.responses if r.fallback_reason)

@@ -194,16 +194,14 @@ def grpc_unauth(args) -> None:
 
 
 def view(args) -> None:
-    sys.path.insert(0, str(ROOT / "bench"))
-    from deadline_inprocess import InProcess
-
+    from olsf.service.remote import InProcessPolicy
     from olsf.service.server import build_service
     from olsf.service.state_store import MemoryStore
     from olsf.simulator.simulation import Simulation
 
     for with_view in (False, True):
         service = build_service(Settings(policy=args.policy), store=MemoryStore())
-        wms = InProcess(service)
+        wms = InProcessPolicy(service)
         stop, views = threading.Event(), []
 
         def watch(stop=stop, service=service, views=views):
@@ -262,15 +260,13 @@ def queue(args) -> None:
 
 
 def view_cost(args) -> None:
-    sys.path.insert(0, str(ROOT / "bench"))
-    from deadline_inprocess import InProcess
-
+    from olsf.service.remote import InProcessPolicy
     from olsf.service.server import build_service
     from olsf.service.state_store import MemoryStore
     from olsf.simulator.simulation import Simulation
 
     service = build_service(Settings(policy=args.policy), store=MemoryStore())
-    wms = InProcess(service)
+    wms = InProcessPolicy(service)
     Simulation(generate("L-15", "hai", 0), wms, observer=wms.observe).run()
     times = []
     for _ in range(2):

@@ -19,10 +19,9 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from deadline_inprocess import InProcess
-
 from olsf.policies.registry import make_policy
 from olsf.service import snapshot
+from olsf.service.remote import InProcessPolicy
 from olsf.service.server import build_service
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore
@@ -63,7 +62,7 @@ def main() -> None:
     store = MemoryStore()
     settings = Settings(policy=args.policy, deadline_ms=60_000, snapshot_every=500)
     service = build_service(settings, store=store)
-    wms = InProcess(service)
+    wms = InProcessPolicy(service)
     Simulation(generate(args.instance, args.system, 0), wms, observer=wms.observe).run()
     service.wait_for_snapshots()
     warehouse = service.warehouses["w"]

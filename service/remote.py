@@ -20,10 +20,10 @@ import re
 import time
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import urlparse
 
-from olsf.service import codec
+from olsf.service import codec, schemas
 from olsf.service.fallback import FALLBACK
 from olsf.simulator import events as ev
 from olsf.simulator import instance_io
@@ -32,6 +32,9 @@ from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import WarehouseState
 from olsf.simulator.summary import Summary
+
+if TYPE_CHECKING:
+    from olsf.service.decision_service import DecisionService
 
 RETRIES = 3
 
@@ -221,6 +224,41 @@ class RemotePolicy:
 
     def close(self) -> None:
         self._client.close()
+
+
+class InProcessPolicy:
+    """The simulator as the WMS of a decision service in this process: the calls REST and
+    gRPC make, without a transport (the decision function's own figures, in benchmarks and
+    tests). ``responses``: every assign's response."""
+
+    name = "in-process"
+
+    def __init__(self, service: DecisionService, warehouse_id: str = "w"):
+        self.service, self.warehouse_id = service, warehouse_id
+        self.responses: list[schemas.AssignResponse] = []
+        self._outbox: WmsOutbox | None = None
+        self._calls = 0
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        self._outbox, self._calls = WmsOutbox(instance), 0
+        registration = schemas.RegisterRequest.model_validate(self._outbox.registration("reg"))
+        self.service.register(self.warehouse_id, registration)
+
+    @property
+    def outbox(self) -> WmsOutbox:
+        if self._outbox is None:
+            raise RuntimeError("the in-process policy registers its warehouse at reset(), before any event")
+        return self._outbox
+
+    def observe(self, event: ev.WmsEvent) -> None:
+        self.outbox.observe(event)
+
+    def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
+        self._calls += 1
+        body = {"request_id": f"a{self._calls}", "events": self.outbox.take(), "now_s": state.now}
+        response = self.service.assign(self.warehouse_id, schemas.AssignRequest.model_validate(body))
+        self.responses.append(response)
+        return codec.decision_from_json(response.decision.model_dump(mode="json"))
 
 
 @dataclasses.dataclass(frozen=True, slots=True)

@@ -9,9 +9,9 @@ from collections import Counter
 
 import pytest
 
-from olsf.service import codec, schemas
+from olsf.service import schemas
 from olsf.service.live_view import LiveTrace
-from olsf.service.remote import WmsOutbox
+from olsf.service.remote import InProcessPolicy
 from olsf.service.server import build_service
 from olsf.service.settings import Settings
 from olsf.simulator import trace
@@ -21,33 +21,11 @@ from olsf.simulator.simulation import Simulation
 KINDS = (trace.OrderOpen, trace.Travel, trace.Handle, trace.Pick, trace.OrderDone)
 
 
-class InProcessService:
-    """The simulator as the WMS of an in-process decision service (the calls REST and gRPC make)."""
-
-    name = "service"
-
-    def __init__(self, service):
-        self.service, self.calls = service, 0
-
-    def reset(self, instance, seed):
-        self.outbox = WmsOutbox(instance)
-        self.service.register("w", schemas.RegisterRequest.model_validate(self.outbox.registration("reg")))
-
-    def observe(self, event):
-        self.outbox.observe(event)
-
-    def decide(self, state, deadline=None):
-        self.calls += 1
-        body = {"request_id": f"a{self.calls}", "events": self.outbox.take(), "now_s": state.now}
-        response = self.service.assign("w", schemas.AssignRequest.model_validate(body))
-        return codec.decision_from_json(response.decision.model_dump(mode="json"))
-
-
 @pytest.fixture(scope="module")
 def both(tmp_path_factory):
     """The simulator's trace file (its events as JSON) and the live view's trace, of one shift."""
     service = build_service(Settings(policy="csgh", deadline_ms=30_000))
-    policy = InProcessService(service)
+    policy = InProcessPolicy(service)
     sim = Simulation(generate("S-1", "hai", 0), policy, trace=True, observer=policy.observe)
     summary = sim.run()
     last = {"request_id": "last", "events": policy.outbox.take()}  # what happened after the last decision
