@@ -35,7 +35,7 @@ from olsf.simulator.domain import Instance
 from olsf.viewer.replay import PageData, page_with
 
 REFRESH_S = 5
-ENTRIES_A_SLICE = 16  # log entries turned between two chances for a decision to take the GIL
+ENTRIES_A_SLICE = 4  # log entries turned between two chances for a decision to take the GIL
 
 
 class LiveTrace:
