@@ -32,10 +32,10 @@ class TraceError(ValueError):
 
 
 @dataclass(slots=True)
-class OrderOpen:
-    """An order opened at a station (a decision's)."""
+class _OrderAtStation:
+    """What happened to an order at a station at one time: the two order events' fields."""
 
-    type: ClassVar[str] = "order_open"
+    type: ClassVar[str]
     t: float
     order: str
     station: str
@@ -46,6 +46,13 @@ class OrderOpen:
 
     def to_json(self) -> dict[str, Any]:
         return {"type": self.type, "t": self.t, "order": self.order, "station": self.station}
+
+
+@dataclass(slots=True)
+class OrderOpen(_OrderAtStation):
+    """An order opened at a station (a decision's)."""
+
+    type: ClassVar[str] = "order_open"
 
 
 @dataclass(slots=True)
@@ -137,20 +144,10 @@ class Pick:
 
 
 @dataclass(slots=True)
-class OrderDone:
+class OrderDone(_OrderAtStation):
     """An order's last unit picked."""
 
     type: ClassVar[str] = "order_done"
-    t: float
-    order: str
-    station: str
-
-    @property
-    def start(self) -> float:
-        return self.t
-
-    def to_json(self) -> dict[str, Any]:
-        return {"type": self.type, "t": self.t, "order": self.order, "station": self.station}
 
 
 TraceEvent = OrderOpen | Travel | Handle | Pick | OrderDone
