@@ -111,9 +111,14 @@ class DecisionService:
         """Until the snapshots due have been taken (tests, shutdown)."""
         self.snapshots.wait()
 
-    def answered_by(self, response: schemas.AssignResponse) -> str:
-        """The policy that answered an assign, as the metrics label it: the configured one, or the fallback."""
-        return FALLBACK if response.fallback_reason is not None else self.policy_name
+    def answered_by(self, warehouse_id: str, response: schemas.AssignResponse) -> str:
+        """The policy that answered an assign, as the metrics label it: the warehouse's (the
+        service's, or the one its registration chose: names the service offers, so the
+        labels stay few), or the fallback."""
+        if response.fallback_reason is not None:
+            return FALLBACK
+        warehouse = self.warehouses.get(warehouse_id)
+        return warehouse.policies.primary_name if warehouse is not None else self.policy_name
 
     # ------------------------------------------------------------ operations
 

@@ -113,7 +113,7 @@ class DecisionServicer(pb_grpc.DecisionServiceServicer):
             body = schemas.AssignRequest.model_validate(protos.events_request(request))
             response = self.service.assign(wid, body)
             out = protos.assign_response(response.model_dump(mode="json"))
-            self.metrics.assign_duration.labels(TRANSPORT, self.service.answered_by(response)).observe(
+            self.metrics.assign_duration.labels(TRANSPORT, self.service.answered_by(wid, response)).observe(
                 time.perf_counter() - t0
             )
             return out

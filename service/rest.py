@@ -252,7 +252,7 @@ def warehouses_router(api_key: str | None) -> APIRouter:
         t0 = time.perf_counter()  # the histogram: from the request parsed to the response serialised
         response = await to_thread.run_sync(service.assign, warehouse_id, body)
         out = _json(response)
-        service.metrics.assign_duration.labels(TRANSPORT, service.answered_by(response)).observe(
+        service.metrics.assign_duration.labels(TRANSPORT, service.answered_by(warehouse_id, response)).observe(
             time.perf_counter() - t0
         )
         return out

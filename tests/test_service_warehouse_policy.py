@@ -39,6 +39,9 @@ def test_a_registration_chooses_its_warehouse_policy():
     assert _register(g3_service, "w").status_code == 200
     assert mine["decision"] == g3_service.post("/v1/warehouses/w:assign", json={"request_id": "a1"}).json()["decision"]
     assert mine["decision"] != theirs["decision"]
+    metrics = c.get("/metrics").text  # each assign counted under its warehouse's policy
+    assert 'olsf_assign_duration_seconds_count{policy="g3",transport="rest"} 1.0' in metrics
+    assert 'olsf_assign_duration_seconds_count{policy="csgh",transport="rest"} 1.0' in metrics
 
 
 @pytest.mark.parametrize(
