@@ -12,7 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from olsf.cli import bench, expert, instance, serve, simulate, solve, train, view
+from olsf.cli import bench, expert, instance, models, serve, simulate, solve, train, view
 from olsf.cli.common import BAD_INPUT, RUN_FAILED
 from olsf.cli.options import UsageError
 from olsf.policies.learned.model_store import ModelStoreError
@@ -22,7 +22,7 @@ from olsf.simulator.feasibility import InfeasibleDecision
 from olsf.simulator.simulation import Stall
 
 #: the commands, in the order ``olsf --help`` lists them
-COMMANDS = (instance, simulate, serve, view, solve, expert, train, bench)
+COMMANDS = (instance, simulate, serve, view, solve, expert, train, bench, models)
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:

@@ -70,6 +70,24 @@ def current_version(store: str | Path, system: str, stage: str, channel: str = "
     return pointer.read_text().strip()
 
 
+def channels(store: str | Path, system: str, stage: str) -> list[str]:
+    """The channels of one stage: its pointer files (the version folders beside them are not)."""
+    folder = stage_dir(store, system, stage)
+    if not folder.is_dir():
+        return []
+    return sorted(p.name for p in folder.iterdir() if p.is_file() and CHANNEL_NAME.fullmatch(p.name))
+
+
+def manifest_of(store: str | Path, system: str, stage: str, channel: str = "current") -> dict:
+    """The manifest of the version ``channel`` names (the model itself not read)."""
+    version = current_version(store, system, stage, channel)
+    path = stage_dir(store, system, stage) / version / "manifest.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ModelStoreError(f"{path}: {exc}") from None
+
+
 def channel_stages(store: str | Path, system: str, channel: str) -> tuple[str, ...]:
     """The stages whose ``channel`` pointer exists (a coordination run may train a subset)."""
     check_channel(channel)
