@@ -17,7 +17,7 @@ from typing import cast
 
 from olsf.policies.compose import csgh
 from olsf.policies.pipeline import EpochPipeline
-from olsf.policies.registry import PolicyOptions, check_name, make_policy, split_name
+from olsf.policies.registry import PolicyOptions, UnknownPolicy, check_name, make_policy, split_name
 from olsf.service.settings import Settings
 from olsf.simulator.budget import Deadline
 from olsf.simulator.domain import Decision, Instance
@@ -115,8 +115,15 @@ def named_factory(settings: Settings) -> Callable[[str], PolicyFactory]:
 
 
 def registrable(settings: Settings) -> frozenset[str]:
-    """The policies a registration may choose for its warehouse (``OLSF_WAREHOUSE_POLICIES``)."""
-    return frozenset(p.strip() for p in settings.warehouse_policies.split(",") if p.strip())
+    """The policies a registration may choose for its warehouse (``OLSF_WAREHOUSE_POLICIES``):
+    registry names without a channel (any channel of theirs is then offered); a name the
+    registry does not know fails here, when the service starts, not at a registration."""
+    names = frozenset(p.strip() for p in settings.warehouse_policies.split(",") if p.strip())
+    for name in sorted(names):
+        if "@" in name:
+            raise UnknownPolicy(f"OLSF_WAREHOUSE_POLICIES: {name!r}: name the policy alone, its channels come with it")
+        check_name(name, where="policy of OLSF_WAREHOUSE_POLICIES")
+    return names
 
 
 def check_registrable(name: str, allowed: frozenset[str]) -> None:

@@ -10,6 +10,7 @@ import grpc
 import pytest
 from service_helpers import client, instance_json, live_service
 
+from olsf.policies.registry import UnknownPolicy
 from olsf.service.protos import instance_message
 from olsf.service.server import build_service
 from olsf.service.settings import Settings
@@ -70,6 +71,12 @@ def test_a_service_that_offers_none_refuses_every_choice():
     c = client(Settings(policy="csgh", deadline_ms=30_000, warehouse_policies=""))
     r = _register(c, "w", "csgh")
     assert r.status_code == 422 and "none (OLSF_WAREHOUSE_POLICIES is empty)" in r.json()["error"]["message"]
+
+
+@pytest.mark.parametrize("offered,says", [("bq-order,bq-ordr", "bq-ordr"), ("bq-order@site", "name the policy alone")])
+def test_a_service_offering_an_unknown_policy_does_not_start(offered, says):
+    with pytest.raises(UnknownPolicy, match=says):
+        build_service(Settings(policy="csgh", warehouse_policies=offered))
 
 
 def test_recovery_builds_the_policy_the_registration_chose():
