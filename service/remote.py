@@ -179,7 +179,23 @@ class WmsOutbox:
         return events
 
 
-class RemotePolicy:
+class _WmsSide:
+    """What both service-driving policies keep: the outbox of WMS events, made at ``reset``
+    (where the warehouse is registered) and fed by the simulator's observer."""
+
+    _outbox: WmsOutbox | None = None
+
+    @property
+    def outbox(self) -> WmsOutbox:
+        if self._outbox is None:
+            raise RuntimeError(f"the {type(self).__name__} registers its warehouse at reset(), before any event")
+        return self._outbox
+
+    def observe(self, event: ev.WmsEvent) -> None:
+        self.outbox.observe(event)
+
+
+class RemotePolicy(_WmsSide):
     name = "remote"
 
     def __init__(self, url: str, warehouse_id: str, *, api_key: str | None = None):
@@ -188,7 +204,6 @@ class RemotePolicy:
         self.warehouse_id = warehouse_id
         self._run = uuid.uuid4().hex[:12]
         self._calls = 0
-        self._outbox: WmsOutbox | None = None
         self.responses: list[dict[str, Any]] = []  # every assign response, for figures (fallbacks, timing)
         self.deciding = ""  # the policy the service decides with for the warehouse (from its registration)
 
@@ -199,15 +214,6 @@ class RemotePolicy:
     def reset(self, instance: Instance, seed: int) -> None:
         self._outbox = WmsOutbox(instance)
         self.deciding = self._client.register(self.warehouse_id, self._outbox.registration(self._request_id()))
-
-    @property
-    def outbox(self) -> WmsOutbox:
-        if self._outbox is None:
-            raise RuntimeError("the remote policy registers its warehouse at reset(), before any event or decision")
-        return self._outbox
-
-    def observe(self, event: ev.WmsEvent) -> None:
-        self.outbox.observe(event)
 
     def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         events = self.outbox.events  # taken only once the service has them
@@ -226,7 +232,7 @@ class RemotePolicy:
         self._client.close()
 
 
-class InProcessPolicy:
+class InProcessPolicy(_WmsSide):
     """The simulator as the WMS of a decision service in this process: the calls REST and
     gRPC make, without a transport (the decision function's own figures, in benchmarks and
     tests). ``responses``: every assign's response."""
@@ -236,22 +242,12 @@ class InProcessPolicy:
     def __init__(self, service: DecisionService, warehouse_id: str = "w"):
         self.service, self.warehouse_id = service, warehouse_id
         self.responses: list[schemas.AssignResponse] = []
-        self._outbox: WmsOutbox | None = None
         self._calls = 0
 
     def reset(self, instance: Instance, seed: int) -> None:
         self._outbox, self._calls = WmsOutbox(instance), 0
         registration = schemas.RegisterRequest.model_validate(self._outbox.registration("reg"))
         self.service.register(self.warehouse_id, registration)
-
-    @property
-    def outbox(self) -> WmsOutbox:
-        if self._outbox is None:
-            raise RuntimeError("the in-process policy registers its warehouse at reset(), before any event")
-        return self._outbox
-
-    def observe(self, event: ev.WmsEvent) -> None:
-        self.outbox.observe(event)
 
     def decide(self, state: WarehouseState, deadline: Deadline | None = None) -> Decision:
         self._calls += 1
