@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import bisect
 import json
+import math
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, fields
 from typing import Any, ClassVar, Literal
@@ -189,6 +190,12 @@ def lines(head: dict[str, Any], events: Iterable[TraceEvent], summary: Mapping[s
 
 _KINDS: dict[str, Any] = {"order_open": OrderOpen, "travel": Travel, "pick": Pick, "order_done": OrderDone}
 _NUMBERS = frozenset({"t", "t_start", "t_end"})
+_IDS = frozenset({"robot", "tote", "order", "station", "sku"})
+
+
+def _finite(value: Any) -> bool:
+    """A JSON number the page can draw (no bool, NaN or infinity: they are no JSON numbers)."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def event_from_json(record: Any, where: str) -> TraceEvent:
@@ -215,8 +222,8 @@ def event_from_json(record: Any, where: str) -> TraceEvent:
     if cls is Travel:
         for key in ("from", "to"):
             point = values[key]
-            if not (isinstance(point, list) and len(point) == 2):
-                raise TraceError(f"{where}: {key} must be [x_m, y_m]")
+            if not (isinstance(point, list) and len(point) == 2 and all(_finite(v) for v in point)):
+                raise TraceError(f"{where}: {key} must be [x_m, y_m], two finite numbers")
             values[key] = (point[0], point[1])
     return cls(*(values[k] for k in keys))
 
@@ -227,7 +234,9 @@ def _values(record: dict[str, Any], keys: Iterable[str], where: str) -> dict[str
         if key not in record:
             raise TraceError(f"{where}: a {record['type']} event needs {key}")
         value = record[key]
-        if key in _NUMBERS and (isinstance(value, bool) or not isinstance(value, int | float)):
-            raise TraceError(f"{where}: {key} must be a number")
+        if key in _NUMBERS and not _finite(value):
+            raise TraceError(f"{where}: {key} must be a finite number")
+        if key in _IDS and not isinstance(value, str):
+            raise TraceError(f"{where}: {key} must be a string (an id)")
         out[key] = value
     return out

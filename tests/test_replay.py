@@ -72,6 +72,30 @@ def test_view_writes_one_self_contained_page(traces, tmp_path, capsys):
     assert "olsf-trace/1" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    "edit,says",
+    [
+        (lambda e: e.update({"from": ["</script><script>alert(1)</script>", 0]}), "two finite numbers"),
+        (lambda e: e.update(t_end=float("nan")), "t_end must be a finite number"),
+        (lambda e: e.update(robot="R-nobody"), "robot 'R-nobody', which is not in the trace's instance"),
+        (lambda e: e.update(robot=["R0"]), "robot must be a string"),
+    ],
+    ids=("markup-in-a-point", "nan-time", "unknown-robot", "id-not-a-string"),
+)
+def test_a_hostile_or_broken_trace_file_is_exit_2_and_writes_no_page(traces, tmp_path, capsys, edit, says):
+    """A point, a time or an id the page would draw is checked where the file is read: the
+    page holds numbers as their repr and ids as indexes, so nothing else may reach it."""
+    lines = (traces / "csgh.jsonl").read_text().splitlines()
+    k = next(i for i, line in enumerate(lines) if '"type":"travel"' in line.replace(" ", ""))
+    event = json.loads(lines[k])
+    edit(event)
+    lines[k] = json.dumps(event)
+    bad, out = tmp_path / "bad.jsonl", tmp_path / "page.html"
+    bad.write_text("\n".join(lines) + "\n")
+    assert main(["view", str(bad), "--out", str(out)]) == 2
+    assert says in capsys.readouterr().err and not out.exists()
+
+
 def _browser(page: Path, *flags: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", *flags, page.as_uri()],

@@ -119,17 +119,26 @@ class PageData:
         keys.insert(i, key)
         self._texts[name].insert(i, _numbers(item))
 
+    def _of(self, known: dict[str, int], name: str) -> int:
+        """The index of a robot or a station; an id the instance lacks is a TraceError (a
+        hand-made or hostile trace file), not a KeyError."""
+        try:
+            return known[name]
+        except KeyError:
+            kind = "robot" if known is self._robot else "station"
+            raise TraceError(f"an event names {kind} {name!r}, which is not in the trace's instance") from None
+
     def add(self, e: fmt.TraceEvent) -> None:
         order = (e.start, self._added)
         self._added += 1
         match e:
             case fmt.Travel():
-                r = self._robot[e.robot]
+                r = self._of(self._robot, e.robot)
                 self._put("segments", order, [r, e.t_start, e.t_end, *e.origin, *e.to])
                 self._put("busy", order, [r, e.t_start, e.t_end, 0])
                 self.end = max(self.end, float(e.t_end))
             case fmt.Handle():
-                r, load = self._robot[e.robot], e.type == "load"
+                r, load = self._of(self._robot, e.robot), e.type == "load"
                 handed = (e.t_end, *order)
                 self._put("busy", order, [r, e.t_start, e.t_end, 1 if load else 2])
                 self._put("carried", handed, [r, e.t_end, 1 if load else -1])
@@ -137,13 +146,13 @@ class PageData:
                     self._put("moves", handed, e.t_end)
                     self.moves += 1
                 if e.station is not None:
-                    self._put("atStation", handed, [self._station[e.station], e.t_end, -1 if load else 1])
+                    self._put("atStation", handed, [self._of(self._station, e.station), e.t_end, -1 if load else 1])
                 self.end = max(self.end, float(e.t_end))
             case fmt.OrderOpen():
-                s = self._station[e.station]
+                s = self._of(self._station, e.station)
                 self._put("opened", (e.t, s, *order), [e.t, s])
             case fmt.OrderDone():
-                s = self._station[e.station]
+                s = self._of(self._station, e.station)
                 self._put("done", (e.t, s, *order), [e.t, s])
                 self.end = max(self.end, float(e.t))
 
