@@ -235,7 +235,7 @@ def _values(record: dict[str, Any], keys: Iterable[str], where: str) -> dict[str
             raise TraceError(f"{where}: a {record['type']} event needs {key}")
         value = record[key]
         if key in _NUMBERS and not _finite(value):
-            raise TraceError(f"{where}: {key} must be a finite number")
+            raise TraceError(f"{where}: {key} must be a number, a finite one")
         if key in _IDS and not isinstance(value, str):
             raise TraceError(f"{where}: {key} must be a string (an id)")
         out[key] = value

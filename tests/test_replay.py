@@ -76,7 +76,7 @@ def test_view_writes_one_self_contained_page(traces, tmp_path, capsys):
     "edit,says",
     [
         (lambda e: e.update({"from": ["</script><script>alert(1)</script>", 0]}), "two finite numbers"),
-        (lambda e: e.update(t_end=float("nan")), "t_end must be a finite number"),
+        (lambda e: e.update(t_end=float("nan")), "t_end must be a number, a finite one"),
         (lambda e: e.update(robot="R-nobody"), "robot 'R-nobody', which is not in the trace's instance"),
         (lambda e: e.update(robot=["R0"]), "robot must be a string"),
     ],
