@@ -130,6 +130,11 @@ class DecisionService:
             )
             if prior is not None:
                 return schemas.RegisterResponse.model_validate(prior)
+            if request.policy is not None:  # before the instance, which may be megabytes
+                try:
+                    check_registrable(request.policy, self._registrable)
+                except ValueError as exc:
+                    raise Invalid(str(exc), "policy") from None
             try:
                 instance = instance_io.from_json(request.instance, format_optional=True)
             except instance_io.InstanceError as exc:
@@ -140,10 +145,6 @@ class DecisionService:
                 "generation": new_generation(),  # scopes the request_ids of this registration's calls
             }
             if request.policy is not None:
-                try:
-                    check_registrable(request.policy, self._registrable)
-                except ValueError as exc:
-                    raise Invalid(str(exc), "policy") from None
                 registration["policy"] = request.policy  # recovery builds the same
             warehouse = self.directory.build(warehouse_id, instance, registration)
             if request.policy is not None and warehouse.policies.primary is None:  # asked for, not there

@@ -1,6 +1,8 @@
 """``olsf models``: every shipped head with the teacher its manifest records (issue 27: say
 which teacher each shipped head had)."""
 
+import shutil
+
 import pytest
 
 from olsf.cli.main import main
@@ -50,3 +52,12 @@ def manifest_version(system: str, stage: str) -> str:
 def test_an_unknown_channel_or_store_is_exit_2_naming_it(capsys, argv, says):
     assert main(["models", *argv]) == 2
     assert says in capsys.readouterr().err
+
+
+def test_a_manifest_that_is_not_one_is_exit_2_naming_it(tmp_path, capsys):
+    store = tmp_path / "store"
+    shutil.copytree(model_store.DEFAULT_STORE / "hai" / "robot", store / "hai" / "robot")
+    version = model_store.current_version(store, "hai", "robot")
+    (store / "hai" / "robot" / version / "manifest.json").write_text("[1, 2]")
+    assert main(["models", "--store", str(store), "--system", "hai"]) == 2
+    assert "not the manifest of hai/robot" in capsys.readouterr().err

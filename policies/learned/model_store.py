@@ -83,9 +83,12 @@ def manifest_of(store: str | Path, system: str, stage: str, channel: str = "curr
     version = current_version(store, system, stage, channel)
     path = stage_dir(store, system, stage) / version / "manifest.json"
     try:
-        return json.loads(path.read_text())
+        manifest = json.loads(path.read_text())
     except (OSError, json.JSONDecodeError) as exc:
         raise ModelStoreError(f"{path}: {exc}") from None
+    if not isinstance(manifest, dict) or manifest.get("version") != version or "stage" not in manifest:
+        raise ModelStoreError(f"{path}: not the manifest of {system}/{stage} version {version!r}")
+    return manifest
 
 
 def channel_stages(store: str | Path, system: str, channel: str) -> tuple[str, ...]:

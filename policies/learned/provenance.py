@@ -22,9 +22,10 @@ def teacher(manifest: dict[str, Any]) -> str:
     """One line: what the head was trained to imitate or to improve."""
     trainer = manifest.get("trainer")
     if trainer is not None:
+        warm = _ratio(manifest.get("val_ratio_to_csgh_warm_start"))
         return (
             f"{trainer} on tote moves, {manifest.get('iterations')} iterations from version "
-            f"{manifest.get('warm_start')} (which made {manifest['val_ratio_to_csgh_warm_start']:.4f} of C-SGH's moves)"
+            f"{manifest.get('warm_start')} (which made {warm} of C-SGH's moves)"
         )
     data = manifest.get("training_data") or {}
     config = manifest.get("config") or {}
@@ -34,7 +35,7 @@ def teacher(manifest: dict[str, Any]) -> str:
     if site is not None:
         expert = site.get("expert", {})
         return (
-            f"exact {manifest['stage']}-stage solves of site {site['name']!r} "
+            f"exact {manifest['stage']}-stage solves of site {site.get('name')!r} "
             f"({expert.get('records', {}).get('train', '?')} instances, {expert.get('time_limit_s', '?')} s each"
             f"{', proven optima only' if config.get('proven_only') else ''}), from channel {config.get('init_channel')}"
         )
@@ -50,9 +51,13 @@ def teacher(manifest: dict[str, Any]) -> str:
 def validation(manifest: dict[str, Any]) -> str:
     """The head's own validation figure: accuracy on held-out expert steps, or its ratio to C-SGH."""
     if "val_ratio_to_csgh" in manifest:
-        return f"{manifest['val_ratio_to_csgh']:.4f} of C-SGH's moves"
+        return f"{_ratio(manifest['val_ratio_to_csgh'])} of C-SGH's moves"
     accuracy = (manifest.get("metrics") or {}).get("val", {}).get("accuracy")
-    return "-" if accuracy is None else f"accuracy {accuracy:.3f}"
+    return f"accuracy {accuracy:.3f}" if isinstance(accuracy, int | float) else "-"
+
+
+def _ratio(value: Any) -> str:
+    return f"{value:.4f}" if isinstance(value, int | float) else "?"
 
 
 def _proven(data: dict[str, Any], stage: str) -> tuple[int, int]:
