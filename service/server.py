@@ -201,7 +201,7 @@ def supervise(settings: Settings) -> int:
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         code = 0
-        while any(w.poll() is None for w in workers):
+        while _running(workers):
             for i, w in enumerate(workers):
                 if stopping.is_set() or w.poll() in (None, 0):
                     continue
@@ -220,6 +220,13 @@ def supervise(settings: Settings) -> int:
         rest_socket.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+
+
+def _running(workers: list[subprocess.Popen]) -> bool:
+    """Whether a worker still runs, every one polled (so reaped once it exited): with one
+    left unreaped, ``_wait_for_an_exit`` would find its exit again at once, and spin."""
+    codes = [w.poll() for w in workers]
+    return None in codes
 
 
 def _wait_for_an_exit(workers: list[subprocess.Popen]) -> None:

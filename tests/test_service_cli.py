@@ -255,3 +255,21 @@ def test_production_refuses_a_redis_without_persistence(redis_url, tmp_path):  #
         raise AssertionError("olsf serve started in production on a Redis without persistence") from None
     assert r.returncode == 1, r.stderr
     assert "OLSF_ENV=production" in r.stderr and "appendonly" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_supervisor_polls_every_worker_each_pass():
+    """An exited worker left unpolled stays unreaped, and the supervisor's wait for an exit
+    would return at once for it, again and again (a spin through the whole drain)."""
+    from olsf.service.server import _running
+
+    class Worker:
+        def __init__(self, code):
+            self.code, self.polled = code, 0
+
+        def poll(self):
+            self.polled += 1
+            return self.code
+
+    workers = [Worker(None), Worker(0), Worker(-9)]
+    assert _running(workers) and [w.polled for w in workers] == [1, 1, 1]
+    assert not _running(workers[1:])
