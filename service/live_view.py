@@ -54,7 +54,6 @@ class LiveTrace:
         self._loading: dict[str, float] = {}
         self._at_station: dict[str, str] = {}  # a tote unloaded at a station, where it is loaded again
         self._events = trace.Events()
-        self._moves = 0
         self._instance_json = instance_io.to_json(instance)
         self._page = PageData(self._instance_json, policy)  # what the page draws, kept as it grows
 
@@ -101,11 +100,9 @@ class LiveTrace:
                     arrive(r, t)
                     emit(trace.Handle("unload", r, tote, t, t, s))
                     self._at_station[tote] = s
-                    self._moves += 1
                 case ev.ToteStored(t=t, robot=r, tote=tote):
                     arrive(r, t)
                     emit(trace.Handle("unload", r, tote, t, t, home[tote]))
-                    self._moves += 1
                 case ev.PickStarted(t=t, station=s, picks=picks):
                     for pick in picks:
                         remaining[pick.order] = remaining.get(pick.order, 0) - pick.qty
@@ -123,12 +120,12 @@ class LiveTrace:
         """The events so far as ``read_trace`` gives a trace: header, events (in the format's
         order), summary."""
         header = trace.header(self._instance_json, self.policy)
-        return {"header": header, "events": self._events.in_order(), "summary": {"z_final": self._moves}}
+        return {"header": header, "events": self._events.in_order(), "summary": {"z_final": self._page.moves}}
 
     def page_json(self, label: str) -> str:
         """The page's data object for the events so far (``viewer/replay.py``, ``PageData``):
         a join of what each event added, so a view costs what came since the last one."""
-        return self._page.json(label, {"z_final": self._moves})
+        return self._page.json(label, {"z_final": self._page.moves})  # a journey ends in each unload
 
 
 def headers() -> dict[str, str]:
