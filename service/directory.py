@@ -229,9 +229,11 @@ class WarehouseDirectory:
         held); False: the store lost it, and it is dropped from memory rather than served."""
         stored = self.store.load(warehouse.id)
         if stored is None:
-            with self.registry_lock:
-                if self.is_current(warehouse):
-                    del self.warehouses[warehouse.id]
+            # not under registry_lock: a registration holds it while it waits for this very
+            # warehouse's lock (install), which the caller holds: the two would wait for each
+            # other. That lock is enough: no registration can replace the warehouse meanwhile.
+            if self.is_current(warehouse):
+                del self.warehouses[warehouse.id]
             log.error("the store no longer holds warehouse %s: not serving it from memory", warehouse.id)
             return False
         warehouse.adopt(self.restore(stored))
