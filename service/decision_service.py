@@ -196,6 +196,7 @@ class DecisionService:
             events = tuple(codec.event_from_body(b) for b in request.events)
             self._apply_events(warehouse, events)
             now = warehouse.state.now
+            decided: Decided | None = None
             try:
                 self._move_clock(warehouse, request)
                 timing["events"] = time.perf_counter() - t
@@ -206,9 +207,11 @@ class DecisionService:
                     warehouse.rebuild()
                 else:
                     warehouse.state.now = now
+                warehouse.uncertain |= decided is not None  # the policies remember it: reloaded before the next
                 raise
             except Exception:  # nothing of a failed request stays applied
                 warehouse.rebuild()
+                warehouse.uncertain = True  # nor in the policies' memory: reloaded from the store before the next
                 raise
             self._commit(warehouse, entry, request.request_id, digest, response)
             return response
@@ -364,6 +367,7 @@ class DecisionService:
                 raise
             if landed is None or landed.get("digest") != digest:
                 warehouse.rebuild()  # not stored: not applied
+                warehouse.uncertain = True  # and the policies that decided it reloaded too, before the next request
                 raise
         warehouse.logged(entry)
         self.snapshots.offer(warehouse)

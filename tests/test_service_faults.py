@@ -13,9 +13,11 @@ import redis
 from redis_fixture import redis_url, start_redis  # noqa: F401  (the fixture)
 from service_helpers import Driven, LiveService, client, register
 
+from olsf.policies.compose import csgh
 from olsf.policies.registry import make_policy
 from olsf.service.errors import Unavailable
 from olsf.service.remote import RemotePolicy
+from olsf.service.server import build_service
 from olsf.service.settings import Settings
 from olsf.service.state_store import APPEND_SCRIPT, MemoryStore, RedisStore, RequestKey
 from olsf.simulator.instances import generate
@@ -409,3 +411,70 @@ def test_a_store_that_lost_the_last_entries_says_data_was_lost(kind, request, ca
     assert "lost" in caplog.text and "'w'" in caplog.text
     assert _summary(c, "w")["decisions"] == 1  # as the store holds it
     assert c.post("/v1/warehouses/w:assign", json={"request_id": "a3", "now_s": 3.0}).status_code == 200
+
+
+class CountsItsDecisions:
+    """C-SGH that remembers how many decisions it made or replayed: its memory is right when
+    that count is the log's."""
+
+    name = "counting"
+
+    def __init__(self):
+        self.inner, self.seen = csgh(), 0
+
+    def reset(self, instance, seed):
+        self.inner.reset(instance, seed)
+        self.seen = 0
+
+    def decide(self, state, deadline=None):
+        self.seen += 1
+        return self.inner.decide(state, deadline)
+
+    def replay(self, state, decision):
+        self.seen += 1
+        self.inner.replay(state, decision)
+
+
+@pytest.mark.parametrize("drop_at", [5, 40])
+def test_a_decision_the_store_never_took_is_forgotten_by_the_policies_too(drop_at):
+    """An append that failed (the store unreachable, the entry not stored): the warehouse's
+    state is rebuilt without it, and the policies that decided it are reloaded from the store
+    before the next request, so their memory holds the stored decisions only. The WMS's
+    retry then gets the decision an uninterrupted service makes, and every one after."""
+    from olsf.service import codec, schemas
+    from olsf.service.remote import InProcessPolicy
+
+    class DropsOneAppend(MemoryStore):
+        appends = 0
+
+        def append(self, *args, **kw):
+            self.appends += 1
+            if self.appends == drop_at:
+                raise Unavailable("the store went away", "store")
+            return super().append(*args, **kw)
+
+    class Retrying(InProcessPolicy):
+        def decide(self, state, deadline=None):
+            self._calls += 1
+            body = {"request_id": f"a{self._calls}", "events": self.outbox.take(), "now_s": state.now}
+            request = schemas.AssignRequest.model_validate(body)
+            try:
+                response = self.service.assign(self.warehouse_id, request)
+            except Unavailable:  # the WMS asks again, events and all
+                response = self.service.assign(self.warehouse_id, request)
+            self.responses.append(response)
+            return codec.decision_from_json(response.decision.model_dump(mode="json"))
+
+    def shift(store):
+        settings = Settings(policy="counting", deadline_ms=30_000, snapshot_every=0)
+        service = build_service(settings, store=store, policy_factory=lambda instance: CountsItsDecisions())
+        wms = Retrying(service)
+        Simulation(generate("L-1", "hai", 0), wms, observer=wms.observe).run()
+        stored = sum(1 for entry in store.load("w").log if entry.get("decision") is not None)
+        assert service.warehouses["w"].policies.primary.seen == stored == len(wms.responses)
+        return [r.decision for r in wms.responses]
+
+    flaky = DropsOneAppend()
+    decisions = shift(flaky)
+    assert flaky.appends > drop_at  # the drop happened, mid-shift
+    assert decisions == shift(MemoryStore())
