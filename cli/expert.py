@@ -108,6 +108,7 @@ def cmd_expert_online(args: argparse.Namespace) -> int:
         workers=args.workers or os.cpu_count() or 1,
         progress=not args.quiet,
         command=command_line(args),
+        profile=profile(args),  # training data: never the held-out corner
     )
     for stage, splits in manifest["counts"].items():
         for split, c in splits.items():

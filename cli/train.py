@@ -122,6 +122,7 @@ def cmd_train_imitate(args: argparse.Namespace) -> int:
 
 def cmd_train_coordination(args: argparse.Namespace) -> int:
     try:
+        from olsf.policies.csgh_params import tuned_on
         from olsf.training.mappo.train import CoordinationConfig, train
     except ImportError as exc:
         raise UsageError(f"olsf train {args.train_command} needs the train and env extras: {exc}") from None
@@ -138,12 +139,14 @@ def cmd_train_coordination(args: argparse.Namespace) -> int:
         raise UsageError(f"the warm start needs the imitation-learned heads: {exc}") from None
     print(
         f"{args.train_command} {args.system}: {out['iterations']} iterations in {out['minutes']} min; "
-        f"best at iteration {out['best_iteration']}, validation tote moves {out['val_ratio_to_csgh']:.4f} x C-SGH's"
+        f"best at iteration {out['best_iteration']}, validation tote moves {out['val_ratio_to_csgh']:.4f} x "
+        f"{tuned_on(cfg.profile)[0]}'s"
         + (
             f" (the warm start: {out['val_ratio_to_csgh_warm_start']:.4f})"
             if out.get("val_ratio_to_csgh_warm_start") is not None
             else ""
         )
     )
-    print(f"curves and checkpoint in {out['folder']}; models under the {args.train_command!r} channel of {args.store}")
+    channel = cfg.channel or cfg.trainer
+    print(f"curves and checkpoint in {out['folder']}; models under the {channel!r} channel of {args.store}")
     return 0

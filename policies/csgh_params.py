@@ -66,6 +66,15 @@ def for_system(preset: Preset, system: str) -> CSGHParams:
     return preset if isinstance(preset, CSGHParams) else preset[system]
 
 
+def tuned_on(profile: str) -> tuple[str, dict[str, CSGHParams]]:
+    """The C-SGH tuned on the data a learner trained on ``profile`` sees, by preset name: the
+    family's search for ``family`` (and one of its members), ``csgh``'s otherwise. It is both
+    the teacher of the online heads and the reference their training is scored against."""
+    if profile == "family" or profile.startswith("family:"):
+        return "csgh-family", FAMILY_TUNED
+    return "csgh", TUNED
+
+
 #: the coordinate searches' moves (bench/tune_csgh.py, olsf train site): parameter -> candidate
 #: values given its current value ``v`` (the current one is skipped)
 CANDIDATES = {

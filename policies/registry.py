@@ -121,23 +121,31 @@ def _coordinated(trainer: str) -> Callable[[PolicyOptions, System | None], Polic
     pipeline; the stages it did not train (``--stages``) decide as C-SGH does."""
 
     def factory(options: PolicyOptions, system: System | None) -> Policy:
+        from olsf.policies.csgh_params import tuned_on
         from olsf.policies.learned import model_store
         from olsf.policies.learned.bq import bq
         from olsf.stages.spec import STAGE_NAMES
 
+        channel = options.channel if options.channel not in (None, "current") else trainer
         # without a system the heads load at reset, all of the channel's stages then
         stages: tuple[str, ...] = STAGE_NAMES
+        params = None
         if system is not None:
-            stages = model_store.channel_stages(options.model_store, system, trainer)
+            stages = model_store.channel_stages(options.model_store, system, channel)
             if not stages:
-                model_store.current_version(options.model_store, system, "order", trainer)  # raises: how to train one
+                model_store.current_version(options.model_store, system, "order", channel)  # raises: how to train one
+            # the stages it did not train decide as the C-SGH of its training (the family's, for a family run)
+            params = tuned_on(
+                model_store.manifest_of(options.model_store, system, stages[0], channel).get("profile", "default")
+            )[1]
         return bq(
             system,
             store=options.model_store,
             intra_op_threads=options.intra_op_threads,
-            name=trainer,
-            channel=trainer,
+            name=trainer if channel == trainer else f"{trainer}@{channel}",
+            channel=channel,
             stages=stages,
+            params=params,
         )
 
     return factory
@@ -165,7 +173,7 @@ class UnknownPolicy(ValueError):
 
 
 #: the learned policies a model-store channel applies to (``bq-order@site``)
-ON_CHANNELS = ("bq", "bq-order", "csgh")
+ON_CHANNELS = ("bq", "bq-order", "csgh", "mappo", "ippo")
 
 
 def split_name(name: str) -> tuple[str, str | None]:

@@ -19,6 +19,7 @@ pytest.importorskip("pettingzoo")
 from olsf.cli.main import main  # noqa: E402
 from olsf.features.observation import pad_rows  # noqa: E402
 from olsf.features.spec import STAGE_FEATURES  # noqa: E402
+from olsf.policies.csgh_params import FAMILY_TUNED  # noqa: E402
 from olsf.policies.learned import model_store  # noqa: E402
 from olsf.policies.learned.onnx_head import OnnxHead  # noqa: E402
 from olsf.policies.registry import PolicyOptions, make_policy  # noqa: E402
@@ -239,6 +240,28 @@ def test_a_subset_of_agents_trains_and_the_rest_serve_as_csgh(tiny_store, tmp_pa
     assert type(served.robot).__name__ == "CSGHRobot" and type(served.order).__name__ == "HeadOrder"
     assert out["iterations"] == 1
     assert main(["train", "mappo", "--system", "hai", "--stages", "order,drive", "--store", str(store)]) == 2
+
+
+def test_a_family_run_trains_on_family_members_against_csgh_family_and_serves_on_its_own_channel(tiny_store, tmp_path):
+    store = copy_of(tiny_store, tmp_path / "store")
+    # the rollouts draw the seed's member of the family, and the untrained stages decide as csgh-family
+    family = collect(Job(actor_weights(load_actors(store, "hai")), "hai", "S-3", 30_000, 5, profile="family"))
+    default = collect(Job(actor_weights(load_actors(store, "hai")), "hai", "S-3", 30_000, 5))
+    assert family.finished and sum(family.reward) == -family.z_final and family.z_final != default.z_final
+    cfg = CoordinationConfig(
+        "mappo", "hai", profile="family", channel="mappo-fam", stages=("order",), curriculum=("S-3",),
+        iterations=1, episodes=2, epochs=1, critic_warmup=0, val_sets="S-3", val_seeds=1, workers=1, store=str(store),
+    )  # fmt: skip
+    train(cfg, out=tmp_path / "runs", progress=False)
+    assert (tmp_path / "runs" / "hai" / "mappo-order-family-seed0" / "curves.csv").is_file()
+    assert model_store.channel_stages(store, "hai", "mappo") == ()  # the shipped channel is left alone
+    _, manifest = model_store.load(store, "hai", "order", channel="mappo-fam")
+    assert manifest["version"] == "mappo-order-family-0" and manifest["profile"] == "family"
+    assert manifest["reference"] == "csgh-family"
+    served = make_policy("mappo@mappo-fam", PolicyOptions(model_store=str(store)), system="hai")
+    assert served.name == "mappo@mappo-fam" and served.preset == FAMILY_TUNED
+    with pytest.raises(ValueError, match="held-out"):
+        CoordinationConfig("mappo", "hai", profile="holdout", store=str(store))
 
 
 def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):

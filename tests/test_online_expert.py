@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from olsf.cli.main import main
+from olsf.policies.csgh_params import FAMILY_TUNED, TUNED
 from olsf.policies.registry import make_policy
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
@@ -19,7 +20,7 @@ from olsf.training.imitation.replay import Samples
 def test_labelling_records_without_changing_csgh_and_its_labels_are_valid_rows(tmp_path, system):
     out = {stage: Samples() for stage in ONLINE_STAGES}
     traces = []
-    for policy in (labelling_csgh(system, out), make_policy("csgh", system=system)):
+    for policy in (labelling_csgh(system, out, TUNED), make_policy("csgh", system=system)):
         sim = Simulation(generate("L-1", system, 3), policy, seed=3, trace=True)
         sim.run()
         sim.write_trace(tmp_path / "t.jsonl")
@@ -36,7 +37,7 @@ def test_labelling_records_without_changing_csgh_and_its_labels_are_valid_rows(t
 
 def test_samples_survive_a_round_trip(tmp_path):
     out = {stage: Samples() for stage in ONLINE_STAGES}
-    Simulation(generate("S-3", "hai", 1), labelling_csgh("hai", out), seed=1).run()
+    Simulation(generate("S-3", "hai", 1), labelling_csgh("hai", out, TUNED), seed=1).run()
     samples = merge([out["tote"], out["tote"]])
     save_samples(samples, tmp_path / "s.npz")
     back = load_samples(tmp_path / "s.npz")
@@ -55,6 +56,41 @@ def test_expert_online_command(tmp_path, capsys):
     assert (
         len(load_samples(tmp_path / "exotec" / "tote" / "train.npz")) == manifest["counts"]["tote"]["train"]["samples"]
     )
+
+
+def test_expert_online_on_the_family_records_the_family_tuned_csgh_on_each_seeds_member(tmp_path):
+    argv = ["expert", "--online", "--system", "hai", "--instances", "L-1", "--per-instance", "1"]
+    argv += ["--val-per-instance", "1", "--workers", "1", "--quiet", "--profile", "family", "--out", str(tmp_path)]
+    assert main(argv) == 0
+    manifest = json.loads((tmp_path / "hai" / "manifest.json").read_text())
+    assert manifest["expert"].startswith("csgh-family") and manifest["profile"].startswith("family:SEED")
+    # the samples are those of csgh-family's own episode on seed 10000's member, not csgh's on `default`
+    expected = {stage: Samples() for stage in ONLINE_STAGES}
+    Simulation(
+        generate("L-1", "hai", 10000, "family:10000"), labelling_csgh("hai", expected, FAMILY_TUNED), seed=10000
+    ).run()
+    default = {stage: Samples() for stage in ONLINE_STAGES}
+    Simulation(generate("L-1", "hai", 10000), labelling_csgh("hai", default, TUNED), seed=10000).run()
+    got = load_samples(tmp_path / "hai" / "tote" / "train.npz")
+    assert len(got) == len(expected["tote"]) != len(default["tote"])
+    assert all(np.array_equal(a, b) for a, b in zip(got.cont, expected["tote"].cont))
+
+
+def test_expert_online_refuses_the_held_out_corner(tmp_path, capsys):
+    argv = [
+        "expert",
+        "--online",
+        "--system",
+        "hai",
+        "--instances",
+        "L-1",
+        "--profile",
+        "holdout",
+        "--out",
+        str(tmp_path),
+    ]
+    assert main(argv) == 2
+    assert "held-out" in capsys.readouterr().err and not any(tmp_path.iterdir())
 
 
 def test_expert_counts_below_one_are_refused_not_defaulted(tmp_path, capsys):

@@ -32,6 +32,10 @@ the shipped heads and gets ``bq``'s trace, byte for byte).
   module never reads others); the critic also sees how many orders are still to come
   (not which), the one privileged figure. docs/simulator.md lists the fields.
 
+Instances: ``instance_name`` drawn from the ``reset`` seed on ``profile`` (``family``: the seed's
+member of the profile family), or one fixed ``instance``. The stages no agent plays decide
+as C-SGH on ``params``.
+
 The episode terminates when the warehouse is finished; it is truncated after
 ``max_steps`` agent steps, or when the simulation stalls. ``trace=True`` records the
 simulator's trace (``env.sim.write_trace``).
@@ -50,7 +54,7 @@ from olsf.features.spec import STAGE_FEATURES
 from olsf.policies.compose import compose
 from olsf.policies.csgh_params import Preset
 from olsf.policies.pipeline import Ask, EpochPipeline
-from olsf.simulator import instances
+from olsf.simulator import instances, profiles
 from olsf.simulator.defaults import ROBOT_SPECS
 from olsf.simulator.domain import Decision, Instance, System
 from olsf.simulator.simulation import Simulation, Stall
@@ -143,6 +147,7 @@ class WarehouseEnv(AECEnv):
         system: System = "hai",
         *,
         instance: Instance | None = None,
+        profile: str = "default",
         k: dict[str, int] | None = None,
         params: Preset | None = None,
         max_stations: int | None = None,
@@ -162,6 +167,7 @@ class WarehouseEnv(AECEnv):
         if instance is None and instance_name not in instances.SIZES:
             raise ValueError(f"unknown instance set {instance_name!r}; known: {instances.KNOWN}")
         self.instance_name, self.system, self.fixed_instance = instance_name, system, instance
+        self.profile = profiles.check_spec(profile)
         if instance is None:
             size = instances.SIZES[instance_name]
             self.max_stations, self.max_robots = max_stations or size.stations, max_robots or size.robots
@@ -205,7 +211,9 @@ class WarehouseEnv(AECEnv):
 
     def reset(self, seed: int | None = None, options: dict | None = None) -> None:
         seed = 0 if seed is None else seed
-        instance = self.fixed_instance or instances.generate(self.instance_name, self.system, seed)
+        instance = self.fixed_instance or instances.generate(
+            self.instance_name, self.system, seed, profiles.member_for(self.profile, seed)
+        )
         self.pipeline = env_pipeline(self.params, self.learned)
         self.pipeline.reset(instance, seed)
         self.sim = Simulation(instance, None, seed=seed, trace=self.trace)

@@ -27,11 +27,12 @@ from olsf.features.hold import HOLD, RETURN
 from olsf.features.spec import STAGE_FEATURES
 from olsf.policies.compose import compose
 from olsf.policies.csgh import CSGHHold, CSGHTote
-from olsf.policies.csgh_params import TUNED, for_system
+from olsf.policies.csgh_params import Preset, for_system, tuned_on
 from olsf.policies.learned.rows import HoldRows, ToteRows
 from olsf.policies.pipeline import Demand, Epoch, EpochPipeline
 from olsf.simulator.domain import Instance, System
 from olsf.simulator.instances import generate
+from olsf.simulator.profiles import member_for
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import StationState, ToteState
 from olsf.training.imitation.replay import Samples
@@ -91,9 +92,9 @@ class LabellingHold(_Labelling):
         return keep
 
 
-def labelling_csgh(system: System, out: dict[str, Samples]) -> EpochPipeline:
-    """The tuned ``csgh`` of ``system``, recording its tote and hold choices into ``out``."""
-    params = for_system(TUNED, system)
+def labelling_csgh(system: System, out: dict[str, Samples], preset: Preset) -> EpochPipeline:
+    """The tuned C-SGH (``preset``) of ``system``, recording its tote and hold choices into ``out``."""
+    params = for_system(preset, system)
     labelling = {
         "tote": LabellingTote(ToteRows(), CSGHTote(params), out["tote"]),
         "hold": LabellingHold(HoldRows(), CSGHHold(params), out["hold"]),
@@ -101,11 +102,13 @@ def labelling_csgh(system: System, out: dict[str, Samples]) -> EpochPipeline:
     return compose("csgh", params=params, choosers=labelling)
 
 
-def record_episode(job: tuple[System, str, int]) -> dict[str, Samples]:
-    """One C-SGH episode of (system, instance set, seed); its tote and hold samples."""
-    system, name, seed = job
+def record_episode(job: tuple[System, str, int, str]) -> dict[str, Samples]:
+    """One episode of (system, instance set, seed, profile) by the C-SGH tuned on that
+    profile (``family``: the seed's member); its tote and hold samples."""
+    system, name, seed, profile = job
     out = {stage: Samples() for stage in ONLINE_STAGES}
-    Simulation(generate(name, system, seed), labelling_csgh(system, out), seed=seed).run()
+    instance = generate(name, system, seed, member_for(profile, seed))
+    Simulation(instance, labelling_csgh(system, out, tuned_on(profile)[1]), seed=seed).run()
     return out
 
 
@@ -163,12 +166,15 @@ def generate_online(
     workers: int = 1,
     progress: bool = True,
     command: str = "",
+    profile: str = "default",
 ) -> dict:
-    """Record C-SGH's tote and hold choices over ``sets`` x seeds; write both splits."""
+    """Record C-SGH's tote and hold choices over ``sets`` x seeds on ``profile`` (``family``:
+    one member per seed), by the C-SGH tuned on that profile; write both splits."""
     folder = Path(out) / system
     counts: dict[str, dict] = {stage: {} for stage in ONLINE_STAGES}
+    expert = tuned_on(profile)[0]
     for split, seeds in (("train", train_seeds), ("val", val_seeds)):
-        jobs = [(system, name, seed) for name in sets for seed in seeds]
+        jobs = [(system, name, seed, profile) for name in sets for seed in seeds]
         with ProcessPoolExecutor(max(workers, 1)) as pool:
             parts = list(
                 tqdm(pool.map(record_episode, jobs), total=len(jobs), desc=f"{system} {split}", disable=not progress)
@@ -185,7 +191,8 @@ def generate_online(
     manifest = {
         "format": FORMAT,
         "system": system,
-        "expert": "csgh (tuned)",
+        "expert": "csgh (tuned)" if expert == "csgh" else f"{expert} (tuned on the profile family)",
+        "profile": profile if profile != "family" else "family:SEED (one member per seed)",
         "instance_sets": sets,
         "train_seeds": [train_seeds.start, train_seeds.stop - 1],
         "val_seeds": [val_seeds.start, val_seeds.stop - 1],

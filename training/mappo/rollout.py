@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from olsf.policies.csgh_params import tuned_on
 from olsf.simulator.domain import System
 from olsf.stages.spec import STAGE_NAMES
 from olsf.training.env import WarehouseEnv
@@ -59,6 +60,7 @@ class Job:
     greedy: bool = False
     max_stations: int | None = None
     max_robots: int | None = None
+    profile: str = "default"  # the order profile the instance is drawn from (family: the seed's member)
 
 
 def actor_weights(actors: dict[str, PolicyHead]) -> dict:
@@ -81,7 +83,13 @@ def collect(job: Job) -> Episode:
     torch.set_num_threads(1)
     actors = actors_from(job.weights)
     env = WarehouseEnv(
-        job.instance, job.system, max_stations=job.max_stations, max_robots=job.max_robots, agents=tuple(actors)
+        job.instance,
+        job.system,
+        profile=job.profile,
+        params=tuned_on(job.profile)[1],  # the stages no actor plays: the C-SGH tuned on the same data
+        max_stations=job.max_stations,
+        max_robots=job.max_robots,
+        agents=tuple(actors),
     )
     env.reset(seed=job.seed)
     gen = torch.Generator().manual_seed(job.sample_seed)

@@ -46,7 +46,8 @@ from tqdm import tqdm
 from olsf.features.observation import pad_rows
 from olsf.policies.learned import model_store
 from olsf.policies.registry import make_policy
-from olsf.simulator import instances
+from olsf.policies.csgh_params import tuned_on
+from olsf.simulator import instances, profiles
 from olsf.simulator.domain import System
 from olsf.simulator.seeds import COORDINATION, VALIDATION
 from olsf.simulator.simulation import Simulation
@@ -71,6 +72,12 @@ class CoordinationConfig:
     """mappo | ippo"""
     system: System
     """robot system"""
+    profile: str = "default"
+    """order profile of the training and validation instances (``family``: one member of the profile family per
+    seed; never the held-out corner); the reference is the C-SGH tuned on it (``csgh-family`` for the family)"""
+    channel: str | None = None
+    """model-store channel the best actors are exported to (default: the trainer's name, the channel its policy
+    serves; another name is served as ``mappo@NAME``)"""
     stages: tuple[str, ...] = ("order", "tote", "hold")
     """the agents trained, comma list of the stages; the others decide as C-SGH does (the robot stage's default is
     C-SGH's matching: its imitation head costs 8-17% on hai, docs/results/history.md "Which head does what")"""
@@ -131,13 +138,19 @@ class CoordinationConfig:
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
         object.__setattr__(self, "stages", check_subset(self.stages))  # in pipeline order
+        profiles.check_trainable(self.profile)
+        if self.channel is not None:
+            model_store.check_channel(self.channel)
         for sets in (*self.curriculum, self.val_sets):
             instances.expand_names(sets)  # an unknown set fails here, before any work
 
 
 def run_name(cfg: CoordinationConfig) -> str:
-    """``mappo`` for all four agents, ``mappo-order-tote-hold`` for a subset: run folders and versions."""
-    return cfg.trainer if cfg.stages == STAGE_NAMES else "-".join((cfg.trainer, *cfg.stages))
+    """``mappo`` for all four agents, ``mappo-order-tote-hold`` for a subset, ``...-family`` on
+    another profile than ``default``: run folders and versions."""
+    agents = () if cfg.stages == STAGE_NAMES else cfg.stages
+    profile = () if cfg.profile == "default" else (cfg.profile.replace(":", "-"),)
+    return "-".join((cfg.trainer, *agents, *profile))
 
 
 # ---------------------------------------------------------------- rollouts in parallel
@@ -190,10 +203,16 @@ def explained_variance(pred: np.ndarray, target: np.ndarray) -> float:
 # ---------------------------------------------------------------- validation
 
 
-def validation_reference(system: System, names: list[str], seeds: range) -> dict[tuple[str, int], int]:
-    """C-SGH's tote moves on each validation instance (the figure the actors are scored against)."""
+def validation_reference(cfg: CoordinationConfig, names: list[str], seeds: range) -> dict[tuple[str, int], int]:
+    """The tote moves of the C-SGH tuned on the run's profile on each validation instance
+    (the figure the actors are scored against)."""
+    reference = tuned_on(cfg.profile)[0]
     return {
-        (name, seed): Simulation(instances.generate(name, system, seed), make_policy("csgh", system=system), seed=seed)
+        (name, seed): Simulation(
+            instances.generate(name, cfg.system, seed, profiles.member_for(cfg.profile, seed)),
+            make_policy(reference, system=cfg.system),
+            seed=seed,
+        )
         .run()
         .z_final
         for name in names
@@ -318,6 +337,7 @@ def rollouts(
             int(rng.integers(2**31)),
             max_stations=sizes[0],
             max_robots=sizes[1],
+            profile=cfg.profile,
         )
         for e in range(cfg.episodes)
     ]
@@ -476,7 +496,7 @@ def train(
         history, best, first_iteration = saved["history"], saved["best"], saved["iteration"] + 1
         rng = np.random.default_rng(cfg.seed + first_iteration)
 
-    reference = validation_reference(cfg.system, instances.expand_names(cfg.val_sets), VALIDATION.take(cfg.val_seeds))
+    reference = validation_reference(cfg, instances.expand_names(cfg.val_sets), VALIDATION.take(cfg.val_seeds))
     pool = Pool(cfg.workers, cfg.ray_address)
     warm_start = validate(pool, learners.actors, cfg, reference, *sizes) if first_iteration == 0 else None
     if warm_start is None and saved is not None:
@@ -528,7 +548,17 @@ def validate(pool: Pool, actors, cfg: CoordinationConfig, reference: dict, max_s
     if any episode did not finish (a stalled warehouse has made fewer moves, not better ones)."""
     weights = actor_weights(actors)
     jobs = [
-        Job(weights, cfg.system, name, seed, 0, greedy=True, max_stations=max_stations, max_robots=max_robots)
+        Job(
+            weights,
+            cfg.system,
+            name,
+            seed,
+            0,
+            greedy=True,
+            max_stations=max_stations,
+            max_robots=max_robots,
+            profile=cfg.profile,
+        )
         for name, seed in reference
     ]
     episodes = pool.map(jobs)
@@ -588,6 +618,7 @@ def export(
     """The best actors to ONNX, as new versions in the store under the trainer's channel."""
     actors = load_actors(cfg.store, cfg.system, cfg.stages)
     minutes = round((time.perf_counter() - started) / 60, 2)
+    channel = cfg.channel or cfg.trainer
     written = {}
     for stage, head in actors.items():
         head.load_state_dict(best["actors"][stage])
@@ -608,17 +639,17 @@ def export(
             "best_iteration": best["iteration"],
             "val_ratio_to_csgh": best["val_ratio_to_csgh"],
             "val_ratio_to_csgh_warm_start": warm_start,
+            "profile": cfg.profile,
+            "reference": tuned_on(cfg.profile)[0],
             "train_minutes": minutes,
             "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
         }
         version = f"{run_name(cfg)}-{cfg.seed}"
         written[stage] = str(
-            model_store.save(
-                cfg.store, cfg.system, stage, onnx_bytes(head.eval()), manifest, version, channel=cfg.trainer
-            )
+            model_store.save(cfg.store, cfg.system, stage, onnx_bytes(head.eval()), manifest, version, channel=channel)
         )
     for stage in set(STAGE_NAMES) - set(cfg.stages):  # the policy serves C-SGH's chooser there
-        model_store.unpoint(cfg.store, cfg.system, stage, cfg.trainer)
+        model_store.unpoint(cfg.store, cfg.system, stage, channel)
     (folder / "result.json").write_text(
         json.dumps(
             {
