@@ -81,11 +81,17 @@ def channels(store: str | Path, system: str, stage: str) -> list[str]:
 def manifest_of(store: str | Path, system: str, stage: str, channel: str = "current") -> dict:
     """The manifest of the version ``channel`` names (the model itself not read)."""
     version = current_version(store, system, stage, channel)
-    path = stage_dir(store, system, stage) / version / "manifest.json"
+    return _read_manifest(stage_dir(store, system, stage) / version, system, stage, version)
+
+
+def _read_manifest(folder: Path, system: str, stage: str, version: str) -> dict:
+    path = folder / "manifest.json"
     try:
         manifest = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise ModelStoreError(f"{system}/{stage} version {version!r}: {path} is missing") from None
     except (OSError, json.JSONDecodeError) as exc:
-        raise ModelStoreError(f"{path}: {exc}") from None
+        raise ModelStoreError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(manifest, dict) or manifest.get("version") != version or "stage" not in manifest:
         raise ModelStoreError(f"{path}: not the manifest of {system}/{stage} version {version!r}")
     return manifest
@@ -110,13 +116,11 @@ def load(
     """(model bytes, manifest) of ``version`` (default: the one ``channel`` names), checked."""
     version = version or current_version(store, system, stage, channel)
     folder = stage_dir(store, system, stage) / version
+    manifest = _read_manifest(folder, system, stage, version)
     try:
-        manifest = json.loads((folder / "manifest.json").read_text())
         data = (folder / "model.onnx").read_bytes()
     except FileNotFoundError as exc:
         raise ModelStoreError(f"{system}/{stage} version {version!r}: {exc.filename} is missing") from None
-    except json.JSONDecodeError as exc:
-        raise ModelStoreError(f"{folder / 'manifest.json'}: not valid JSON ({exc})") from None
     if manifest.get("feature_schema") not in READ_WIDTH:
         raise ModelStoreError(
             f"{system}/{stage} version {version!r} was trained on feature schema "

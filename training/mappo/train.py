@@ -44,9 +44,9 @@ import torch
 from tqdm import tqdm
 
 from olsf.features.observation import pad_rows
+from olsf.policies.csgh_params import tuned_on
 from olsf.policies.learned import model_store
 from olsf.policies.registry import make_policy
-from olsf.policies.csgh_params import tuned_on
 from olsf.simulator import instances, profiles
 from olsf.simulator.domain import System
 from olsf.simulator.seeds import COORDINATION, VALIDATION
