@@ -16,12 +16,18 @@ run out; or past ``timeout_s``) is served here by the safe path, as a REST reque
 mutating call carries its request_id, so one the owner did apply is answered from its
 idempotency record. A call whose own deadline has passed is answered DEADLINE_EXCEEDED: its
 client has stopped waiting.
+
+One channel is kept per owner's address; a channel is closed only once no call is on it (one
+retired, as owners come and go, is closed by its last call), never under a call in flight.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 import grpc
@@ -50,7 +56,7 @@ class GrpcForwarder:
             ("grpc.max_send_message_length", max_message_bytes),
             ("grpc.max_receive_message_length", 64 * 2**20),  # (as the server sends at most)
         ]
-        self._channels: dict[str, grpc.Channel] = {}  # owner's gRPC address -> its channel
+        self._channels: dict[str, _Channel] = {}  # owner's gRPC address -> its channel
         self._lock = threading.Lock()
         self.forwarded = 0  # calls answered by their owner (tests, metrics)
         self.served_for_owner = 0  # calls served here because their owner could not be reached
@@ -73,9 +79,12 @@ class GrpcForwarder:
         remaining = context.time_remaining()
         timeout = self.timeout_s if remaining is None else min(remaining, self.timeout_s)
         passed = [(k, v) for k, v in metadata if not k.startswith(_OWN_METADATA)]
-        call: grpc.UnaryUnaryMultiCallable[bytes, bytes] = self._channel(owner.grpc).unary_unary(method)  # raw bytes
         try:
-            answer = call(request.SerializeToString(), timeout=timeout, metadata=(*passed, (FORWARDED, owner.token)))
+            with self._channel(owner.grpc) as channel:
+                call: grpc.UnaryUnaryMultiCallable[bytes, bytes] = channel.unary_unary(method)  # raw bytes
+                answer = call(
+                    request.SerializeToString(), timeout=timeout, metadata=(*passed, (FORWARDED, owner.token))
+                )
         except grpc.RpcError as exc:
             self._answer_error(exc, context, wid, owner.grpc)
             return None
@@ -103,19 +112,57 @@ class GrpcForwarder:
         except ValidationError:
             return None
 
-    def _channel(self, address: str) -> grpc.Channel:
+    @contextmanager
+    def _channel(self, address: str) -> Iterator[grpc.Channel]:
+        """The channel to ``address``, held while a call is on it: a channel is closed only
+        once no call is (a retired one by its last call)."""
+        idle: list[grpc.Channel] = []
         with self._lock:
-            channel = self._channels.get(address)
-            if channel is None:
-                if len(self._channels) > 64:  # owners come and go (restarts): old ones are of no use
-                    for old in self._channels.values():
-                        old.close()
-                    self._channels.clear()
-                channel = self._channels[address] = grpc.insecure_channel(address, options=self._options)
-            return channel
+            held = self._channels.get(address)
+            if held is None:
+                if len(self._channels) >= MAX_CHANNELS:  # owners come and go (restarts): old ones are of no use
+                    idle = self._retire()
+                held = self._channels[address] = _Channel(grpc.insecure_channel(address, options=self._options))
+            held.calls += 1
+        _close(idle)
+        try:
+            yield held.channel
+        finally:
+            with self._lock:
+                held.calls -= 1
+                last = held.retired and held.calls == 0
+            if last:
+                held.channel.close()
+
+    def _retire(self) -> list[grpc.Channel]:
+        """Hand out none of the channels again (the lock held); returns those idle now, to be
+        closed: the others are closed by the last call on each."""
+        idle = []
+        for held in self._channels.values():
+            held.retired = True
+            if held.calls == 0:
+                idle.append(held.channel)
+        self._channels.clear()
+        return idle
 
     def close(self) -> None:
+        """Close the channels: the idle ones now, the others once their calls end."""
         with self._lock:
-            for channel in self._channels.values():
-                channel.close()
-            self._channels.clear()
+            idle = self._retire()
+        _close(idle)
+
+
+#: channels kept to other processes; past it, the old ones are retired (owners come and go)
+MAX_CHANNELS = 64
+
+
+@dataclass(slots=True)
+class _Channel:
+    channel: grpc.Channel
+    calls: int = 0  # forwarded calls in flight on it
+    retired: bool = False  # handed out no more: closed by its last call
+
+
+def _close(channels: list[grpc.Channel]) -> None:
+    for channel in channels:
+        channel.close()
