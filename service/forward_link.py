@@ -25,13 +25,26 @@ from urllib.parse import unquote
 
 log = logging.getLogger("olsf.service")
 
+#: the ASGI types, for the link here and the owner proxy (service/ownership.py)
+Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
-ASGIApp = Callable[
-    [MutableMapping[str, Any], Callable[[], Awaitable[Message]], Callable[[Message], Awaitable[None]]], Awaitable[None]
-]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 #: what the link writes itself
 _FRAMING = frozenset({b"content-length", b"transfer-encoding", b"connection"})
+
+
+def parse_head(head: bytes) -> tuple[bytes, list[tuple[bytes, bytes]]]:
+    """An HTTP/1.1 head as read up to its blank line: its first line (the request's or the
+    status line) and its headers, names lower-cased, in order (both ends of the link read one)."""
+    lines = head.removesuffix(b"\r\n\r\n").split(b"\r\n")
+    headers = []
+    for line in lines[1:]:
+        name, _, value = line.partition(b":")
+        headers.append((name.strip().lower(), value.strip()))
+    return lines[0], headers
 
 
 class LinkServer:
@@ -95,13 +108,9 @@ class LinkServer:
 
     async def _request(self, head: bytes, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> bool:
         """One request answered; False: the connection is to be closed."""
-        lines = head[:-4].split(b"\r\n")
+        first, headers = parse_head(head)
         try:
-            method, target, _ = lines[0].split(b" ", 2)
-            headers = []
-            for line in lines[1:]:
-                name, _, value = line.partition(b":")
-                headers.append((name.strip().lower(), value.strip()))
+            method, target, _ = first.split(b" ", 2)
             length = int(dict(headers).get(b"content-length", b"0"))
             if not 0 <= length <= self.max_body_bytes:
                 return False
@@ -133,7 +142,7 @@ class LinkServer:
         return True
 
 
-async def _call(app: ASGIApp, scope: MutableMapping[str, Any], body: bytes) -> bytes | None:
+async def _call(app: ASGIApp, scope: Scope, body: bytes) -> bytes | None:
     """The app's answer as HTTP/1.1 bytes (``None``: it failed midway, after it began to answer)."""
     start: Message | None = None
     chunks: list[bytes] = []
@@ -215,14 +224,8 @@ class Upstream:
     ) -> tuple[int, list[tuple[bytes, bytes]], bytes]:
         writer.write(request)
         await writer.drain()
-        head = await reader.readuntil(b"\r\n\r\n")
-        lines = head[:-4].split(b"\r\n")
-        status = int(lines[0].split(b" ", 2)[1])
-        headers = []
-        for line in lines[1:]:
-            name, _, value = line.partition(b":")
-            headers.append((name.strip().lower(), value.strip()))
-        fields = dict(headers)
-        content = await reader.readexactly(int(fields[b"content-length"]))  # (LinkServer always sends it)
+        first, headers = parse_head(await reader.readuntil(b"\r\n\r\n"))
+        status = int(first.split(b" ", 2)[1])
+        content = await reader.readexactly(int(dict(headers)[b"content-length"]))  # (LinkServer always sends it)
         self.idle.append((reader, writer))
         return status, headers, content

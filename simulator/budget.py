@@ -4,7 +4,7 @@ Budgets arrive in several units (an assign request's ``deadline_ms``, the servic
 default, the order head's share of what is left, the limit of a decision made ahead) and
 are checked in several layers (the pipeline's choosers, the heads between questions, every
 model run, the service's watchdog). They all pass and check this one type, so no layer
-converts milliseconds or compares instants of another clock. ``Deadline.none()`` is no
+converts milliseconds or compares instants of another clock. ``NO_DEADLINE`` is no
 deadline (the simulator, training, a replay); the policy protocol also takes ``None`` for
 it, so a caller without a budget passes nothing.
 
@@ -27,25 +27,16 @@ Clock = Callable[[], float]
 
 @dataclass(frozen=True, slots=True)
 class Deadline:
-    """The instant ``instant`` on ``clock`` (seconds) by which an answer is due; ``inf``: none."""
+    """The instant ``instant`` on ``clock`` (seconds) by which an answer is due; ``inf``: none
+    (``NO_DEADLINE``). ``Deadline(instant, clock)`` is due at a reading of ``clock``."""
 
     instant: float
     clock: Clock = time.monotonic
 
     @classmethod
-    def at(cls, instant: float, clock: Clock = time.monotonic) -> Deadline:
-        """Due at ``instant``, a reading of ``clock``."""
-        return cls(instant, clock)
-
-    @classmethod
     def within(cls, seconds: float, clock: Clock = time.monotonic) -> Deadline:
         """Due ``seconds`` from now."""
         return cls(clock() + seconds, clock)
-
-    @classmethod
-    def none(cls) -> Deadline:
-        """No deadline: never expires, ``left()`` is infinite."""
-        return NO_DEADLINE
 
     @property
     def bounded(self) -> bool:
@@ -74,4 +65,5 @@ class Deadline:
         return self if not self.bounded else Deadline(self.instant - seconds, self.clock)
 
 
+#: no deadline: never expires, ``left()`` is infinite
 NO_DEADLINE = Deadline(math.inf)

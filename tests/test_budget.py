@@ -17,7 +17,7 @@ class Clock:
 def test_a_deadline_is_due_at_its_instant_on_its_clock():
     clock = Clock()
     due = Deadline.within(2.0, clock=clock)
-    assert due == Deadline.at(102.0, clock=clock) and due.left() == 2.0 and not due.expired()
+    assert due == Deadline(102.0, clock) and due.left() == 2.0 and not due.expired()
     clock.now = 102.0
     assert due.expired() and due.left() == 0.0
     clock.now = 200.0
@@ -26,7 +26,7 @@ def test_a_deadline_is_due_at_its_instant_on_its_clock():
 
 def test_a_share_is_of_the_time_left_from_now():
     clock = Clock()
-    due = Deadline.at(110.0, clock=clock)
+    due = Deadline(110.0, clock)
     clock.now = 104.0
     half = due.share(0.5)
     assert half.instant == 107.0 and half.clock is clock
@@ -35,6 +35,6 @@ def test_a_share_is_of_the_time_left_from_now():
 
 
 def test_no_deadline_never_expires_and_stays_none():
-    none = Deadline.none()
-    assert none is NO_DEADLINE and not none.bounded and not none.expired() and none.left() == math.inf
+    none = NO_DEADLINE
+    assert not none.bounded and not none.expired() and none.left() == math.inf
     assert none.share(0.5) is none and none.earlier(1.0) is none

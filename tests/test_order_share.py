@@ -43,7 +43,7 @@ def _opened(instance, state, name, deadline=None, clock=None):
     policy = make_policy(name, system=instance.system)
     policy.reset(instance, instance.seed)
     # the order head's share, the heads' checks between questions and the model runs' all read the deadline's clock
-    due = None if clock is None else Deadline.at(clock.now + deadline, clock=clock.monotonic)
+    due = None if clock is None else Deadline(clock.now + deadline, clock.monotonic)
     decision = policy.decide(state, due)
     check(state, decision)
     return decision, policy.last_timing, policy.last_parts
