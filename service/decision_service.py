@@ -59,6 +59,10 @@ def _keep_out_of_gc() -> None:
     gc.freeze()
 
 
+#: the longest recovery waits before it asks a store that could not be reached again
+RECOVERY_RETRY_S = 5.0
+
+
 class DecisionService:
     def __init__(
         self,
@@ -98,11 +102,22 @@ class DecisionService:
         """The warehouses in memory, by id (read them under their lock)."""
         return self.directory.warehouses
 
-    def recover(self) -> int:
-        """Rebuild every stored warehouse; returns how many. Run in the background by
-        ``olsf serve``: until it ends ``ready`` is False, and a request for a warehouse not
-        yet rebuilt rebuilds that one first (lazily), so no warehouse waits for the others."""
-        recovered = self.directory.recover()
+    def recover(self, elsewhere: Callable[[list[str]], set[str]] | None = None) -> int:
+        """Rebuild every stored warehouse (but those ``elsewhere`` says other live processes
+        own: ``WarehouseDirectory.recover``); returns how many are in memory. Run in the
+        background by ``olsf serve``: until it ends ``ready`` is False, and a request for a
+        warehouse not yet rebuilt rebuilds that one first (lazily), so no warehouse waits for
+        the others. A store that cannot be reached pauses it: it goes on once the store
+        answers again (tried every ``RECOVERY_RETRY_S`` at most), and then ends ready."""
+        pause = RECOVERY_RETRY_S / 64
+        while True:
+            try:
+                recovered = self.directory.recover(elsewhere)
+                break
+            except Unavailable as exc:
+                log.warning("recovery waits for the store (%s): trying again in %.1f s", exc.message, pause)
+                time.sleep(pause)
+                pause = min(2 * pause, RECOVERY_RETRY_S)
         _keep_out_of_gc()
         self.ready = True
         return recovered
@@ -149,13 +164,16 @@ class DecisionService:
             warehouse = self.directory.build(warehouse_id, instance, registration)
             if request.policy is not None and warehouse.policies.primary is None:  # asked for, not there
                 raise Invalid(warehouse.policies.missing or f"the {request.policy} policy cannot be built", "policy")
+            # the store's word: a stored warehouse not rebuilt here (recovery under way, broken, or
+            # registered by another process) is replaced too
+            replaced = warehouse_id in self.warehouses or self.store.version(warehouse_id) is not None
             self.directory.claim(warehouse_id)
             # the first decision, known from the registration alone (service/decided_ahead.py)
             warehouse.ahead = decide_ahead(warehouse.policies, warehouse.state, 0, self._deciding, self._watchdog)
             response = schemas.RegisterResponse(
                 warehouse_id=warehouse_id,
                 request_id=request.request_id,
-                replaced=warehouse_id in self.warehouses,
+                replaced=replaced,
                 summary=summarize(warehouse),
             )
             self.directory.install(warehouse, request.request_id, idempotency.record(digest, response))

@@ -3,7 +3,9 @@
 A warehouse is in memory (registered or rebuilt here), stored but not rebuilt yet
 (recovery under way: the first request for it rebuilds it, so none waits for the others),
 registered by another process (rebuilt from the store on first use), or broken (its stored
-log could not be replayed: refused until registered again). Every request holds its
+log could not be replayed: refused, with no replay, until registered again, here or by
+another process). A rebuild reads the store and replays outside the lock that keeps the
+directory's books, so a slow one holds up only the requests for its own warehouse. Every request holds its
 warehouse through :meth:`WarehouseDirectory.held`: the warehouse's lock in this process,
 the store's lease against the other processes, and the copy made level with the store
 first (another process may have gone on); both are released however the request ends.
@@ -16,6 +18,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Any
 
 from olsf.service.errors import Conflict, NotFound, Unavailable
@@ -28,6 +31,15 @@ from olsf.simulator import instance_io
 from olsf.simulator.domain import Instance
 
 log = logging.getLogger("olsf.service")
+
+
+@dataclass(frozen=True, slots=True)
+class Broken:
+    """A stored registration whose log could not be replayed: refused (without a replay) while
+    the store holds that registration (``generation``), until it is registered again."""
+
+    generation: str
+    reason: str
 
 
 class WarehouseDirectory:
@@ -45,8 +57,11 @@ class WarehouseDirectory:
         self.policy_name = policy_name
         self._chosen = chosen  # the factory of a policy a registration names (its ``policy``)
         self.warehouses: dict[str, Warehouse] = {}
-        self.broken: dict[str, str] = {}  # warehouse -> why its stored log could not be recovered
+        self.broken: dict[str, Broken] = {}  # warehouse -> why its stored log could not be recovered
         self.unrecovered: set[str] = set()  # stored, not rebuilt yet (recovery under way)
+        self._rebuilding: dict[str, threading.Event] = {}  # warehouse -> set once its rebuild under way ends
+        #: guards ``unrecovered``, ``_rebuilding`` and what a rebuild puts in ``warehouses``
+        #: and ``broken``; never held across a store call or a replay
         self._recovery_lock = threading.Lock()
         #: held by a registration (megabytes of instance: not the lock a view or a snapshot waits for)
         self.registry_lock = threading.Lock()
@@ -65,31 +80,107 @@ class WarehouseDirectory:
 
     def find_stored(self) -> list[str]:
         """The stored warehouses not in memory, now marked to be rebuilt (on first use, or by :meth:`recover`)."""
-        with self._recovery_lock:
-            self.unrecovered = set(self.store.ids()) - set(self.warehouses)
-            return sorted(self.unrecovered)
+        return self._mark(self.store.ids(), set())
 
-    def recover(self) -> int:
-        """Rebuild every stored warehouse; returns how many are in memory."""
+    def _mark(self, ids: list[str], elsewhere: set[str]) -> list[str]:
+        """Mark to be rebuilt those of ``ids`` not in memory, not being rebuilt, not broken,
+        and not owned by another live process (``elsewhere``)."""
+        with self._recovery_lock:
+            found = set(ids) - elsewhere - self.warehouses.keys() - self._rebuilding.keys() - self.broken.keys()
+            self.unrecovered |= found
+            return sorted(found)
+
+    def recover(self, elsewhere: Callable[[list[str]], set[str]] | None = None) -> int:
+        """Rebuild every stored warehouse, but those another live process owns (``elsewhere``
+        names them among the stored ids: rebuilding one here would replay its log for nothing;
+        it is rebuilt here if it comes to be served here), each then held once: taken by this
+        process, level with the store. Returns how many are in memory. Unavailable: the store
+        went away; the warehouses not rebuilt yet stay marked (a request rebuilds its own) and
+        a pass again goes on with them."""
         t0 = time.perf_counter()
-        for warehouse_id in self.find_stored():
-            self.recover_one(warehouse_id)
-        if self.warehouses:
-            log.info("recovered %d warehouses in %.2f s", len(self.warehouses), time.perf_counter() - t0)
+        ids = self.store.ids()
+        others = elsewhere(ids) if elsewhere is not None else set()
+        for warehouse_id in self._mark(ids, others):
+            if self._rebuild(warehouse_id, recovering=True) and warehouse_id in self.warehouses:
+                try:
+                    with self.held(warehouse_id):
+                        pass
+                except NotFound:  # the store lost it meanwhile
+                    continue
+        if self.warehouses or others:
+            log.info(
+                "recovered %d warehouses in %.2f s; %d owned by other processes, left to them",
+                len(self.warehouses),
+                time.perf_counter() - t0,
+                len(others),
+            )
         return len(self.warehouses)
 
-    def recover_one(self, warehouse_id: str) -> None:
+    def _rebuild(self, warehouse_id: str, *, recovering: bool = False) -> bool:
+        """Rebuild a stored warehouse (marked by recovery, or registered by another process)
+        from the store; False: the store does not hold it (``recovering``: or it is no longer
+        marked, registered anew meanwhile: nothing for recovery to do). The store read and the replay run
+        outside ``_recovery_lock``, which guards only the bookkeeping: a request for another
+        warehouse (or a registration) goes on meanwhile, one for this warehouse waits for this
+        rebuild, and a registration meanwhile wins over its copy (:meth:`claim` drops it). A
+        log that cannot be replayed marks the warehouse broken; Unavailable (the store could
+        not be read) leaves it as it was, to be rebuilt by the next request."""
         with self._recovery_lock:
-            if warehouse_id not in self.unrecovered:
-                return  # done already, or registered anew meanwhile
-            stored = self.store.load(warehouse_id)
-            try:
-                if stored is not None:
-                    self.warehouses[warehouse_id] = self.restore(stored)
-            except Exception as exc:  # one bad log does not keep the others from being served
-                self.broken[warehouse_id] = f"{type(exc).__name__}: {exc}"
-                log.error("warehouse %s cannot be recovered, not served: %s", warehouse_id, exc)
-            self.unrecovered.discard(warehouse_id)
+            if warehouse_id in self.warehouses:
+                return True  # rebuilt or registered meanwhile
+            under_way = self._rebuilding.get(warehouse_id)
+            if under_way is None:
+                marked = warehouse_id in self.unrecovered
+                if recovering and not marked:
+                    return False
+                self.unrecovered.discard(warehouse_id)
+                mine = self._rebuilding[warehouse_id] = threading.Event()
+        if under_way is not None:
+            under_way.wait()
+            return True  # looked up again: in memory, broken, or not stored after all
+        try:
+            rebuilt = self._rebuilt(warehouse_id)
+        except BaseException:
+            with self._recovery_lock:
+                if self._rebuilding.get(warehouse_id) is mine:
+                    del self._rebuilding[warehouse_id]
+                    if marked:
+                        self.unrecovered.add(warehouse_id)  # still to be rebuilt
+            mine.set()
+            raise
+        with self._recovery_lock:
+            if self._rebuilding.get(warehouse_id) is mine:  # not claimed by a registration meanwhile
+                del self._rebuilding[warehouse_id]
+                if isinstance(rebuilt, Broken):
+                    self.broken[warehouse_id] = rebuilt
+                elif rebuilt is not None:
+                    self.warehouses.setdefault(warehouse_id, rebuilt)
+        mine.set()
+        return rebuilt is not None
+
+    def _rebuilt(self, warehouse_id: str) -> Warehouse | Broken | None:
+        """The warehouse as stored; Broken if its log cannot be replayed; None if not stored."""
+        stored = self.store.load(warehouse_id)
+        if stored is None:
+            return None
+        try:
+            return self.restore(stored)
+        except Unavailable:
+            raise
+        except Exception as exc:  # one bad log does not keep the others from being served
+            log.error("warehouse %s cannot be recovered, not served: %s", warehouse_id, exc)
+            return Broken(stored.generation, f"{type(exc).__name__}: {exc}")
+
+    def _still_broken(self, warehouse_id: str, broken: Broken) -> bool:
+        """Whether the store still holds the registration whose log could not be replayed; if
+        not (registered again, maybe by another process, or deleted), the mark is dropped."""
+        version = self.store.version(warehouse_id)
+        if version is not None and version[0] == broken.generation:
+            return True
+        with self._recovery_lock:
+            if self.broken.get(warehouse_id) is broken:
+                del self.broken[warehouse_id]
+        return False
 
     def restore(self, stored: StoredWarehouse) -> Warehouse:
         """The warehouse from its newest snapshot and the log after it (the whole log if
@@ -110,9 +201,10 @@ class WarehouseDirectory:
     # ------------------------------------------------------------ registration
 
     def claim(self, warehouse_id: str) -> None:
-        """A registration under way replaces what recovery would rebuild."""
+        """A registration under way replaces what recovery would rebuild (or is rebuilding)."""
         with self._recovery_lock:
             self.unrecovered.discard(warehouse_id)
+            self._rebuilding.pop(warehouse_id, None)  # its copy, once rebuilt, is dropped
 
     def install(self, warehouse: Warehouse, request_id: str, record: dict[str, Any]) -> None:
         """A registration stored and served from now on, replacing the warehouse of its id
@@ -180,30 +272,18 @@ class WarehouseDirectory:
         warehouse = self.warehouses.get(warehouse_id)
         if warehouse is not None:
             return warehouse
-        if warehouse_id in self.unrecovered:
-            self.recover_one(warehouse_id)
-            return None
-        if warehouse_id in self.broken:
+        broken = self.broken.get(warehouse_id)
+        if broken is not None and self._still_broken(warehouse_id, broken):
             raise Unavailable(
                 f"warehouse {warehouse_id!r} could not be recovered from the store "
-                f"({self.broken[warehouse_id]}); register it again",
+                f"({broken.reason}); register it again",
                 "warehouse_id",
             )
-        if self._discover(warehouse_id):
+        if self._rebuild(warehouse_id):  # (marked by recovery, or registered by another process)
             return None
         raise NotFound(
             f"no warehouse {warehouse_id!r}; register it with PUT /v1/warehouses/{warehouse_id}", "warehouse_id"
         )
-
-    def _discover(self, warehouse_id: str) -> bool:
-        """A warehouse another process registered: rebuilt here from the store."""
-        stored = self.store.load(warehouse_id)
-        if stored is None:
-            return False
-        restored = self.restore(stored)
-        with self.registry_lock:
-            self.warehouses.setdefault(warehouse_id, restored)
-        return True
 
     # ------------------------------------------------------------ level with the store
 

@@ -26,8 +26,10 @@ again to do so. With an owner per warehouse that catch-up is never needed:
   idempotency record answers its first response. A gRPC call is forwarded the same way, by
   the servicer (``service/grpc_forward.py``);
 - a process that starts (or restarts) rebuilds only the stored warehouses no live process
-  owns (:func:`recover_unowned`); one another process owns is rebuilt here only if it comes
-  to be served here (its owner's lease ran out, or its owner cannot be reached).
+  owns (``DecisionService.recover`` told :meth:`OwnerLeases.held_elsewhere`), taking each; one
+  another process owns is rebuilt here only if it comes to be served here (its owner's lease
+  ran out, or its owner cannot be reached): its owner goes on deciding for it, and rebuilding
+  it here would replay its log for nothing.
 
 The owner lease is about affinity, never about safety: two processes that both believe they
 own a warehouse (an owner frozen past its lease) still cannot hand out a decision twice,
@@ -37,17 +39,17 @@ because every request also takes the store lease and every append is checked.
 from __future__ import annotations
 
 import asyncio
-import gc
 import logging
 import re
 import socket
 import threading
 import time
-from collections.abc import Awaitable, Callable, MutableMapping
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, cast
+from typing import TYPE_CHECKING, cast
 
-from olsf.service.forward_link import Upstream
+from olsf.service.errors import Unavailable
+from olsf.service.forward_link import ASGIApp, Message, Receive, Scope, Send, Upstream
 
 if TYPE_CHECKING:
     import redis
@@ -55,12 +57,6 @@ if TYPE_CHECKING:
     from olsf.service.decision_service import DecisionService
 
 log = logging.getLogger("olsf.service")
-
-Scope = MutableMapping[str, Any]
-Message = MutableMapping[str, Any]
-Receive = Callable[[], Awaitable[Message]]
-Send = Callable[[Message], Awaitable[None]]
-ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 #: a request forwarded by another process carries it (with the owner's token it was sent to),
 #: and is served where it arrives: never forwarded twice
@@ -186,10 +182,14 @@ class OwnerLeases:
             return sorted(self._owned)
 
     def held_elsewhere(self, warehouse_ids: list[str]) -> set[str]:
-        """Those of ``warehouse_ids`` another live process owns (one Redis call)."""
+        """Those of ``warehouse_ids`` another live process owns (one Redis call; Unavailable
+        when Redis is away)."""
         if not warehouse_ids:
             return set()
-        held = cast(list[bytes | None], self._r.mget([self.key(w) for w in warehouse_ids]))  # (bytes: no decoding)
+        try:
+            held = cast(list[bytes | None], self._r.mget([self.key(w) for w in warehouse_ids]))  # (bytes: no decoding)
+        except self.errors as exc:
+            raise Unavailable(f"the Redis store cannot be reached: {exc}") from None
         mine = self.token.encode() + b" "
         return {w for w, v in zip(warehouse_ids, held, strict=True) if v is not None and not v.startswith(mine)}
 
@@ -262,61 +262,12 @@ def handover(service: DecisionService, owners: OwnerLeases) -> list[str]:
     Called once the process has stopped taking requests."""
     for wid in owners.owned():
         warehouse = service.warehouses.get(wid)
-        if warehouse is None or not warehouse.policies.snapshottable:
-            continue
-        try:
-            with warehouse.lock:
-                if warehouse.uncertain or not warehouse.tail or service.warehouses.get(wid) is not warehouse:
-                    continue
-                base = warehouse.take_snapshot()
-                service.store.save_snapshot(wid, base.data, generation=warehouse.generation, length=base.length)
-        except Exception as exc:  # a snapshot saves the next owner time; the log stays the truth
-            log.warning("snapshot of warehouse %s not saved on drain: %s", wid, exc)
+        if warehouse is not None:
+            service.snapshots.save(warehouse)  # (a snapshot saves the next owner time; the log stays the truth)
     given = owners.release_all()
     if given:
         log.info("released %d warehouses to the other processes", len(given))
     return given
-
-
-def recover_unowned(service: DecisionService, owners: OwnerLeases) -> int:
-    """A process's recovery among others over one Redis: rebuild each stored warehouse that
-    no live process owns (taking it, with the store lease of the summary that rebuilds it),
-    and none that another live process owns, whose owner goes on deciding for it: rebuilding
-    it here would replay its log for nothing. One skipped is rebuilt here if it comes to be
-    served here (DecisionService discovers it on its first request, once its owner's lease
-    ran out or its owner cannot be reached). Returns how many were rebuilt; ``service.ready``
-    once done, as ``DecisionService.recover`` does."""
-    from olsf.service.errors import NotFound
-
-    t0 = time.perf_counter()
-    ids = service.store.ids()
-    try:
-        elsewhere = owners.held_elsewhere(ids)
-    except owners.errors as exc:  # the store is away: each warehouse waits for its first request
-        log.warning("owners not read at recovery: %s", exc)
-        elsewhere = set(ids)
-    rebuilt = 0
-    for wid in ids:
-        if wid in elsewhere or wid in service.warehouses:
-            continue
-        try:
-            service.summary(wid)  # rebuilt from the store (discovered), and level with it
-            rebuilt += 1
-        except NotFound:  # deleted meanwhile
-            continue
-        except Exception as exc:  # one bad log does not keep the others from being served
-            service.directory.broken[wid] = f"{type(exc).__name__}: {exc}"
-            log.error("warehouse %s cannot be recovered, not served: %s", wid, exc)
-    gc.freeze()  # the live state is long-lived (as DecisionService.recover does)
-    service.ready = True
-    if ids:
-        log.info(
-            "recovered %d warehouses in %.2f s; %d owned by other processes, left to them",
-            rebuilt,
-            time.perf_counter() - t0,
-            len(elsewhere),
-        )
-    return rebuilt
 
 
 class OtherOwners:

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 from olsf.service.decision_service import DecisionService
 from olsf.service.errors import Unavailable
 from olsf.service.fallback import default_factory, named_factory, registrable
-from olsf.service.forward_link import LinkServer
-from olsf.service.ownership import FORWARD_TIMEOUT_S, ASGIApp, handover, recover_unowned
+from olsf.service.forward_link import ASGIApp, LinkServer
+from olsf.service.ownership import FORWARD_TIMEOUT_S, handover
 from olsf.service.prometheus import Metrics
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore, RedisStore, Store
@@ -68,7 +68,7 @@ def recover_warehouses(service: DecisionService) -> int:
     """Rebuild the stored warehouses this process is to serve: every one with an in-process
     store; over Redis, those no other live process owns (service/ownership.py)."""
     owners = service.store.owners
-    return service.recover() if owners is None else recover_unowned(service, owners)
+    return service.recover(None if owners is None else owners.held_elsewhere)
 
 
 def check_policy(settings: Settings) -> None:

@@ -42,22 +42,36 @@ class SnapshotWorker:
         """Until the snapshots due have been taken (tests, shutdown)."""
         self._due.join()
 
+    def save(self, warehouse: Warehouse, *, at_least: int = 1) -> bool:
+        """Snapshot the warehouse at its log's end and save it, under its lock (the background
+        thread's, every ``every`` entries, and the drain's, ``service/ownership.py``). Skipped
+        (False) when it was replaced meanwhile, its copy is uncertain, its policies cannot be
+        snapshotted, or fewer than ``at_least`` entries came since its newest snapshot; one
+        that fails is logged (False): a snapshot saves time, the log stays the truth."""
+        try:
+            with warehouse.lock:
+                if (
+                    not self.is_current(warehouse)
+                    or warehouse.uncertain
+                    or not warehouse.policies.snapshottable
+                    or len(warehouse.tail) < max(at_least, 1)
+                ):
+                    return False
+                t = time.perf_counter()  # (the snapshot's own time, not the wait for the lock)
+                base = warehouse.take_snapshot()
+                self.store.save_snapshot(warehouse.id, base.data, generation=warehouse.generation, length=base.length)
+        except Exception as exc:
+            log.warning("snapshot of warehouse %s not saved: %s", warehouse.id, exc)
+            return False
+        self.metrics.snapshots.inc()
+        self.metrics.snapshot_seconds.inc(time.perf_counter() - t)
+        return True
+
     def _run(self) -> None:
         while True:
             warehouse = self._due.get()
             try:
-                with warehouse.lock:
-                    if self.is_current(warehouse) and not warehouse.uncertain and len(warehouse.tail) >= self.every:
-                        self._take(warehouse)
-            except Exception as exc:  # a snapshot saves time; the log stays the truth
-                log.warning("snapshot of warehouse %s not saved: %s", warehouse.id, exc)
+                self.save(warehouse, at_least=self.every)
             finally:
                 warehouse.snapshot_queued = False
                 self._due.task_done()
-
-    def _take(self, warehouse: Warehouse) -> None:
-        t = time.perf_counter()
-        base = warehouse.take_snapshot()
-        self.store.save_snapshot(warehouse.id, base.data, generation=warehouse.generation, length=base.length)
-        self.metrics.snapshots.inc()
-        self.metrics.snapshot_seconds.inc(time.perf_counter() - t)
