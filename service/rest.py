@@ -14,6 +14,8 @@ from __future__ import annotations
 import hmac
 import logging
 import time
+from collections.abc import Callable
+from functools import partial
 from typing import Annotated, Any
 
 from anyio import to_thread
@@ -21,7 +23,7 @@ from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.security import APIKeyHeader
-from pydantic import ValidationError
+from pydantic import BaseModel, ValidationError
 from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
 
@@ -168,21 +170,35 @@ def parse_body(model, raw: bytes):
         raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in exc.errors()]) from None
 
 
-async def _parsed(request: Request, model):
-    """The request's body as ``model``, validated in a worker thread, off the event loop."""
+async def _answered(
+    request: Request,
+    model,
+    operation: Callable[[Any], BaseModel],
+    timed: Callable[[BaseModel, float], None] | None = None,
+) -> Response:
+    """``operation`` on the request's body validated as ``model``, and its answer as JSON, all
+    in one worker thread, off the event loop: one hand-over to a thread and back per request
+    (each wakes the loop and a worker). ``timed`` gets the answer and its seconds from the
+    body parsed to the answer serialised."""
     raw = await request.body()
 
-    def parse():
+    def answer() -> Response:
         with collector_paused():
-            return parse_body(model, raw)
+            body = parse_body(model, raw)
+        t0 = time.perf_counter()
+        response = operation(body)
+        out = _json(response)
+        if timed is not None:
+            timed(response, time.perf_counter() - t0)
+        return out
 
-    return await to_thread.run_sync(parse)
+    return await to_thread.run_sync(answer)
 
 
 # ---------------------------------------------------------------- dependencies
 
 
-def get_service(request: Request) -> DecisionService:
+async def get_service(request: Request) -> DecisionService:
     """The service the app was created for (``create_app``), injected into every route."""
     return request.app.state.service
 
@@ -190,7 +206,7 @@ def get_service(request: Request) -> DecisionService:
 ServiceDep = Annotated[DecisionService, Depends(get_service)]
 
 
-def authorized(request: Request, x_api_key: Annotated[str | None, Depends(API_KEY)] = None) -> None:
+async def authorized(request: Request, x_api_key: Annotated[str | None, Depends(API_KEY)] = None) -> None:
     """A mutating call carries the app's API key, when it has one (``KeyFirst`` has already
     refused a call without it; this is the operation's declared security, and a second check)."""
     api_key = request.app.state.api_key
@@ -198,7 +214,7 @@ def authorized(request: Request, x_api_key: Annotated[str | None, Depends(API_KE
         raise Unauthenticated("this call needs a valid X-API-Key header")
 
 
-def view_authorized(
+async def view_authorized(
     warehouse_id: WarehouseIdParam,
     request: Request,
     x_api_key: Annotated[str | None, Depends(API_KEY)] = None,
@@ -215,7 +231,7 @@ def counted(operation: str) -> Any:
     """The dependency that counts a request as ``operation`` (the requests metric's label),
     once the route's dependencies before it (its authorisation) and its warehouse id passed."""
 
-    def count(warehouse_id: WarehouseIdParam, service: ServiceDep) -> None:
+    async def count(warehouse_id: WarehouseIdParam, service: ServiceDep) -> None:
         service.metrics.requests.labels(TRANSPORT, operation).inc()
 
     return Depends(count)
@@ -238,24 +254,19 @@ def warehouses_router(api_key: str | None) -> APIRouter:
 
     @router.put(WAREHOUSE, dependencies=[AUTH, counted("register")], include_in_schema=False)
     async def register(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        body = await _parsed(request, schemas.RegisterRequest)
-        return _json(await to_thread.run_sync(service.register, warehouse_id, body))
+        return await _answered(request, schemas.RegisterRequest, partial(service.register, warehouse_id))
 
     @router.post(WAREHOUSE + "/events", dependencies=[AUTH, counted("events")], include_in_schema=False)
     async def report(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        body = await _parsed(request, schemas.EventsRequest)
-        return _json(await to_thread.run_sync(service.report, warehouse_id, body))
+        return await _answered(request, schemas.EventsRequest, partial(service.report, warehouse_id))
 
     @router.post(WAREHOUSE + ":assign", dependencies=[AUTH, counted("assign")], include_in_schema=False)
     async def assign(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        body = await _parsed(request, schemas.AssignRequest)
-        t0 = time.perf_counter()  # the histogram: from the request parsed to the response serialised
-        response = await to_thread.run_sync(service.assign, warehouse_id, body)
-        out = _json(response)
-        service.metrics.assign_duration.labels(TRANSPORT, service.answered_by(warehouse_id, response)).observe(
-            time.perf_counter() - t0
-        )
-        return out
+        def observe(response, seconds: float) -> None:
+            policy = service.answered_by(warehouse_id, response)
+            service.metrics.assign_duration.labels(TRANSPORT, policy).observe(seconds)
+
+        return await _answered(request, schemas.AssignRequest, partial(service.assign, warehouse_id), observe)
 
     for operation in DOCUMENTED:
         _documented(router, *operation)
