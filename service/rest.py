@@ -6,7 +6,15 @@ each call runs in a worker thread, off the event loop.
 One router per resource (the warehouses; health and metrics), the service injected into
 every route as a dependency (``ServiceDep``, from the app's state), and what all routes
 share declared once: authorisation and request counting as dependencies, the size limit
-and the key check as middleware, the error bodies as exception handlers.
+and the key check as middleware, the error bodies as exception handlers (``HANDLERS``).
+
+The mutating operations (register, report, assign: every call a WMS makes while it runs)
+are the exception: :class:`Mutations` answers them before the router, with the same checks
+in the same order (``admitted``) and the same handlers, in one hand-over to a worker
+thread per request. FastAPI's routing and dependency solving, and a thread for each sync
+dependency, were most of the event loop's CPU per assign (2.1-2.4 ms of it, 0.5-0.7 ms
+now: ``bench/rest_overhead.py``). Their routes are in the router for the OpenAPI document
+and a 405's Allow header only.
 """
 
 from __future__ import annotations
@@ -23,9 +31,10 @@ from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.security import APIKeyHeader
-from pydantic import BaseModel, ValidationError
+from pydantic import BaseModel, TypeAdapter, ValidationError
 from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
+from starlette.routing import Match, Route
 
 from olsf.service import live_view, schemas
 from olsf.service.decision_service import DecisionService
@@ -157,6 +166,84 @@ class BodyLimit:
         await response(scope, receive, send)
 
 
+class Mutations:
+    """Plain ASGI middleware that answers the mutating operations (register, report, assign:
+    the service's hot path) itself, inside ``KeyFirst`` and ``BodyLimit``, without FastAPI's
+    router and dependency solving, which cost the event loop more CPU per assign than the
+    rest of the REST path did (``bench/rest_overhead.py``). What a route's dependencies did
+    is done here in the same order (``admitted``: the key, then the warehouse id, then the
+    request counted); the body is parsed, the operation run and its answer serialised in one
+    worker thread (``_answered``); errors go through the app's own handlers (``HANDLERS``).
+    A request it does not match (another path, another method) goes on to the app."""
+
+    def __init__(self, app):
+        self.app = app
+        self.routes = [(Route(path, _unreached, methods=[method]), answer) for method, path, answer in MUTATIONS]
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] == "http" and scope["method"] in ("PUT", "POST"):
+            for route, answer in self.routes:
+                match, child = route.matches(scope)  # the router's own matching: the same paths
+                if match is Match.FULL:
+                    return await self._answer(answer, {**scope, **child}, receive, send)
+        return await self.app(scope, receive, send)
+
+    @staticmethod
+    async def _answer(answer, scope, receive, send):
+        request = Request(scope, receive)
+        try:
+            response = await answer(request, scope["path_params"]["warehouse_id"])
+        except Exception as exc:
+            handler = handler_of(exc)
+            if handler is _internal:  # Starlette's ServerErrorMiddleware answers it, and raises it on to the server
+                raise
+            response = await handler(request, exc)
+        await response(scope, receive, send)
+
+
+async def _unreached(request: Request) -> Response:
+    raise RuntimeError("a mutating operation is answered by Mutations, never by its route")
+
+
+WAREHOUSE_ID = TypeAdapter(schemas.WarehouseId)
+
+
+async def admitted(request: Request, warehouse_id: str, operation: str) -> DecisionService:
+    """What a mutating route's dependencies checked, in their order: the key (``authorized``),
+    the warehouse id (a 422 naming ``warehouse_id``, as a path parameter's), then the request
+    counted (``counted``); the service to run it."""
+    await authorized(request, request.headers.get("x-api-key"))
+    try:
+        WAREHOUSE_ID.validate_python(warehouse_id)
+    except ValidationError as exc:
+        raise RequestValidationError(
+            [{**e, "loc": ("path", "warehouse_id", *e["loc"])} for e in exc.errors(include_url=False)]
+        ) from None
+    service: DecisionService = request.app.state.service
+    service.metrics.requests.labels(TRANSPORT, operation).inc()
+    return service
+
+
+async def _register(request: Request, warehouse_id: str) -> Response:
+    service = await admitted(request, warehouse_id, "register")
+    return await _answered(request, schemas.RegisterRequest, partial(service.register, warehouse_id))
+
+
+async def _report(request: Request, warehouse_id: str) -> Response:
+    service = await admitted(request, warehouse_id, "events")
+    return await _answered(request, schemas.EventsRequest, partial(service.report, warehouse_id))
+
+
+async def _assign(request: Request, warehouse_id: str) -> Response:
+    service = await admitted(request, warehouse_id, "assign")
+
+    def observe(response, seconds: float) -> None:
+        policy = service.answered_by(warehouse_id, response)
+        service.metrics.assign_duration.labels(TRANSPORT, policy).observe(seconds)
+
+    return await _answered(request, schemas.AssignRequest, partial(service.assign, warehouse_id), observe)
+
+
 def parse_body(model, raw: bytes):
     """``raw`` validated as ``model``; its errors as FastAPI's own (the body's fields, located
     under ``body``; bytes that are not UTF-8 a 400)."""
@@ -193,6 +280,14 @@ async def _answered(
         return out
 
     return await to_thread.run_sync(answer)
+
+
+#: (method, path, answer) of the mutating operations (``Mutations``)
+MUTATIONS = (
+    ("PUT", WAREHOUSE, _register),
+    ("POST", WAREHOUSE + "/events", _report),
+    ("POST", WAREHOUSE + ":assign", _assign),
+)
 
 
 # ---------------------------------------------------------------- dependencies
@@ -244,30 +339,12 @@ AUTH = Depends(authorized)
 
 
 def warehouses_router(api_key: str | None) -> APIRouter:
-    """Register, report, assign (mutating: the key when there is one), the summary and the live view."""
+    """The summary and the live view; register, report and assign (mutating: the key when
+    there is one) for the OpenAPI document, answered by ``Mutations``."""
     router = APIRouter()
 
-    # The mutating operations read their body as bytes and validate it in a worker thread
-    # (``parse_body``), so a registration of megabytes does not hold the event loop and every
-    # other request with it. ``_documented`` gives the same operations to the OpenAPI
-    # document with their body models.
-
-    @router.put(WAREHOUSE, dependencies=[AUTH, counted("register")], include_in_schema=False)
-    async def register(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        return await _answered(request, schemas.RegisterRequest, partial(service.register, warehouse_id))
-
-    @router.post(WAREHOUSE + "/events", dependencies=[AUTH, counted("events")], include_in_schema=False)
-    async def report(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        return await _answered(request, schemas.EventsRequest, partial(service.report, warehouse_id))
-
-    @router.post(WAREHOUSE + ":assign", dependencies=[AUTH, counted("assign")], include_in_schema=False)
-    async def assign(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        def observe(response, seconds: float) -> None:
-            policy = service.answered_by(warehouse_id, response)
-            service.metrics.assign_duration.labels(TRANSPORT, policy).observe(seconds)
-
-        return await _answered(request, schemas.AssignRequest, partial(service.assign, warehouse_id), observe)
-
+    # The mutating operations are answered by ``Mutations`` (below), before this router;
+    # ``_documented`` gives them to the OpenAPI document with their body models.
     for operation in DOCUMENTED:
         _documented(router, *operation)
 
@@ -324,12 +401,13 @@ DOCUMENTED = (
 
 
 def _documented(router: APIRouter, method: str, path: str, name: str, body_model, response_model, summary: str) -> None:
-    """The operation as the OpenAPI document gives it, its body as ``body_model``. Routes
-    match in the order they were added, so the route added before answers every request;
-    this one (the same models, validated on the event loop) is never reached."""
+    """The operation as the OpenAPI document gives it, its body as ``body_model``. The
+    ``Mutations`` middleware answers every request for it before the router sees one, so
+    this route (the same models, validated on the event loop) is never reached; its
+    method and path still give a 405 its Allow header."""
 
     async def endpoint(warehouse_id, body):
-        raise RuntimeError(f"{method} {path} is answered by the route added before this one")
+        raise RuntimeError(f"{method} {path} is answered by the Mutations middleware")
 
     endpoint.__annotations__ = {"warehouse_id": WarehouseIdParam, "body": body_model}
     endpoint.__doc__ = summary
@@ -433,6 +511,20 @@ async def _internal(request: Request, exc: Exception):
     return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
 
 
+#: the error handlers of every route and of ``Mutations``, by the exception they answer
+HANDLERS = {
+    ServiceError: _service_error,
+    HTTPException: _http,
+    RequestValidationError: _invalid,
+    Exception: _internal,
+}
+
+
+def handler_of(exc: Exception):
+    """The handler of ``exc``: that of its nearest class in ``HANDLERS``, as Starlette looks one up."""
+    return next(HANDLERS[cls] for cls in type(exc).__mro__ if cls in HANDLERS)
+
+
 # ---------------------------------------------------------------- the app
 
 
@@ -451,6 +543,7 @@ def create_app(
     )
     app.state.service, app.state.api_key = service, api_key
     metrics = service.metrics
+    app.add_middleware(Mutations)  # added first, so innermost: after the key and the size are checked
     app.add_middleware(
         BodyLimit, limit=max_body_bytes, on_reject=lambda: metrics.errors.labels(TRANSPORT, "validation_error").inc()
     )
@@ -458,10 +551,8 @@ def create_app(
         app.add_middleware(
             KeyFirst, api_key=api_key, on_reject=lambda: metrics.errors.labels(TRANSPORT, "unauthenticated").inc()
         )
-    app.add_exception_handler(ServiceError, _service_error)
-    app.add_exception_handler(HTTPException, _http)
-    app.add_exception_handler(RequestValidationError, _invalid)
-    app.add_exception_handler(Exception, _internal)
+    for exc_class, handler in HANDLERS.items():
+        app.add_exception_handler(exc_class, handler)
     app.include_router(warehouses_router(api_key))
     app.include_router(health_router)
     default_openapi = app.openapi
