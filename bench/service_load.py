@@ -11,7 +11,12 @@ the scheduled send, so a service that falls behind shows it (open loop). Bounded
 
 The service runs on its own cores (``--service-cpus``, by ``taskset``) with Redis, the
 driver on the others (``--driver-cpus``). Reported per (processes, offered rate): the
-throughput reached, latency p50/p99/max, server CPU ms per assign; then per process count
+throughput reached, latency p50/p99/max (at the driver, from the scheduled send), the p99
+of the decision function's time in the server (``timing_ms.total`` of each answer: from its
+start to the decision applied, without the store's append, HTTP, parsing or serialising),
+the share of assigns answered within 5 ms in the server (one process: its
+``olsf_assign_duration_seconds`` histogram, from the body parsed to the answer serialised,
+the append included), server CPU ms per assign; then per process count
 the highest rate with p99 <= ``--p99-ms``, and the ratio of N processes to one.
 
     python bench/service_load.py --policy bq-order --instance L-15 --processes 1,2 --rates 50,100,200,400
@@ -64,18 +69,33 @@ def _cpu_s(pids: list[int]) -> float:
     return total
 
 
+def _within(url: str, le: str = "0.005") -> tuple[float, float]:
+    """(assigns within ``le`` seconds, assigns) in the service's assign histogram, all policies."""
+    import httpx
+
+    within = total = 0.0
+    for line in httpx.get(url + "/metrics", timeout=10).text.splitlines():
+        if line.startswith("olsf_assign_duration_seconds_bucket{") and f'le="{le}"' in line:
+            within += float(line.rsplit(" ", 1)[1])
+        elif line.startswith("olsf_assign_duration_seconds_count{"):
+            total += float(line.rsplit(" ", 1)[1])
+    return within, total
+
+
 def _children(pid: int) -> list[int]:
     out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True, check=False).stdout.split()
     return [int(p) for p in out]
 
 
 async def drive(url: str, warehouses: list[tuple[str, list[dict]]], rate: float, limit: int, seconds: float):
-    """Send the recorded requests at ``rate`` per second; returns (latencies s, errors, wall s)."""
+    """Send the recorded requests at ``rate`` per second; returns (latencies s, the server's
+    own times ms as its answers report them, errors, wall s)."""
     import httpx
 
     queues = [list(bodies) for _, bodies in warehouses]
     busy = [asyncio.Lock() for _ in warehouses]
     latencies: list[float] = []
+    in_server: list[float] = []  # timing_ms.total: from the request's arrival at the service to its answer
     errors = 0
     limits = httpx.Limits(max_connections=len(warehouses), max_keepalive_connections=len(warehouses))
     async with httpx.AsyncClient(base_url=url, timeout=60, limits=limits) as client:
@@ -86,6 +106,8 @@ async def drive(url: str, warehouses: list[tuple[str, list[dict]]], rate: float,
                 r = await client.post(f"/v1/warehouses/{warehouses[w][0]}:assign", json=body)
             latencies.append(time.perf_counter() - scheduled)
             errors += r.status_code != 200
+            if r.status_code == 200:
+                in_server.append(r.json()["timing_ms"]["total"])
 
         start = time.perf_counter()
         tasks, k, w = [], 0, 0
@@ -102,7 +124,7 @@ async def drive(url: str, warehouses: list[tuple[str, list[dict]]], rate: float,
             k += 1
             w = (w + 1) % len(queues)
         await asyncio.gather(*tasks)
-        return np.array(latencies), errors, time.perf_counter() - start
+        return np.array(latencies), np.array(in_server), errors, time.perf_counter() - start
 
 
 def main() -> None:
@@ -144,9 +166,10 @@ def main() -> None:
     redis_url = f"redis://127.0.0.1:{redis_port}/0"
     print(f"{os.cpu_count()} cores; service and Redis on CPUs {args.service_cpus}, driver on {args.driver_cpus}\n")
     print(
-        "| processes | offered /s | reached /s | assigns | errors | p50 ms | p99 ms | max ms | server CPU ms / assign |"
+        "| processes | offered /s | reached /s | assigns | errors | p50 ms | p99 ms | max ms | in server p99 ms "
+        "| within 5 ms in server | server CPU ms / assign |"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     best: dict[int, float] = {}
     try:
         for k, n in enumerate(int(x) for x in args.processes.split(",")):
@@ -180,14 +203,21 @@ def main() -> None:
                         first = dict(bodies[0])  # the t=0 assign (every order present at the start) is warm-up
                         httpx.post(f"{url}/v1/warehouses/{wid}:assign", json=first, timeout=60).raise_for_status()
                         names.append((wid, bodies[1:]))
+                    within0 = _within(url) if n == 1 else None
                     cpu0 = _cpu_s(pids)
-                    lat, errors, wall = asyncio.run(drive(url, names, rate, args.requests, args.seconds))
+                    lat, in_server, errors, wall = asyncio.run(drive(url, names, rate, args.requests, args.seconds))
                     cpu_ms = 1000 * (_cpu_s(pids) - cpu0) / max(len(lat), 1)
+                    share = "-"  # (with N processes each has its own histogram: not read)
+                    if within0 is not None:
+                        within1 = _within(url)
+                        share = f"{100 * (within1[0] - within0[0]) / max(within1[1] - within0[1], 1):.1f}%"
                     lat_ms = lat * 1000
                     p99 = float(np.percentile(lat_ms, 99))
                     print(
                         f"| {n} | {rate:g} | {len(lat) / wall:.1f} | {len(lat)} | {errors} | "
-                        f"{np.percentile(lat_ms, 50):.2f} | {p99:.2f} | {lat_ms.max():.2f} | {cpu_ms:.2f} |",
+                        f"{np.percentile(lat_ms, 50):.2f} | {p99:.2f} | {lat_ms.max():.2f} | "
+                        f"{np.percentile(in_server, 99) if len(in_server) else float('nan'):.2f} | {share} | "
+                        f"{cpu_ms:.2f} |",
                         flush=True,
                     )
                     if p99 <= args.p99_ms and errors == 0:
