@@ -5,11 +5,18 @@ dependencies, parsing, serialising, metrics), without a socket or an HTTP parser
 Each warehouse's requests are recorded from an in-process run of the policy
 (``record_shift``, as ``bench/service_load.py`` does), then replayed in order against a
 fresh registration, once per mode; the process's CPU time per assign is reported for each
-mode, and their difference is the app's own cost. uvicorn's HTTP parsing (h11) is not in
-either: ``bench/service_load.py`` measures the whole server. ``--profile FILE`` writes
-cProfile's statistics of the ASGI mode (``python -m pstats FILE``).
+mode, with the event loop's own thread's (the app's work, the worker threads' not), and
+the difference, the app's cost. uvicorn's HTTP parsing (h11) is in neither:
+``bench/service_load.py`` measures the whole server. ``--profile FILE`` writes cProfile's
+statistics of the ASGI mode's event loop (``python -m pstats FILE``).
+
+``--http N``: the whole REST path of a server process alone (uvicorn and h11, the app, the
+hand-over to a worker thread) without the decision: ``olsf``'s app under uvicorn in a
+process of its own, its service's assign answering one canned response, N assigns sent one
+after the other over one kept-alive connection; the server process's CPU per assign.
 
     python bench/rest_overhead.py --policy bq-order --instance L-15 --warehouses 4 --per-warehouse 80 --repeat 3
+    python bench/rest_overhead.py --http 2000 --repeat 3
 """
 
 from __future__ import annotations
@@ -18,7 +25,11 @@ import argparse
 import asyncio
 import cProfile
 import json
+import os
+import socket
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -149,6 +160,54 @@ def through_app(policy: str, recorded: list[tuple[dict, list[bytes]]], profile: 
     return asyncio.run(run())
 
 
+def serve_stubbed(port: int) -> None:
+    """The app under uvicorn, its service's assign answering one canned response (``--http``)."""
+    import uvicorn
+
+    from olsf.simulator import instance_io
+
+    service = build_service(Settings(policy="csgh"), store=MemoryStore())
+    instance = instance_io.to_json(generate("S-1", "hai", 0))
+    service.register("w1", schemas.RegisterRequest.model_validate({"request_id": "r", "instance": instance}))
+    canned = service.assign("w1", schemas.AssignRequest.model_validate({"request_id": "a0"}))
+    service.assign = lambda warehouse_id, request: canned  # type: ignore[method-assign]
+    uvicorn.run(create_app(service), host="127.0.0.1", port=port, log_level="warning", access_log=False)
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def over_http(n: int) -> float:
+    """Server CPU ms per assign of the stubbed server (``--http``)."""
+    import httpx
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = subprocess.Popen([sys.executable, __file__, "--serve-stubbed", str(port)])
+    try:
+        url = f"http://127.0.0.1:{port}"
+        for _ in range(600):
+            try:
+                httpx.get(url + "/healthz", timeout=1)
+                break
+            except httpx.HTTPError:
+                time.sleep(0.1)
+        body = {"request_id": "a1", "events": [{"type": "order_book_closed", "t": 1.0}] * 5, "now_s": 3.0}
+        with httpx.Client(base_url=url) as client:
+            for _ in range(200):  # warm-up
+                client.post("/v1/warehouses/w1:assign", json=body).raise_for_status()
+            cpu = _cpu_s(server.pid)
+            for _ in range(n):
+                client.post("/v1/warehouses/w1:assign", json=body).raise_for_status()
+            return 1000 * (_cpu_s(server.pid) - cpu) / n
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--policy", default="bq-order")
@@ -158,7 +217,16 @@ def main() -> None:
     ap.add_argument("--per-warehouse", type=int, default=80)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--profile", type=Path, help="cProfile statistics of the ASGI mode, to this file")
+    ap.add_argument("--http", type=int, metavar="N", help="N stubbed assigns over HTTP instead (see above)")
+    ap.add_argument("--serve-stubbed", type=int, metavar="PORT", help=argparse.SUPPRESS)  # (--http's server)
     args = ap.parse_args()
+    if args.serve_stubbed is not None:
+        return serve_stubbed(args.serve_stubbed)
+    if args.http is not None:
+        print("| run | stubbed assigns | server CPU ms / assign |\n|---|---|---|")
+        for run in range(args.repeat):
+            print(f"| {run} | {args.http} | {over_http(args.http):.3f} |", flush=True)
+        return None
     recorded = []
     for seed in range(args.warehouses):
         registration, bodies = record_shift(
