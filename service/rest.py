@@ -6,7 +6,15 @@ each call runs in a worker thread, off the event loop.
 One router per resource (the warehouses; health and metrics), the service injected into
 every route as a dependency (``ServiceDep``, from the app's state), and what all routes
 share declared once: authorisation and request counting as dependencies, the size limit
-and the key check as middleware, the error bodies as exception handlers.
+and the key check as middleware, the error bodies as exception handlers (``HANDLERS``).
+
+The mutating operations (register, report, assign: every call a WMS makes while it runs)
+are the exception: :class:`Mutations` answers them before the router, with the same checks
+in the same order (``admitted``) and the same handlers, in one hand-over to a worker
+thread per request. FastAPI's routing and dependency solving, and a thread for each sync
+dependency, were most of the event loop's CPU per assign (2.1-2.4 ms of it, 0.5-0.7 ms
+now: ``bench/rest_overhead.py``). Their routes are in the router for the OpenAPI document
+and a 405's Allow header only.
 """
 
 from __future__ import annotations
@@ -14,6 +22,8 @@ from __future__ import annotations
 import hmac
 import logging
 import time
+from collections.abc import Callable
+from functools import partial
 from typing import Annotated, Any
 
 from anyio import to_thread
@@ -21,9 +31,10 @@ from fastapi import APIRouter, Depends, FastAPI, Path, Query, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse, Response
 from fastapi.security import APIKeyHeader
-from pydantic import ValidationError
+from pydantic import BaseModel, TypeAdapter, ValidationError
 from starlette.convertors import StringConvertor, register_url_convertor
 from starlette.exceptions import HTTPException
+from starlette.routing import Match, Route
 
 from olsf.service import live_view, schemas
 from olsf.service.decision_service import DecisionService
@@ -155,6 +166,84 @@ class BodyLimit:
         await response(scope, receive, send)
 
 
+class Mutations:
+    """Plain ASGI middleware that answers the mutating operations (register, report, assign:
+    the service's hot path) itself, inside ``KeyFirst`` and ``BodyLimit``, without FastAPI's
+    router and dependency solving, which cost the event loop more CPU per assign than the
+    rest of the REST path did (``bench/rest_overhead.py``). What a route's dependencies did
+    is done here in the same order (``admitted``: the key, then the warehouse id, then the
+    request counted); the body is parsed, the operation run and its answer serialised in one
+    worker thread (``_answered``); errors go through the app's own handlers (``HANDLERS``).
+    A request it does not match (another path, another method) goes on to the app."""
+
+    def __init__(self, app):
+        self.app = app
+        self.routes = [(Route(path, _unreached, methods=[method]), answer) for method, path, answer in MUTATIONS]
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] == "http" and scope["method"] in ("PUT", "POST"):
+            for route, answer in self.routes:
+                match, child = route.matches(scope)  # the router's own matching: the same paths
+                if match is Match.FULL:
+                    return await self._answer(answer, {**scope, **child}, receive, send)
+        return await self.app(scope, receive, send)
+
+    @staticmethod
+    async def _answer(answer, scope, receive, send):
+        request = Request(scope, receive)
+        try:
+            response = await answer(request, scope["path_params"]["warehouse_id"])
+        except Exception as exc:
+            handler = handler_of(exc)
+            if handler is _internal:  # Starlette's ServerErrorMiddleware answers it, and raises it on to the server
+                raise
+            response = await handler(request, exc)
+        await response(scope, receive, send)
+
+
+async def _unreached(request: Request) -> Response:
+    raise RuntimeError("a mutating operation is answered by Mutations, never by its route")
+
+
+WAREHOUSE_ID = TypeAdapter(schemas.WarehouseId)
+
+
+async def admitted(request: Request, warehouse_id: str, operation: str) -> DecisionService:
+    """What a mutating route's dependencies checked, in their order: the key (``authorized``),
+    the warehouse id (a 422 naming ``warehouse_id``, as a path parameter's), then the request
+    counted (``counted``); the service to run it."""
+    await authorized(request, request.headers.get("x-api-key"))
+    try:
+        WAREHOUSE_ID.validate_python(warehouse_id)
+    except ValidationError as exc:
+        raise RequestValidationError(
+            [{**e, "loc": ("path", "warehouse_id", *e["loc"])} for e in exc.errors(include_url=False)]
+        ) from None
+    service: DecisionService = request.app.state.service
+    service.metrics.requests.labels(TRANSPORT, operation).inc()
+    return service
+
+
+async def _register(request: Request, warehouse_id: str) -> Response:
+    service = await admitted(request, warehouse_id, "register")
+    return await _answered(request, schemas.RegisterRequest, partial(service.register, warehouse_id))
+
+
+async def _report(request: Request, warehouse_id: str) -> Response:
+    service = await admitted(request, warehouse_id, "events")
+    return await _answered(request, schemas.EventsRequest, partial(service.report, warehouse_id))
+
+
+async def _assign(request: Request, warehouse_id: str) -> Response:
+    service = await admitted(request, warehouse_id, "assign")
+
+    def observe(response, seconds: float) -> None:
+        policy = service.answered_by(warehouse_id, response)
+        service.metrics.assign_duration.labels(TRANSPORT, policy).observe(seconds)
+
+    return await _answered(request, schemas.AssignRequest, partial(service.assign, warehouse_id), observe)
+
+
 def parse_body(model, raw: bytes):
     """``raw`` validated as ``model``; its errors as FastAPI's own (the body's fields, located
     under ``body``; bytes that are not UTF-8 a 400)."""
@@ -168,21 +257,43 @@ def parse_body(model, raw: bytes):
         raise RequestValidationError([{**e, "loc": ("body", *e["loc"])} for e in exc.errors()]) from None
 
 
-async def _parsed(request: Request, model):
-    """The request's body as ``model``, validated in a worker thread, off the event loop."""
+async def _answered(
+    request: Request,
+    model,
+    operation: Callable[[Any], BaseModel],
+    timed: Callable[[BaseModel, float], None] | None = None,
+) -> Response:
+    """``operation`` on the request's body validated as ``model``, and its answer as JSON, all
+    in one worker thread, off the event loop: one hand-over to a thread and back per request
+    (each wakes the loop and a worker). ``timed`` gets the answer and its seconds from the
+    body parsed to the answer serialised."""
     raw = await request.body()
 
-    def parse():
+    def answer() -> Response:
         with collector_paused():
-            return parse_body(model, raw)
+            body = parse_body(model, raw)
+        t0 = time.perf_counter()
+        response = operation(body)
+        out = _json(response)
+        if timed is not None:
+            timed(response, time.perf_counter() - t0)
+        return out
 
-    return await to_thread.run_sync(parse)
+    return await to_thread.run_sync(answer)
+
+
+#: (method, path, answer) of the mutating operations (``Mutations``)
+MUTATIONS = (
+    ("PUT", WAREHOUSE, _register),
+    ("POST", WAREHOUSE + "/events", _report),
+    ("POST", WAREHOUSE + ":assign", _assign),
+)
 
 
 # ---------------------------------------------------------------- dependencies
 
 
-def get_service(request: Request) -> DecisionService:
+async def get_service(request: Request) -> DecisionService:
     """The service the app was created for (``create_app``), injected into every route."""
     return request.app.state.service
 
@@ -190,7 +301,7 @@ def get_service(request: Request) -> DecisionService:
 ServiceDep = Annotated[DecisionService, Depends(get_service)]
 
 
-def authorized(request: Request, x_api_key: Annotated[str | None, Depends(API_KEY)] = None) -> None:
+async def authorized(request: Request, x_api_key: Annotated[str | None, Depends(API_KEY)] = None) -> None:
     """A mutating call carries the app's API key, when it has one (``KeyFirst`` has already
     refused a call without it; this is the operation's declared security, and a second check)."""
     api_key = request.app.state.api_key
@@ -198,7 +309,7 @@ def authorized(request: Request, x_api_key: Annotated[str | None, Depends(API_KE
         raise Unauthenticated("this call needs a valid X-API-Key header")
 
 
-def view_authorized(
+async def view_authorized(
     warehouse_id: WarehouseIdParam,
     request: Request,
     x_api_key: Annotated[str | None, Depends(API_KEY)] = None,
@@ -215,7 +326,7 @@ def counted(operation: str) -> Any:
     """The dependency that counts a request as ``operation`` (the requests metric's label),
     once the route's dependencies before it (its authorisation) and its warehouse id passed."""
 
-    def count(warehouse_id: WarehouseIdParam, service: ServiceDep) -> None:
+    async def count(warehouse_id: WarehouseIdParam, service: ServiceDep) -> None:
         service.metrics.requests.labels(TRANSPORT, operation).inc()
 
     return Depends(count)
@@ -228,35 +339,12 @@ AUTH = Depends(authorized)
 
 
 def warehouses_router(api_key: str | None) -> APIRouter:
-    """Register, report, assign (mutating: the key when there is one), the summary and the live view."""
+    """The summary and the live view; register, report and assign (mutating: the key when
+    there is one) for the OpenAPI document, answered by ``Mutations``."""
     router = APIRouter()
 
-    # The mutating operations read their body as bytes and validate it in a worker thread
-    # (``parse_body``), so a registration of megabytes does not hold the event loop and every
-    # other request with it. ``_documented`` gives the same operations to the OpenAPI
-    # document with their body models.
-
-    @router.put(WAREHOUSE, dependencies=[AUTH, counted("register")], include_in_schema=False)
-    async def register(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        body = await _parsed(request, schemas.RegisterRequest)
-        return _json(await to_thread.run_sync(service.register, warehouse_id, body))
-
-    @router.post(WAREHOUSE + "/events", dependencies=[AUTH, counted("events")], include_in_schema=False)
-    async def report(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        body = await _parsed(request, schemas.EventsRequest)
-        return _json(await to_thread.run_sync(service.report, warehouse_id, body))
-
-    @router.post(WAREHOUSE + ":assign", dependencies=[AUTH, counted("assign")], include_in_schema=False)
-    async def assign(warehouse_id: WarehouseIdParam, request: Request, service: ServiceDep):
-        body = await _parsed(request, schemas.AssignRequest)
-        t0 = time.perf_counter()  # the histogram: from the request parsed to the response serialised
-        response = await to_thread.run_sync(service.assign, warehouse_id, body)
-        out = _json(response)
-        service.metrics.assign_duration.labels(TRANSPORT, service.answered_by(warehouse_id, response)).observe(
-            time.perf_counter() - t0
-        )
-        return out
-
+    # The mutating operations are answered by ``Mutations`` (below), before this router;
+    # ``_documented`` gives them to the OpenAPI document with their body models.
     for operation in DOCUMENTED:
         _documented(router, *operation)
 
@@ -313,12 +401,13 @@ DOCUMENTED = (
 
 
 def _documented(router: APIRouter, method: str, path: str, name: str, body_model, response_model, summary: str) -> None:
-    """The operation as the OpenAPI document gives it, its body as ``body_model``. Routes
-    match in the order they were added, so the route added before answers every request;
-    this one (the same models, validated on the event loop) is never reached."""
+    """The operation as the OpenAPI document gives it, its body as ``body_model``. The
+    ``Mutations`` middleware answers every request for it before the router sees one, so
+    this route (the same models, validated on the event loop) is never reached; its
+    method and path still give a 405 its Allow header."""
 
     async def endpoint(warehouse_id, body):
-        raise RuntimeError(f"{method} {path} is answered by the route added before this one")
+        raise RuntimeError(f"{method} {path} is answered by the Mutations middleware")
 
     endpoint.__annotations__ = {"warehouse_id": WarehouseIdParam, "body": body_model}
     endpoint.__doc__ = summary
@@ -422,6 +511,20 @@ async def _internal(request: Request, exc: Exception):
     return _error(500, "internal", "internal error; the request may be retried with the same request_id", None)
 
 
+#: the error handlers of every route and of ``Mutations``, by the exception they answer
+HANDLERS = {
+    ServiceError: _service_error,
+    HTTPException: _http,
+    RequestValidationError: _invalid,
+    Exception: _internal,
+}
+
+
+def handler_of(exc: Exception):
+    """The handler of ``exc``: that of its nearest class in ``HANDLERS``, as Starlette looks one up."""
+    return next(HANDLERS[cls] for cls in type(exc).__mro__ if cls in HANDLERS)
+
+
 # ---------------------------------------------------------------- the app
 
 
@@ -440,6 +543,7 @@ def create_app(
     )
     app.state.service, app.state.api_key = service, api_key
     metrics = service.metrics
+    app.add_middleware(Mutations)  # added first, so innermost: after the key and the size are checked
     app.add_middleware(
         BodyLimit, limit=max_body_bytes, on_reject=lambda: metrics.errors.labels(TRANSPORT, "validation_error").inc()
     )
@@ -447,10 +551,8 @@ def create_app(
         app.add_middleware(
             KeyFirst, api_key=api_key, on_reject=lambda: metrics.errors.labels(TRANSPORT, "unauthenticated").inc()
         )
-    app.add_exception_handler(ServiceError, _service_error)
-    app.add_exception_handler(HTTPException, _http)
-    app.add_exception_handler(RequestValidationError, _invalid)
-    app.add_exception_handler(Exception, _internal)
+    for exc_class, handler in HANDLERS.items():
+        app.add_exception_handler(exc_class, handler)
     app.include_router(warehouses_router(api_key))
     app.include_router(health_router)
     default_openapi = app.openapi
