@@ -32,13 +32,15 @@ tuned); benchmarks report seeds the tuning never saw.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
 from olsf.policies.kept_views import StaleView, checking
 from olsf.policies.pipeline import Demand, Epoch, ScoredMove, covering_transfer
-from olsf.simulator.domain import Instance
+from olsf.simulator.domain import Instance, Point
 from olsf.simulator.physics import manhattan_m
 from olsf.simulator.routing import plan_route
 from olsf.simulator.state import StationState, ToteState, WarehouseState
@@ -115,7 +117,11 @@ class CSGHTote(_Params):
 
     The stored tote chosen for a station and gap depends only on the SKU's stored totes, so
     it is remembered until they change (``state.stock_version``): a shift asks the same
-    question at every epoch until a tote of the SKU leaves or comes home."""
+    question at every epoch until a tote of the SKU leaves or comes home. Its answer is a
+    function of the demand alone (``answers_from_demand``), so the pipeline asks it once per
+    demand and keeps the answer while the demand stays."""
+
+    answers_from_demand = True
 
     def __init__(self, preset: Preset):
         super().__init__(preset)
@@ -195,44 +201,44 @@ class CSGHRobot(_Params):
         draft, state = epoch.draft, epoch.state
         v = state.instance.robot_model.v_floor_mps
         capacity = state.instance.robot_model.capacity
-        pos = np.array([state.robots[r].pos for r in robots])
-        origins = np.array([t.origin for t in tasks])
-        to_origin_s = np.abs(pos[:, None, :] - origins[None, :, :]).sum(axis=2) / v
-        work_s = np.array([t.work_s for t in tasks])
-        value = np.array([t.value for t in tasks])
-        weights = p.alpha * value[None, :] - p.beta * (to_origin_s + work_s[None, :]) / 60.0
-        rows, cols = linear_sum_assignment(weights, maximize=True)
-        matched = set(cols.tolist())
-        rest = [k for k in range(len(tasks)) if k not in matched]
-        hopeful = self._hopeful(tasks, rest, v) if capacity > 1 else []
-        for r, k in zip(rows.tolist(), cols.tolist()):
+        if len(robots) == 1:  # most epochs of a shift: one robot came free
+            rows, cols = [0], [first_best(state.robots[robots[0]].pos, tasks, p.alpha, p.beta, v)]
+        else:
+            pos = np.array([state.robots[r].pos for r in robots])
+            origins = np.array([t.origin for t in tasks])
+            to_origin_s = np.abs(pos[:, None, :] - origins[None, :, :]).sum(axis=2) / v
+            work_s = np.array([t.work_s for t in tasks])
+            value = np.array([t.value for t in tasks])
+            weights = p.alpha * value[None, :] - p.beta * (to_origin_s + work_s[None, :]) / 60.0
+            matching = linear_sum_assignment(weights, maximize=True)
+            rows, cols = matching[0].tolist(), matching[1].tolist()
+        hopeful = self._hopeful(tasks, set(cols), v) if capacity > 1 else []
+        for r, k in zip(rows, cols):
             chosen = [tasks[k]]
-            if capacity > 1:
-                chosen += self._fill(tasks, rest, hopeful, chosen[0], capacity, v)
+            if hopeful:
+                chosen += self._fill(tasks, hopeful, chosen[0], capacity, v)
             for task in chosen:
                 if not task.existing:
                     draft.move(task.tote.id, task.dest)
             plan_route(draft, robots[r], [t.tote.id for t in chosen])
 
-    def _hopeful(self, tasks: list[ScoredMove], rest: list[int], v: float) -> list[int]:
+    def _hopeful(self, tasks: list[ScoredMove], matched: set[int], v: float) -> list[int]:
         """The unmatched tasks that could gain on some trip: a task's gain with no detour at
         all bounds every gain it can have (the detour only adds, and each rounding keeps the
         order), so one whose bound is not positive never joins."""
         p = self.params
         if p.beta < 0:  # the bound holds for a non-negative weight of robot minutes only
-            return list(rest)
+            return [k for k in range(len(tasks)) if k not in matched]
+        alpha, beta = p.alpha, p.beta
         hopeful = []
-        for k in rest:
-            task = tasks[k]
+        for k, task in enumerate(tasks):
             (ox, oy), (dx, dy) = task.origin, task.dest_point
             own_m = abs(ox - dx) + abs(oy - dy)
-            if p.alpha * task.value - p.beta * (task.work_s - own_m / v) / 60.0 > 0:
+            if alpha * task.value - beta * (task.work_s - own_m / v) / 60.0 > 0 and k not in matched:
                 hopeful.append(k)
         return hopeful
 
-    def _fill(
-        self, tasks: list[ScoredMove], rest: list[int], hopeful: list[int], lead: ScoredMove, capacity: int, v: float
-    ):
+    def _fill(self, tasks: list[ScoredMove], hopeful: list[int], lead: ScoredMove, capacity: int, v: float):
         """Unmatched tasks worth their detour from the lead task's trip, up to capacity: the
         task of highest positive gain (the first on a tie) joins, until none gains.
 
@@ -259,7 +265,6 @@ class CSGHRobot(_Params):
                 best, best_gain = k, gain
         extra: list[ScoredMove] = []
         while best >= 0:
-            rest.remove(best)
             hopeful.remove(best)
             added = tasks[best]
             extra.append(added)
@@ -276,3 +281,18 @@ class CSGHRobot(_Params):
                 if gain > 0 and (best < 0 or gain > best_gain):
                     best, best_gain = k, gain
         return extra
+
+
+def first_best(pos: Point, tasks: list[ScoredMove], alpha: float, beta: float, v: float) -> int:
+    """The task a matching of one robot at ``pos`` gets: the first of highest weight, as
+    ``linear_sum_assignment`` chooses on one row (scipy 1.17 scans the columns last to first
+    and a tie takes the one scanned later; tests/test_csgh_robot.py holds it to that), with
+    the same weight, float for float: ``alpha * value - beta * (to origin s + work s) / 60``."""
+    px, py = pos
+    best, best_w = 0, -math.inf
+    for k, task in enumerate(tasks):
+        ox, oy = task.origin
+        w = alpha * task.value - beta * ((abs(px - ox) + abs(py - oy)) / v + task.work_s) / 60.0
+        if w > best_w:
+            best, best_w = k, w
+    return best

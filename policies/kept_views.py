@@ -17,9 +17,13 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, NamedTuple
 
 from olsf.simulator.draft import DecisionDraft
 from olsf.simulator.state import OrderState, StationState, ToteState, WarehouseState
+
+if TYPE_CHECKING:
+    from olsf.policies.pipeline import ScoredMove
 
 CHECK_ENV = "OLSF_CHECK_VIEWS"
 
@@ -144,6 +148,54 @@ class StoredTotes:
         return kept[1]
 
 
+class KeptPick(NamedTuple):
+    """A tote chooser's answer to one station's demand for a SKU with no spare tote of it
+    anywhere, and what it was an answer to."""
+
+    gap: int
+    version: int  # the SKU's ``stock_version``: its stored totes, as they were
+    tote: ToteState | None  # the answer: a stored tote of the SKU, or none
+    f_batch: float
+    task: ScoredMove | None  # the tote's move to the station, at ``f_batch``
+
+
+class StationAnswers:
+    """What the tote stage derived at one station, kept while its view stays (the same view
+    object: the station's version did not move and no draft changed it).
+
+    ``asked``: the station's demands as the stage serves them, ``(SKU, gap, f_batch)``, kept
+    with the pool demand's version they were valued at. ``picks``: SKU -> the answer to the
+    demand, kept on past the view (``earlier`` for the next view of the station), since an
+    answer names everything it depends on; ``returns``: tote -> its move home, for the view's
+    totes ready to leave (their place and the station's room are the view's)."""
+
+    __slots__ = ("asked", "earlier", "picks", "pool_version", "returns", "view")
+
+    def __init__(self, view: StationView, earlier: dict[str, KeptPick]):
+        self.view, self.earlier = view, earlier
+        self.asked: list[tuple[str, int, float]] | None = None
+        self.pool_version = -1
+        self.picks: dict[str, KeptPick] = {}
+        self.returns: dict[str, ScoredMove] = {}
+
+
+class KeptAnswers:
+    """Station id -> its :class:`StationAnswers`, for one live state (another state: all forgotten)."""
+
+    def __init__(self, check: bool = False) -> None:
+        self.check = check
+        self._state: WarehouseState | None = None
+        self._at: dict[str, StationAnswers] = {}
+
+    def at(self, state: WarehouseState, view: StationView) -> StationAnswers:
+        if state is not self._state:
+            self._state, self._at = state, {}
+        kept = self._at.get(view.station.id)
+        if kept is None or kept.view is not view:
+            kept = self._at[view.station.id] = StationAnswers(view, kept.picks if kept is not None else {})
+        return kept
+
+
 class PoolDemand:
     """SKU -> orders of the active pool that need it, after the order stage, kept from epoch
     to epoch: the pool moves by the few orders opened, arrived or pushed back in line since,
@@ -155,14 +207,20 @@ class PoolDemand:
         self._skus: dict[str, tuple[str, ...]] = {}  # pool order -> the SKUs it counts for
         self._counts: dict[str, int] = {}
         self._pool: list[OrderState] = []  # the pool counted last
+        self.version = (
+            0  # counts the updates that changed the counts (what derives from them stays right while it stays)
+        )
 
     def update(self, state: WarehouseState, pool: list[OrderState]) -> dict[str, int]:
         """The counts for ``pool`` (read only: the next epoch updates them in place)."""
         if state is not self._state:
             self._state, self._skus, self._counts, self._pool = state, {}, {}, []
+            self.version += 1
         skus, counts = self._skus, self._counts
         if pool == self._pool and not self.check:  # the same orders (most epochs): nothing to count
             return counts
+        if pool != self._pool:  # (other orders with the same counts count as a change: safe)
+            self.version += 1
         self._pool = list(pool)
         now = {order.id: order for order in pool}
         for oid in [oid for oid in skus if oid not in now]:

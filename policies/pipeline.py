@@ -30,7 +30,17 @@ from typing import Any, NamedTuple, Protocol, cast, runtime_checkable
 
 from olsf.features.observation import Observable
 from olsf.policies.csgh_params import CSGHParams, Preset, for_system
-from olsf.policies.kept_views import PoolDemand, StationView, StationViews, StoredTotes, checking
+from olsf.policies.kept_views import (
+    KeptAnswers,
+    KeptPick,
+    PoolDemand,
+    StaleView,
+    StationAnswers,
+    StationView,
+    StationViews,
+    StoredTotes,
+    checking,
+)
 from olsf.simulator.budget import NO_DEADLINE, Deadline
 from olsf.simulator.domain import STORAGE, Decision, Instance, Loc, Point
 from olsf.simulator.draft import DecisionDraft
@@ -194,6 +204,17 @@ class AsksAhead(Protocol):
 
 
 @runtime_checkable
+class AnswersFromDemand(Protocol):
+    """A tote chooser whose pick is a function of the demand alone: the same station, SKU and
+    gap, with no spare tote of the SKU anywhere and the same stored totes (their units and
+    homes do not change while they are stored), get the same tote. The pipeline then asks it
+    once and reuses the answer (and its task) while the demand stays (``KeptPick``: the
+    gap, the SKU's ``stock_version``); the debug mode asks every time and compares."""
+
+    answers_from_demand: bool
+
+
+@runtime_checkable
 class TimedChooser(Protocol):
     """A chooser that runs learned heads and adds their time to ``Epoch.timing[stage]``."""
 
@@ -236,6 +257,8 @@ class EpochPipeline:
         # what the tote stage derives from the state, kept between epochs (policies/kept_views.py)
         check = checking()
         self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
+        self._answers = KeptAnswers(check)
+        self._line: tuple[WarehouseState | None, tuple[int, int], list[OrderState]] = (None, (0, 0), [])
         # protocol checks cost microseconds each: made once here, not per demand
         # (so run() casts a chooser to SteppedChooser or AsksAhead where these say it is one)
         self._stepped = {stage: isinstance(c, SteppedChooser) for stage, c in zip(STAGE_NAMES, self.choosers)}
@@ -243,6 +266,13 @@ class EpochPipeline:
         self._ahead = {
             stage: isinstance(c, AsksAhead) and not self._stepped[stage] for stage, c in zip(STAGE_NAMES, self.choosers)
         }
+        # a tote chooser that answers from the demand alone is asked once per demand, not every epoch
+        self._remembers = (
+            isinstance(tote, AnswersFromDemand)
+            and tote.answers_from_demand
+            and not self._stepped["tote"]
+            and not self._ahead["tote"]
+        )
 
     @property
     def choosers(self) -> tuple[Chooser, ...]:
@@ -261,6 +291,8 @@ class EpochPipeline:
         self._geometry = {}
         check = self.views.check
         self.views, self._stored, self._pool_demand = StationViews(check), StoredTotes(check), PoolDemand(check)
+        self._answers = KeptAnswers(check)
+        self._line = (None, (0, 0), [])
         for chooser in self.choosers:
             chooser.reset(instance, seed)
 
@@ -295,7 +327,7 @@ class EpochPipeline:
         and is sent the row's key; returns the decision."""
         self._popularity.observe(state)
         draft = DecisionDraft(state)
-        pool = state.first_pending(int(self.params.window))  # the draft is fresh: nothing opened yet
+        pool = self._first_pending(state)  # the draft is fresh: nothing opened yet
         epoch = Epoch(draft, pool, self._popularity, deadline or NO_DEADLINE, parts=dict(self.parts))
         epoch.timing = dict.fromkeys(self._timed, 0.0)
         if self._stepped["order"]:
@@ -314,6 +346,16 @@ class EpochPipeline:
         self.last_timing, self.last_parts = epoch.timing, epoch.parts
         return draft.decision()
 
+    def _first_pending(self, state: WarehouseState) -> list[OrderState]:
+        """``state.first_pending(window)``, kept while the line stays: no order arrived and
+        none opened (the two counts never come back to a pair they had)."""
+        key, window = (state.orders_arrived, len(state.pending)), int(self.params.window)
+        if self._line[0] is not state or self._line[1] != key:
+            self._line = (state, key, state.first_pending(window))
+        elif self._answers.check and self._line[2] != state.first_pending(window):
+            raise StaleView(f"active pool: kept {[o.id for o in self._line[2]]}, the line says otherwise")
+        return list(self._line[2])  # the order stage takes what it opens out of its copy
+
     # ------------------------------------------------------------ tote and hold stages
 
     def _tasks(self, epoch: Epoch) -> Generator[Ask, object, list[ScoredMove]]:
@@ -321,65 +363,146 @@ class EpochPipeline:
         draft, state = epoch.draft, epoch.state
         views = self.views.of(draft)
         spare_lists: dict[str, list[ToteState]] = {}
-        leaving_at = [(view.station, view.leaving(draft)) for view in views]
+        leaving_at = [(view, view.leaving(draft)) for view in views]
         for _, totes in leaving_at:
             for spare_tote in totes:
                 spare_lists.setdefault(spare_tote.sku, []).append(spare_tote)
         spare = {sku: tuple(totes) for sku, totes in spare_lists.items()}
         stored: dict[str, tuple[str, ...]] = {}  # SKU -> draft.available(sku): no tote moves before the robot stage
-        asked: list[tuple[StationState, str, int, float]] = []  # (station, SKU, gap, f_batch), in turn
         pool_demand, pool_weight = epoch.pool_demand, p.pool_weight
+        pool_version = self._pool_demand.version if pool_weight else 0  # no pool share: values never move with it
+        answers, check = self._answers, self._answers.check
+        needy: list[tuple[StationState, StationAnswers]] = []  # the stations served, their demands in turn
         for view, room in neediest_views(draft, self.tote_stations, views):
-            station, open_counts = view.station, view.open_counts(draft)
-            for sku, gap in view.needs(draft)[:room]:
-                asked.append((station, sku, gap, open_counts.get(sku, 0) + pool_weight * pool_demand.get(sku, 0)))
-                if sku not in stored:
-                    stored[sku] = self._stored.of(draft, sku)
+            kept = answers.at(state, view)
+            if kept.asked is None or kept.pool_version != pool_version:
+                kept.asked, kept.pool_version = valued_needs(draft, view, room, pool_demand, pool_weight), pool_version
+            elif check:
+                _same(view, "demands", kept.asked, valued_needs(draft, view, room, pool_demand, pool_weight))
+            needy.append((view.station, kept))
         if self._ahead["tote"]:  # each SKU's first demand sees every tote of it, whatever came before
             firsts: dict[str, tuple[StationState, int]] = {}
-            for station, sku, gap, _ in asked:
-                firsts.setdefault(sku, (station, gap))
+            for station, kept in needy:
+                for sku, gap, _ in kept.asked or ():
+                    firsts.setdefault(sku, (station, gap))
             cast(AsksAhead, self.tote).ask_ahead(
                 epoch,
-                [Demand(st, sku, gap, spare.get(sku, ()), stored[sku]) for sku, (st, gap) in firsts.items()],
+                [
+                    Demand(st, sku, gap, spare.get(sku, ()), self._stored_of(draft, sku, stored))
+                    for sku, (st, gap) in firsts.items()
+                ],
             )
         used: set[str] = set()
         used_skus: set[str] = set()
         tasks: list[ScoredMove] = []
         stepped = self._stepped["tote"]
-        for station, sku, gap, f_batch in asked:
-            if sku in used_skus:
-                transfers = tuple(t for t in spare.get(sku, ()) if t.id not in used)
-                candidates = tuple(t for t in stored[sku] if t not in used)
-            else:  # no tote of the SKU taken yet this epoch
-                transfers, candidates = spare.get(sku, ()), stored[sku]
-            demand = Demand(station, sku, gap, transfers, candidates)
-            if stepped:
-                tote = yield from _asked("tote", epoch, cast(SteppedChooser, self.tote).steps(epoch, demand))
-            else:
-                tote = cast(ToteChooser, self.tote).pick(epoch, demand)
-            if tote is None:
-                continue
-            used.add(tote.id)
-            used_skus.add(sku)
-            bonus = p.transfer_bonus if tote.where == "station" else 0.0
-            tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
-        leaving = [(st, t) for st, totes in leaving_at for t in totes if t.id not in used]
+        remember = self._remembers and not draft.reserved
+        stock_version = state.stock_version
+        for station, kept in needy:
+            picks, earlier = kept.picks, kept.earlier
+            for sku, gap, f_batch in kept.asked or ():
+                if remember and sku not in spare and sku not in used_skus:  # the usual demand: ask once
+                    version = stock_version[sku]
+                    known = picks.get(sku) or earlier.get(sku)
+                    if known is None or known.gap != gap or known.version != version:
+                        demand = Demand(station, sku, gap, (), self._stored_of(draft, sku, stored))
+                        known = KeptPick(gap, version, cast(ToteChooser, self.tote).pick(epoch, demand), f_batch, None)
+                    elif check:
+                        self._check_pick(
+                            epoch, Demand(station, sku, gap, (), self._stored_of(draft, sku, stored)), known
+                        )
+                    tote = known.tote
+                    if tote is not None and (known.task is None or known.f_batch != f_batch):
+                        value = f_batch + (p.transfer_bonus if tote.where == "station" else 0.0)
+                        task = scored_move(state, tote, station.id, value, geometry=self._geometry)
+                        known = KeptPick(gap, version, tote, f_batch, task)
+                    picks[sku] = known
+                    if tote is None:
+                        continue
+                    used.add(tote.id)
+                    used_skus.add(sku)
+                    tasks.append(cast(ScoredMove, known.task))
+                    continue
+                if sku in used_skus:
+                    transfers = tuple(t for t in spare.get(sku, ()) if t.id not in used)
+                    candidates = tuple(t for t in self._stored_of(draft, sku, stored) if t not in used)
+                else:  # no tote of the SKU taken yet this epoch
+                    transfers, candidates = spare.get(sku, ()), self._stored_of(draft, sku, stored)
+                demand = Demand(station, sku, gap, transfers, candidates)
+                if stepped:
+                    tote = yield from _asked("tote", epoch, cast(SteppedChooser, self.tote).steps(epoch, demand))
+                else:
+                    tote = cast(ToteChooser, self.tote).pick(epoch, demand)
+                if tote is None:
+                    continue
+                used.add(tote.id)
+                used_skus.add(sku)
+                bonus = p.transfer_bonus if tote.where == "station" else 0.0
+                tasks.append(scored_move(state, tote, station.id, f_batch + bonus, geometry=self._geometry))
         if self._ahead["hold"]:
+            leaving = [(view.station, t) for view, totes in leaving_at for t in totes if t.id not in used]
             cast(AsksAhead, self.hold).ask_ahead(epoch, leaving)
         stepped, hold = self._stepped["hold"], self.hold
-        for station, tote in leaving:
-            if stepped:
-                keep = yield from _asked("hold", epoch, cast(SteppedChooser, hold).steps(epoch, station, tote))
-            else:
-                keep = cast(HoldChooser, hold).hold(epoch, station, tote)
-            if keep:
+        for view, totes in leaving_at:
+            if not totes:
                 continue
-            pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
-            tasks.append(scored_move(state, tote, STORAGE, p.return_utility + pressure, geometry=self._geometry))
+            station = view.station
+            returns = answers.at(state, view).returns
+            for tote in totes:
+                if tote.id in used:
+                    continue
+                if stepped:
+                    keep = yield from _asked("hold", epoch, cast(SteppedChooser, hold).steps(epoch, station, tote))
+                else:
+                    keep = cast(HoldChooser, hold).hold(epoch, station, tote)
+                if keep:
+                    continue
+                pressure = 1.0 - max(draft.buffer_room(station), 0) / station.spec.buffer
+                value = p.return_utility + pressure
+                home = returns.get(tote.id)
+                if home is None or home.value != value:
+                    home = returns[tote.id] = scored_move(state, tote, STORAGE, value, geometry=self._geometry)
+                elif check:
+                    _same(view, f"move home of {tote.id}", home, scored_move(state, tote, STORAGE, value))
+                tasks.append(home)
         for tid, move in draft.waiting_moves.items():  # moves decided earlier without a robot
             tasks.append(scored_move(state, state.totes[tid], move.dest, 1.0, True, self._geometry))
         return tasks
+
+    def _stored_of(self, draft: DecisionDraft, sku: str, stored: dict[str, tuple[str, ...]]) -> tuple[str, ...]:
+        """The SKU's stored totes, once per epoch (``stored``)."""
+        totes = stored.get(sku)
+        if totes is None:
+            totes = stored[sku] = self._stored.of(draft, sku)
+        return totes
+
+    def _check_pick(self, epoch: Epoch, demand: Demand, known: KeptPick) -> None:
+        """The debug mode: a kept answer is the chooser's answer to the demand now, and its task the task now."""
+        tote = cast(ToteChooser, self.tote).pick(epoch, demand)
+        if tote is not known.tote:
+            raise StaleView(f"station {demand.station.id}, {demand.sku}: kept {known.tote!r}, chosen afresh {tote!r}")
+        if tote is not None and known.task is not None:
+            value = known.f_batch + (self.params.transfer_bonus if tote.where == "station" else 0.0)
+            fresh = scored_move(epoch.state, tote, demand.station.id, value)
+            if fresh != known.task:
+                raise StaleView(f"station {demand.station.id}, {demand.sku}: kept task {known.task!r} != {fresh!r}")
+
+
+def valued_needs(
+    draft: DecisionDraft, view: StationView, room: int, pool_demand: Mapping[str, int], pool_weight: float
+) -> list[tuple[str, int, float]]:
+    """The demands the tote stage serves at a station, in turn, up to its room: (SKU, gap,
+    ``f_batch``), ``f_batch`` the open orders there needing the SKU plus ``pool_weight`` x
+    the pool orders needing it."""
+    counts = view.open_counts(draft)
+    return [
+        (sku, gap, counts.get(sku, 0) + pool_weight * pool_demand.get(sku, 0)) for sku, gap in view.needs(draft)[:room]
+    ]
+
+
+def _same(view: StationView, what: str, kept, fresh) -> None:
+    if kept != fresh:
+        raise StaleView(f"station {view.station.id} at version {view.version}: kept {what} {kept!r} != {fresh!r}")
 
 
 def neediest_stations(draft: DecisionDraft, limit: int | None) -> list[tuple[StationState, int, dict[str, int]]]:

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import pytest
 
-from olsf.policies.compose import csgh
+from olsf.policies.compose import compose, csgh
 from olsf.policies.csgh import CSGHTote
 from olsf.policies.csgh_params import CSGHParams
 from olsf.policies.kept_views import CHECK_ENV, StaleView, StationViews, counted_afresh
@@ -144,3 +144,49 @@ def test_c_sghs_remembered_tote_choice_is_checked(tiny):
     assert pick(kept) == "T0"
     with pytest.raises(StaleView):
         pick(checked)
+
+
+class CountingTote:
+    """C-SGH's tote chooser, composed, counting the demands it is asked about."""
+
+    def __init__(self, answers_from_demand: bool):
+        self.inner, self.asked = CSGHTote(CSGHParams()), 0
+        self.answers_from_demand = answers_from_demand
+
+    def reset(self, instance, seed):
+        self.inner.reset(instance, seed)
+
+    def pick(self, epoch, demand):
+        self.asked += 1
+        return self.inner.pick(epoch, demand)
+
+
+def test_a_tote_chooser_that_answers_from_the_demand_is_asked_once_per_demand(tmp_path):
+    """The pipeline keeps such a chooser's answer while the demand stays (its SKU's stored
+    totes, no spare tote of it anywhere): the same trace, from far fewer questions."""
+    traces, asked = [], []
+    for flag in (False, True):
+        tote = CountingTote(flag)
+        policy = compose("counted", params=CSGHParams(), choosers={"tote": tote})
+        sim = Simulation(generate("L-3", "hai", 0), policy, trace=True)
+        sim.run()
+        sim.write_trace(tmp_path / "t.jsonl")
+        traces.append((tmp_path / "t.jsonl").read_text().splitlines()[1:])
+        asked.append(tote.asked)
+    assert traces[0] == traces[1]
+    assert asked[1] < asked[0] / 3, asked
+
+
+class ChangingTote(CountingTote):
+    """Claims to answer from the demand alone, but answers none to every other question."""
+
+    def pick(self, epoch, demand):
+        self.asked += 1
+        return None if self.asked % 2 else self.inner.pick(epoch, demand)
+
+
+def test_a_kept_answer_the_chooser_would_not_give_now_is_caught(monkeypatch):
+    monkeypatch.setenv(CHECK_ENV, "1")
+    policy = compose("changing", params=CSGHParams(), choosers={"tote": ChangingTote(True)})
+    with pytest.raises(StaleView, match="chosen afresh"):
+        Simulation(generate("S-3", "hai", 0), policy).run()
