@@ -8,7 +8,12 @@ built at one version stays right until the next, and an epoch rebuilds only the 
 whose version moved (on a shift, one or two of the dozens an event touches) or that its
 own draft changes (orders it opens there, totes it sends). Likewise a SKU's stored totes
 (``state.stock_version``) and the active pool's demand (a pending order's lines never
-change). Reading what is kept is the same as deriving it afresh; in the debug mode
+change). On top of the views, the tote stage keeps its answers (:class:`KeptAnswers`): a
+station's valued demands, the tote a chooser that answers from the demand alone picked for
+each (asked again only when the gap or the SKU's stored totes moved, or a spare tote of the
+SKU is about) and the task it made, and the moves home of the station's leaving totes; an
+epoch of a long shift then asks about the few demands that changed, not all of them.
+Reading what is kept is the same as deriving it afresh; in the debug mode
 (``OLSF_CHECK_VIEWS=1`` in the environment) every answer is derived afresh too and a
 difference raises :class:`StaleView`, for the tests.
 """
