@@ -281,6 +281,9 @@ def test_resume_goes_on_from_the_checkpoint(tiny_store, tmp_path):
     )
     history = (tmp_path / "runs" / "hai" / "ippo-order-tote-hold-seed0" / "curves.csv").read_text().splitlines()
     assert out["iterations"] == 2 and [line.split(",")[0] for line in history[1:]] == ["0", "1"]
+    # the resumed run's minutes go on from the first run's: the curves' and the manifest's
+    minutes = [float(line.split(",")[1]) for line in history[1:]]
+    assert minutes[1] >= minutes[0] > 0 and out["minutes"] >= minutes[1]
 
 
 @pytest.mark.slow

@@ -495,6 +495,8 @@ def train(
         learners.restore(saved, cfg.stages)
         history, best, first_iteration = saved["history"], saved["best"], saved["iteration"] + 1
         rng = np.random.default_rng(cfg.seed + first_iteration)
+    # the run's minutes go on across resumes (curves, manifest); the budget is this process's
+    clock = started - 60 * (history[-1]["minutes"] if history else 0.0)
 
     reference = validation_reference(cfg, instances.expand_names(cfg.val_sets), VALIDATION.take(cfg.val_seeds))
     pool = Pool(cfg.workers, cfg.ray_address)
@@ -517,7 +519,7 @@ def train(
             batch = advantages(cfg, learners, episodes)
             stats = ppo_epochs(cfg, learners, episodes, batch, it, rng)
             # 6. validation now and then (greedy), the best actors kept
-            minutes = round((time.perf_counter() - started) / 60, 2)
+            minutes = round((time.perf_counter() - clock) / 60, 2)
             row = iteration_row(it, minutes, cfg.curriculum[step], episodes, batch, stats, learners.values_norm)
             if it % cfg.eval_every == cfg.eval_every - 1 or it == cfg.iterations - 1:
                 row["val_ratio_to_csgh"] = validate(pool, learners.actors, cfg, reference, *sizes)
@@ -540,7 +542,7 @@ def train(
             "val_ratio_to_csgh": validate(Pool(1, None), learners.actors, cfg, reference, *sizes),
             "actors": {s: a.state_dict() for s, a in learners.actors.items()},
         }
-    return export(cfg, best, history, folder, command, started, warm_start)
+    return export(cfg, best, history, folder, command, clock, warm_start)
 
 
 def validate(pool: Pool, actors, cfg: CoordinationConfig, reference: dict, max_stations: int, max_robots: int) -> float:
