@@ -22,7 +22,7 @@ the highest rate with p99 <= ``--p99-ms``, and the ratio of N processes to one.
     python bench/service_load.py --policy bq-order --instance L-15 --processes 1,2 --rates 50,100,200,400
 
 ``--profile DIR`` runs each service under ``py-spy record --subprocesses`` (CPU samples only,
-no idle threads) and writes ``DIR/serve-{processes}-{k}.txt``, the folded stacks of each row's
+no idle threads) and writes ``DIR/serve-{processes}-{row}.txt``, the folded stacks of each row's
 service with each frame's process: where the CPU of N processes goes that one process does
 not spend (its CPU column then includes nothing of py-spy's, which is another process, but
 sampling slows the service a little: compare profiled rows with profiled rows only).
@@ -172,7 +172,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     best: dict[int, float] = {}
     try:
-        for k, n in enumerate(int(x) for x in args.processes.split(",")):
+        for row, n in enumerate(int(x) for x in args.processes.split(",")):
             import httpx
 
             port = _free_port()
@@ -181,7 +181,7 @@ def main() -> None:
             command += ["--redis-url", redis_url, "--policy", args.policy, "--port", str(port)]
             command += ["--grpc-port", str(_free_port() if n == 1 else 0)]
             if args.profile is not None:
-                out = args.profile / f"serve-{n}-{k}.txt"
+                out = args.profile / f"serve-{n}-{row}.txt"
                 spy = ["py-spy", "record", "--subprocesses", "--format", "raw", "--rate", "250", "-o", str(out)]
                 command = [*spy, "--", *command]
             server = subprocess.Popen(["taskset", "-c", args.service_cpus, *command], env=env)
@@ -197,8 +197,10 @@ def main() -> None:
                 pids = [top, *_children(top)] if n > 1 else [top]
                 for rate in (float(r) for r in args.rates.split(",")):
                     names = []
-                    for k, (registration, bodies) in enumerate(recorded):
-                        wid = f"load-{n}-{int(rate)}-{k}"
+                    for w, (registration, bodies) in enumerate(recorded):
+                        # fresh ids each row: a row that reused an earlier row's ids (one Redis serves
+                        # them all) would be answered from that row's idempotency records, not decided
+                        wid = f"load-{row}-{int(rate)}-{w}"
                         httpx.put(f"{url}/v1/warehouses/{wid}", json=registration, timeout=60).raise_for_status()
                         first = dict(bodies[0])  # the t=0 assign (every order present at the start) is warm-up
                         httpx.post(f"{url}/v1/warehouses/{wid}:assign", json=first, timeout=60).raise_for_status()
