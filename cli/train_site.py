@@ -85,7 +85,7 @@ def site_from_orders(args, *, name: str, profile: str = "default"):
 
 def cmd_train_site(args) -> int:
     try:
-        from olsf.training.site import SiteConfig, SiteHistoryError, train_site, verdict_table
+        from olsf.training.site import SiteConfig, SiteHistoryError, thin_training, train_site, verdict_table
     except ImportError as exc:
         raise UsageError(
             f"olsf train site needs the train and solve extras (pip install '.[train,solve]'): {exc}"
@@ -107,6 +107,9 @@ def cmd_train_site(args) -> int:
         f"{cfg.replicates} copies:\n"
     )
     print(verdict_table(verdict["rows"], verdict["against"]))
+    warning = thin_training(verdict, cfg.proven_only)
+    if warning is not None:
+        print(f"\n{warning}")
     print(
         f"\nchannel {args.name!r} written to {args.store} (version {verdict['version']}); "
         f"serve it with --policy bq-order@{args.name}; verdict in {args.out}/{args.name}/"

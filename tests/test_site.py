@@ -26,6 +26,7 @@ from olsf.training.site import (
     SiteHistoryError,
     replicate,
     split_history,
+    thin_training,
     train_site,
 )
 
@@ -107,6 +108,8 @@ def test_the_workflow_writes_a_channel_that_serves(tmp_path):
     assert manifest["site"]["orders"]["held_out"] == 10 and manifest["site"]["csgh_params"]
     assert manifest["site"]["verdict"]["rows"] == verdict["rows"]
     assert json.loads((tmp_path / "runs" / "famsite" / "verdict.json").read_text())["version"] == "famsite-1"
+    expert = verdict["expert"]
+    assert expert["records"]["train"] == 4 and 0 <= expert["proven"]["train"] <= 4
     options = PolicyOptions(model_store=store)
     assert make_policy("bq-order@famsite", options, system="hai").name == "bq-order@famsite"
     assert make_policy("csgh@famsite", options, system="hai").name == "csgh@famsite"
@@ -115,6 +118,18 @@ def test_the_workflow_writes_a_channel_that_serves(tmp_path):
     again = train_site(site, cfg, store=store, out=tmp_path / "runs")
     assert again["version"] == "famsite-2"
     assert again["rows"]["bq-order@famsite"]["tote_moves"] == verdict["rows"]["bq-order@famsite"]["tote_moves"]
+
+
+def test_a_head_adapted_on_few_proven_optima_is_warned_of():
+    def verdict(proven: int) -> dict:
+        expert = {"records": {"train": 90, "val": 30}, "proven": {"train": proven, "val": 9}, "time_limit_s": 1.0}
+        return {"expert": expert, "training": {"samples": {"train": 22, "val": 1412}}}
+
+    warning = thin_training(verdict(2), proven_only=True)
+    assert warning is not None and "only 2 of 90" in warning and "22 samples" in warning
+    assert "--expert-time-limit-s" in warning
+    assert thin_training(verdict(30), proven_only=True) is None  # a third proven: enough
+    assert thin_training(verdict(2), proven_only=False) is None  # every instance trained on
 
 
 def test_one_copy_of_the_held_out_part_is_refused(tmp_path):

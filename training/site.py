@@ -184,19 +184,21 @@ def write_expert_data(gen: SiteGenerator, cfg: SiteConfig, folder: Path, time_li
     jobs = [("train", seed) for seed in TRAINING.take(cfg.expert_instances)]
     jobs += [("val", seed) for seed in VALIDATION.take(n_val)]
     counts = {"train": 0, "val": 0}
+    proven = {"train": 0, "val": 0}  # what --proven-only keeps for training
     with gzip.open(root / "train.jsonl.gz", "wt") as tr, gzip.open(root / "val.jsonl.gz", "wt") as va:
         for split, seed in tqdm(jobs, desc="site experts", unit="inst"):
             inst = gen.static(np.random.default_rng([cfg.seed, seed]), f"{gen.site.name}-static")
             for rec in expert_records(replace(inst, seed=seed), ("order",), time_limit_s, split=split):
                 (tr if split == "train" else va).write(json.dumps(rec, separators=(",", ":")) + "\n")
                 counts[split] += 1
+                proven[split] += rec["status"] == "OPTIMAL"
     manifest: dict[str, object] = {
         "format": "olsf-expert/1",
         "system": system,
         "site": gen.site.name,
         "stages": ["order"],
     }
-    manifest |= {"records": counts, "time_limit_s": time_limit_s, "seed": cfg.seed}
+    manifest |= {"records": counts, "proven": proven, "time_limit_s": time_limit_s, "seed": cfg.seed}
     (folder / system / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
 
@@ -266,6 +268,21 @@ def paired(z: dict[str, list[int]], against: str) -> dict[str, dict]:
             "copies": c["runs"],
         }
     return out
+
+
+def thin_training(verdict: dict, proven_only: bool) -> str | None:
+    """A warning when few of the static site instances were proven optimal, so that the order
+    head was adapted on little (``--proven-only`` trains on those alone); None otherwise."""
+    expert = verdict["expert"]
+    n, kept = expert["records"]["train"], expert["proven"]["train"]
+    if not proven_only or kept * 3 >= n:
+        return None
+    return (
+        f"warning: only {kept} of {n} static site instances were proven optimal within "
+        f"{expert['time_limit_s']:g} s, so the order head was adapted on "
+        f"{verdict['training']['samples']['train']} samples; a longer --expert-time-limit-s, more "
+        "--expert-instances or --no-proven-only gives it more to learn from"
+    )
 
 
 def verdict_table(rows: dict[str, dict], against: str) -> str:
@@ -380,6 +397,7 @@ def train_site(
         "against": against,
         "rows": rows,
         "training": {k: trained[k] for k in ("best_epoch", "epochs_run", "samples", "metrics")},
+        "expert": {k: expert[k] for k in ("records", "proven", "time_limit_s")},
         "command": command,
     }
     manifest_path = Path(trained["folder"]) / "manifest.json"  # the channel's manifest holds the verdict too
