@@ -374,7 +374,9 @@ class DecisionService:
                 idempotency.record(digest, response),
                 generation=warehouse.generation,
                 length=warehouse.length,
+                release=warehouse.lease,  # one round trip for both
             )
+            warehouse.lease = None
         except (Lost, Stale) as exc:
             raise self._refused(warehouse, exc) from None
         except Unavailable:

@@ -239,7 +239,9 @@ class WarehouseDirectory:
             yield warehouse
         finally:
             try:
-                self.store.release(warehouse.id, warehouse.lease)
+                if warehouse.lease is not None:  # (None: released by the request's append)
+                    self.store.release(warehouse.id, warehouse.lease)
+                    warehouse.lease = None
             except Unavailable:
                 log.warning("the lease of warehouse %s could not be released; it expires by itself", warehouse.id)
             finally:
@@ -257,7 +259,7 @@ class WarehouseDirectory:
             try:
                 warehouse.lease = self.store.lease(warehouse_id)
                 try:
-                    self.sync(warehouse)
+                    self.sync(warehouse, warehouse.lease.version)
                 except BaseException:
                     self.store.release(warehouse_id, warehouse.lease)
                     raise
@@ -287,10 +289,10 @@ class WarehouseDirectory:
 
     # ------------------------------------------------------------ level with the store
 
-    def sync(self, warehouse: Warehouse) -> None:
-        """Bring the copy level with the store (another process may have gone on): replay
-        the log's tail, or reload on a new registration; NotFound if the store lost it."""
-        version = self.store.version(warehouse.id)
+    def sync(self, warehouse: Warehouse, version: tuple[str, int] | None) -> None:
+        """Bring the copy level with the store's ``version`` of it (read with the lease; another
+        process may have gone on): replay the log's tail, or reload on a new registration;
+        NotFound if the store lost it."""
         held, lost = warehouse.length, False
         if version is not None and not warehouse.uncertain:
             generation, length = version

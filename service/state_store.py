@@ -66,6 +66,16 @@ class Stale(Exception):
     """The store's log of the warehouse is not the one this process holds."""
 
 
+@dataclass(frozen=True, slots=True)
+class Lease:
+    """A warehouse held against the other processes: the store's token, and the warehouse's
+    version (``Store.version``) read as the lease was taken, which no other process can move
+    while it is held: the request levels its copy with it without asking again."""
+
+    token: str | None
+    version: tuple[str, int] | None
+
+
 @dataclass
 class StoredWarehouse:
     warehouse_id: str
@@ -107,10 +117,11 @@ class Store(Protocol):
     def tail(self, warehouse_id: str, start: int) -> list[dict[str, Any]]:
         """The log entries from ``start`` on."""
 
-    def lease(self, warehouse_id: str) -> object:
-        """Hold the warehouse against other processes until ``release`` (or the lease's expiry)."""
+    def lease(self, warehouse_id: str) -> Lease:
+        """Hold the warehouse against other processes until ``release``, an ``append`` that
+        releases it, or the lease's expiry."""
 
-    def release(self, warehouse_id: str, token: object) -> None: ...
+    def release(self, warehouse_id: str, lease: Lease) -> None: ...
 
     def register(
         self, warehouse_id: str, registration: dict[str, Any], request_id: str, record: dict[str, Any]
@@ -126,8 +137,10 @@ class Store(Protocol):
         *,
         generation: str,
         length: int,
+        release: Lease | None = None,
     ) -> None:
-        """Append if the registration is ``generation`` and the log ``length`` long; else Lost / Stale."""
+        """Append if the registration is ``generation`` and the log ``length`` long; else Lost / Stale.
+        Appended, ``release`` is released with it (kept where the append was refused)."""
 
 
 def _compact(data) -> str:
@@ -203,10 +216,10 @@ class MemoryStore:
     def tail(self, warehouse_id: str, start: int) -> list[dict[str, Any]]:
         return self._warehouses[warehouse_id].log[start:]
 
-    def lease(self, warehouse_id: str) -> object:
-        return None  # one process: its own per-warehouse lock is the whole story
+    def lease(self, warehouse_id: str) -> Lease:
+        return Lease(None, self.version(warehouse_id))  # one process: its own per-warehouse lock is the whole story
 
-    def release(self, warehouse_id: str, token: object) -> None:
+    def release(self, warehouse_id: str, lease: Lease) -> None:
         pass
 
     def register(self, warehouse_id, registration, request_id, record) -> None:
@@ -214,7 +227,7 @@ class MemoryStore:
         self._snapshots.pop(warehouse_id, None)
         self._remember(warehouse_id, RequestKey(None, request_id), record)
 
-    def append(self, warehouse_id, entry, key, record, *, generation, length) -> None:
+    def append(self, warehouse_id, entry, key, record, *, generation, length, release=None) -> None:
         stored = self._warehouses.get(warehouse_id)
         if stored is None or stored.generation != generation:
             raise Lost(warehouse_id)
@@ -224,12 +237,15 @@ class MemoryStore:
         self._remember(warehouse_id, key, record)
 
 
-#: the checked append, atomic in Redis: KEYS generation, log, record; ARGV generation, length, entry, record, ttl
+#: the checked append, atomic in Redis, releasing the request's lease once appended (a
+#: token of '' releases nothing): KEYS generation, log, record, lease; ARGV generation,
+#: length, entry, record, ttl, token
 APPEND_SCRIPT = """
 if redis.call('GET', KEYS[1]) ~= ARGV[1] then return -1 end
 if redis.call('LLEN', KEYS[2]) ~= tonumber(ARGV[2]) then return -2 end
 redis.call('RPUSH', KEYS[2], ARGV[3])
 redis.call('SET', KEYS[3], ARGV[4], 'EX', tonumber(ARGV[5]))
+if ARGV[6] ~= '' and redis.call('GET', KEYS[4]) == ARGV[6] then redis.call('DEL', KEYS[4]) end
 return 1
 """
 
@@ -248,12 +264,14 @@ return 1
 
 
 #: take a lease that is free or already ours (a release that never reached Redis, or a
-#: request that gave up while its command was still on its way): KEYS lease; ARGV token, ms
+#: request that gave up while its command was still on its way), and read the version with
+#: it: KEYS lease, generation, log, registration; ARGV token, ms. {0}: held by another
+#: process; {1, generation, log length, registration exists}
 LEASE_SCRIPT = """
 local held = redis.call('GET', KEYS[1])
-if held and held ~= ARGV[1] then return 0 end
+if held and held ~= ARGV[1] then return {0} end
 redis.call('SET', KEYS[1], ARGV[1], 'PX', tonumber(ARGV[2]))
-return 1
+return {1, redis.call('GET', KEYS[2]) or '', redis.call('LLEN', KEYS[3]), redis.call('EXISTS', KEYS[4])}
 """
 
 
@@ -392,21 +410,25 @@ class RedisStore:
         raw = self._call(lambda: self._r.lrange(self._key(warehouse_id, "log"), start, -1))
         return [json.loads(x) for x in raw]
 
-    def lease(self, warehouse_id: str) -> object:
+    def lease(self, warehouse_id: str) -> Lease:
         self._call(lambda: self.owners.claim(warehouse_id))  # the owner's own: no Redis call
-        token, key = self._token, self._key(warehouse_id, "lease")
+        token = self._token
+        keys = [self._key(warehouse_id, what) for what in ("lease", "generation", "log", "registration")]
         waited, pause = 0.0, 0.0005
-        while not self._call(lambda: self._lease(keys=[key], args=[token, self.lease_ms])):
+        while True:
+            taken = self._call(lambda: self._lease(keys=keys, args=[token, self.lease_ms]))
+            if taken[0]:
+                _, generation, length, exists = taken
+                return Lease(token, (generation.decode(), int(length)) if exists else None)
             if waited > self.lease_wait_s:
                 raise Unavailable(f"warehouse {warehouse_id!r} is held by another service process; retry")
             time.sleep(pause)
             waited += pause
             pause = min(pause * 2, 0.01)
-        return token
 
-    def release(self, warehouse_id: str, token: object) -> None:
-        # the token lease() returned: a str
-        self._call(lambda: self._release(keys=[self._key(warehouse_id, "lease")], args=[cast(str, token)]))
+    def release(self, warehouse_id: str, lease: Lease) -> None:
+        token = cast(str, lease.token)  # this store's leases carry its token
+        self._call(lambda: self._release(keys=[self._key(warehouse_id, "lease")], args=[token]))
 
     def register(self, warehouse_id, registration, request_id, record) -> None:
         def write():
@@ -420,13 +442,15 @@ class RedisStore:
 
         self._call(write)
 
-    def append(self, warehouse_id, entry, key, record, *, generation, length) -> None:
+    def append(self, warehouse_id, entry, key, record, *, generation, length, release=None) -> None:
         keys = [
             self._key(warehouse_id, "generation"),
             self._key(warehouse_id, "log"),
             self._request_key(warehouse_id, key),
+            self._key(warehouse_id, "lease"),
         ]
-        args = [generation, length, _compact(entry), _compact(record), self._ttl_s]
+        token = "" if release is None else cast(str, release.token)
+        args = [generation, length, _compact(entry), _compact(record), self._ttl_s, token]
         result = self._call(lambda: self._append(keys=keys, args=args))
         if result == -1:
             raise Lost(warehouse_id)

@@ -18,6 +18,7 @@ from olsf.service.decided_ahead import DecidedAhead
 from olsf.service.fallback import Policies
 from olsf.service.live_state import LiveState, apply_decision, apply_event
 from olsf.service.snapshot import Snapshot
+from olsf.service.state_store import Lease
 from olsf.simulator.domain import Decision, Instance
 from olsf.simulator.events import WmsEvent
 
@@ -64,7 +65,7 @@ class Warehouse:
     events_applied: int = 0
     decisions: int = 0
     uncertain: bool = False  # a commit whose outcome is unknown: reload from the store before serving
-    lease: object = None  # the store's lease while a request holds the warehouse
+    lease: Lease | None = None  # the store's lease while a request holds the warehouse
     snapshot_queued: bool = False  # a snapshot of it waits for the background thread
     fallback_s: float | None = None  # how long this warehouse's last fallback took (its budget's reserve)
     ahead: DecidedAhead | None = None  # the first decision, made at registration (service/decided_ahead.py)

@@ -355,11 +355,11 @@ def test_a_lease_this_process_left_behind_is_taken_over_at_once(redis_url):  # n
     redis.Redis.from_url(redis_url).delete("olsf:wh:held:lease")
     store = RedisStore(redis_url, lease_wait_s=0.5)
     store.lease("held")  # and never released
-    token = store.lease("held")  # the same process: at once, not after the lease's 10 s
+    lease = store.lease("held")  # the same process: at once, not after the lease's 10 s
     other = RedisStore(redis_url, lease_wait_s=0.2)  # another process
     with pytest.raises(Unavailable, match="held by another service process"):
         other.lease("held")
-    store.release("held", token)
+    store.release("held", lease)
     other.release("held", other.lease("held"))
 
 

@@ -6,9 +6,10 @@ from redis_fixture import redis_url  # noqa: F401  (the fixture)
 from service_helpers import Driven, LiveService, Recording, client, register
 
 from olsf.policies.registry import make_policy
+from olsf.service.errors import Unavailable
 from olsf.service.remote import RemotePolicy
 from olsf.service.settings import Settings
-from olsf.service.state_store import Lost, RedisStore, RequestKey, Stale
+from olsf.service.state_store import Lost, MemoryStore, RedisStore, RequestKey, Stale
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
@@ -65,6 +66,33 @@ def test_redis_store_round_trip(redis_url):  # noqa: F811
     assert store.request("w", RequestKey(None, "r2")) is None and store.request("w", RequestKey("x", "r2")) is None
     store.register("w", {"instance": {"x": 2}, "order_book_closed": True}, "r3", {"digest": "f", "response": {}})
     assert store.load_all()[0].log == []  # a replaced warehouse starts a new log
+
+
+@pytest.mark.parametrize("kind", ["memory", "redis"])
+def test_a_lease_carries_the_version_and_an_append_releases_it(kind, request):
+    """One round trip takes the lease and reads the version it guards; one appends and
+    releases: a refused append keeps the lease (the request reloads under it)."""
+    if kind == "memory":
+        store, other = MemoryStore(), None
+    else:
+        url = request.getfixturevalue("redis_url")
+        store = RedisStore(url, prefix="t-lease:", lease_wait_s=0.2)
+        other = RedisStore(url, prefix="t-lease:", lease_wait_s=0.2)  # another process
+    assert store.lease("w").version is None  # no such warehouse
+    store.register("w", {"instance": {}, "order_book_closed": False, "generation": "g"}, "r0", {"digest": "d"})
+    lease = store.lease("w")
+    assert lease.version == ("g", 0) == store.version("w")
+    with pytest.raises(Stale):
+        store.append("w", {"e": 1}, RequestKey("g", "r1"), {"digest": "x"}, generation="g", length=5, release=lease)
+    if other is not None:
+        with pytest.raises(Unavailable, match="held by another service process"):
+            other.lease("w")  # refused: still held
+    store.append("w", {"e": 1}, RequestKey("g", "r1"), {"digest": "x"}, generation="g", length=0, release=lease)
+    assert store.version("w") == ("g", 1)
+    if other is not None:
+        taken = other.lease("w")  # released with the append
+        assert taken.version == ("g", 1)
+        other.release("w", taken)
 
 
 def test_retry_after_restart_returns_the_first_response(redis_url):  # noqa: F811
