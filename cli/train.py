@@ -48,6 +48,12 @@ def _add_imitate(train_sub: argparse._SubParsersAction) -> None:
     add_options(p, TrainConfig)
     p.add_argument("--store", default=str(DEFAULT_STORE), help="model store")
     p.add_argument("--version", default=None, help="version name (default: the next integer)")
+    p.add_argument(
+        "--channel",
+        default="current",
+        help="the channel pointed at the new head (default current, what bq serves; another name "
+        "leaves current as it is: bq@NAME, mappo@NAME)",
+    )
     p.add_argument("--checkpoints", default="runs/train", help="checkpoint folder")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_train_imitate)
@@ -99,6 +105,12 @@ def cmd_train_imitate(args: argparse.Namespace) -> int:
     if not (Path(data) / first).is_file():
         make = "olsf expert --online" if source == "online" else "olsf expert"
         raise UsageError(f"--data: no {first} under {data} (the {args.stage} head learns from `{make}`)")
+    from olsf.policies.learned.model_store import ModelStoreError, check_channel
+
+    try:
+        check_channel(args.channel)
+    except ModelStoreError as exc:
+        raise UsageError(f"--channel: {exc}") from None
     cfg = from_options(TrainConfig, args, data=data)
     command = command_line(args)
     out = train(
@@ -108,6 +120,7 @@ def cmd_train_imitate(args: argparse.Namespace) -> int:
         version=args.version,
         progress=not args.quiet,
         command=command,
+        channel=args.channel,
     )
     val, replay = out["metrics"]["val"], out["replay"]
     print(
@@ -116,7 +129,7 @@ def cmd_train_imitate(args: argparse.Namespace) -> int:
         f"{out['epochs_run']} epochs in {out['train_minutes']} min, best epoch {out['best_epoch']}"
     )
     print(f"validation: accuracy {val['accuracy']:.4f}, cross-entropy {val['ce']:.4f}, coupling {val['coupling']:.4f}")
-    print(f"model written to {out['folder']} (now current)")
+    print(f"model written to {out['folder']} (now {args.channel})")
     return 0
 
 

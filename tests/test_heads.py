@@ -204,11 +204,18 @@ def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):
     assert manifest["command"].startswith("olsf train imitate") and manifest["samples"]["train"] > 0
     assert manifest["training_data"]["format"] == "olsf-online-expert/1" and manifest["targets"] == "online"
     OnnxHead(data, manifest)  # onnxruntime accepts it
+    # a second head on another channel leaves current where it was
+    assert main([*argv, "--channel", "trial"]) == 0
+    assert "(now trial)" in capsys.readouterr().out
+    assert model_store.current_version(store, "exotec", "tote") == manifest["version"]
+    assert model_store.current_version(store, "exotec", "tote", "trial") != manifest["version"]
 
 
 def test_train_imitate_bad_input_names_the_option(tmp_path, capsys):
     assert main(["train", "imitate", "--stage", "tote", "--system", "hai", "--epochs", "0"]) == 2
     assert "--epochs" in capsys.readouterr().err
+    assert main(["train", "imitate", "--stage", "tote", "--system", "hai", "--channel", "Bad Name"]) == 2
+    assert "--channel" in capsys.readouterr().err
     assert main(["train", "imitate", "--stage", "tote", "--system", "hai", "--data", str(tmp_path)]) == 2
     assert "--data" in capsys.readouterr().err
 
