@@ -129,6 +129,12 @@ def cmd_train_imitate(args: argparse.Namespace) -> int:
         f"{out['epochs_run']} epochs in {out['train_minutes']} min, best epoch {out['best_epoch']}"
     )
     print(f"validation: accuracy {val['accuracy']:.4f}, cross-entropy {val['ce']:.4f}, coupling {val['coupling']:.4f}")
+    if out["warm_start_val"] is not None:
+        start = out["warm_start_val"]
+        print(
+            f"the warm start ({args.init_channel}) before: accuracy {start['accuracy']:.4f}, "
+            f"cross-entropy {start['ce']:.4f}"
+        )
     print(f"model written to {out['folder']} (now {args.channel})")
     return 0
 

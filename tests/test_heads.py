@@ -209,6 +209,12 @@ def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):
     assert "(now trial)" in capsys.readouterr().out
     assert model_store.current_version(store, "exotec", "tote") == manifest["version"]
     assert model_store.current_version(store, "exotec", "tote", "trial") != manifest["version"]
+    assert manifest["warm_start_val"] is None  # trained from scratch
+    # adapted from a head: what it scored on the data before, beside what it scores after
+    assert main([*argv, "--channel", "adapted", "--init-channel", "current"]) == 0
+    assert "the warm start (current) before: accuracy" in capsys.readouterr().out
+    _, adapted = model_store.load(store, "exotec", "tote", channel="adapted")
+    assert set(adapted["warm_start_val"]) == {"ce", "coupling", "accuracy"}
 
 
 def test_train_imitate_bad_input_names_the_option(tmp_path, capsys):

@@ -190,6 +190,8 @@ def train(
     else:  # adapt a trained head (a site's own model, a generalist from a profile's head): its scale kept
         data_bytes, init_manifest = model_store.load(store, cfg.system, cfg.stage, channel=cfg.init_channel)
         model = widened(head_from_onnx(data_bytes, init_manifest["model"]), spec.n_features, train_set).train()
+    # what the warm start knew of this data before adapting to it (the head it started from, as it was)
+    warm_start = None if cfg.init_channel is None else evaluate(model, val_set, cfg)
     optimiser = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     steps_per_epoch = -(-len(train_set) // cfg.batch)
     schedule = torch.optim.lr_scheduler.OneCycleLR(optimiser, cfg.lr, total_steps=cfg.epochs * steps_per_epoch)
@@ -244,6 +246,7 @@ def train(
             "val_cut_by_k": val_set.cut,
         },
         "metrics": {split: {key: round(v, 5) for key, v in m.items()} for split, m in final.items()},
+        "warm_start_val": None if warm_start is None else {key: round(v, 5) for key, v in warm_start.items()},
         "history": history,
         "training_data": json.loads(data_manifest_path.read_text()) if data_manifest_path.exists() else None,
         **(extra or {}),
@@ -251,5 +254,8 @@ def train(
     folder = model_store.save(store, cfg.system, cfg.stage, onnx_bytes(model), manifest, version, channel)
     return {
         "folder": str(folder),
-        **{key: manifest[key] for key in ("best_epoch", "epochs_run", "train_minutes", "samples", "replay", "metrics")},
+        **{
+            key: manifest[key]
+            for key in ("best_epoch", "epochs_run", "train_minutes", "samples", "replay", "metrics", "warm_start_val")
+        },
     }
