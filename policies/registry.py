@@ -89,10 +89,19 @@ def _cpsat_rh(options: PolicyOptions, system: System | None) -> Policy:
 
 
 def _bq(options: PolicyOptions, system: System | None) -> Policy:
+    from olsf.policies.learned import model_store
     from olsf.policies.learned.bq import bq
 
     threads = options.intra_op_threads
-    return bq(system, store=options.model_store, intra_op_threads=threads, **_channel(options, "bq", system))
+    on = _channel(options, "bq", system)
+    if on["channel"] == "current" or system is None:
+        return bq(system, store=options.model_store, intra_op_threads=threads, **on)
+    # on another channel, the heads it holds (a family's order, tote and hold heads, say), C-SGH's
+    # choosers for the stages it holds none of
+    stages = model_store.channel_stages(options.model_store, system, on["channel"])
+    if not stages:
+        model_store.current_version(options.model_store, system, "order", on["channel"])  # raises: how to make one
+    return bq(system, store=options.model_store, intra_op_threads=threads, stages=stages, **on)
 
 
 def _channel(options: PolicyOptions, name: str, system: System | None) -> dict:

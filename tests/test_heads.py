@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -215,6 +216,27 @@ def test_train_imitate_command_writes_a_loadable_model(tmp_path, capsys):
     assert "the warm start (current) before: accuracy" in capsys.readouterr().out
     _, adapted = model_store.load(store, "exotec", "tote", channel="adapted")
     assert set(adapted["warm_start_val"]) == {"ce", "coupling", "accuracy"}
+
+
+def test_bq_on_a_channel_serves_the_heads_it_holds_and_csgh_elsewhere(tiny_store, tmp_path):
+    from olsf.policies.registry import PolicyOptions, make_policy
+
+    store = tmp_path / "store"
+    shutil.copytree(tiny_store, store)
+    for stage in ("order", "tote", "hold"):  # a channel of three heads: no robot head on it
+        (model_store.stage_dir(store, "hai", stage) / "three").write_text(
+            model_store.current_version(store, "hai", stage) + "\n"
+        )
+    options = PolicyOptions(model_store=str(store))
+    three = make_policy("bq@three", options, system="hai")
+    assert three.name == "bq@three"
+    assert [type(c).__name__ for c in (three.order, three.tote, three.hold, three.robot)] == [
+        "HeadOrder", "HeadTote", "HeadHold", "CSGHRobot",
+    ]  # fmt: skip
+    every = make_policy("bq", options, system="hai")  # current holds all four
+    assert type(every.robot).__name__ == "HeadRobot"
+    with pytest.raises(model_store.ModelStoreError):
+        make_policy("bq@nothing", options, system="hai")
 
 
 def test_train_imitate_bad_input_names_the_option(tmp_path, capsys):
