@@ -41,6 +41,15 @@ def test_coordination_heads_name_their_trainer_and_warm_start(capsys):
         assert validation == f"{manifest['val_ratio_to_csgh']:.4f} of C-SGH's moves"
 
 
+def test_a_family_run_names_the_c_sgh_it_was_scored_against(capsys):
+    table = rows(capsys, "--channel", "mappo-family")
+    for (system, _, stage), (_, teacher, validation) in table.items():
+        manifest = model_store.manifest_of(model_store.DEFAULT_STORE, system, stage, "mappo-family")
+        assert manifest["reference"] == "csgh-family"
+        assert teacher.endswith("of csgh-family's moves)")
+        assert validation == f"{manifest['val_ratio_to_csgh']:.4f} of csgh-family's moves"
+
+
 def manifest_version(system: str, stage: str) -> str:
     return model_store.current_version(model_store.DEFAULT_STORE, system, stage, "mappo")
 

@@ -25,7 +25,7 @@ def teacher(manifest: dict[str, Any]) -> str:
         warm = _ratio(manifest.get("val_ratio_to_csgh_warm_start"))
         return (
             f"{trainer} on tote moves, {manifest.get('iterations')} iterations from version "
-            f"{manifest.get('warm_start')} (which made {warm} of C-SGH's moves)"
+            f"{manifest.get('warm_start')} (which made {warm} of {_reference(manifest)} moves)"
         )
     data = manifest.get("training_data") or {}
     config = manifest.get("config") or {}
@@ -51,9 +51,15 @@ def teacher(manifest: dict[str, Any]) -> str:
 def validation(manifest: dict[str, Any]) -> str:
     """The head's own validation figure: accuracy on held-out expert steps, or its ratio to C-SGH."""
     if "val_ratio_to_csgh" in manifest:
-        return f"{_ratio(manifest['val_ratio_to_csgh'])} of C-SGH's moves"
+        return f"{_ratio(manifest['val_ratio_to_csgh'])} of {_reference(manifest)} moves"
     accuracy = (manifest.get("metrics") or {}).get("val", {}).get("accuracy")
     return f"accuracy {accuracy:.3f}" if isinstance(accuracy, int | float) else "-"
+
+
+def _reference(manifest: dict[str, Any]) -> str:
+    """Whose moves a coordination run was scored against: the C-SGH of its profile (``reference``)."""
+    reference = manifest.get("reference", "csgh")
+    return "C-SGH's" if reference == "csgh" else f"{reference}'s"
 
 
 def _ratio(value: Any) -> str:
