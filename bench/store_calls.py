@@ -4,7 +4,8 @@ An assign takes the warehouse's lease, levels its copy with the store's version,
 request's idempotency record, appends its entry and releases the lease. ``three`` is how
 the service makes them (the lease's script returns the version, the append's releases the
 lease); ``five`` makes the same calls one round trip each, as before commit 2c27154 (the
-lease, the version, the record, the append, the release). Each sequence runs ``--assigns``
+lease, the version, the record, the append, the release), on today's scripts (its lease
+still reads the version too, a few bytes more than the old script's). Each sequence runs ``--assigns``
 times against a ``redis-server`` started here on loopback (AOF on, as the service runs
 it), with an entry and a record of an L-15 assign's size; the rounds alternate the two.
 Reported: this process's CPU per assign (the server's own CPU is Redis's, not counted).
