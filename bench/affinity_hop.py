@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import socket
 import subprocess
 import sys
 import tempfile
@@ -33,16 +32,8 @@ from olsf.simulator.instances import generate
 from olsf.v1 import decision_pb2 as pb
 from olsf.v1 import decision_pb2_grpc as pb_grpc
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from procs import cpu_s, free_port
 
 
 def _ready(url: str) -> None:
@@ -74,7 +65,7 @@ def main() -> None:
     if shutil.which("redis-server") is None:
         raise SystemExit("redis-server is needed (apt-get install redis-server)")
     workdir = tempfile.mkdtemp()
-    redis_port = _free_port()
+    redis_port = free_port()
     redis = subprocess.Popen(
         ["redis-server", "--port", str(redis_port), "--bind", "127.0.0.1", "--save", "", "--dir", workdir],
         stdout=subprocess.DEVNULL,
@@ -83,7 +74,7 @@ def main() -> None:
     services, rest, grpc_targets = [], [], []
     try:
         for _ in range(2):
-            port, grpc_port = _free_port(), _free_port()
+            port, grpc_port = free_port(), free_port()
             services.append(
                 subprocess.Popen(
                     [sys.executable, "-m", "olsf.cli", "serve", "--redis-url", f"redis://127.0.0.1:{redis_port}/0"]
@@ -110,10 +101,10 @@ def main() -> None:
                     ask, close = _asker(transport, rest[k], grpc_targets[k])
                     for _ in range(50):  # connections open, caches warm
                         ask()
-                    before = [_cpu_s(s.pid) for s in services]
+                    before = [cpu_s(s.pid) for s in services]
                     for _ in range(args.requests):
                         ask()
-                    used = [1000 * (_cpu_s(s.pid) - b) / args.requests for s, b in zip(services, before, strict=True)]
+                    used = [1000 * (cpu_s(s.pid) - b) / args.requests for s, b in zip(services, before, strict=True)]
                     close()
                     totals.setdefault((transport, reaching), []).append(sum(used))
                     print(f"| {transport} | {reaching} | {used[0]:.3f} | {used[1]:.3f} | {sum(used):.3f} |", flush=True)

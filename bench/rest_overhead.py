@@ -25,8 +25,6 @@ import argparse
 import asyncio
 import cProfile
 import json
-import os
-import socket
 import statistics
 import subprocess
 import sys
@@ -40,6 +38,9 @@ from olsf.service.server import build_service
 from olsf.service.settings import Settings
 from olsf.service.state_store import MemoryStore
 from olsf.simulator.instances import generate
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from procs import cpu_s, free_port
 
 
 async def _call(app, method: str, path: str, body: bytes) -> tuple[int, bytes]:
@@ -174,18 +175,11 @@ def serve_stubbed(port: int) -> None:
     uvicorn.run(create_app(service), host="127.0.0.1", port=port, log_level="warning", access_log=False)
 
 
-def _cpu_s(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def over_http(n: int) -> float:
     """Server CPU ms per assign of the stubbed server (``--http``)."""
     import httpx
 
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
+    port = free_port()
     server = subprocess.Popen([sys.executable, __file__, "--serve-stubbed", str(port)])
     try:
         url = f"http://127.0.0.1:{port}"
@@ -199,10 +193,10 @@ def over_http(n: int) -> float:
         with httpx.Client(base_url=url) as client:
             for _ in range(200):  # warm-up
                 client.post("/v1/warehouses/w1:assign", json=body).raise_for_status()
-            cpu = _cpu_s(server.pid)
+            cpu = cpu_s(server.pid)
             for _ in range(n):
                 client.post("/v1/warehouses/w1:assign", json=body).raise_for_status()
-            return 1000 * (_cpu_s(server.pid) - cpu) / n
+            return 1000 * (cpu_s(server.pid) - cpu) / n
     finally:
         server.terminate()
         server.wait(timeout=30)

@@ -26,6 +26,9 @@ from olsf.service.remote import RemotePolicy
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from procs import cpu_s, free_port
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -76,20 +79,6 @@ def _client(job) -> dict:
     }
 
 
-def _cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process so far (Linux)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _wait_ready(url: str, proc: subprocess.Popen, timeout_s: float = 60) -> None:
     import httpx
 
@@ -132,7 +121,7 @@ def main() -> None:
     )
     args = ap.parse_args()
 
-    port, grpc_port = _free_port(), _free_port()
+    port, grpc_port = free_port(), free_port()
     env = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_POLICY=args.policy, OLSF_LOG_LEVEL="warning")
     env.pop("OLSF_REDIS_URL", None)
     server = subprocess.Popen(
@@ -169,7 +158,7 @@ def main() -> None:
             url = rest_url if transport == "rest" else grpc_url
             for n in (int(c) for c in args.clients.split(",")):
                 assigns = args.assigns or (10**6 if n == 1 else 80)
-                cpu0 = _cpu_s(server.pid)
+                cpu0 = cpu_s(server.pid)
                 with ctx.Manager() as manager, ctx.Pool(n) as pool:
                     barrier = manager.Barrier(n)
                     jobs = [
@@ -191,7 +180,7 @@ def main() -> None:
                 srv = np.array([x for r in results for x in r["server"]]) * 1000
                 fallbacks = sum(r["fallbacks"] for r in results)
                 cpu_ms = (
-                    1000 * (_cpu_s(server.pid) - cpu0) / max(len(rtt) + n * (args.warmup + 1), 1)
+                    1000 * (cpu_s(server.pid) - cpu0) / max(len(rtt) + n * (args.warmup + 1), 1)
                 )  # registrations included
                 print(
                     f"| {transport} | {n} | {len(rtt)} | {np.percentile(rtt, 50):.2f} | {np.percentile(rtt, 99):.2f} | "

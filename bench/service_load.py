@@ -35,7 +35,6 @@ import asyncio
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -47,26 +46,15 @@ import numpy as np
 from olsf.service.remote import record_shift
 from olsf.simulator.instances import generate
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from procs import cpu_s, free_port
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def record(policy_name: str, instance_name: str, system: str, seed: int, limit: int) -> tuple[dict, list[dict]]:
     """A warehouse's registration and its first ``limit`` assign bodies, from an in-process run."""
     return record_shift(policy_name, generate(instance_name, system, seed), seed, limit)
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _cpu_s(pids: list[int]) -> float:
-    total = 0.0
-    for pid in pids:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    return total
 
 
 def _within(url: str, le: str = "0.005") -> tuple[float, float]:
@@ -157,7 +145,7 @@ def main() -> None:
     recorded = [record(args.policy, args.instance, args.system, s, args.per_warehouse) for s in range(args.warehouses)]
 
     workdir = tempfile.mkdtemp()
-    redis_port = _free_port()
+    redis_port = free_port()
     redis = subprocess.Popen(
         ["taskset", "-c", args.service_cpus, "redis-server", "--port", str(redis_port), "--bind", "127.0.0.1"]
         + ["--save", "", "--appendonly", "yes", "--dir", workdir],
@@ -175,11 +163,11 @@ def main() -> None:
         for row, n in enumerate(int(x) for x in args.processes.split(",")):
             import httpx
 
-            port = _free_port()
+            port = free_port()
             env = dict(os.environ, PYTHONPATH=str(ROOT), OLSF_LOG_LEVEL="warning", OLSF_DEADLINE_MS="10000")
             command = [sys.executable, "-m", "olsf.cli", "serve", "--workers", str(n)]
             command += ["--redis-url", redis_url, "--policy", args.policy, "--port", str(port)]
-            command += ["--grpc-port", str(_free_port() if n == 1 else 0)]
+            command += ["--grpc-port", str(free_port() if n == 1 else 0)]
             if args.profile is not None:
                 out = args.profile / f"serve-{n}-{row}.txt"
                 spy = ["py-spy", "record", "--subprocesses", "--format", "raw", "--rate", "250", "-o", str(out)]
@@ -206,9 +194,9 @@ def main() -> None:
                         httpx.post(f"{url}/v1/warehouses/{wid}:assign", json=first, timeout=60).raise_for_status()
                         names.append((wid, bodies[1:]))
                     within0 = _within(url) if n == 1 else None
-                    cpu0 = _cpu_s(pids)
+                    cpu0 = cpu_s(*pids)
                     lat, in_server, errors, wall = asyncio.run(drive(url, names, rate, args.requests, args.seconds))
-                    cpu_ms = 1000 * (_cpu_s(pids) - cpu0) / max(len(lat), 1)
+                    cpu_ms = 1000 * (cpu_s(*pids) - cpu0) / max(len(lat), 1)
                     share = "-"  # (with N processes each has its own histogram: not read)
                     if within0 is not None:
                         within1 = _within(url)

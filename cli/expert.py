@@ -21,7 +21,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--online",
         action="store_true",
-        help="record the tuned C-SGH's tote and hold choices in episodes instead (the tote and hold heads' data)",
+        help="record the tuned C-SGH's tote, hold and robot choices in episodes instead (the tote and hold "
+        "heads' data; the robot head's with `olsf train imitate --stage robot --source online`)",
     )
     p.add_argument("--instances", default=None, help="sets (default S-1..S-9; --online: L-1..L-8)")
     p.add_argument("--system", choices=SYSTEMS, required=True, help="robot system")

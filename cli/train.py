@@ -96,10 +96,12 @@ def cmd_train_imitate(args: argparse.Namespace) -> int:
             raise UsageError(f"--{name} must be >= 1")
     if args.lr <= 0 or args.coupling < 0 or args.max_minutes <= 0 or (args.k is not None and args.k < 1):
         raise UsageError("--lr and --max-minutes must be > 0, --coupling >= 0, --k >= 1")
-    from olsf.features.spec import features_of
-    from olsf.training.imitation.train import DATA
+    from olsf.training.imitation.train import DATA, expert_source
 
-    source = features_of(args.stage).expert
+    try:
+        source = expert_source(args.stage, args.source)
+    except ValueError as exc:
+        raise UsageError(f"--source: {exc}") from None
     data = args.data or DATA[source]
     first = f"{args.system}/{args.stage}/" + ("train.npz" if source == "online" else "train.jsonl.gz")
     if not (Path(data) / first).is_file():

@@ -38,11 +38,13 @@ class StageFeatures:
     #: the feature columns the coupling term of the imitation loss compares (the work this
     #: stage's choice hands the next one); empty for a stage with nothing downstream to couple
     coupling: tuple[int, ...]
-    #: where its imitation samples come from: ``static``, exact solutions of the stage's
-    #: static problem replayed (``olsf expert``); ``online``, C-SGH's own choices on live
-    #: drafts (``olsf expert --online``; the tote head too, so that it sees transfers, and
-    #: because online the fullest tote beats the static optimum's nearest one)
-    expert: ExpertSource
+    #: where its imitation samples can come from, the default first: ``static``, exact
+    #: solutions of the stage's static problem replayed (``olsf expert``); ``online``,
+    #: C-SGH's own choices on live drafts (``olsf expert --online``; the tote head so that it
+    #: sees transfers, and because online the fullest tote beats the static optimum's
+    #: nearest one; the robot head because online its objective is tote moves, not the
+    #: static makespan, issue 27)
+    sources: tuple[ExpertSource, ...]
     #: the subproblem class built from a static stage input (``from_input``); None for a
     #: stage without a static problem (hold)
     subproblem: type[StaticSubproblem] | None = None
@@ -51,12 +53,19 @@ class StageFeatures:
     def name(self) -> StageName:
         return self.stage.name
 
+    @property
+    def expert(self) -> ExpertSource:
+        """The default source of its imitation samples."""
+        return self.sources[0]
+
 
 _ALL = (
-    StageFeatures(stage("order"), order.N_FEATURES, order.K_DEFAULT, order.COUPLING, "static", OrderSubproblem),
-    StageFeatures(stage("tote"), tote.N_FEATURES, tote.K_DEFAULT, tote.COUPLING, "online", ToteSubproblem),
-    StageFeatures(stage("hold"), hold.N_FEATURES, hold.K_DEFAULT, hold.COUPLING, "online"),
-    StageFeatures(stage("robot"), robot.N_FEATURES, robot.K_DEFAULT, robot.COUPLING, "static", RobotSubproblem),
+    StageFeatures(stage("order"), order.N_FEATURES, order.K_DEFAULT, order.COUPLING, ("static",), OrderSubproblem),
+    StageFeatures(stage("tote"), tote.N_FEATURES, tote.K_DEFAULT, tote.COUPLING, ("online",), ToteSubproblem),
+    StageFeatures(stage("hold"), hold.N_FEATURES, hold.K_DEFAULT, hold.COUPLING, ("online",)),
+    StageFeatures(
+        stage("robot"), robot.N_FEATURES, robot.K_DEFAULT, robot.COUPLING, ("static", "online"), RobotSubproblem
+    ),
 )
 #: stage name -> its features spec, in pipeline order (one per stage: tests/test_stage_spec.py)
 STAGE_FEATURES: Mapping[str, StageFeatures] = MappingProxyType({s.name: s for s in _ALL})

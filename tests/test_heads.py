@@ -341,3 +341,24 @@ def test_questions_asked_ahead_in_one_batch_get_the_answers_asked_one_by_one(tin
     assert traces[0] == traces[1]
     assert len(sizes[0]) < len(sizes[1])
     assert max(sizes[0]) > 1 and max(sizes[1]) == 1
+
+
+def test_the_robot_head_learns_from_csghs_trips_online_when_asked(tmp_path, capsys):
+    from olsf.policies.learned.provenance import teacher
+
+    data = tmp_path / "online"
+    argv = ["expert", "--online", "--system", "hai", "--instances", "L-1", "--per-instance", "1"]
+    assert main([*argv, "--val-per-instance", "1", "--workers", "1", "--out", str(data), "--quiet"]) == 0
+    train = ["train", "imitate", "--stage", "robot", "--system", "hai", "--epochs", "1", "--threads", "1", "--quiet"]
+    train += ["--store", str(tmp_path / "store"), "--checkpoints", str(tmp_path / "ckpt"), "--data", str(data)]
+    assert main([*train, "--source", "online"]) == 0
+    capsys.readouterr()
+    _, manifest = model_store.load(tmp_path / "store", "hai", "robot")
+    assert manifest["targets"] == "online" and manifest["config"]["source"] == "online"
+    assert manifest["samples"]["train"] > 0 and teacher(manifest).startswith("the choices of csgh")
+    # the default source is the exact schedules, which this folder does not hold
+    assert main(train) == 2
+    assert "--data: no hai/robot/train.jsonl.gz" in capsys.readouterr().err
+    # a stage that has no such source
+    assert main(["train", "imitate", "--stage", "order", "--system", "hai", "--source", "online"]) == 2
+    assert "--source: the order head learns from static targets" in capsys.readouterr().err

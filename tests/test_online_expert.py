@@ -26,10 +26,16 @@ def test_labelling_records_without_changing_csgh_and_its_labels_are_valid_rows(t
         sim.write_trace(tmp_path / "t.jsonl")
         traces.append((tmp_path / "t.jsonl").read_text().splitlines()[1:])
     assert traces[0] == traces[1]  # the episode is C-SGH's, decision for decision
-    for samples in out.values():
-        assert len(samples) > 0 and samples.cut == 0  # C-SGH's choice is always among the rows
+    for stage, samples in out.items():
+        assert len(samples) > 0
+        # C-SGH's tote and hold choices are always among the rows; its matching may leave a
+        # robot idle while another takes what is left, which the robot rows do not allow
+        assert samples.cut == 0 if stage != "robot" else samples.cut <= 0.02 * samples.steps
         for mask, target in zip(samples.mask, samples.target):
             assert mask.sum() >= 2 and target.sum() >= 1 and not (target & ~mask).any()
+    picked = [k[t] for k, t in zip(out["robot"].kind, out["robot"].target)]
+    # a trip ends, loads and unloads (exotec's one tote a trip: its drop and end are forced)
+    assert {int(x) for kinds in picked for x in kinds} == ({0, 1, 2} if system == "hai" else {1})
     assert any((k == 2).any() for k in out["tote"].kind)  # transfers are rows of their own kind
     chosen = set(np.concatenate([k[t] for k, t in zip(out["hold"].kind, out["hold"].target)]).tolist())
     assert 1 in chosen and chosen <= {1, 2}  # C-SGH holds (and returns where holding is allowed)

@@ -37,6 +37,8 @@ def test_the_features_spec_reads_the_feature_modules_numbers():
         spec = features_of(name)
         assert (spec.n_features, spec.k, spec.coupling) == (module.N_FEATURES, module.K_DEFAULT, module.COUPLING)
     assert [n for n, f in STAGE_FEATURES.items() if f.expert == "online"] == ["tote", "hold"]
+    # the robot head learns from exact schedules by default, from C-SGH's trips online if asked
+    assert {n: f.sources for n, f in STAGE_FEATURES.items() if len(f.sources) > 1} == {"robot": ("static", "online")}
 
 
 def test_unknown_stages_are_refused_naming_the_known():

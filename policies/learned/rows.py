@@ -12,7 +12,8 @@ from collections.abc import Generator
 
 from olsf.features.actions import hold_steps, order_steps, robot_steps, tote_steps
 from olsf.features.hold import HoldSubproblem
-from olsf.features.online import LiveMove, lacking_units, waiting_demand
+from olsf.features.online import LiveMove, lacking_units, robot_subproblem, waiting_demand
+from olsf.features.robot import RobotSubproblem
 from olsf.features.tote import ToteSubproblem
 from olsf.policies.pipeline import Demand, Epoch, ScoredMove
 from olsf.simulator.domain import Instance
@@ -103,6 +104,13 @@ class RobotRows(_Rows):
     stage = "robot"
 
     def steps(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> Generator:
-        state = epoch.state
-        online = [LiveMove(state, t.tote, t.dest, existing=t.existing) for t in tasks]
-        yield from robot_steps(epoch.draft, robots, online)
+        yield from robot_steps(epoch.draft, robots, live_moves(epoch, tasks))
+
+    def subproblem(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> RobotSubproblem:
+        """The subproblem :meth:`steps` starts from (its task ``i`` is ``tasks[i]``), to step apart from the draft."""
+        return robot_subproblem(epoch.draft, robots, live_moves(epoch, tasks))
+
+
+def live_moves(epoch: Epoch, tasks: list[ScoredMove]) -> list[LiveMove]:
+    state = epoch.state
+    return [LiveMove(state, t.tote, t.dest, existing=t.existing) for t in tasks]

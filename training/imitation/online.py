@@ -1,12 +1,16 @@
-"""Online expert data: C-SGH's own tote and hold choices, labelled on the pipeline's rows.
+"""Online expert data: C-SGH's own tote, hold and robot choices, labelled on the pipeline's rows.
 
 A transfer and a hold have no exact stage optimum to imitate (the static tote stage has no
 totes at stations, and keeping a tote trades a return now against a retrieval that may not
 come), so these two heads imitate the tuned C-SGH online: episodes of ``csgh`` on training
 instances whose tote and hold choosers build the very subproblem the ``bq`` heads see
 (:mod:`olsf.policies.learned.rows`), label the row holding C-SGH's own choice, and carry on
-with that choice. The same loop with a learned chooser acting and C-SGH labelling would be
-DAgger.
+with that choice. The robot head may learn either way (``--source``): from exact static
+schedules, whose objective is the makespan of one wave, or here from C-SGH's matching on
+live drafts, whose trips are the ones that keep tote moves low online (issue 27). C-SGH's
+routes are replayed through the robot subproblem's time-ordered construction
+(:func:`olsf.features.robot.expert_in_time_order`'s rule), one label per stop. The same
+loop with a learned chooser acting and C-SGH labelling would be DAgger.
 
 Layout: ``DIR/<system>/<stage>/{train,val}.npz`` (the samples, rows concatenated with
 offsets) and ``DIR/<system>/manifest.json`` (sets, seeds, counts, command).
@@ -26,19 +30,20 @@ from olsf.features.actions import drive
 from olsf.features.hold import HOLD, RETURN
 from olsf.features.spec import STAGE_FEATURES
 from olsf.policies.compose import compose
-from olsf.policies.csgh import CSGHHold, CSGHTote
+from olsf.policies.csgh import CSGHHold, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import Preset, for_system, tuned_on
-from olsf.policies.learned.rows import HoldRows, ToteRows
-from olsf.policies.pipeline import Demand, Epoch, EpochPipeline
+from olsf.policies.learned.rows import HoldRows, RobotRows, ToteRows
+from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove
 from olsf.simulator.domain import Instance, System
 from olsf.simulator.instances import generate
 from olsf.simulator.profiles import member_for
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import StationState, ToteState
+from olsf.training.expert import END
 from olsf.training.imitation.replay import Samples
 
-#: the stages whose imitation samples are C-SGH's own choices online (their spec's ``expert``)
-ONLINE_STAGES = tuple(name for name, spec in STAGE_FEATURES.items() if spec.expert == "online")
+#: the stages whose imitation samples can be C-SGH's own choices online (their spec's ``sources``)
+ONLINE_STAGES = tuple(name for name, spec in STAGE_FEATURES.items() if "online" in spec.sources)
 FORMAT = "olsf-online-expert/1"
 
 
@@ -55,27 +60,30 @@ class _Labelling:
         self.expert.reset(instance, seed)
 
     def _label(self, steps, key) -> None:
-        def answer(sub):
-            obs = sub.observe(self.k)
-            self.out.steps += 1
-            rows = [0] if key == NO_ACTION else sub.targets(obs, [key])
-            if obs.mask.sum() <= 1:
-                self.out.forced += 1
-            elif not rows or not obs.mask[rows].all():
-                self.out.cut += 1  # cut by the top-k bound, or (no action) masked here
-            else:
-                target = np.zeros(len(obs), dtype=bool)
-                target[rows] = True
-                seen = (obs.cont.tobytes(), obs.kind.tobytes(), obs.mask.tobytes(), target.tobytes())
-                if seen in self.seen:  # an unserved question asked again next epoch teaches nothing new
-                    self.out.repeated += 1
-                    return key
-                self.seen.add(seen)
-                for name, value in (("cont", obs.cont), ("kind", obs.kind), ("mask", obs.mask), ("target", target)):
-                    getattr(self.out, name).append(value)
-            return key  # the episode goes on with C-SGH's own choice (the rows' answer is dropped)
+        """Label every subproblem ``steps`` yields with ``key``; the episode goes on with
+        C-SGH's own choice (the rows' answer is dropped)."""
+        drive(steps, lambda sub: self._record(sub, key))
 
-        drive(steps, answer)
+    def _record(self, sub, key):
+        """One sample: ``sub``'s rows, ``key``'s row the target; ``key``."""
+        obs = sub.observe(self.k)
+        self.out.steps += 1
+        rows = [0] if key == NO_ACTION else sub.targets(obs, [key])
+        if obs.mask.sum() <= 1:
+            self.out.forced += 1
+        elif not rows or not obs.mask[rows].all():
+            self.out.cut += 1  # cut by the top-k bound, or (no action) masked here
+        else:
+            target = np.zeros(len(obs), dtype=bool)
+            target[rows] = True
+            seen = (obs.cont.tobytes(), obs.kind.tobytes(), obs.mask.tobytes(), target.tobytes())
+            if seen in self.seen:  # an unserved question asked again next epoch teaches nothing new
+                self.out.repeated += 1
+                return key
+            self.seen.add(seen)
+            for name, value in (("cont", obs.cont), ("kind", obs.kind), ("mask", obs.mask), ("target", target)):
+                getattr(self.out, name).append(value)
+        return key
 
 
 class LabellingTote(_Labelling):
@@ -92,19 +100,35 @@ class LabellingHold(_Labelling):
         return keep
 
 
+class LabellingRobot(_Labelling):
+    def assign(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
+        sub = self.rows.subproblem(epoch, robots, tasks)  # before C-SGH commits its trips
+        planned = len(epoch.draft.robot_plans)
+        self.expert.assign(epoch, robots, tasks)
+        task_of = {t.tote.id: i for i, t in enumerate(tasks)}
+        routes = {
+            plan.robot: [("P" if s.action == "load" else "D", task_of[s.tote]) for s in plan.stops]
+            for plan in epoch.draft.robot_plans[planned:]
+        }
+        while not sub.done:  # the robots in time order, as the head builds their trips
+            route = routes.get(sub.chooser.id)
+            sub.apply(self._record(sub, route.pop(0) if route else END))
+
+
 def labelling_csgh(system: System, out: dict[str, Samples], preset: Preset) -> EpochPipeline:
-    """The tuned C-SGH (``preset``) of ``system``, recording its tote and hold choices into ``out``."""
+    """The tuned C-SGH (``preset``) of ``system``, recording its tote, hold and robot choices into ``out``."""
     params = for_system(preset, system)
     labelling = {
         "tote": LabellingTote(ToteRows(), CSGHTote(params), out["tote"]),
         "hold": LabellingHold(HoldRows(), CSGHHold(params), out["hold"]),
+        "robot": LabellingRobot(RobotRows(), CSGHRobot(params), out["robot"]),
     }
     return compose("csgh", params=params, choosers=labelling)
 
 
 def record_episode(job: tuple[System, str, int, str]) -> dict[str, Samples]:
     """One episode of (system, instance set, seed, profile) by the C-SGH tuned on that
-    profile (``family``: the seed's member); its tote and hold samples."""
+    profile (``family``: the seed's member); its samples of every online stage."""
     system, name, seed, profile = job
     out = {stage: Samples() for stage in ONLINE_STAGES}
     instance = generate(name, system, seed, member_for(profile, seed))
@@ -168,7 +192,7 @@ def generate_online(
     command: str = "",
     profile: str = "default",
 ) -> dict:
-    """Record C-SGH's tote and hold choices over ``sets`` x seeds on ``profile`` (``family``:
+    """Record C-SGH's tote, hold and robot choices over ``sets`` x seeds on ``profile`` (``family``:
     one member per seed), by the C-SGH tuned on that profile; write both splits."""
     folder = Path(out) / system
     counts: dict[str, dict] = {stage: {} for stage in ONLINE_STAGES}

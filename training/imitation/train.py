@@ -45,9 +45,11 @@ class TrainConfig:
     """decision stage"""
     system: str
     """robot system"""
+    source: str | None = None
+    """where the targets come from: static (exact stage solutions replayed) or online (C-SGH's choices in whole
+    shifts); default: the stage's first source (features/spec.py; only the robot stage has both)"""
     data: str | None = None
-    """expert data folder (default: data/expert for a stage learning from static solutions, data/online for one
-    learning from C-SGH's choices online; features/spec.py says which)"""
+    """expert data folder (default: data/expert for static targets, data/online for online ones)"""
     epochs: int = 20
     """epochs"""
     batch: int = 256
@@ -73,6 +75,16 @@ class TrainConfig:
     init_channel: str | None = None
     """warm start from this channel's head (its feature scale kept; a head of an older feature schema is widened,
     the new columns starting at zero weight); default: a fresh head"""
+
+
+def expert_source(stage: str, source: str | None) -> str:
+    """``source``, or the stage's default; ValueError naming the stage's sources if it has no such one."""
+    sources = features_of(stage).sources
+    if source is None:
+        return sources[0]
+    if source not in sources:
+        raise ValueError(f"the {stage} head learns from {' or '.join(sources)} targets, not {source!r}")
+    return source
 
 
 def batches(samples: Samples, size: int, rng: np.random.Generator | None):
@@ -165,7 +177,7 @@ def train(
     rng = np.random.default_rng(cfg.seed)
     spec = features_of(cfg.stage)
     k = cfg.k or spec.k
-    source = spec.expert
+    source = expert_source(cfg.stage, cfg.source)
     data = Path(cfg.data or DATA[source]) / cfg.system
     if source == "online":
         if k != spec.k:
