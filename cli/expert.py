@@ -41,8 +41,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=float, default=2.0, help="CP-SAT seconds per stage solve (default 2)")
     p.add_argument(
         "--stages",
-        default=",".join(STATIC_STAGE_NAMES),
-        help=f"static stages to solve, comma list (default {','.join(STATIC_STAGE_NAMES)})",
+        default=None,
+        help=f"stages to record, comma list (default {','.join(STATIC_STAGE_NAMES)}: the static stages solved; "
+        "--online: tote,hold,robot)",
     )
     add_profile(p, trainable=True)
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
@@ -65,10 +66,7 @@ def cmd_expert(args: argparse.Namespace) -> int:
     if args.per_instance < 1 or args.time_limit <= 0:
         raise UsageError("--per-instance must be >= 1 and --time-limit > 0")
     val = args.per_instance // 3 if args.val_per_instance is None else args.val_per_instance
-    stages = tuple(filter(None, (s.strip() for s in args.stages.split(","))))
-    unknown = [s for s in stages if s not in STATIC_STAGE_NAMES]
-    if unknown or not stages:
-        raise UsageError(f"--stages {args.stages!r}: known stages {', '.join(STATIC_STAGE_NAMES)}")
+    stages = _stages(args.stages, STATIC_STAGE_NAMES)
     spec = profile(args)  # training data: never the held-out corner
     manifest = generate_experts(
         names,
@@ -91,8 +89,18 @@ def cmd_expert(args: argparse.Namespace) -> int:
     return 0
 
 
+def _stages(given: str | None, known: tuple[str, ...]) -> tuple[str, ...]:
+    """The ``--stages`` list (``known`` where not given), in the pipeline's order; exit 2 naming the known ones."""
+    if given is None:
+        return known
+    stages = tuple(filter(None, (s.strip() for s in given.split(","))))
+    if not stages or any(s not in known for s in stages):
+        raise UsageError(f"--stages {given!r}: known stages {', '.join(known)}")
+    return tuple(s for s in known if s in stages)
+
+
 def cmd_expert_online(args: argparse.Namespace) -> int:
-    from olsf.training.imitation.online import generate_online
+    from olsf.training.imitation.online import ONLINE_STAGES, generate_online
 
     names = instances.expand_names(args.instances or "L-1..L-8")
     per = 6 if args.per_instance is None else args.per_instance
@@ -110,6 +118,7 @@ def cmd_expert_online(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         command=command_line(args),
         profile=profile(args),  # training data: never the held-out corner
+        stages=_stages(args.stages, ONLINE_STAGES),
     )
     for stage, splits in manifest["counts"].items():
         for split, c in splits.items():

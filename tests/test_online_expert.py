@@ -103,3 +103,22 @@ def test_expert_counts_below_one_are_refused_not_defaulted(tmp_path, capsys):
     for online in ([], ["--online"]):
         assert main(["expert", *online, "--system", "hai", "--per-instance", "0", "--out", str(tmp_path)]) == 2
         assert "--per-instance" in capsys.readouterr().err
+
+
+def test_expert_online_records_only_the_stages_asked_for(tmp_path, capsys):
+    argv = ["expert", "--online", "--system", "hai", "--instances", "S-3", "--per-instance", "1"]
+    argv += ["--val-per-instance", "1", "--workers", "1", "--quiet", "--out", str(tmp_path)]
+    assert main([*argv, "--stages", "robot"]) == 0
+    manifest = json.loads((tmp_path / "hai" / "manifest.json").read_text())
+    assert list(manifest["counts"]) == ["robot"] and sorted(p.name for p in (tmp_path / "hai").iterdir()) == [
+        "manifest.json",
+        "robot",
+    ]
+    # the same samples as a recording of every stage holds
+    every = {stage: Samples() for stage in ONLINE_STAGES}
+    Simulation(generate("S-3", "hai", 10000), labelling_csgh("hai", every, TUNED), seed=10000).run()
+    got = load_samples(tmp_path / "hai" / "robot" / "train.npz")
+    assert len(got) == len(every["robot"]) > 0
+    assert all(np.array_equal(a, b) for a, b in zip(got.cont, every["robot"].cont))
+    assert main([*argv, "--stages", "order"]) == 2  # the order head learns from exact solves only
+    assert "known stages tote, hold, robot" in capsys.readouterr().err

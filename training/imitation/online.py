@@ -116,21 +116,22 @@ class LabellingRobot(_Labelling):
 
 
 def labelling_csgh(system: System, out: dict[str, Samples], preset: Preset) -> EpochPipeline:
-    """The tuned C-SGH (``preset``) of ``system``, recording its tote, hold and robot choices into ``out``."""
+    """The tuned C-SGH (``preset``) of ``system``, recording its choices of the stages in
+    ``out`` (tote, hold, robot: any of them) into ``out``."""
     params = for_system(preset, system)
     labelling = {
-        "tote": LabellingTote(ToteRows(), CSGHTote(params), out["tote"]),
-        "hold": LabellingHold(HoldRows(), CSGHHold(params), out["hold"]),
-        "robot": LabellingRobot(RobotRows(), CSGHRobot(params), out["robot"]),
+        "tote": lambda samples: LabellingTote(ToteRows(), CSGHTote(params), samples),
+        "hold": lambda samples: LabellingHold(HoldRows(), CSGHHold(params), samples),
+        "robot": lambda samples: LabellingRobot(RobotRows(), CSGHRobot(params), samples),
     }
-    return compose("csgh", params=params, choosers=labelling)
+    return compose("csgh", params=params, choosers={stage: labelling[stage](out[stage]) for stage in out})
 
 
-def record_episode(job: tuple[System, str, int, str]) -> dict[str, Samples]:
-    """One episode of (system, instance set, seed, profile) by the C-SGH tuned on that
-    profile (``family``: the seed's member); its samples of every online stage."""
-    system, name, seed, profile = job
-    out = {stage: Samples() for stage in ONLINE_STAGES}
+def record_episode(job: tuple[System, str, int, str, tuple[str, ...]]) -> dict[str, Samples]:
+    """One episode of (system, instance set, seed, profile, stages) by the C-SGH tuned on
+    that profile (``family``: the seed's member); its samples of those stages."""
+    system, name, seed, profile, stages = job
+    out = {stage: Samples() for stage in stages}
     instance = generate(name, system, seed, member_for(profile, seed))
     Simulation(instance, labelling_csgh(system, out, tuned_on(profile)[1]), seed=seed).run()
     return out
@@ -191,19 +192,21 @@ def generate_online(
     progress: bool = True,
     command: str = "",
     profile: str = "default",
+    stages: tuple[str, ...] = ONLINE_STAGES,
 ) -> dict:
-    """Record C-SGH's tote, hold and robot choices over ``sets`` x seeds on ``profile`` (``family``:
-    one member per seed), by the C-SGH tuned on that profile; write both splits."""
+    """Record C-SGH's choices of ``stages`` (tote, hold, robot) over ``sets`` x seeds on
+    ``profile`` (``family``: one member per seed), by the C-SGH tuned on that profile; write
+    both splits."""
     folder = Path(out) / system
-    counts: dict[str, dict] = {stage: {} for stage in ONLINE_STAGES}
+    counts: dict[str, dict] = {stage: {} for stage in stages}
     expert = tuned_on(profile)[0]
     for split, seeds in (("train", train_seeds), ("val", val_seeds)):
-        jobs = [(system, name, seed, profile) for name in sets for seed in seeds]
+        jobs = [(system, name, seed, profile, stages) for name in sets for seed in seeds]
         with ProcessPoolExecutor(max(workers, 1)) as pool:
             parts = list(
                 tqdm(pool.map(record_episode, jobs), total=len(jobs), desc=f"{system} {split}", disable=not progress)
             )
-        for stage in ONLINE_STAGES:
+        for stage in stages:
             samples = merge([p[stage] for p in parts])
             save_samples(samples, folder / stage / f"{split}.npz")
             counts[stage][split] = {
