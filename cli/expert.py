@@ -45,6 +45,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help=f"stages to record, comma list (default {','.join(STATIC_STAGE_NAMES)}: the static stages solved; "
         "--online: tote,hold,robot)",
     )
+    p.add_argument(
+        "--acting",
+        default=None,
+        metavar="POLICY",
+        help="--online --stages robot: the learned policy whose robot trips are carried out while C-SGH labels "
+        "its own on a fork of each decision (DAgger: labels in the states the head leads to; e.g. bq@family)",
+    )
+    p.add_argument("--store", default=None, help="--acting: the model store (default: the installed one)")
     add_profile(p, trainable=True)
     p.add_argument("--workers", type=int, default=0, help="parallel processes (default: one per core)")
     p.add_argument("--out", default=None, help="output folder (default runs/expert; --online: runs/online)")
@@ -99,7 +107,22 @@ def _stages(given: str | None, known: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(s for s in known if s in stages)
 
 
+def _check_acting(name: str, store: str | Path, system: str) -> None:
+    """``--acting``: a learned epoch pipeline whose heads for ``system`` load from ``store``; exit 2 otherwise."""
+    from olsf.policies.learned.model_store import ModelStoreError
+    from olsf.policies.pipeline import EpochPipeline
+    from olsf.policies.registry import PolicyOptions, make_policy
+
+    try:
+        policy = make_policy(name, PolicyOptions(model_store=store), system=system)  # type: ignore[arg-type]
+    except (ValueError, ModelStoreError) as exc:
+        raise UsageError(f"--acting: {exc}") from None
+    if not isinstance(policy, EpochPipeline):
+        raise UsageError(f"--acting: {name!r} is not an epoch pipeline whose robot stage could act (bq, bq@NAME)")
+
+
 def cmd_expert_online(args: argparse.Namespace) -> int:
+    from olsf.policies.learned.model_store import DEFAULT_STORE
     from olsf.training.imitation.online import ONLINE_STAGES, generate_online
 
     names = instances.expand_names(args.instances or "L-1..L-8")
@@ -108,6 +131,12 @@ def cmd_expert_online(args: argparse.Namespace) -> int:
     if per < 1 or val < 1:
         raise UsageError("--per-instance and --val-per-instance must be >= 1")
     out = args.out or "runs/online"
+    stages = _stages(args.stages, ONLINE_STAGES)
+    store = args.store or DEFAULT_STORE
+    if args.acting is not None:
+        if stages != ("robot",):
+            raise UsageError("--acting: DAgger is for the robot stage alone (add --stages robot)")
+        _check_acting(args.acting, store, args.system)
     manifest = generate_online(
         args.system,
         names,
@@ -118,7 +147,9 @@ def cmd_expert_online(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         command=command_line(args),
         profile=profile(args),  # training data: never the held-out corner
-        stages=_stages(args.stages, ONLINE_STAGES),
+        stages=stages,
+        acting=args.acting,
+        store=store,
     )
     for stage, splits in manifest["counts"].items():
         for split, c in splits.items():

@@ -30,6 +30,24 @@ class DecisionDraft:
         self.waiting_moves: dict[str, ToteMove] = dict(state.unassigned)  # moves without a robot
         self._changed: set[str] = set()  # stations this draft opened an order at or moved a tote to or from
 
+    def fork(self) -> DecisionDraft:
+        """A copy to build on apart: what is built on it leaves this draft as it is (the
+        state is shared, and neither changes it)."""
+        twin = DecisionDraft.__new__(DecisionDraft)
+        twin.state = self.state
+        twin.open_orders, twin.tote_moves, twin.robot_plans = (
+            list(self.open_orders),
+            list(self.tote_moves),
+            list(self.robot_plans),
+        )
+        twin.opened, twin.reserved, twin.busy = set(self.opened), set(self.reserved), set(self.busy)
+        twin._slots_used, twin._inbound = Counter(self._slots_used), Counter(self._inbound)
+        twin._need = defaultdict(Counter, {k: Counter(v) for k, v in self._need.items()})
+        twin._supply = defaultdict(Counter, {k: Counter(v) for k, v in self._supply.items()})
+        twin.waiting_moves = dict(self.waiting_moves)
+        twin._changed = set(self._changed)
+        return twin
+
     # ------------------------------------------------------------ building
 
     def open(self, order_id: str, station_id: str) -> None:

@@ -9,10 +9,18 @@ import pytest
 
 from olsf.cli.main import main
 from olsf.policies.csgh_params import FAMILY_TUNED, TUNED
+from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.registry import make_policy
 from olsf.simulator.instances import generate
 from olsf.simulator.simulation import Simulation
-from olsf.training.imitation.online import ONLINE_STAGES, labelling_csgh, load_samples, merge, save_samples
+from olsf.training.imitation.online import (
+    ONLINE_STAGES,
+    dagger_pipeline,
+    labelling_csgh,
+    load_samples,
+    merge,
+    save_samples,
+)
 from olsf.training.imitation.replay import Samples
 
 
@@ -122,3 +130,38 @@ def test_expert_online_records_only_the_stages_asked_for(tmp_path, capsys):
     assert all(np.array_equal(a, b) for a, b in zip(got.cont, every["robot"].cont))
     assert main([*argv, "--stages", "order"]) == 2  # the order head learns from exact solves only
     assert "known stages tote, hold, robot" in capsys.readouterr().err
+
+
+def _episode(policy, tmp_path) -> list[str]:
+    sim = Simulation(generate("L-1", "hai", 3), policy, seed=3, trace=True)
+    sim.run()
+    sim.write_trace(tmp_path / "t.jsonl")
+    return (tmp_path / "t.jsonl").read_text().splitlines()[1:]
+
+
+def test_dagger_carries_out_the_actors_trips_and_labels_csghs_own(tmp_path):
+    dagger, alone = Samples(), Samples()
+    # the actor's episode, decision for decision, whatever C-SGH plans on the fork
+    assert _episode(dagger_pipeline("hai", dagger, TUNED, "bq", DEFAULT_STORE), tmp_path) == _episode(
+        make_policy("bq", system="hai"), tmp_path
+    )
+    assert len(dagger) > 0 and all(t.sum() >= 1 and not (t & ~m).any() for m, t in zip(dagger.mask, dagger.target))
+    # with C-SGH acting too, the labels planned on the fork are those planned on the draft itself
+    with_fork = Samples()
+    assert _episode(dagger_pipeline("hai", with_fork, TUNED, "csgh", DEFAULT_STORE), tmp_path) == _episode(
+        labelling_csgh("hai", {"robot": alone}, TUNED), tmp_path
+    )
+    assert len(with_fork) == len(alone) > 0 and (with_fork.steps, with_fork.cut) == (alone.steps, alone.cut)
+    assert all(np.array_equal(a, b) for a, b in zip(with_fork.cont, alone.cont))
+    assert all(np.array_equal(a, b) for a, b in zip(with_fork.target, alone.target))
+
+
+def test_expert_online_acting_is_for_the_robot_stage_and_a_learned_pipeline(tmp_path, capsys):
+    argv = ["expert", "--online", "--system", "hai", "--instances", "S-3", "--out", str(tmp_path), "--quiet"]
+    assert main([*argv, "--acting", "bq"]) == 2
+    assert "--acting: DAgger is for the robot stage alone" in capsys.readouterr().err
+    assert main([*argv, "--stages", "robot", "--acting", "r3"]) == 2
+    assert "--acting: 'r3' is not an epoch pipeline" in capsys.readouterr().err
+    assert main([*argv, "--stages", "robot", "--acting", "bq@nothing"]) == 2
+    assert "--acting: no hai/order model" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

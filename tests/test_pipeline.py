@@ -122,3 +122,37 @@ def test_a_bounded_tote_stage_serves_the_stations_with_most_room(tmp_path):
     assert check_trace(trace(sim, tmp_path / "t.jsonl"))["z_final"] == bounded.z_final
     _, unbounded = run(assembled())
     assert trace(sim, tmp_path / "t.jsonl")[1:] != trace(unbounded, tmp_path / "u.jsonl")[1:]  # the bound took effect
+
+
+def test_a_forked_draft_is_built_on_apart():
+    import copy
+
+    from olsf.simulator.draft import DecisionDraft
+    from olsf.simulator.domain import STORAGE, Stop
+
+    sim = Simulation(generate("L-1", "hai", 2), None, seed=2)
+    policy = make_policy("csgh", system="hai")
+    policy.reset(sim.instance, 2)
+    for epoch in range(1000):  # on to a state with totes at stations, two orders waiting and a free slot
+        assert sim.next_epoch()
+        state = sim.state
+        draft = DecisionDraft(state)
+        waiting = len(draft.pending_orders()) >= 2 and any(draft.free_slots(s) > 0 for s in state.stations.values())
+        if epoch >= 10 and waiting and any(t.where == "station" for t in state.totes.values()):
+            break
+        sim.submit(policy.decide(state))
+    station = next(s for s in state.stations.values() if draft.free_slots(s) > 0)
+    order = draft.pending_orders()[0]
+    draft.open(order.id, station.id)
+    before = {k: copy.deepcopy(v) for k, v in vars(draft).items() if k != "state"}
+    fork = draft.fork()
+    assert vars(fork).keys() == vars(draft).keys() and fork.state is state
+    assert fork.uncovered(station) == draft.uncovered(station) and fork.decision() == draft.decision()
+    tote = next(t for t in state.totes.values() if t.where == "storage" and t.id not in draft.reserved)
+    fork.move(tote.id, station.id)
+    fork.open(draft.pending_orders()[1].id, station.id)
+    robot = next(iter(state.robots))
+    fork.plan(robot, [Stop("load", tote.id, tote.home), Stop("unload", tote.id, station.id)])
+    fork.move(next(t for t in state.totes.values() if t.where == "station").id, STORAGE)
+    assert {k: v for k, v in vars(draft).items() if k != "state"} == before  # the draft as it was
+    assert fork.decision() != draft.decision()

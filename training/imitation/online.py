@@ -18,9 +18,11 @@ offsets) and ``DIR/<system>/manifest.json`` (sets, seeds, counts, command).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 from tqdm import tqdm
@@ -32,8 +34,10 @@ from olsf.features.spec import STAGE_FEATURES
 from olsf.policies.compose import compose
 from olsf.policies.csgh import CSGHHold, CSGHRobot, CSGHTote
 from olsf.policies.csgh_params import Preset, for_system, tuned_on
+from olsf.policies.learned.model_store import DEFAULT_STORE
 from olsf.policies.learned.rows import HoldRows, RobotRows, ToteRows
-from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, ScoredMove
+from olsf.policies.pipeline import Demand, Epoch, EpochPipeline, RobotChooser, ScoredMove
+from olsf.policies.registry import PolicyOptions, make_policy
 from olsf.simulator.domain import Instance, System
 from olsf.simulator.instances import generate
 from olsf.simulator.profiles import member_for
@@ -101,7 +105,28 @@ class LabellingHold(_Labelling):
 
 
 class LabellingRobot(_Labelling):
+    """C-SGH's trips labelled stop by stop; with an ``actor`` (DAgger), C-SGH plans on a
+    fork of the draft and the actor's trips are the ones carried out, so that the labels are
+    C-SGH's answers in the warehouse states the actor leads to."""
+
+    def __init__(self, rows, expert, out: Samples, actor: RobotChooser | None = None):
+        super().__init__(rows, expert, out)
+        self.actor = actor
+
+    def reset(self, instance: Instance, seed: int) -> None:
+        super().reset(instance, seed)
+        if self.actor is not None:
+            self.actor.reset(instance, seed)
+
     def assign(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
+        if self.actor is None:
+            self._label_trips(epoch, robots, tasks)
+        else:
+            self._label_trips(dataclasses.replace(epoch, draft=epoch.draft.fork()), robots, tasks)
+            self.actor.assign(epoch, robots, tasks)
+
+    def _label_trips(self, epoch: Epoch, robots: list[str], tasks: list[ScoredMove]) -> None:
+        """C-SGH's trips for ``robots`` planned on ``epoch``'s draft, and one label a stop."""
         sub = self.rows.subproblem(epoch, robots, tasks)  # before C-SGH commits its trips
         planned = len(epoch.draft.robot_plans)
         self.expert.assign(epoch, robots, tasks)
@@ -127,13 +152,31 @@ def labelling_csgh(system: System, out: dict[str, Samples], preset: Preset) -> E
     return compose("csgh", params=params, choosers={stage: labelling[stage](out[stage]) for stage in out})
 
 
-def record_episode(job: tuple[System, str, int, str, tuple[str, ...]]) -> dict[str, Samples]:
-    """One episode of (system, instance set, seed, profile, stages) by the C-SGH tuned on
-    that profile (``family``: the seed's member); its samples of those stages."""
-    system, name, seed, profile, stages = job
+def dagger_pipeline(system: System, out: Samples, preset: Preset, acting: str, store: str | Path) -> EpochPipeline:
+    """The learned pipeline ``acting`` (a policy name: ``bq@family``) of ``system``, its robot
+    trips labelled by the C-SGH on ``preset`` into ``out`` (DAgger, :class:`LabellingRobot`)."""
+    policy = make_policy(acting, PolicyOptions(model_store=store), system=system)
+    if not isinstance(policy, EpochPipeline):
+        raise ValueError(f"{acting!r} is not an epoch pipeline whose robot stage could act (bq, bq@NAME, mappo, ...)")
+    policy.robot = LabellingRobot(
+        RobotRows(), CSGHRobot(for_system(preset, system)), out, actor=cast(RobotChooser, policy.robot)
+    )
+    return policy
+
+
+def record_episode(job: tuple[System, str, int, str, tuple[str, ...], str | None, str]) -> dict[str, Samples]:
+    """One episode of (system, instance set, seed, profile, stages, acting, store) by the C-SGH
+    tuned on that profile (``family``: the seed's member), or by the policy ``acting`` with
+    that C-SGH labelling its robot stage; its samples of those stages."""
+    system, name, seed, profile, stages, acting, store = job
     out = {stage: Samples() for stage in stages}
     instance = generate(name, system, seed, member_for(profile, seed))
-    Simulation(instance, labelling_csgh(system, out, tuned_on(profile)[1]), seed=seed).run()
+    preset = tuned_on(profile)[1]
+    if acting is None:
+        policy = labelling_csgh(system, out, preset)
+    else:
+        policy = dagger_pipeline(system, out["robot"], preset, acting, store)
+    Simulation(instance, policy, seed=seed).run()
     return out
 
 
@@ -193,15 +236,20 @@ def generate_online(
     command: str = "",
     profile: str = "default",
     stages: tuple[str, ...] = ONLINE_STAGES,
+    acting: str | None = None,
+    store: str | Path = DEFAULT_STORE,
 ) -> dict:
     """Record C-SGH's choices of ``stages`` (tote, hold, robot) over ``sets`` x seeds on
     ``profile`` (``family``: one member per seed), by the C-SGH tuned on that profile; write
-    both splits."""
+    both splits. ``acting`` (robot stage only): the policy whose trips are carried out while
+    C-SGH labels (DAgger), its heads from ``store``."""
+    if acting is not None and stages != ("robot",):
+        raise ValueError("an acting policy (DAgger) is for the robot stage alone: C-SGH labels its trips on a fork")
     folder = Path(out) / system
     counts: dict[str, dict] = {stage: {} for stage in stages}
     expert = tuned_on(profile)[0]
     for split, seeds in (("train", train_seeds), ("val", val_seeds)):
-        jobs = [(system, name, seed, profile, stages) for name in sets for seed in seeds]
+        jobs = [(system, name, seed, profile, stages, acting, str(store)) for name in sets for seed in seeds]
         with ProcessPoolExecutor(max(workers, 1)) as pool:
             parts = list(
                 tqdm(pool.map(record_episode, jobs), total=len(jobs), desc=f"{system} {split}", disable=not progress)
@@ -219,6 +267,7 @@ def generate_online(
         "format": FORMAT,
         "system": system,
         "expert": "csgh (tuned)" if expert == "csgh" else f"{expert} (tuned on the profile family)",
+        "acting": acting or expert,
         "profile": profile if profile != "family" else "family:SEED (one member per seed)",
         "instance_sets": sets,
         "train_seeds": [train_seeds.start, train_seeds.stop - 1],
