@@ -42,8 +42,9 @@ def set_number(name: str) -> int:
     return int(name.split("-")[1])
 
 
-def table(rows: list[dict], reference: str, against: str | None) -> str:
-    head = "| system | policy | runs | total z ratio | L-1..L-9 | L-10..L-15 | mean ratio [95% CI] |"
+def table(rows: list[dict], reference: str, against: str | None, metric: str = "z_final") -> str:
+    head = f"| system | policy | runs | total {'z' if metric == 'z_final' else metric} ratio | L-1..L-9 | L-10..L-15 |"
+    head += " mean ratio [95% CI] |"
     head += " wins / ties / losses |"
     if against:
         head += f" vs {against}: total ratio, mean ratio [95% CI], wins / losses |"
@@ -61,13 +62,13 @@ def table(rows: list[dict], reference: str, against: str | None) -> str:
                 cells = " - |" * (head.count(" |") - 3)
                 lines.append(f"| {system} | {policy} (reference) |{cells} {max(p99):.1f} |")
                 continue
-            all_runs = paired_ratios(rows, system, policy, reference)
+            all_runs = paired_ratios(rows, system, policy, reference, metric)
             if all_runs is None:
                 continue
             halves = []
             for lo, hi in ((1, 9), (10, 15)):
                 part = paired_ratios(
-                    [r for r in rows if lo <= set_number(r["instance"]) <= hi], system, policy, reference
+                    [r for r in rows if lo <= set_number(r["instance"]) <= hi], system, policy, reference, metric
                 )
                 halves.append(f"{part['total_ratio']:.4f}" if part else "-")
             lo, hi = all_runs["ci95"]
@@ -77,7 +78,7 @@ def table(rows: list[dict], reference: str, against: str | None) -> str:
                 f" | {all_runs['wins']} / {all_runs['ties']} / {all_runs['losses']} |"
             )
             if against:
-                other = paired_ratios(rows, system, policy, against) if policy != against else None
+                other = paired_ratios(rows, system, policy, against, metric) if policy != against else None
                 if other:
                     o_lo, o_hi = other["ci95"]
                     line += f" {other['total_ratio']:.4f}, {other['mean_ratio']:.4f} [{o_lo:.4f}, {o_hi:.4f}],"
@@ -102,16 +103,24 @@ def main() -> int:
     parser.add_argument("--reference", default="csgh")
     parser.add_argument("--against", default=None, help="a second policy to compare with, run by run")
     parser.add_argument("--policies", default=None, help="only these policies (comma list; default all)")
+    parser.add_argument(
+        "--metric",
+        default="z_final",
+        help="the results column compared, lower is better (default z_final, the tote moves; makespan_s, ...)",
+    )
     args = parser.parse_args()
     missing = [p for p in args.results if not Path(p.partition("#")[0]).is_file()]
     if missing:
         print(f"paired_table: no such file: {', '.join(map(str, missing))}", file=sys.stderr)
         return 2
     rows = load(args.results)
+    if rows and args.metric not in rows[0]:
+        print(f"paired_table: --metric {args.metric!r} is not a column of the results", file=sys.stderr)
+        return 2
     if args.policies:
         keep = set(args.policies.split(",")) | {args.reference} | ({args.against} if args.against else set())
         rows = [r for r in rows if r["policy"] in keep]
-    print(table(rows, args.reference, args.against))
+    print(table(rows, args.reference, args.against, args.metric))
     return 0
 
 

@@ -82,14 +82,17 @@ class PairedRatios(TypedDict):
     losses: int
 
 
-def paired_ratios(rows: list[dict], system: str, policy: str, reference: str) -> PairedRatios | None:
+def paired_ratios(
+    rows: list[dict], system: str, policy: str, reference: str, metric: str = "z_final"
+) -> PairedRatios | None:
     """``policy`` against ``reference`` over the runs both made (same instance and seed):
-    total-moves ratio, mean per-run ratio with its 95% t-interval, and wins/ties/losses."""
+    total ratio of ``metric`` (default tote moves), mean per-run ratio with its 95%
+    t-interval, and wins/ties/losses (lower wins)."""
     import statistics
 
     from scipy import stats
 
-    z = {(r["instance"], r["seed"], r["policy"]): r["z_final"] for r in rows if r["system"] == system}
+    z = {(r["instance"], r["seed"], r["policy"]): float(r[metric]) for r in rows if r["system"] == system}
     pairs = [(z[i, s, policy], z[i, s, reference]) for i, s, p in z if p == reference and (i, s, policy) in z]
     if not pairs:
         return None

@@ -4,7 +4,8 @@
 every registered policy on small instances of both systems and both order profiles, seed
 0, recorded from the code before the tote stage kept anything between epochs (commit
 2434de6); those of ``bq`` and ``bq-order`` again when their order head became version 5
-(the same code, the shipped model changed); those of ``csgh-family`` when it was added
+(the same code, the shipped model changed), and hai's ``bq`` when its ``current`` channel
+became the family's tote, hold and DAgger robot heads (issue 27); those of ``csgh-family`` when it was added
 (commit f3e8021, the csgh pipeline on its own setting). A speed-up that changes one
 decision changes a digest. ``cpsat-rh`` decides within a wall-clock budget, so it has one
 case, where every solve ends well inside it; and it iterates sets of SKU names, so its

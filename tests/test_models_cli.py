@@ -17,18 +17,27 @@ def rows(capsys, *argv) -> dict[tuple[str, str, str], list[str]]:
 
 
 def test_each_stage_of_the_served_channel_names_its_teacher(capsys):
-    table = rows(capsys, "--system", "hai", "--channel", "current")
+    table = rows(capsys, "--channel", "current")
     assert {stage for _, _, stage in table} == {"order", "tote", "hold", "robot"}
-    robot = model_store.manifest_of(model_store.DEFAULT_STORE, "hai", "robot")
+    # exotec's robot head imitates exact schedules
+    robot = model_store.manifest_of(model_store.DEFAULT_STORE, "exotec", "robot")
     status = robot["training_data"]["counts"]["robot"]["train"]["status"]
     total = sum(status.values())
-    version, teacher, validation = table[("hai", "current", "robot")]
+    version, teacher, validation = table[("exotec", "current", "robot")]
     assert version == robot["version"]
     assert teacher.startswith("exact robot-stage solves")
     assert f"{100 * status['OPTIMAL'] / total:.0f}% of {total} proven optimal" in teacher
     assert validation == f"accuracy {robot['metrics']['val']['accuracy']:.3f}"
-    assert table[("hai", "current", "tote")][1].startswith("the choices of csgh")  # imitation of C-SGH online
-    assert "proven optima only" in table[("hai", "current", "order")][1]
+    # hai's C-SGH's trips in the shifts the learned pipeline carried out (DAgger)
+    robot = model_store.manifest_of(model_store.DEFAULT_STORE, "hai", "robot")
+    version, teacher, validation = table[("hai", "current", "robot")]
+    assert version == robot["version"] and robot["targets"] == "online"
+    acting = robot["training_data"]["acting"]
+    assert teacher.startswith(f"the choices of csgh-family (tuned on the profile family) in the shifts {acting}")
+    assert teacher.split(",")[0].endswith("(DAgger)")
+    for system in ("hai", "exotec"):
+        assert table[(system, "current", "tote")][1].startswith("the choices of csgh")  # imitation of C-SGH online
+        assert "proven optima only" in table[(system, "current", "order")][1]
 
 
 def test_coordination_heads_name_their_trainer_and_warm_start(capsys):

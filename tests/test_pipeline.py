@@ -127,8 +127,8 @@ def test_a_bounded_tote_stage_serves_the_stations_with_most_room(tmp_path):
 def test_a_forked_draft_is_built_on_apart():
     import copy
 
-    from olsf.simulator.draft import DecisionDraft
     from olsf.simulator.domain import STORAGE, Stop
+    from olsf.simulator.draft import DecisionDraft
 
     sim = Simulation(generate("L-1", "hai", 2), None, seed=2)
     policy = make_policy("csgh", system="hai")

@@ -32,6 +32,14 @@ def test_paired_ratios_by_hand():
     assert c["ci95"] == pytest.approx((mean - half, mean + half))
 
 
+def test_paired_ratios_of_another_column_read_its_strings_as_the_results_files_hold_them():
+    timed = [
+        {**r, "makespan_s": str(10.0 * r["z_final"] if r["policy"] == "csgh" else 5.0 * r["z_final"])} for r in ROWS
+    ]
+    c = paired_ratios(timed, "hai", "bq", "csgh", "makespan_s")
+    assert c is not None and c["total_ratio"] == pytest.approx(0.5 * 360 / 350) and c["wins"] == 3
+
+
 def test_no_common_runs_no_row():
     assert paired_ratios(ROWS, "exotec", "bq", "csgh") is None
     table = comparison_table(ROWS, ["hai", "exotec"], ["csgh", "bq"], "csgh")

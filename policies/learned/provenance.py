@@ -6,7 +6,7 @@ A head learns from one of three teachers:
   CP-SAT's schedules of static stage instances, of which some share is proven optimal and the
   rest is the solver's best within its time limit;
 * a heuristic's own choices online (``targets: online``, ``olsf expert --online``): what
-  C-SGH chose, epoch by epoch, in whole shifts;
+  C-SGH chose, epoch by epoch, in whole shifts (its own, or a learned policy's: DAgger);
 * coordination training (``trainer: mappo | ippo``): PPO on tote moves, warm-started from an
   imitation head.
 
@@ -30,7 +30,9 @@ def teacher(manifest: dict[str, Any]) -> str:
     data = manifest.get("training_data") or {}
     config = manifest.get("config") or {}
     if manifest.get("targets") == "online":
-        return f"the choices of {data.get('expert', 'a heuristic')} in whole shifts, {_sets(data)}"
+        acting = data.get("acting")
+        shifts = "whole shifts" if acting is None else f"the shifts {acting} carried out (DAgger)"
+        return f"the choices of {data.get('expert', 'a heuristic')} in {shifts}, {_sets(data)}"
     site = manifest.get("site")
     if site is not None:
         expert = site.get("expert", {})

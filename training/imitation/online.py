@@ -267,7 +267,7 @@ def generate_online(
         "format": FORMAT,
         "system": system,
         "expert": "csgh (tuned)" if expert == "csgh" else f"{expert} (tuned on the profile family)",
-        "acting": acting or expert,
+        "acting": acting,  # the policy that carried out its choices (DAgger); null: the expert itself
         "profile": profile if profile != "family" else "family:SEED (one member per seed)",
         "instance_sets": sets,
         "train_seeds": [train_seeds.start, train_seeds.stop - 1],
