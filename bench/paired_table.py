@@ -114,9 +114,13 @@ def main() -> int:
         print(f"paired_table: no such file: {', '.join(map(str, missing))}", file=sys.stderr)
         return 2
     rows = load(args.results)
-    if rows and args.metric not in rows[0]:
+    measured = [r for r in rows if r.get(args.metric) not in (None, "")]
+    if not measured:
         print(f"paired_table: --metric {args.metric!r} is not a column of the results", file=sys.stderr)
         return 2
+    if len(measured) < len(rows):  # results files written before the column was
+        print(f"paired_table: {len(rows) - len(measured)} rows without {args.metric} left out", file=sys.stderr)
+        rows = measured
     if args.policies:
         keep = set(args.policies.split(",")) | {args.reference} | ({args.against} if args.against else set())
         rows = [r for r in rows if r["policy"] in keep]

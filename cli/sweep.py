@@ -27,7 +27,7 @@ from olsf.simulator.simulation import Simulation
 COLUMNS = (
     "instance", "system", "policy", "seed", "z_final", "lb_z", "z_over_lb", "retrievals", "returns", "transfers",
     "makespan_s", "throughput_oph", "robot_utilisation", "station_utilisation", "epochs",
-    "decision_ms_p50", "decision_ms_p99", "runtime_s",
+    "decision_ms_p50", "decision_ms_p99", "runtime_s", "cycle_p50_s", "cycle_p95_s",
 )  # fmt: skip
 
 
