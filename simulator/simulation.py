@@ -291,7 +291,7 @@ class Simulation:
         start = now
         served = []
         for order, qty in picks:
-            transitions.pick(station, tote, order, qty)
+            transitions.pick(state, station, tote, order, qty)
             t += qty * tpu
             self.recorder.emit(trace.Pick(station.id, tote.id, order.id, tote.sku, qty, start, t))
             start = t

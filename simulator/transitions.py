@@ -171,10 +171,14 @@ def due_picks(state: WarehouseState, station: StationState, tote: ToteState) -> 
     return picks
 
 
-def pick(station: StationState, tote: ToteState, order: OrderState, qty: int) -> None:
+def pick(state: WarehouseState, station: StationState, tote: ToteState, order: OrderState, qty: int) -> None:
     tote.qty -= qty
     order.remaining[tote.sku] -= qty
     station.version += 1
+    if tote.move is not None and tote.move.dest != STORAGE:
+        # a tote picked here while bound for another station (reserved, then queued again by
+        # an order opened here) supplies that station with fewer units now
+        state.stations[tote.move.dest].version += 1
     if qty and order.remaining[tote.sku] == 0:  # the order needs no more of it (a pick of 0 changes nothing)
         if station.open_skus[tote.sku] == 1:
             del station.open_skus[tote.sku]

@@ -87,6 +87,15 @@ def test_kept_views_hold_with_a_bounded_tote_stage(monkeypatch):
     assert summary.orders_done == summary.orders
 
 
+def test_kept_views_follow_a_tote_picked_while_bound_for_another_station(monkeypatch):
+    """A tote reserved for a transfer and queued again by an order opened at its station is
+    picked there: the station it is bound for gets fewer units, and its view is rebuilt (on
+    this shift the kept view missed it until the pick counted the destination too)."""
+    monkeypatch.setenv(CHECK_ENV, "1")
+    summary = Simulation(generate("L-14", "hai", 1, "paper"), csgh(), seed=1).run()
+    assert summary.orders_done == summary.orders
+
+
 def test_a_change_no_transition_counted_is_caught(tiny):
     """What keeps a view right is the station's version: a change made behind the
     transitions' back leaves a stale view, which the check reports."""
