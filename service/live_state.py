@@ -209,7 +209,7 @@ def _pick_started(state: LiveState, event: ev.PickStarted, field: str) -> None:
         orders.append(order)
     transitions.present_head(state, station)
     for order, p in zip(orders, event.picks):
-        transitions.pick(station, tote, order, p.qty)
+        transitions.pick(state, station, tote, order, p.qty)
     state.served[station.id] = orders
 
 
