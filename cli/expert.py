@@ -65,6 +65,8 @@ def cmd_expert(args: argparse.Namespace) -> int:
 
     if args.online:
         return cmd_expert_online(args)
+    if args.acting is not None or args.store is not None:
+        raise UsageError("--acting and --store are for --online --stages robot (DAgger), not exact solves")
     names = instances.expand_names(args.instances or "S-1..S-9")
     bad = [n for n in names if not n.startswith("S-")]
     if bad:
@@ -107,23 +109,9 @@ def _stages(given: str | None, known: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(s for s in known if s in stages)
 
 
-def _check_acting(name: str, store: str | Path, system: str) -> None:
-    """``--acting``: a learned epoch pipeline whose heads for ``system`` load from ``store``; exit 2 otherwise."""
-    from olsf.policies.learned.model_store import ModelStoreError
-    from olsf.policies.pipeline import EpochPipeline
-    from olsf.policies.registry import PolicyOptions, make_policy
-
-    try:
-        policy = make_policy(name, PolicyOptions(model_store=store), system=system)  # type: ignore[arg-type]
-    except (ValueError, ModelStoreError) as exc:
-        raise UsageError(f"--acting: {exc}") from None
-    if not isinstance(policy, EpochPipeline):
-        raise UsageError(f"--acting: {name!r} is not an epoch pipeline whose robot stage could act (bq, bq@NAME)")
-
-
 def cmd_expert_online(args: argparse.Namespace) -> int:
     from olsf.policies.learned.model_store import DEFAULT_STORE
-    from olsf.training.imitation.online import ONLINE_STAGES, generate_online
+    from olsf.training.imitation.online import ONLINE_STAGES, acting_pipeline, generate_online
 
     names = instances.expand_names(args.instances or "L-1..L-8")
     per = 6 if args.per_instance is None else args.per_instance
@@ -136,7 +124,12 @@ def cmd_expert_online(args: argparse.Namespace) -> int:
     if args.acting is not None:
         if stages != ("robot",):
             raise UsageError("--acting: DAgger is for the robot stage alone (add --stages robot)")
-        _check_acting(args.acting, store, args.system)
+        try:
+            acting_pipeline(args.acting, store, args.system)  # loads before any episode runs
+        except ValueError as exc:
+            raise UsageError(f"--acting: {exc}") from None
+    elif args.store is not None:
+        raise UsageError("--store names the model store of --acting's policy; without --acting it is not read")
     manifest = generate_online(
         args.system,
         names,

@@ -237,10 +237,19 @@ def expert_in_time_order(sub: RobotSubproblem, steps: list) -> list:
             rid += 1
         else:
             routes.setdefault(ids[rid], []).append((action[0], action[1]))
-    probe, sequence = sub.clone(), []
-    while not probe.done:
-        route = routes.get(probe.chooser.id, [])
+    return in_time_order(sub.clone(), routes)
+
+
+def in_time_order(sub: RobotSubproblem, routes: dict[str, list], record=None) -> list:
+    """Build ``routes`` (robot id -> its stops) on ``sub``, the robot of earliest clock
+    first, ``END`` where a robot's route is done; the keys in the order applied. ``record``
+    (optional) sees each step before it is applied, ``record(sub, key)``."""
+    sequence = []
+    while not sub.done:
+        route = routes.get(sub.chooser.id)
         key = route.pop(0) if route else "END"
+        if record is not None:
+            record(sub, key)
         sequence.append(key)
-        probe.apply(key)
+        sub.apply(key)
     return sequence

@@ -165,3 +165,12 @@ def test_expert_online_acting_is_for_the_robot_stage_and_a_learned_pipeline(tmp_
     assert main([*argv, "--stages", "robot", "--acting", "bq@nothing"]) == 2
     assert "--acting: no hai/order model" in capsys.readouterr().err
     assert not any(tmp_path.iterdir())
+
+
+def test_acting_and_store_without_dagger_are_refused_not_ignored(tmp_path, capsys):
+    argv = ["expert", "--system", "hai", "--instances", "S-3", "--out", str(tmp_path), "--quiet"]
+    assert main([*argv, "--acting", "bq"]) == 2  # exact solves: nothing acts
+    assert "--acting and --store are for --online" in capsys.readouterr().err
+    assert main([*argv, "--online", "--store", str(tmp_path)]) == 2
+    assert "without --acting it is not read" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())

@@ -9,8 +9,10 @@ with that choice. The robot head may learn either way (``--source``): from exact
 schedules, whose objective is the makespan of one wave, or here from C-SGH's matching on
 live drafts, whose trips are the ones that keep tote moves low online (issue 27). C-SGH's
 routes are replayed through the robot subproblem's time-ordered construction
-(:func:`olsf.features.robot.expert_in_time_order`'s rule), one label per stop. The same
-loop with a learned chooser acting and C-SGH labelling would be DAgger.
+(:func:`olsf.features.robot.in_time_order`, as the static expert's are), one label per
+stop. With a learned pipeline acting (``acting``, the robot stage only), C-SGH plans its
+trips on a fork of each decision's draft and labels them while the learned trips are
+carried out: DAgger.
 
 Layout: ``DIR/<system>/<stage>/{train,val}.npz`` (the samples, rows concatenated with
 offsets) and ``DIR/<system>/manifest.json`` (sets, seeds, counts, command).
@@ -30,6 +32,7 @@ from tqdm import tqdm
 from olsf.features import NO_ACTION
 from olsf.features.actions import drive
 from olsf.features.hold import HOLD, RETURN
+from olsf.features.robot import in_time_order
 from olsf.features.spec import STAGE_FEATURES
 from olsf.policies.compose import compose
 from olsf.policies.csgh import CSGHHold, CSGHRobot, CSGHTote
@@ -43,7 +46,6 @@ from olsf.simulator.instances import generate
 from olsf.simulator.profiles import member_for
 from olsf.simulator.simulation import Simulation
 from olsf.simulator.state import StationState, ToteState
-from olsf.training.expert import END
 from olsf.training.imitation.replay import Samples
 
 #: the stages whose imitation samples can be C-SGH's own choices online (their spec's ``sources``)
@@ -135,9 +137,7 @@ class LabellingRobot(_Labelling):
             plan.robot: [("P" if s.action == "load" else "D", task_of[s.tote]) for s in plan.stops]
             for plan in epoch.draft.robot_plans[planned:]
         }
-        while not sub.done:  # the robots in time order, as the head builds their trips
-            route = routes.get(sub.chooser.id)
-            sub.apply(self._record(sub, route.pop(0) if route else END))
+        in_time_order(sub, routes, self._record)  # the robots in time order, as the head builds their trips
 
 
 def labelling_csgh(system: System, out: dict[str, Samples], preset: Preset) -> EpochPipeline:
@@ -152,12 +152,19 @@ def labelling_csgh(system: System, out: dict[str, Samples], preset: Preset) -> E
     return compose("csgh", params=params, choosers={stage: labelling[stage](out[stage]) for stage in out})
 
 
-def dagger_pipeline(system: System, out: Samples, preset: Preset, acting: str, store: str | Path) -> EpochPipeline:
-    """The learned pipeline ``acting`` (a policy name: ``bq@family``) of ``system``, its robot
-    trips labelled by the C-SGH on ``preset`` into ``out`` (DAgger, :class:`LabellingRobot`)."""
+def acting_pipeline(acting: str, store: str | Path, system: System) -> EpochPipeline:
+    """The policy ``acting`` (a name: ``bq@family``) of ``system``, its heads from ``store``;
+    ValueError (a ModelStoreError among them) if it cannot load or has no robot stage to act."""
     policy = make_policy(acting, PolicyOptions(model_store=store), system=system)
     if not isinstance(policy, EpochPipeline):
         raise ValueError(f"{acting!r} is not an epoch pipeline whose robot stage could act (bq, bq@NAME, mappo, ...)")
+    return policy
+
+
+def dagger_pipeline(system: System, out: Samples, preset: Preset, acting: str, store: str | Path) -> EpochPipeline:
+    """The learned pipeline ``acting`` of ``system``, its robot trips labelled by the C-SGH
+    on ``preset`` into ``out`` (DAgger, :class:`LabellingRobot`)."""
+    policy = acting_pipeline(acting, store, system)
     policy.robot = LabellingRobot(
         RobotRows(), CSGHRobot(for_system(preset, system)), out, actor=cast(RobotChooser, policy.robot)
     )
